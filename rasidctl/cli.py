@@ -1,0 +1,63 @@
+"""The ``rasidctl`` command line: parse, dispatch, turn errors into exit codes.
+
+Each subcommand lives in :mod:`rasidctl.commands` and provides
+``add_parser(subparsers)``; the parser stores the command's ``run`` function,
+which returns the exit code.  Every deliberate error (a
+:class:`~rasidctl.errors.RasidctlError`) becomes one line on stderr and the
+exit code from :mod:`rasidctl.exitcodes`; bad flags exit with 2 as well.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+from rasidctl import __version__, exitcodes
+from rasidctl.commands import design as design_command
+from rasidctl.errors import ConfigError, DesignError, RasidctlError
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line and exit with 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(exitcodes.USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineErrorParser(
+        prog="rasidctl",
+        description="Sliding-mode tip control of a flexible beam on a RASID drive.",
+    )
+    parser.add_argument("--version", action="version", version=f"rasidctl {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrorParser)
+    commands.required = True
+    design_command.add_parser(commands)
+    return parser
+
+
+_EXIT_CODES = ((ConfigError, exitcodes.USAGE), (DesignError, exitcodes.DESIGN))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rasidctl`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except RasidctlError as exc:
+        code = next((c for kind, c in _EXIT_CODES if isinstance(exc, kind)), exitcodes.INTERNAL)
+        sys.stderr.write(f"rasidctl {args.command}: error: {exc}\n")
+        return code
+    except KeyboardInterrupt:
+        sys.stderr.write(f"rasidctl {args.command}: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head`); nothing useful left to do.
+        return exitcodes.OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

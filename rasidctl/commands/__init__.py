@@ -1,0 +1,1 @@
+"""One module per ``rasidctl`` subcommand: ``add_parser`` and ``run``."""

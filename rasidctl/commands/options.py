@@ -1,0 +1,54 @@
+"""Flag parsers and the shared ``--config`` handling of the subcommands.
+
+Flags that set configuration values are turned into override layers for
+:func:`rasidctl.config.load_config`, one per flag, so a bad value is reported
+with the flag that carried it and validated by the same rules as a file.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, Callable
+
+from rasidctl.config import Config, load_config
+
+
+def float_list(text: str) -> list[float]:
+    """``"0,100,0.01"`` → ``[0.0, 100.0, 0.01]`` (argparse type)."""
+    try:
+        return [float(item) for item in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, e.g. 0,100,0.01, got {text!r}"
+        ) from None
+
+
+def complex_list(text: str) -> list[list[float]]:
+    """``"0.9,0.7+0.2j,0.7-0.2j"`` → ``[[0.9, 0], [0.7, 0.2], [0.7, -0.2]]``."""
+    try:
+        values = [complex(item.replace(" ", "")) for item in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated real or complex numbers, e.g. 0.9,0.7+0.2j,0.7-0.2j, got {text!r}"
+        ) from None
+    return [[v.real, v.imag] for v in values]
+
+
+def add_config_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config", metavar="FILE", help="YAML file overriding the built-in defaults key by key"
+    )
+
+
+#: (flag, attribute on args, function building the nested override mapping)
+FlagOverride = tuple[str, str, Callable[[Any], dict]]
+
+
+def load_with_flags(args: argparse.Namespace, flags: list[FlagOverride]) -> Config:
+    """Load ``--config`` and apply every given flag as its own override layer."""
+    layers = []
+    for flag, attribute, build in flags:
+        value = getattr(args, attribute, None)
+        if value is not None:
+            layers.append((f"command line ({flag})", build(value)))
+    return load_config(args.config, layers)

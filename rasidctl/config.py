@@ -1,0 +1,579 @@
+"""Configuration: YAML documents → frozen, validated dataclasses.
+
+The packaged ``defaults.yaml`` holds every key.  A user file (``--config``)
+and command-line flags override it key by key, in that order.  The merged
+document is validated exactly once, here; the rest of the package receives a
+:class:`Config` whose values are known to be sane and never re-checks them.
+
+Every problem is reported as a :class:`~rasidctl.errors.ConfigError` naming
+the source (file or flag), the dotted key path and what is expected, e.g.::
+
+    my.yaml: plant.m1: expected a number > 0 [kg], got -8
+
+Units are SI throughout (see the comments in ``defaults.yaml``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+import yaml
+
+from rasidctl.errors import ConfigError
+
+DEFAULTS_SOURCE = "defaults"
+
+# --------------------------------------------------------------------------
+# Value parsers.  Each takes the raw YAML value and returns the converted one
+# or raises _Invalid with a phrase describing what was expected.
+# --------------------------------------------------------------------------
+
+
+class _Invalid(Exception):
+    """Internal: a value does not match its field; carries the expectation."""
+
+
+Parser = Callable[[Any], Any]
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _real(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Invalid("a number")
+    number = float(value)
+    if not math.isfinite(number):
+        raise _Invalid("a finite number")
+    return number
+
+
+def number(
+    *, gt: float | None = None, ge: float | None = None, le: float | None = None, unit: str = ""
+) -> Parser:
+    """A finite real number with optional bounds (``gt``, ``ge``, ``le``)."""
+    bounds = []
+    if gt is not None:
+        bounds.append(f"> {gt:g}")
+    if ge is not None:
+        bounds.append(f">= {ge:g}")
+    if le is not None:
+        bounds.append(f"<= {le:g}")
+    expected = "a number" + (" " + " and ".join(bounds) if bounds else "")
+    expected += f" [{unit}]" if unit else ""
+
+    def parse(value: Any) -> float:
+        try:
+            number_ = _real(value)
+        except _Invalid as exc:
+            raise _Invalid(expected if str(exc) == "a number" else str(exc)) from None
+        if (
+            (gt is not None and not number_ > gt)
+            or (ge is not None and not number_ >= ge)
+            or (le is not None and not number_ <= le)
+        ):
+            raise _Invalid(expected)
+        return number_
+
+    return parse
+
+
+def integer(*, ge: int | None = None) -> Parser:
+    """A whole number (YAML int, not bool) with an optional lower bound."""
+    expected = "a whole number" + (f" >= {ge}" if ge is not None else "")
+
+    def parse(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _Invalid(expected)
+        if ge is not None and value < ge:
+            raise _Invalid(expected)
+        return int(value)
+
+    return parse
+
+
+def choice(*options: str) -> Parser:
+    """One of a fixed set of strings."""
+    expected = "one of " + ", ".join(options)
+
+    def parse(value: Any) -> str:
+        if not isinstance(value, str) or value not in options:
+            raise _Invalid(expected)
+        return value
+
+    return parse
+
+
+def vector(length: int, element: Parser, what: str) -> Parser:
+    """A list of exactly ``length`` elements, each parsed by ``element``."""
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != length:
+            raise _Invalid(f"a list of {length} {what}")
+        out = []
+        for index, item in enumerate(value):
+            try:
+                out.append(element(item))
+            except _Invalid as exc:
+                raise _Invalid(f"element {index}: expected {exc}") from None
+        return tuple(out)
+
+    return parse
+
+
+def optional(inner: Parser) -> Parser:
+    """``null`` or a value accepted by ``inner``."""
+
+    def parse(value: Any) -> Any:
+        return None if value is None else inner(value)
+
+    return parse
+
+
+def _weight_matrix(order: int) -> Parser:
+    """A symmetric positive semi-definite, non-zero weight matrix.
+
+    Accepts the diagonal as a list of ``order`` numbers, or the full matrix as
+    a list of ``order`` rows.  Returned as a tuple of row tuples.
+    """
+    expected = (
+        f"a list of {order} non-negative numbers (the diagonal) or a symmetric "
+        f"positive semi-definite {order}x{order} matrix, not all zero"
+    )
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != order:
+            raise _Invalid(expected)
+        try:
+            if all(isinstance(row, (list, tuple)) for row in value):
+                rows = [vector(order, _real, "numbers")(row) for row in value]
+                matrix = np.array(rows, dtype=float)
+            else:
+                matrix = np.diag([_real(item) for item in value])
+        except _Invalid:
+            raise _Invalid(expected) from None
+        if not np.allclose(matrix, matrix.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
+            raise _Invalid(expected + " (it is not symmetric)")
+        eig = np.linalg.eigvalsh(matrix)
+        if eig.min() < -1e-12 * max(1.0, abs(eig).max()):
+            raise _Invalid(expected + f" (smallest eigenvalue {eig.min():.3g})")
+        if not np.any(matrix):
+            raise _Invalid(expected + " (it is all zero)")
+        return tuple(tuple(float(x) for x in row) for row in matrix)
+
+    return parse
+
+
+def _z_poles(count: int) -> Parser:
+    """``count`` z-plane poles inside the unit circle, real or as [re, im]."""
+    expected = (
+        f"a list of {count} poles inside the unit circle, each a number or "
+        "[re, im]; complex poles in conjugate pairs"
+    )
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != count:
+            raise _Invalid(expected)
+        poles = []
+        try:
+            for item in value:
+                if isinstance(item, (list, tuple)):
+                    re, im = vector(2, _real, "numbers")(item)
+                    poles.append(complex(re, im))
+                else:
+                    poles.append(complex(_real(item), 0.0))
+        except _Invalid:
+            raise _Invalid(expected) from None
+        if any(abs(p) >= 1.0 for p in poles):
+            raise _Invalid(expected + " (a pole has |z| >= 1)")
+        if sorted((p.real, p.imag) for p in poles) != sorted((p.real, -p.imag) for p in poles):
+            raise _Invalid(expected + " (complex poles must come in conjugate pairs)")
+        return tuple(poles)
+
+    return parse
+
+
+_REQUIRED = object()
+
+
+def _spec(parser: Parser, doc: str, missing: Any = _REQUIRED) -> Any:
+    """Declare a leaf field: its parser, a one-line description and, if the
+    key may be left out, the value it then takes."""
+    return field(metadata={"parse": parser, "doc": doc, "missing": missing})
+
+
+def _section(cls: type, doc: str) -> Any:
+    """Declare a nested section held by dataclass ``cls``."""
+    return field(metadata={"section": cls, "doc": doc})
+
+
+def _mapping_of(cls: type, doc: str) -> Any:
+    """Declare a mapping of user-chosen names to sections of class ``cls``."""
+    return field(metadata={"mapping_of": cls, "doc": doc})
+
+
+# --------------------------------------------------------------------------
+# The schema.  Field order follows defaults.yaml.
+# --------------------------------------------------------------------------
+
+_positive = number(gt=0.0)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Pendulum model parameters (paper Table 1), SI units."""
+
+    m1: float = _spec(number(gt=0.0, unit="kg"), "base mass")
+    m2: float = _spec(number(gt=0.0, unit="kg"), "beam + tip mass")
+    L: float = _spec(number(gt=0.0, unit="m"), "beam length")
+    r: float = _spec(number(gt=0.0, unit="m"), "joint to centre of mass")
+    I: float = _spec(number(gt=0.0, unit="kg m^2"), "moment of inertia about the centre of mass")
+    k: float = _spec(number(gt=0.0, unit="N m/rad"), "torsional stiffness")
+    b: float = _spec(number(ge=0.0, unit="N m s/rad"), "torsional damping")
+
+    def scaled(self, **factors: float) -> "PlantParams":
+        """Return a copy with named parameters multiplied by ``factors``."""
+        unknown = set(factors) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise KeyError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(self, **{n: getattr(self, n) * f for n, f in factors.items()})
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Loop rates [Hz]."""
+
+    control_hz: float = _spec(number(gt=0.0, unit="Hz"), "host control rate")
+    pd_hz: float = _spec(number(gt=0.0, unit="Hz"), "drive PD loop rate")
+
+    @property
+    def control_period(self) -> float:
+        """Host control period T [s]."""
+        return 1.0 / self.control_hz
+
+    @property
+    def pd_substeps(self) -> int:
+        """Number of PD-loop periods per control period."""
+        return int(round(self.pd_hz / self.control_hz))
+
+    def _check(self, fail: Callable[[str, str], None]) -> None:
+        ratio = self.pd_hz / self.control_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            fail("pd_hz", f"expected a whole multiple of control_hz ({self.control_hz:g} Hz)")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Amplifier limits."""
+
+    force_limit: float = _spec(number(gt=0.0, unit="N"), "force saturation |F| <= limit")
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """RASID PD gains in continuous-time units.
+
+    The drive computes ``F = kp (r - x1) + kd d/dt (r - x1)``; at a sample
+    period ``T`` the discrete derivative gain of Eq. 13 is ``Kd = kd / T``.
+    """
+
+    kp: float = _spec(number(gt=0.0, unit="N/m"), "proportional gain")
+    kd: float = _spec(number(ge=0.0, unit="N s/m"), "derivative gain")
+
+
+@dataclass(frozen=True)
+class DesignParams:
+    """Sliding-surface and switching-gain design settings."""
+
+    q: tuple = _spec(_weight_matrix(3), "state weight Q of the reduced (n-1) system")
+    r: float = _spec(number(gt=0.0), "input weight")
+    eps: float = _spec(number(gt=0.0), "Eq. 12 margin epsilon")
+    method: str = _spec(choice("foh", "zoh"), "discretisation method of the design model")
+    surface: str = _spec(choice("lqr", "poles"), "how the sliding surface is designed")
+    sliding_poles: tuple | None = _spec(optional(_z_poles(3)), "z-plane sliding poles")
+
+    @property
+    def q_matrix(self) -> np.ndarray:
+        """Q as a 3x3 array."""
+        return np.array(self.q, dtype=float)
+
+    def _check(self, fail: Callable[[str, str], None]) -> None:
+        if self.surface == "poles" and self.sliding_poles is None:
+            fail("sliding_poles", "expected 3 poles because surface is 'poles'")
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Multirate Kalman filter settings (paper Table 2)."""
+
+    camera_hz: float = _spec(number(gt=0.0, unit="Hz"), "camera rate")
+    camera_delay: float = _spec(number(ge=0.0, unit="s"), "camera delay")
+    sensor_delay: float = _spec(number(ge=0.0, unit="s"), "encoder/accelerometer delay")
+    input_noise: float = _spec(number(gt=0.0), "process noise scale")
+    measurement_variances: tuple = _spec(
+        vector(3, number(gt=0.0), "positive numbers"), "encoder, accelerometer, camera variances"
+    )
+
+
+@dataclass(frozen=True)
+class TrajectoryPreset:
+    """A named move; ``None`` limits fall back to the trajectory defaults."""
+
+    distance: float = _spec(number(gt=0.0, unit="m"), "move distance")
+    vmax: float | None = _spec(optional(number(gt=0.0, unit="m/s")), "velocity limit", None)
+    amax: float | None = _spec(optional(number(gt=0.0, unit="m/s^2")), "acceleration limit", None)
+    jmax: float | None = _spec(optional(number(gt=0.0, unit="m/s^3")), "jerk limit", None)
+    dwell: float | None = _spec(optional(number(ge=0.0, unit="s")), "rest at each end", None)
+    cycles: int | None = _spec(optional(integer(ge=1)), "number of cycles", None)
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """Defaults for jerk-limited moves and the named presets."""
+
+    vmax: float = _spec(number(gt=0.0, unit="m/s"), "velocity limit")
+    amax: float = _spec(number(gt=0.0, unit="m/s^2"), "acceleration limit")
+    jmax: float = _spec(number(gt=0.0, unit="m/s^3"), "jerk limit")
+    dwell: float = _spec(number(ge=0.0, unit="s"), "rest at each end")
+    cycles: int = _spec(integer(ge=1), "number of 0 -> D -> 0 cycles")
+    presets: Mapping[str, TrajectoryPreset] = _mapping_of(TrajectoryPreset, "named moves")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole validated configuration."""
+
+    plant: PlantParams = _section(PlantParams, "pendulum model, Table 1")
+    rates: Rates = _section(Rates, "loop rates")
+    actuator: Actuator = _section(Actuator, "amplifier limits")
+    pd: PDGains = _section(PDGains, "RASID PD gains")
+    design: DesignParams = _section(DesignParams, "surface and gain design")
+    estimator: EstimatorParams = _section(EstimatorParams, "Kalman filter, Table 2")
+    trajectory: TrajectoryParams = _section(TrajectoryParams, "trajectory defaults and presets")
+
+
+# --------------------------------------------------------------------------
+# Loading and merging
+# --------------------------------------------------------------------------
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A SafeLoader that refuses duplicate keys instead of keeping the last."""
+
+
+def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        seen[key] = True
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
+)
+
+
+def parse_yaml(text: str, source: str) -> dict:
+    """Parse a YAML document into a mapping.
+
+    Raises
+    ------
+    ConfigError
+        On a syntax error (with line and column), a duplicate key, or a
+        top-level value that is not a mapping.  An empty document is ``{}``.
+    """
+    try:
+        document = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        raise ConfigError(source, "", f"invalid YAML: {where}{exc.problem or exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "", f"invalid YAML: {exc}") from None
+    if document is None:
+        return {}
+    if not isinstance(document, dict):
+        raise ConfigError(
+            source, "", f"expected a mapping of sections at the top level, got {type(document).__name__}"
+        )
+    return document
+
+
+def read_yaml_file(path: str | Path) -> dict:
+    """Read and parse a YAML configuration file.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, unreadable, not UTF-8 text or not valid YAML.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(source, "", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(source, "", "is a directory, expected a YAML file") from None
+    except PermissionError:
+        raise ConfigError(source, "", "permission denied") from None
+    except UnicodeDecodeError:
+        raise ConfigError(source, "", "not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError(source, "", f"cannot read: {exc.strerror or exc}") from None
+    return parse_yaml(text, source)
+
+
+def _defaults_document() -> dict:
+    text = resources.files("rasidctl").joinpath("defaults.yaml").read_text(encoding="utf-8")
+    return parse_yaml(text, DEFAULTS_SOURCE)
+
+
+def _merge(base: dict, override: Mapping, source: str, sources: dict, prefix: tuple = ()) -> dict:
+    """Deep-merge ``override`` into a copy of ``base``; record each leaf's source."""
+    merged = dict(base)
+    for key, value in override.items():
+        path = prefix + (key,)
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merge(merged[key], value, source, sources, path)
+        else:
+            merged[key] = value
+            sources[path] = source
+    return merged
+
+
+def _source_of(path: tuple, sources: dict) -> str:
+    for cut in range(len(path), 0, -1):
+        if path[:cut] in sources:
+            return sources[path[:cut]]
+    return DEFAULTS_SOURCE
+
+
+def _build(cls: type, raw: Any, path: tuple, sources: dict) -> Any:
+    """Validate ``raw`` against dataclass ``cls`` and construct it."""
+    dotted = ".".join(str(p) for p in path)
+    if not isinstance(raw, Mapping):
+        raise ConfigError(
+            _source_of(path, sources), dotted, f"expected a mapping (section), got {_describe(raw)}"
+        )
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in raw:
+        if key not in fields:
+            key_path = path + (key,)
+            hint = difflib.get_close_matches(str(key), list(fields), n=1)
+            suggestion = f"; did you mean '{hint[0]}'?" if hint else f"; known keys: {', '.join(fields)}"
+            raise ConfigError(
+                _source_of(key_path, sources),
+                ".".join(str(p) for p in key_path),
+                f"unknown key{suggestion}",
+            )
+    values = {}
+    for name, spec in fields.items():
+        key_path = path + (name,)
+        key_dotted = ".".join(str(p) for p in key_path)
+        if name not in raw:
+            if "mapping_of" in spec.metadata:
+                values[name] = {}
+                continue
+            if spec.metadata.get("missing", _REQUIRED) is not _REQUIRED:
+                values[name] = spec.metadata["missing"]
+                continue
+            raise ConfigError(_source_of(path, sources), key_dotted, "missing required key")
+        value = raw[name]
+        meta = spec.metadata
+        if "section" in meta:
+            values[name] = _build(meta["section"], value, key_path, sources)
+        elif "mapping_of" in meta:
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    _source_of(key_path, sources), key_dotted, f"expected a mapping of names, got {_describe(value)}"
+                )
+            values[name] = {
+                str(item): _build(meta["mapping_of"], sub, key_path + (str(item),), sources)
+                for item, sub in value.items()
+            }
+        else:
+            try:
+                values[name] = meta["parse"](value)
+            except _Invalid as exc:
+                raise ConfigError(
+                    _source_of(key_path, sources), key_dotted, f"expected {exc}, got {_describe(value)}"
+                ) from None
+    instance = cls(**values)
+    check = getattr(instance, "_check", None)
+    if check is not None:
+
+        def fail(key: str, problem: str) -> None:
+            # A cross-field rule: blame the key's own source, or else whichever
+            # source set a value in this section (the default alone is fine).
+            key_path = path + (key,)
+            source = _source_of(key_path, sources)
+            if source == DEFAULTS_SOURCE:
+                source = next(
+                    (src for p, src in sources.items() if p[: len(path)] == path), DEFAULTS_SOURCE
+                )
+            raise ConfigError(source, ".".join(str(p) for p in key_path), problem)
+
+        check(fail)
+    return instance
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: Iterable[tuple[str, Mapping]] = (),
+) -> Config:
+    """Load the defaults, apply a user file and overrides, validate once.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A YAML file whose keys override the packaged defaults key by key.
+    overrides : iterable of (source, mapping)
+        Nested mappings applied last, in order (e.g. one per command-line
+        flag); ``source`` names the origin in error messages, e.g.
+        ``"command line (--q)"``.
+
+    Returns
+    -------
+    Config
+        The frozen, validated configuration.
+
+    Raises
+    ------
+    ConfigError
+        On any problem, naming the source, the key path and what is expected.
+    """
+    sources: dict = {}
+    document = _defaults_document()
+    if path is not None:
+        document = _merge(document, read_yaml_file(path), str(path), sources)
+    for source, mapping in overrides:
+        document = _merge(document, mapping, source, sources)
+    return _build(Config, document, (), sources)
+
+
+def config_to_dict(config: Any) -> Any:
+    """Plain-data (JSON/YAML-ready) view of a config object."""
+    if dataclasses.is_dataclass(config):
+        return {f.name: config_to_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    if isinstance(config, Mapping):
+        return {k: config_to_dict(v) for k, v in config.items()}
+    if isinstance(config, tuple):
+        return [config_to_dict(v) for v in config]
+    if isinstance(config, complex):
+        return [config.real, config.imag]
+    return config

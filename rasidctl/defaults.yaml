@@ -1,0 +1,48 @@
+# rasidctl built-in defaults.  A user file given with --config overrides these
+# key by key; every key is validated once at load (rasidctl/config.py).
+# SI units throughout.
+
+plant:                  # pendulum model, paper Table 1
+  m1: 8.0               # kg      base (motor carriage) mass
+  m2: 2.55              # kg      beam + tip, lumped
+  L: 0.526              # m       beam length, joint to tip
+  r: 0.377              # m       joint to centre of mass of m2
+  I: 0.4367             # kg m^2  moment of inertia of m2 about its centre of mass
+  k: 32199.0            # N m/rad torsional stiffness at the joint
+  b: 9.8863             # N m s/rad torsional damping at the joint
+
+rates:
+  control_hz: 1000      # host loop (setpoints, estimator), paper: 1 kHz
+  pd_hz: 10000          # RASID PD loop, paper: 10 kHz (a multiple of control_hz)
+
+actuator:
+  force_limit: 100.0    # N       current-mode amplifier limit, paper: 100 N
+
+pd:                     # RASID PD gains (the paper gives none; docs/architecture.md)
+  kp: 150000.0          # N/m     proportional gain
+  kd: 1200.0            # N s/m   derivative gain
+
+design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
+  q: [0.0, 100.0, 0.01] # diagonal of Q (order n-1) or a full 3x3 matrix
+  r: 0.01               # input weight (scalar)
+  eps: 5.0              # Eq. 12 margin epsilon added to / subtracted from gamma
+  method: foh           # discretisation of the design model: foh | zoh
+  surface: lqr          # lqr | poles (pole placement of the sliding dynamics)
+  sliding_poles: null   # z-plane poles (3) when surface = poles, e.g. [0.9, 0.8, 0.7]
+
+estimator:              # multirate Kalman filter, paper Table 2
+  camera_hz: 30.0       # Hz      vision measurement rate
+  camera_delay: 0.025   # s       vision measurement delay
+  sensor_delay: 0.002   # s       encoder / accelerometer transport delay (USB)
+  input_noise: 0.01     # process noise Q_w = (input_noise) B B^T (input_noise)
+  measurement_variances: [2.08e-12, 2.41e-3, 2.03e-9]  # encoder m^2, accel (m/s^2)^2, camera m^2
+
+trajectory:             # jerk-limited point-to-point motion, repeated
+  vmax: 0.5             # m/s
+  amax: 5.0             # m/s^2
+  jmax: 100.0           # m/s^3
+  dwell: 0.2            # s       rest at each end of a move
+  cycles: 2             # number of 0 -> D -> 0 cycles
+  presets:              # named moves; unset limits fall back to the values above
+    55mm:
+      distance: 0.055   # m       the paper's 0 <-> 55 mm move

@@ -1,0 +1,303 @@
+"""Sliding-mode controller design: discretisation, regular form, surface, gains.
+
+The procedure is the paper's ("Higher Level Control (VSC) Simulation"):
+
+1. Discretise the model (Eq. 4) at the control period ``T`` — by first-order
+   hold (the paper) or zero-order hold.
+2. Transform to regular form (Eq. 6) with ``z = T_r X``, where
+   ``T_r = [[I, −B1 B2⁻¹], [0, I]]`` (for one input this is the paper's
+   matrix with last column ``[−b1/b4, −b2/b4, −b3/b4, 1]``), so that
+   ``T_r Bd = [0, …, 0, B2]ᵀ``.
+3. Design the reduced state feedback ``X2 = −S2⁻¹ S1 X1`` for the pair
+   ``(A11, A12)`` by discrete LQR (cost ``Σ X1ᵀ Q X1 + X2ᵀ r X2``) or by pole
+   placement, with ``S2 = I`` so ``S1`` is the gain; then ``Ŝ = [S1, I]`` and
+   the surface in the original coordinates is ``S = Ŝ T_r`` (Eq. 7).
+4. Switched gains from Eq. 12: ``γ = −S Ad / (S Bd)``; for ``S Bd > 0``
+   ``α = γ − ε`` and ``β = γ + ε``, for ``S Bd < 0`` the other way round.
+   With ``u = K E`` and ``K_i = α_i`` if ``σ e_i > 0`` else ``β_i``, the next
+   surface value is ``σ(k+1) = S Bd Σ (K_i − γ_i) e_i``, which has the sign
+   opposite to ``σ(k)`` and magnitude ``ε |S Bd| ‖E‖₁`` on the design model:
+   the discrete reaching law; ``K = γ`` would be one-step deadbeat.
+
+About the first-order hold: :func:`scipy.signal.cont2discrete` with
+``method="foh"`` returns ``Ad = Φ = e^{AT}``, ``Bd = Γ1 + (Φ − I) Γ2``,
+``Cd = C`` and ``Dd = D + C Γ2``, with ``Γ1 = ∫₀ᵀ e^{Aτ} dτ B`` and
+``Γ2 = (1/T) ∫₀ᵀ e^{Aτ} (T − τ) dτ B``.  That is exact for an input ramped
+linearly between samples, but its state is the shifted ``ξ(k) = x(k) − Γ2 u(k)``,
+not ``x(k)``.  The paper designs on ``(Ad, Bd)`` as though the state were
+``x``; so do we, since that is how the published gains were computed (the
+reproduction in ``docs/results.md`` matches only with FOH).  ``Ad`` is the
+same for both holds; only the input column differs (about 4 % in ``b4``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from rasidctl.config import Config
+from rasidctl.errors import DesignError
+from rasidctl.model import ModelAnalysis, StateSpace, analyse, pendulum_state_space
+
+
+#: Sliding eigenvalues closer than this to the unit circle count as marginal.
+MARGINAL_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """A sampled model ``X(k+1) = Ad X(k) + Bd u(k)``, ``y = Cd X + Dd u``.
+
+    Attributes
+    ----------
+    dt : float
+        Sample period [s].
+    method : str
+        ``"foh"`` or ``"zoh"``.
+    gamma2 : ndarray or None
+        For FOH, ``Γ2`` (n×m): the discrete state is ``ξ = x − Γ2 u``.
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cd: np.ndarray
+    Dd: np.ndarray
+    dt: float
+    method: str
+    gamma2: np.ndarray | None = None
+
+
+def discretise(ss: StateSpace, dt: float, method: str) -> DiscreteModel:
+    """Sample ``ss`` at period ``dt`` [s] by ``"foh"`` or ``"zoh"`` (scipy)."""
+    if method not in ("foh", "zoh"):
+        raise DesignError(f"unknown discretisation method {method!r}; expected foh or zoh")
+    if not dt > 0.0:
+        raise DesignError(f"sample period must be > 0 s, got {dt!r}")
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), dt, method=method)
+    gamma2 = None
+    if method == "foh":
+        n, m = ss.B.shape
+        block = np.zeros((n + 2 * m, n + 2 * m))
+        block[:n, :n] = ss.A * dt
+        block[:n, n : n + m] = ss.B * dt
+        block[n : n + m, n + m :] = np.eye(m)
+        gamma2 = scipy.linalg.expm(block)[:n, n + m :]
+    return DiscreteModel(Ad=Ad, Bd=Bd, Cd=Cd, Dd=Dd, dt=dt, method=method, gamma2=gamma2)
+
+
+def regular_form_transform(Bd: np.ndarray) -> np.ndarray:
+    """The regular-form transformation ``T_r`` with ``T_r Bd = [0; B2]`` (Eq. 6).
+
+    Parameters
+    ----------
+    Bd : ndarray, shape (n, m)
+        Input matrix; its last ``m`` rows ``B2`` must be invertible.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        ``[[I, −B1 B2⁻¹], [0, I]]``.
+    """
+    Bd = np.atleast_2d(np.asarray(Bd, dtype=float))
+    if Bd.shape[0] < Bd.shape[1]:
+        Bd = Bd.T
+    n, m = Bd.shape
+    B1, B2 = Bd[: n - m], Bd[n - m :]
+    if abs(np.linalg.det(B2)) <= 1e-300 or np.linalg.cond(B2) > 1e12:
+        raise DesignError("the last rows of B are singular: no regular form with this state order")
+    T = np.eye(n)
+    T[: n - m, n - m :] = -B1 @ np.linalg.inv(B2)
+    return T
+
+
+@dataclass(frozen=True)
+class SlidingSurface:
+    """A sliding surface ``σ = S X`` designed in regular form.
+
+    Attributes
+    ----------
+    S : ndarray, shape (m, n)
+        Surface in the original coordinates, ``S = Ŝ T_r`` (Eq. 7).
+    S_hat : ndarray, shape (m, n)
+        Surface in regular-form coordinates, ``[S1, S2]`` with ``S2 = I``.
+    T : ndarray, shape (n, n)
+        Regular-form transformation.
+    A11, A12 : ndarray
+        Blocks of ``T_r Ad T_r⁻¹`` (Eq. 6).
+    sliding_eigenvalues : ndarray of complex
+        Eigenvalues of ``A11 − A12 S1``: the z-plane dynamics on the surface.
+    how : str
+        ``"lqr"`` or ``"poles"``.
+    """
+
+    S: np.ndarray
+    S_hat: np.ndarray
+    T: np.ndarray
+    A11: np.ndarray
+    A12: np.ndarray
+    sliding_eigenvalues: np.ndarray
+    how: str
+
+
+def _reduced_pair(Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    Bd = np.asarray(Bd, dtype=float).reshape(Ad.shape[0], -1)
+    T = regular_form_transform(Bd)
+    m = Bd.shape[1]
+    n = Ad.shape[0]
+    Az = T @ Ad @ np.linalg.inv(T)
+    return T, Az[: n - m, : n - m], Az[: n - m, n - m :], m
+
+
+def _surface_from_gain(T, A11, A12, S1, how: str) -> SlidingSurface:
+    m = A12.shape[1]
+    S_hat = np.hstack([S1, np.eye(m)])
+    eig = np.linalg.eigvals(A11 - A12 @ S1)
+    # A weight that ignores a rigid-body direction leaves that mode at z = 1
+    # up to round-off; such a surface never removes a position error.
+    if np.any(np.abs(eig) >= 1.0 - MARGINAL_TOLERANCE):
+        raise DesignError(
+            "the sliding-mode dynamics A11 - A12 S1 are not asymptotically stable "
+            f"(max |z| = {np.abs(eig).max():.6f}); weight the tip position in Q"
+            if how == "lqr"
+            else f"the sliding-mode dynamics are not asymptotically stable (max |z| = {np.abs(eig).max():.6f})"
+        )
+    return SlidingSurface(
+        S=S_hat @ T, S_hat=S_hat, T=T, A11=A11, A12=A12,
+        sliding_eigenvalues=np.sort_complex(eig), how=how,
+    )
+
+
+def lqr_surface(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray | float) -> SlidingSurface:
+    """Sliding surface by discrete LQR on the reduced pair ``(A11, A12)``.
+
+    Minimises ``J = Σ X1ᵀ Q X1 + X2ᵀ R X2`` for ``X1(k+1) = A11 X1 + A12 X2``
+    (the paper's cost, with the reduced state ``X1`` and the "input" ``X2``)
+    with ``S1 = (R + A12ᵀ P A12)⁻¹ A12ᵀ P A11`` from the discrete Riccati
+    equation (:func:`scipy.linalg.solve_discrete_are`).
+
+    Parameters
+    ----------
+    Ad, Bd : ndarray
+        Discrete model (n×n, n×m).
+    Q : ndarray, shape (n−m, n−m)
+        Weight of the reduced state (the paper: ``diag[0, q_x2, q_v1]``).
+    R : float or ndarray, shape (m, m)
+        Weight of ``X2``.
+    """
+    T, A11, A12, m = _reduced_pair(Ad, Bd)
+    Q = np.asarray(Q, dtype=float)
+    R = np.atleast_2d(np.asarray(R, dtype=float)) * (np.eye(m) if np.ndim(R) == 0 else 1.0)
+    if Q.shape != A11.shape:
+        raise DesignError(f"Q must be {A11.shape[0]}x{A11.shape[0]} (order n-m), got {Q.shape}")
+    try:
+        P = scipy.linalg.solve_discrete_are(A11, A12, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"the Riccati equation of the surface design has no solution: {exc}") from None
+    S1 = np.linalg.solve(R + A12.T @ P @ A12, A12.T @ P @ A11)
+    return _surface_from_gain(T, A11, A12, S1, "lqr")
+
+
+def pole_placement_surface(Ad: np.ndarray, Bd: np.ndarray, poles) -> SlidingSurface:
+    """Sliding surface by placing the z-plane poles of ``A11 − A12 S1``.
+
+    The paper's "future work": choose the sliding dynamics directly instead of
+    through ``Q`` and ``r`` (:func:`scipy.signal.place_poles`).
+    """
+    T, A11, A12, _ = _reduced_pair(Ad, Bd)
+    poles = np.asarray(poles, dtype=complex)
+    if poles.shape != (A11.shape[0],):
+        raise DesignError(f"need {A11.shape[0]} sliding poles, got {poles.size}")
+    try:
+        result = scipy.signal.place_poles(A11, A12, poles)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise DesignError(f"cannot place the sliding poles {poles.tolist()}: {exc}") from None
+    return _surface_from_gain(T, A11, A12, np.real(result.gain_matrix), "poles")
+
+
+@dataclass(frozen=True)
+class SwitchingGains:
+    """Switched feedback gains of Eq. 9 chosen by Eq. 12.
+
+    All arrays have shape (m, n) for m inputs; ``SB`` has shape (m,).
+    ``alpha`` applies where ``σ e_i > 0`` and ``beta`` where ``σ e_i < 0``.
+    """
+
+    gamma: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    SB: np.ndarray
+    eps: float
+
+
+def switching_gains(S: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, eps: float) -> SwitchingGains:
+    """Eq. 12: ``γ_j = −S_j Ad / (S_j b_j)`` and ``α, β = γ ∓ ε sign(S_j b_j)``.
+
+    For several inputs the paper's extension is used: one surface row ``S_j``
+    per input and the input column ``b_j``.
+    """
+    S = np.atleast_2d(np.asarray(S, dtype=float))
+    Bd = np.asarray(Bd, dtype=float).reshape(Ad.shape[0], -1)
+    if S.shape != (Bd.shape[1], Ad.shape[0]):
+        raise DesignError(f"S must be {Bd.shape[1]}x{Ad.shape[0]}, got {S.shape}")
+    if not eps > 0.0:
+        raise DesignError(f"eps must be > 0, got {eps!r}")
+    SB = np.einsum("ji,ij->j", S, Bd)
+    if np.any(np.abs(SB) < 1e-300):
+        raise DesignError("S B = 0: the surface cannot be reached through this input")
+    gamma = -(S @ Ad) / SB[:, None]
+    margin = eps * np.sign(SB)[:, None]
+    return SwitchingGains(gamma=gamma, alpha=gamma - margin, beta=gamma + margin, SB=SB, eps=float(eps))
+
+
+@dataclass(frozen=True)
+class VSCDesign:
+    """Everything the single-input VSC law needs, plus how it was obtained.
+
+    Attributes
+    ----------
+    S, alpha, beta, gamma : ndarray, shape (4,)
+        Surface and switched gains for ``E = [e1, e2, ė1, ė2]`` (SI units:
+        gains in N/m and N s/m).
+    SB : float
+        ``S Bd``.
+    """
+
+    discrete: DiscreteModel
+    surface: SlidingSurface
+    gains: SwitchingGains
+    analysis: ModelAnalysis
+
+    @property
+    def S(self) -> np.ndarray:
+        return self.surface.S[0]
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.gains.alpha[0]
+
+    @property
+    def beta(self) -> np.ndarray:
+        return self.gains.beta[0]
+
+    @property
+    def gamma(self) -> np.ndarray:
+        return self.gains.gamma[0]
+
+    @property
+    def SB(self) -> float:
+        return float(self.gains.SB[0])
+
+
+def design_vsc(config: Config) -> VSCDesign:
+    """Run the whole design for a configuration (plant, rates, design)."""
+    ss = pendulum_state_space(config.plant)
+    discrete = discretise(ss, config.rates.control_period, config.design.method)
+    if config.design.surface == "lqr":
+        surface = lqr_surface(discrete.Ad, discrete.Bd, config.design.q_matrix, config.design.r)
+    else:
+        surface = pole_placement_surface(discrete.Ad, discrete.Bd, config.design.sliding_poles)
+    gains = switching_gains(surface.S, discrete.Ad, discrete.Bd, config.design.eps)
+    return VSCDesign(discrete=discrete, surface=surface, gains=gains, analysis=analyse(config.plant))

@@ -1,0 +1,1 @@
+"""A software RASID drive (emulator) that stands in for the hardware."""

@@ -1,0 +1,135 @@
+"""Loading, merging and validating configuration files and flags."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rasidctl.config import Config, load_config, parse_yaml
+from rasidctl.errors import ConfigError, RasidctlError
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "user.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_defaults_hold_table_1_table_2_rates_and_limits(default_config: Config):
+    p = default_config.plant
+    assert (p.m1, p.m2, p.L, p.r, p.I, p.k, p.b) == (8.0, 2.55, 0.526, 0.377, 0.4367, 32199.0, 9.8863)
+    e = default_config.estimator
+    assert (e.camera_hz, e.camera_delay) == (30.0, 0.025)
+    assert e.measurement_variances == (2.08e-12, 2.41e-3, 2.03e-9)
+    assert (default_config.rates.control_hz, default_config.rates.pd_hz) == (1000.0, 10000.0)
+    assert default_config.rates.pd_substeps == 10
+    assert default_config.actuator.force_limit == 100.0
+    assert default_config.trajectory.presets["55mm"].distance == 0.055
+
+
+def test_config_objects_are_frozen(default_config: Config):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        default_config.plant.m1 = 1.0  # type: ignore[misc]
+
+
+def test_user_file_overrides_one_key_and_keeps_the_rest(tmp_path, default_config):
+    config = load_config(write(tmp_path, "plant:\n  m2: 2.95\n"))
+    assert config.plant.m2 == 2.95
+    assert config.plant.m1 == default_config.plant.m1
+    assert config.design == default_config.design
+
+
+def test_flags_override_the_file(tmp_path):
+    config = load_config(
+        write(tmp_path, "design:\n  r: 0.5\n  eps: 2\n"), [("command line (--r)", {"design": {"r": 0.02}})]
+    )
+    assert config.design.r == 0.02 and config.design.eps == 2.0
+
+
+def test_q_accepts_a_full_symmetric_matrix(tmp_path):
+    config = load_config(write(tmp_path, "design:\n  q: [[1, 0.5, 0], [0.5, 1, 0], [0, 0, 0]]\n"))
+    assert np.allclose(config.design.q_matrix, [[1, 0.5, 0], [0.5, 1, 0], [0, 0, 0]])
+
+
+def test_a_new_trajectory_preset_can_be_added(tmp_path):
+    config = load_config(write(tmp_path, "trajectory:\n  presets:\n    short:\n      distance: 0.01\n      vmax: 0.1\n"))
+    assert config.trajectory.presets["short"].vmax == 0.1
+    assert config.trajectory.presets["short"].jmax is None
+    assert "55mm" in config.trajectory.presets
+
+
+def test_empty_file_means_all_defaults(tmp_path, default_config):
+    assert load_config(write(tmp_path, "# nothing\n")) == default_config
+
+
+BAD_FILES = [
+    # (what, YAML text, key path in the message, phrase in the message)
+    ("yaml syntax", "plant: [1, 2\n", "", "invalid YAML: line"),
+    ("top level not a mapping", "- 1\n- 2\n", "", "expected a mapping of sections"),
+    ("unknown top-level key", "plnat:\n  m1: 8\n", "plnat", "did you mean 'plant'"),
+    ("unknown nested key", "plant:\n  m_1: 8\n", "plant.m_1", "did you mean 'm1'"),
+    ("string for a number", "plant:\n  m1: heavy\n", "plant.m1", "expected a number > 0 [kg]"),
+    ("bool for a number", "plant:\n  k: true\n", "plant.k", "expected a number > 0"),
+    ("negative mass", "plant:\n  m2: -2.55\n", "plant.m2", "expected a number > 0 [kg]"),
+    ("not finite", "actuator:\n  force_limit: .inf\n", "actuator.force_limit", "finite"),
+    ("NaN", "design:\n  r: .nan\n", "design.r", "finite"),
+    ("zero input weight", "design:\n  r: 0\n", "design.r", "expected a number > 0"),
+    ("non-PSD Q", "design:\n  q: [[1, 2, 0], [2, 1, 0], [0, 0, 1]]\n", "design.q", "smallest eigenvalue"),
+    ("negative Q diagonal", "design:\n  q: [0, -1, 0]\n", "design.q", "positive semi-definite"),
+    ("asymmetric Q", "design:\n  q: [[1, 1, 0], [0, 1, 0], [0, 0, 1]]\n", "design.q", "not symmetric"),
+    ("all-zero Q", "design:\n  q: [0, 0, 0]\n", "design.q", "all zero"),
+    ("wrong Q order", "design:\n  q: [0, 100]\n", "design.q", "a list of 3"),
+    ("unknown method", "design:\n  method: tustin\n", "design.method", "one of foh, zoh"),
+    ("pd rate not a multiple", "rates:\n  pd_hz: 2500\n", "rates.pd_hz", "whole multiple of control_hz"),
+    ("section given as a scalar", "plant: 5\n", "plant", "expected a mapping (section)"),
+    ("duplicate key", "plant:\n  m1: 8\n  m1: 9\n", "", "duplicate key 'm1'"),
+    ("unstable sliding pole", "design:\n  surface: poles\n  sliding_poles: [1.2, 0.5, 0.5]\n", "design.sliding_poles", "|z| >= 1"),
+    ("poles without sliding_poles", "design:\n  surface: poles\n", "design.sliding_poles", "expected 3 poles"),
+    ("unpaired complex pole", "design:\n  sliding_poles: [[0.5, 0.1], 0.5, 0.4]\n", "design.sliding_poles", "conjugate pairs"),
+    ("float cycles", "trajectory:\n  cycles: 2.5\n", "trajectory.cycles", "a whole number >= 1"),
+    ("wrong-length variances", "estimator:\n  measurement_variances: [1e-12, 1e-3]\n", "estimator.measurement_variances", "a list of 3"),
+    ("preset without distance", "trajectory:\n  presets:\n    x:\n      vmax: 1\n", "trajectory.presets.x.distance", "missing required key"),
+]
+
+
+@pytest.mark.parametrize("what,text,path,phrase", BAD_FILES, ids=[case[0] for case in BAD_FILES])
+def test_bad_config_file_is_refused_naming_file_path_and_expectation(tmp_path, what, text, path, phrase):
+    file = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_config(file)
+    error = info.value
+    assert isinstance(error, RasidctlError) and isinstance(error, ValueError)
+    assert error.source == str(file)
+    assert error.path == path
+    assert phrase in str(error)
+    assert "\n" not in str(error)
+
+
+def test_missing_file_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config(tmp_path / "absent.yaml")
+
+
+def test_directory_instead_of_file_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="is a directory"):
+        load_config(tmp_path)
+
+
+def test_binary_file_is_refused(tmp_path):
+    path = tmp_path / "blob.yaml"
+    path.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_config(path)
+
+
+def test_error_in_a_flag_names_the_flag():
+    with pytest.raises(ConfigError) as info:
+        load_config(overrides=[("command line (--q)", {"design": {"q": [0, -5, 0]}})])
+    assert str(info.value).startswith("command line (--q): design.q: ")
+
+
+def test_yaml_tags_that_build_objects_are_refused():
+    with pytest.raises(ConfigError, match="invalid YAML"):
+        parse_yaml("plant: !!python/object:os.system {}\n", "evil.yaml")
