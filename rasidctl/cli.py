@@ -15,7 +15,10 @@ from typing import Sequence
 
 from rasidctl import __version__, exitcodes
 from rasidctl.commands import design as design_command
-from rasidctl.errors import ConfigError, DesignError, RasidctlError
+from rasidctl.commands import plot as plot_command
+from rasidctl.commands import simulate as simulate_command
+from rasidctl.commands import sweep as sweep_command
+from rasidctl.errors import DesignError, InputError, RasidctlError
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -34,11 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rasidctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrorParser)
     commands.required = True
-    design_command.add_parser(commands)
+    for command in (design_command, simulate_command, sweep_command, plot_command):
+        command.add_parser(commands)
     return parser
 
 
-_EXIT_CODES = ((ConfigError, exitcodes.USAGE), (DesignError, exitcodes.DESIGN))
+_EXIT_CODES = ((InputError, exitcodes.USAGE), (DesignError, exitcodes.DESIGN))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -13,7 +13,11 @@ class RasidctlError(Exception):
     """Root of every deliberate error raised by :mod:`rasidctl`."""
 
 
-class ConfigError(RasidctlError, ValueError):
+class InputError(RasidctlError, ValueError):
+    """Bad input from the user: a file, a flag or a value (exit code 2)."""
+
+
+class ConfigError(InputError):
     """A configuration value (file, flag or default) is invalid.
 
     Parameters

@@ -20,3 +20,23 @@ EXPERIMENT_R_STATED = 0.001
 EPS = 5.0
 #: "System Model": measured natural frequency with the beam clamped at the joint [Hz].
 CLAMPED_FREQUENCY_HZ = 23.0
+
+#: "Higher Level Control (VSC) Simulation": max tip error of the first runs
+#: (Q = diag[0 1 0], r = 1, ε = 5), and the best at the 100 N limit [mm].
+LEVEL1_INITIAL_MAX_ERROR_MM = 0.4
+LEVEL1_BEST_MAX_ERROR_MM = 0.02
+#: "Low Level Control (PD) Simulation": with r adjusted to stay under 100 N [mm].
+LEVEL2_MAX_ERROR_MM = 0.023
+#: "Simulation Using Estimated States", Figure 5 [mm] and Figure 6 overshoot [%].
+LEVEL3_MAX_ERROR_MM = 0.15
+FIGURE6_OVERSHOOT_PCT = 0.36
+#: Table 3: ranges [% of nominal] with max tip error < 1 mm, perfect feedback.
+TABLE3_RANGES_PCT = {
+    "m1": (40, 140),
+    "m2": (25, 105),
+    "k": (30, 135),
+    "b": (10, 200),
+    "r": (45, 200),
+    "L": (75, 102),
+    "I": (96, 175),
+}

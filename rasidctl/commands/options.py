@@ -52,3 +52,34 @@ def load_with_flags(args: argparse.Namespace, flags: list[FlagOverride]) -> Conf
         if value is not None:
             layers.append((f"command line ({flag})", build(value)))
     return load_config(args.config, layers)
+
+
+def true_assignment(text: str) -> tuple[str, float]:
+    """``"m2=2.95"`` → ``("m2", 2.95)`` (argparse type for ``--true``)."""
+    name, sep, value = text.partition("=")
+    try:
+        if not sep or not name:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, e.g. m2=2.95, got {text!r}") from None
+
+
+def true_plant(args: argparse.Namespace, config: Config):
+    """The true plant parameters: the nominal ones with ``--true`` applied.
+
+    Validated by the same rules as the configuration's ``plant`` section, so
+    ``--true m2=-1`` or ``--true mass=3`` are refused with the flag named.
+    """
+    assignments = getattr(args, "true", None) or []
+    if not assignments:
+        return config.plant
+    plant = {name: value for name, value in assignments}
+    return load_config(args.config, [("command line (--true)", {"plant": plant})]).plant
+
+
+def add_true_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--true", type=true_assignment, action="append", metavar="NAME=VALUE",
+        help="a parameter of the true (simulated) plant, e.g. m2=2.95; repeatable",
+    )

@@ -1,0 +1,96 @@
+"""``rasidctl simulate``: the paper's offline simulations (levels 1 and 2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
+from rasidctl.commands.options import add_true_option, load_with_flags, true_plant
+from rasidctl.plain import plain
+from rasidctl.recording import write_csv
+from rasidctl.sim.loop import PD_MODELS, simulate_config
+from rasidctl.trajectory import resolve
+
+METRIC_LABELS = (
+    ("max_tip_error_mm", "max tip error", "mm"),
+    ("rms_tip_error_mm", "RMS tip error", "mm"),
+    ("tip_mse_mm2", "tip MSE", "mm^2"),
+    ("peak_force_N", "peak |force|", "N"),
+    ("saturated_ticks", "ticks at the force limit", ""),
+    ("overshoot_pct", "overshoot", "%"),
+    ("base_oscillation_mm", "base oscillation", "mm"),
+    ("switches", "gain switches", ""),
+)
+
+
+def add_trajectory_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trajectory", default="55mm", metavar="NAME",
+        help="preset (55mm), '<N>mm' with the default limits, or a CSV file t,x_d,v_d,a_d",
+    )
+    parser.add_argument("--cycles", type=int, metavar="N", help="number of 0 -> D -> 0 cycles")
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser(
+        "simulate",
+        help="offline simulation, level 1 (1 kHz) or 2 (with the 10 kHz PD loop)",
+        description="Simulate the VSC law with perfect state feedback against the model plant.",
+    )
+    parser.add_argument("--level", type=int, choices=(1, 2), default=1, help="simulation level")
+    parser.add_argument(
+        "--pd-model", choices=PD_MODELS, default="paper",
+        help="level 2: 'paper' interpolates the force (as the paper), 'rasid' the setpoint (as the drive)",
+    )
+    add_trajectory_options(parser)
+    add_design_options(parser)
+    add_true_option(parser)
+    parser.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    parser.add_argument("--csv", metavar="FILE", help="write every tick to a CSV recording")
+    parser.add_argument("--plot", metavar="FILE.png", help="draw tip/base tracking, error and force")
+    parser.add_argument("--plot-trajectory", metavar="FILE.png", help="draw the reference (Fig. 3)")
+    parser.set_defaults(run=run)
+
+
+def human_metrics(metrics: dict, title: str) -> str:
+    lines = [title]
+    for key, label, unit in METRIC_LABELS:
+        value = metrics[key]
+        text = f"{value:.4g}" if isinstance(value, float) else str(value)
+        lines.append(f"  {label:<26} {text} {unit}".rstrip())
+    if metrics.get("diverged"):
+        lines.append("  DIVERGED: the tip left the ±10 m band; the run was stopped")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.cycles is not None and args.cycles < 1:
+        sys.stderr.write("rasidctl simulate: error: --cycles must be >= 1\n")
+        return 2
+    config = load_with_flags(args, DESIGN_FLAGS)
+    plant = true_plant(args, config)
+    trajectory = resolve(args.trajectory, config, cycles=args.cycles)
+    result = simulate_config(config, args.level, trajectory, true_params=plant, pd_model=args.pd_model)
+    if args.csv:
+        write_csv(args.csv, result.t, result.x_d, result.v_d, result.state, result.force, result.setpoint)
+    if args.plot or args.plot_trajectory:
+        from rasidctl import plots
+
+        if args.plot:
+            m = result.metrics
+            plots.plot_tracking(
+                result.t, result.x_d, result.state[:, 0], result.state[:, 1], result.force, args.plot,
+                f"VSC, {result.label}, {trajectory.name}: max tip error {m['max_tip_error_mm']:.3g} mm",
+            )
+        if args.plot_trajectory:
+            t, x_d, v_d, a_d = trajectory.sampled(config.rates.control_hz)
+            plots.plot_trajectory(t, x_d, v_d, a_d, args.plot_trajectory)
+    if args.json:
+        json.dump(plain({"level": args.level, "trajectory": trajectory.name, **result.metrics}), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(human_metrics(result.metrics, f"Simulation {result.label}, trajectory {trajectory.name} "
+                                            f"({trajectory.duration:.3f} s)"))
+    return 0

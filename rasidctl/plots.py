@@ -1,0 +1,99 @@
+"""Paper-style figures (matplotlib, headless Agg backend).
+
+``matplotlib`` is an optional dependency (``pip install 'rasidctl[plot]'``);
+asking for a figure without it is a clear error, not an ImportError.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rasidctl.errors import InputError
+
+
+class PlotError(InputError):
+    """A figure cannot be drawn (matplotlib missing, unwritable path)."""
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise PlotError("figures need matplotlib: pip install 'rasidctl[plot]'") from None
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise PlotError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return path
+
+
+def plot_trajectory(t, x_d, v_d, a_d, path: str | Path, title: str = "Desired trajectory (cf. paper Fig. 3)") -> Path:
+    """Position, velocity and acceleration of the reference against time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
+    for ax, values, label in zip(axes, (1e3 * x_d, v_d, a_d), ("x_d [mm]", "v_d [m/s]", "a_d [m/s²]")):
+        ax.plot(t, values, lw=1.2)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_tracking(t, x_d, x1, x2, force, path: str | Path, title: str) -> Path:
+    """Tip and base against the reference, tip error, and force (cf. Figs. 4–7)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
+    axes[0].plot(t, 1e3 * x_d, "k--", lw=1.0, label="desired x_d")
+    axes[0].plot(t, 1e3 * x2, lw=1.2, label="tip x2")
+    axes[0].plot(t, 1e3 * x1, lw=0.8, alpha=0.7, label="base x1")
+    axes[0].set_ylabel("position [mm]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[1].plot(t, 1e3 * (x2 - x_d), lw=1.0)
+    axes[1].set_ylabel("tip error [mm]")
+    axes[2].plot(t, force, lw=0.8)
+    axes[2].set_ylabel("force [N]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_robustness(ranges: dict, paper_ranges: dict, path: str | Path, threshold_mm: float) -> Path:
+    """Table 3 as horizontal bars: paper's range vs ours per parameter."""
+    plt = _pyplot()
+    names = list(ranges)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    y = np.arange(len(names))
+    for i, name in enumerate(names):
+        if name in paper_ranges:
+            lo, hi = paper_ranges[name]
+            ax.barh(y[i] + 0.18, hi - lo, left=lo, height=0.34, color="0.7", label="paper" if i == 0 else None)
+        if ranges[name] is not None:
+            lo, hi = ranges[name]
+            ax.barh(y[i] - 0.18, hi - lo, left=lo, height=0.34, color="C0", label="rasidctl" if i == 0 else None)
+    ax.axvline(100.0, color="k", lw=0.8)
+    ax.set_yticks(y, names)
+    ax.set_xlabel(f"% of nominal with max tip error < {threshold_mm:g} mm")
+    ax.set_xlim(0, 210)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Robustness to plant parameters (cf. paper Table 3)")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,127 @@
+"""The simulation loop: trajectory → controller → plant, one tick at a time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rasidctl.config import Config, PlantParams
+from rasidctl.control import SetpointConverter, VSCController
+from rasidctl.design import VSCDesign, design_vsc, discretise
+from rasidctl.errors import InputError
+from rasidctl.model import pendulum_state_space
+from rasidctl.sim.metrics import tracking_metrics
+from rasidctl.sim.plants import DesignModelPlant, ForceInterpolatingPD, SetpointInterpolatingPD
+from rasidctl.trajectory import Trajectory
+
+#: A run whose tip leaves ±this band [m] has diverged; the loop stops there.
+DIVERGED_M = 10.0
+
+PD_MODELS = ("paper", "rasid")
+
+
+@dataclass
+class SimResult:
+    """Recorded 1 kHz signals of a run and its scores.
+
+    Attributes
+    ----------
+    t, x_d, v_d : ndarray, shape (n,)
+        Time [s] and tip reference [m, m/s].
+    state : ndarray, shape (n, 4)
+        True ``X(k) = [x1, x2, ẋ1, ẋ2]`` at each tick.
+    force, setpoint : ndarray, shape (n,)
+        Force command ``u(k)`` [N] (after the clamp) and setpoint ``r(k)`` [m].
+    metrics : dict
+        See :mod:`rasidctl.sim.metrics`; plus ``peak_force_N``,
+        ``saturated_ticks``, ``switches``, ``diverged``, ``ticks``.
+    """
+
+    t: np.ndarray
+    x_d: np.ndarray
+    v_d: np.ndarray
+    state: np.ndarray
+    force: np.ndarray
+    setpoint: np.ndarray
+    metrics: dict = field(default_factory=dict)
+    level: int = 1
+    label: str = ""
+
+
+def simulate(
+    controller: VSCController, plant, trajectory: Trajectory, rate_hz: float, level: int = 1, label: str = ""
+) -> SimResult:
+    """Close the loop with perfect state feedback for the whole trajectory."""
+    t, x_d, v_d, _ = trajectory.sampled(rate_hz)
+    n = t.size
+    plant.reset((x_d[0], x_d[0], 0.0, 0.0))
+    controller.reset(x_d[0])
+    state = plant.state
+    states, forces, setpoints = [], [], []
+    step, advance = controller.step, plant.advance
+    xd_list, vd_list = x_d.tolist(), v_d.tolist()
+    diverged = False
+    for k in range(n):
+        u, r = step(state, xd_list[k], vd_list[k])
+        states.append(state)
+        forces.append(u)
+        setpoints.append(r)
+        state = advance(u, r)
+        if not -DIVERGED_M < state[1] < DIVERGED_M:
+            diverged = True
+            break
+    recorded = len(states)
+    state_arr = np.full((n, 4), np.inf)
+    state_arr[:recorded] = np.array(states)
+    force_arr = np.full(n, np.nan)
+    force_arr[:recorded] = forces
+    setpoint_arr = np.full(n, np.nan)
+    setpoint_arr[:recorded] = setpoints
+    metrics = tracking_metrics(state_arr[:, 0], state_arr[:, 1], x_d, v_d, rate_hz)
+    metrics.update(
+        peak_force_N=float(plant.peak_force),
+        saturated_ticks=int(controller.saturated_ticks),
+        switches=int(controller.switches),
+        diverged=diverged,
+        ticks=int(n),
+    )
+    return SimResult(t, x_d, v_d, state_arr, force_arr, setpoint_arr, metrics, level, label)
+
+
+def build_controller(config: Config, design: VSCDesign) -> VSCController:
+    converter = SetpointConverter(config.pd.kp, config.pd.kd, config.rates.control_period)
+    return VSCController(design, config.actuator.force_limit, converter)
+
+
+def build_plant(config: Config, level: int, true_params: PlantParams | None = None, pd_model: str = "paper"):
+    """The plant of a simulation level with the true parameters (default: nominal)."""
+    params = config.plant if true_params is None else true_params
+    ss = pendulum_state_space(params)
+    period = config.rates.control_period
+    limit = config.actuator.force_limit
+    if level == 1:
+        d = discretise(ss, period, config.design.method)
+        return DesignModelPlant(d.Ad, d.Bd, limit)
+    if level == 2:
+        if pd_model not in PD_MODELS:
+            raise InputError(f"unknown PD model {pd_model!r}; expected one of {', '.join(PD_MODELS)}")
+        cls = ForceInterpolatingPD if pd_model == "paper" else SetpointInterpolatingPD
+        return cls(ss, config.pd, period, config.rates.pd_substeps, limit)
+    raise InputError(f"unknown simulation level {level!r}; expected 1 or 2")
+
+
+def simulate_config(
+    config: Config,
+    level: int,
+    trajectory: Trajectory,
+    true_params: PlantParams | None = None,
+    pd_model: str = "paper",
+    design: VSCDesign | None = None,
+) -> SimResult:
+    """Design from ``config`` (nominal plant) and simulate against ``true_params``."""
+    design = design_vsc(config) if design is None else design
+    controller = build_controller(config, design)
+    plant = build_plant(config, level, true_params, pd_model)
+    label = f"level {level}" + (f" ({pd_model} PD)" if level == 2 else "")
+    return simulate(controller, plant, trajectory, config.rates.control_hz, level, label)

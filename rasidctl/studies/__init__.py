@@ -1,0 +1,1 @@
+"""Studies built from many simulations: robustness (Table 3), effort sweeps."""

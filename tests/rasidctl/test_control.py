@@ -1,0 +1,80 @@
+"""The per-tick VSC law and Eq. 13."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rasidctl.control import SetpointConverter, VSCController
+from rasidctl.design import design_vsc
+
+HAND_DESIGN = SimpleNamespace(
+    S=[1.0, 2.0, 0.5, 0.1], alpha=[-10.0, -20.0, -1.0, -2.0], beta=[10.0, 20.0, 1.0, 2.0]
+)
+
+
+def test_hand_checked_tick():
+    """E = [0.5, -0.5, 10, -20]·1e-3: σ = 2.5e-3 > 0 so gains α1, β2, α3, β4;
+    u = -10(0.0005) + 20(-0.0005) - 1(0.01) + 2(-0.02) = -0.065 N."""
+    controller = VSCController(HAND_DESIGN, force_limit=100.0, converter=SetpointConverter(1e5, 1e3, 1e-3))
+    u = controller.force([0.002, 0.001, 0.01, -0.02], x_d=0.0015, v_d=0.0)
+    assert controller.sigma == pytest.approx(0.0025, abs=1e-15)
+    assert u == pytest.approx(-0.065, abs=1e-15)
+
+
+def test_force_is_clamped_and_the_saturated_tick_counted():
+    controller = VSCController(HAND_DESIGN, force_limit=100.0, converter=SetpointConverter(1e5, 1e3, 1e-3))
+    u = controller.force([0.0, 0.0, 0.0, 0.0], x_d=100.0, v_d=0.0)  # E = -100 m
+    assert abs(controller.force_unclamped) > 100.0
+    assert u == pytest.approx(np.sign(controller.force_unclamped) * 100.0)
+    assert controller.saturated_ticks == 1
+
+
+def test_switch_counter_counts_changes_of_the_gain_pattern():
+    controller = VSCController(HAND_DESIGN, force_limit=1e9, converter=SetpointConverter(1e5, 1e3, 1e-3))
+    states = [[1, 1, 1, 1], [1, 1, 1, 1], [-1, -1, -1, -1], [1, -1, 1, 1]]
+    for state in states:
+        controller.force(state, 0.0, 0.0)
+    # all positive → all σe>0 (pattern 15); all negative → σ<0, e<0 → 15 again;
+    # mixed → a different pattern: one switch
+    assert controller.switches == 1
+    assert controller.ticks == 4
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-0.05, 0.05), min_size=4, max_size=4), st.floats(-0.06, 0.06), st.floats(-0.5, 0.5))
+def test_law_matches_a_vectorised_evaluation_of_eq9_to_eq12(default_config, state, x_d, v_d):
+    design = design_vsc(default_config)
+    controller = VSCController(design, force_limit=1e12, converter=SetpointConverter(1e5, 1e3, 1e-3))
+    u = controller.force(state, x_d, v_d)
+    E = np.array(state) - np.array([x_d, x_d, v_d, v_d])
+    sigma = design.S @ E
+    K = np.where(sigma * E > 0, design.alpha, design.beta)
+    assert u == pytest.approx(K @ E, rel=1e-9, abs=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-100, 100), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1),
+    st.floats(1e3, 1e6), st.floats(0.0, 1e4),
+)
+def test_eq13_setpoint_makes_the_pd_law_produce_the_commanded_force(u, x1, x1_prev, r_prev, kp, kd):
+    converter = SetpointConverter(kp, kd, 1e-3)
+    converter.reset(x1_prev, r_prev)
+    r = converter(u, x1)
+    # round-off: gains up to 1e7 N/m times positions of 0.1 m at double precision
+    assert converter.force(r, r_prev, x1, x1_prev) == pytest.approx(u, abs=1e-14 * (kp + kd / 1e-3) + 1e-12)
+    assert (converter.r_prev, converter.x1_prev) == (r, x1)
+
+
+def test_step_returns_force_and_setpoint_and_uses_the_drive_encoder_for_eq13():
+    controller = VSCController(HAND_DESIGN, 100.0, SetpointConverter(1e5, 1e3, 1e-3))
+    controller.reset(0.0)
+    u, r = controller.step([0.002, 0.001, 0.01, -0.02], 0.0015, 0.0, x1_drive=0.0021)
+    reference = SetpointConverter(1e5, 1e3, 1e-3)
+    reference.reset(0.0)
+    assert (u, r) == (pytest.approx(-0.065), pytest.approx(reference(-0.065, 0.0021)))
