@@ -1,0 +1,474 @@
+"""Every message of the protocol: the one source of truth for payload layouts.
+
+Each message is a frozen, slotted dataclass whose fields are declared with
+:func:`~firmware_protocol.layout.wire` (struct code, unit, meaning) and whose
+class is registered under its type id with :func:`register`. The registration
+derives the struct, the size, the field table and the byte diagram (appended
+to the class docstring); docs/protocol.md shows the same generated tables and
+a test keeps them identical.
+
+Type ids are codewords of the extended Hamming (8,4) code, so any two ids
+differ in at least 4 of their 8 bits: no error of up to 3 bits in the TYPE
+byte can turn one known message into another. Bit 7 is the direction
+(0 host -> drive, 1 drive -> host). Spare codewords for future messages:
+0x78 (host -> drive), 0xD2, 0xE1 (drive -> host).
+
+Decoded integer codes stay plain ``int`` (see :mod:`firmware_protocol.codes`);
+text fields are ``str`` (ASCII, at most the field size, no NUL); float fields
+are IEEE binary32 on the wire, so only float32-representable values round-trip
+exactly.
+"""
+
+from __future__ import annotations
+
+import inspect
+import struct
+from dataclasses import dataclass, fields
+from operator import attrgetter
+from typing import Any, ClassVar, TypeVar
+
+from .codes import Direction, DriveState, FaultCode, FaultFlag, SensorFlag, describe_code
+from .constants import INVALID_TYPE_IDS, MAX_PAYLOAD, OVERHEAD
+from .errors import DecodeError, EncodeError, UnknownMessageType
+from .layout import FieldSpec, build_layout, byte_diagram, layout_table, wire
+
+__all__ = [
+    "Message", "register", "REGISTRY", "message_class",
+    "Hello", "Enable", "Disable", "ClearFault", "Setpoint", "Estop",
+    "HelloAck", "Sensor", "Camera", "Fault", "Status",
+    "FAULT_DETAIL_SIZE", "DEVICE_NAME_SIZE",
+]
+
+M = TypeVar("M", bound="Message")
+
+REGISTRY: dict[int, type["Message"]] = {}
+"""Type id -> message class, for every message of this protocol version."""
+
+FAULT_DETAIL_SIZE = 32
+DEVICE_NAME_SIZE = 8
+
+
+class Message:
+    """Base of all messages. Subclasses are created with :func:`register`,
+    which sets the class attributes below.
+
+    Attributes
+    ----------
+    TYPE_ID : int
+        The TYPE byte of the frame.
+    NAME : str
+        Upper-case protocol name, e.g. ``"SENSOR"``.
+    DESCRIPTION : str
+        The hand-written part of the class docstring (meaning, not layout).
+    DIRECTION : Direction
+        Who sends it.
+    SIZE : int
+        Payload size in bytes (exact; a frame with another LEN is invalid).
+    FIELDS : tuple of FieldSpec
+        Derived layout, in wire order.
+    PAYLOAD_STRUCT : struct.Struct
+        Little-endian payload struct.
+    FRAME_STRUCT : struct.Struct
+        Header + payload struct (everything the CRC covers).
+    """
+
+    __slots__ = ()
+    TYPE_ID: ClassVar[int]
+    NAME: ClassVar[str]
+    DESCRIPTION: ClassVar[str]
+    DIRECTION: ClassVar[Direction]
+    SIZE: ClassVar[int]
+    FIELDS: ClassVar[tuple[FieldSpec, ...]]
+    PAYLOAD_STRUCT: ClassVar[struct.Struct]
+    FRAME_STRUCT: ClassVar[struct.Struct]
+
+    # Installed by register(): msg -> tuple of values as struct packs them.
+    _values: ClassVar[Any]
+
+    def wire_values(self) -> tuple:
+        """Field values in wire order, text fields as bytes (struct input)."""
+        return self._values(self)
+
+    @classmethod
+    def from_wire_values(cls: type[M], values: tuple) -> M:  # pragma: no cover
+        """Message from the tuple ``struct.unpack`` returns (text as bytes).
+
+        Installed per class by :func:`register`; never raises for a tuple of
+        the right length.
+        """
+        raise NotImplementedError
+
+    def encode(self) -> bytes:
+        """Payload bytes of this message (no frame header, no CRC).
+
+        Raises
+        ------
+        EncodeError
+            A field does not fit its wire type; the error names the field.
+        """
+        try:
+            return self.PAYLOAD_STRUCT.pack(*self.wire_values())
+        except (struct.error, OverflowError, TypeError) as exc:
+            raise encode_error(self, exc) from None
+
+    @classmethod
+    def decode(cls: type[M], payload: bytes) -> M:
+        """Message from its payload bytes (strict).
+
+        Raises
+        ------
+        DecodeError
+            ``len(payload) != cls.SIZE``.
+        """
+        if len(payload) != cls.SIZE:
+            raise DecodeError(
+                f"{cls.NAME} payload must be {cls.SIZE} bytes, got {len(payload)}")
+        return cls.from_wire_values(cls.PAYLOAD_STRUCT.unpack(payload))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Field name -> value, in wire order (JSON-friendly)."""
+        return {s.name: getattr(self, s.name) for s in self.FIELDS}
+
+    def describe(self) -> str:
+        """One-line, human-readable form with enum names (for post-mortems)."""
+        parts = []
+        for s in self.FIELDS:
+            value = getattr(self, s.name)
+            enum = _ENUM_FIELDS.get(s.name)
+            text = describe_code(enum, value) if enum else repr(value)
+            parts.append(f"{s.name}={text}")
+        return f"{self.NAME}(" + ", ".join(parts) + ")"
+
+
+_ENUM_FIELDS = {"state": DriveState, "code": FaultCode, "flags": SensorFlag,
+                "fault_flags": FaultFlag}
+
+
+def encode_error(msg: Message, exc: BaseException) -> EncodeError:
+    """EncodeError naming the first field of ``msg`` outside its wire range."""
+    for s in msg.FIELDS:
+        value = getattr(msg, s.name)
+        if s.kind == "int":
+            if not isinstance(value, int):
+                return EncodeError(f"{msg.NAME}.{s.name} = {value!r} is not an "
+                                   f"integer ({s.wire_type})")
+            if not s.lo <= value <= s.hi:
+                return EncodeError(f"{msg.NAME}.{s.name} = {value} does not fit "
+                                   f"{s.wire_type} [{s.lo}, {s.hi}]")
+        elif s.kind == "float":
+            if not isinstance(value, (int, float)):
+                return EncodeError(f"{msg.NAME}.{s.name} = {value!r} is not a number")
+            if abs(value) > s.hi and value == value and abs(value) != float("inf"):
+                return EncodeError(f"{msg.NAME}.{s.name} = {value} overflows float32")
+    return EncodeError(f"cannot encode {msg.NAME}: {exc}")
+
+
+def _text_encoder(cls_name: str, spec: FieldSpec):
+    def to_bytes(value: Any) -> bytes:
+        if not isinstance(value, str):
+            raise EncodeError(f"{cls_name}.{spec.name} must be str, got {value!r}")
+        try:
+            raw = value.encode("ascii")
+        except UnicodeEncodeError:
+            raise EncodeError(f"{cls_name}.{spec.name} = {value!r} is not ASCII") from None
+        if len(raw) > spec.size or b"\0" in raw:
+            raise EncodeError(f"{cls_name}.{spec.name} = {value!r}: at most "
+                              f"{spec.size} ASCII characters, no NUL")
+        return raw
+    return to_bytes
+
+
+def _text_decode(raw: bytes) -> str:
+    return raw.split(b"\0", 1)[0].decode("ascii", "replace")
+
+
+def register(cls: type[M]) -> type[M]:
+    """Class decorator: derive the layout of a message dataclass and register it.
+
+    The class must be a ``@dataclass(frozen=True, slots=True)`` subclass of
+    :class:`Message` with ``TYPE_ID`` and ``NAME`` set and every field declared
+    with :func:`wire`. Checks: the id is new, not reserved, and the payload
+    fits :data:`~firmware_protocol.constants.MAX_PAYLOAD`.
+    """
+    type_id = cls.TYPE_ID
+    if not 0 <= type_id <= 0xFF or type_id in INVALID_TYPE_IDS:
+        raise ValueError(f"{cls.__name__}: invalid type id {type_id:#04x}")
+    if type_id in REGISTRY:
+        raise ValueError(f"{cls.__name__}: type id {type_id:#04x} already used "
+                         f"by {REGISTRY[type_id].__name__}")
+    fmt, specs = build_layout(fields(cls))
+    payload = struct.Struct("<" + fmt)
+    if payload.size > MAX_PAYLOAD:
+        raise ValueError(f"{cls.__name__}: payload {payload.size} > {MAX_PAYLOAD}")
+    cls.DIRECTION = Direction.of_type_id(type_id)
+    cls.SIZE = payload.size
+    cls.FIELDS = specs
+    cls.PAYLOAD_STRUCT = payload
+    cls.FRAME_STRUCT = struct.Struct("<BBBBH" + fmt)
+    names = [s.name for s in specs]
+    text = [(i, _text_encoder(cls.NAME, s)) for i, s in enumerate(specs) if s.kind == "str"]
+
+    if not names:
+        def values(msg):
+            return ()
+    elif len(names) == 1:
+        getter = attrgetter(names[0])
+
+        def values(msg):
+            return (getter(msg),)
+    else:
+        values = attrgetter(*names)
+    if text:
+        plain = values
+
+        def values(msg):  # noqa: F811 - wraps the plain getter
+            out = list(plain(msg))
+            for i, to_bytes in text:
+                out[i] = to_bytes(out[i])
+            return tuple(out)
+
+        text_idx = [i for i, _ in text]
+
+        def make(values_):
+            v = list(values_)
+            for i in text_idx:
+                v[i] = _text_decode(v[i])
+            return cls(*v)
+    else:
+        def make(values_):
+            return cls(*values_)
+
+    cls._values = staticmethod(values)
+    cls.from_wire_values = staticmethod(make)
+    cls.DESCRIPTION = inspect.cleandoc(cls.__doc__ or "")
+    cls.__doc__ = cls.DESCRIPTION + "\n\n" + _layout_doc(cls)
+    REGISTRY[type_id] = cls
+    return cls
+
+
+def _layout_doc(cls: type[Message]) -> str:
+    arrow = "host -> drive" if cls.DIRECTION is Direction.HOST_TO_DRIVE else "drive -> host"
+    diagram = "\n".join("    " + line for line in byte_diagram(cls.FIELDS).splitlines())
+    table = "\n".join("    " + line for line in layout_table(cls.FIELDS).splitlines())
+    return (f"Wire layout: type 0x{cls.TYPE_ID:02X}, {arrow}, payload {cls.SIZE} "
+            f"bytes, frame {cls.SIZE + OVERHEAD} bytes (little-endian)::\n\n"
+            f"{diagram}\n\n{table}\n")
+
+
+def message_class(type_id: int) -> type[Message]:
+    """Message class registered under ``type_id``.
+
+    Raises
+    ------
+    UnknownMessageType
+        No message of this protocol version has that id.
+    """
+    try:
+        return REGISTRY[type_id]
+    except KeyError:
+        raise UnknownMessageType(f"no message type 0x{type_id:02X}") from None
+
+
+# --------------------------------------------------------------------------
+# host -> drive
+# --------------------------------------------------------------------------
+
+@register
+@dataclass(frozen=True, slots=True)
+class Hello(Message):
+    """HELLO: open a session and announce the host's protocol version.
+
+    Sent by the host until a HELLO_ACK with the same ``session`` arrives. Its
+    type id and layout are frozen for all protocol versions, so any two
+    versions can at least tell each other apart (docs/protocol.md §8).
+    """
+
+    TYPE_ID: ClassVar[int] = 0x1E
+    NAME: ClassVar[str] = "HELLO"
+    version_major: int = wire("B", "-", "host protocol major version")
+    version_minor: int = wire("B", "-", "host protocol minor version")
+    session: int = wire("xxI", "-", "host-chosen session id, echoed in HELLO_ACK")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Enable(Message):
+    """ENABLE: close the drive's PD loop. Honoured only with the current session
+    id, after a successful handshake and with no fault latched."""
+
+    TYPE_ID: ClassVar[int] = 0x2D
+    NAME: ClassVar[str] = "ENABLE"
+    session: int = wire("I", "-", "session id of the current HELLO_ACK")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Disable(Message):
+    """DISABLE: controlled stop, then power stage off. Always honoured."""
+
+    TYPE_ID: ClassVar[int] = 0x33
+    NAME: ClassVar[str] = "DISABLE"
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class ClearFault(Message):
+    """CLEAR_FAULT: leave FAULT for DISABLED if no fault cause persists.
+    Honoured only with the current session id."""
+
+    TYPE_ID: ClassVar[int] = 0x4B
+    NAME: ClassVar[str] = "CLEAR_FAULT"
+    session: int = wire("I", "-", "session id of the current HELLO_ACK")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Setpoint(Message):
+    """SETPOINT: next base-position setpoint for the drive's PD loop.
+
+    ``for_tick`` is the tick of the SENSOR frame the setpoint was computed from;
+    the drive echoes it in SENSOR.sp_for_tick once applied, which gives the
+    host the true closed-loop delay. ``force_ff_mn`` is the force the host's
+    law asked for (before Eq. 13); the drive does not apply it in protocol 1.x,
+    it is for logs and diagnostics only.
+    """
+
+    TYPE_ID: ClassVar[int] = 0x55
+    NAME: ClassVar[str] = "SETPOINT"
+    for_tick: int = wire("I", "tick", "tick of the SENSOR frame this was computed from")
+    position_counts: int = wire("i", "count", "base position setpoint, encoder counts")
+    force_ff_mn: int = wire("i", "mN", "host's commanded force (diagnostic, not applied)",
+                            default=0)
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Estop(Message):
+    """ESTOP: fastest controlled stop, power off, latch an ESTOP fault.
+    Always honoured, in every state, with or without a session."""
+
+    TYPE_ID: ClassVar[int] = 0x66
+    NAME: ClassVar[str] = "ESTOP"
+
+
+# --------------------------------------------------------------------------
+# drive -> host
+# --------------------------------------------------------------------------
+
+@register
+@dataclass(frozen=True, slots=True)
+class HelloAck(Message):
+    """HELLO_ACK: the drive's answer to HELLO -- its version and constants.
+
+    Type id and layout are frozen for all protocol versions. ``accepted`` is 1
+    when the drive accepts the host's version (same major) and has opened the
+    session, 0 otherwise. Conversions to SI on the host::
+
+        x_base [m]   = counts * encoder_nm_per_count * 1e-9
+        a_tip [m/s2] = accel_raw * accel_ng_per_lsb * 1e-9 * 9.80665
+        F [N]        = mN * 1e-3
+        x_tip [m]    = tip_um * 1e-6
+    """
+
+    TYPE_ID: ClassVar[int] = 0x87
+    NAME: ClassVar[str] = "HELLO_ACK"
+    version_major: int = wire("B", "-", "drive protocol major version")
+    version_minor: int = wire("B", "-", "drive protocol minor version")
+    accepted: int = wire("B", "-", "1 = host version accepted, session open; 0 = refused")
+    session: int = wire("xI", "-", "echo of HELLO.session")
+    device_serial: int = wire("I", "-", "drive serial number")
+    device_name: str = wire(f"{DEVICE_NAME_SIZE}s", "-",
+                            "drive model name, ASCII, NUL-padded")
+    tick_rate_hz: int = wire("H", "Hz", "sensor tick rate (SENSOR frames per second)")
+    pd_rate_hz: int = wire("H", "Hz", "internal PD loop rate")
+    encoder_nm_per_count: int = wire("I", "nm/count", "encoder resolution")
+    accel_ng_per_lsb: int = wire("I", "ng/LSB", "accelerometer scale, 1 g = 9.80665 m/s2")
+    accel_range_mg: int = wire("H", "mg", "accelerometer full scale (+/-)")
+    watchdog_ticks: int = wire("H", "tick", "ticks without a new setpoint before WATCHDOG")
+    force_limit_mn: int = wire("I", "mN", "force clamp of the current amplifier (+/-)")
+    kp_n_per_m: float = wire("f", "N/m", "PD proportional gain")
+    kd_ns_per_m: float = wire("f", "N*s/m", "PD derivative gain (continuous time)")
+    travel_min_counts: int = wire("i", "count", "lower travel limit")
+    travel_max_counts: int = wire("i", "count", "upper travel limit")
+    camera_rate_mhz: int = wire("I", "mHz", "camera frame rate (0 = no camera)")
+    camera_delay_us: int = wire("I", "us", "nominal capture-to-CAMERA-frame delay")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Sensor(Message):
+    """SENSOR: one per device tick -- the tick *is* the host's clock.
+
+    Encoder and accelerometer are sampled together at ``tick``. ``force_mn`` is
+    the force the amplifier applies at that instant (the PD output after
+    clamping, held for the PD sub-step that starts at ``tick``): the host's
+    estimator needs it for the accelerometer's force feedthrough. ``sp_applied_tick`` / ``sp_for_tick`` identify the last applied
+    SETPOINT (the tick it was first used, and its ``for_tick``); both are 0
+    until SensorFlag.SETPOINT_VALID is set.
+    """
+
+    TYPE_ID: ClassVar[int] = 0x99
+    NAME: ClassVar[str] = "SENSOR"
+    tick: int = wire("I", "tick", "device tick of the sample")
+    encoder_counts: int = wire("i", "count", "base position")
+    accel_raw: int = wire("i", "LSB", "tip accelerometer, ADC counts")
+    state: int = wire("B", "-", "DriveState")
+    flags: int = wire("B", "-", "SensorFlag bits")
+    fault_flags: int = wire("H", "-", "FaultFlag bits latched")
+    sp_applied_tick: int = wire("I", "tick", "tick at which the last setpoint was first applied")
+    sp_for_tick: int = wire("I", "tick", "for_tick of that setpoint")
+    force_mn: int = wire("i", "mN", "force applied at the sample instant")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Camera(Message):
+    """CAMERA: one tip-position measurement, sent when the image is processed
+    (nominally ``camera_delay_us`` after capture). ``tip_um`` is on the same
+    axis, origin and sign as the encoder. ``quality`` 0 means no detection
+    (``tip_um`` is then meaningless), 1 ... 255 increasing confidence."""
+
+    TYPE_ID: ClassVar[int] = 0xAA
+    NAME: ClassVar[str] = "CAMERA"
+    capture_tick: int = wire("I", "tick", "device tick at image capture (strobe)")
+    tip_um: int = wire("i", "um", "tip position")
+    quality: int = wire("B", "-", "0 = no detection, 1-255 confidence")
+    frame_index: int = wire("xH", "-", "camera frame counter, wraps")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Fault(Message):
+    """FAULT: a fault has latched (sent once per event, before the SENSOR frame
+    of the tick it latched in)."""
+
+    TYPE_ID: ClassVar[int] = 0xB4
+    NAME: ClassVar[str] = "FAULT"
+    tick: int = wire("I", "tick", "tick at which the fault latched")
+    code: int = wire("H", "-", "FaultCode")
+    fault_flags: int = wire("H", "-", "all FaultFlag bits latched now")
+    detail: str = wire(f"{FAULT_DETAIL_SIZE}s", "-", "ASCII detail, NUL-padded")
+
+
+@register
+@dataclass(frozen=True, slots=True)
+class Status(Message):
+    """STATUS: periodic drive health (10 Hz recommended; counters wrap).
+
+    The ``rx_*`` counters describe what the drive received from the host.
+    """
+
+    TYPE_ID: ClassVar[int] = 0xCC
+    NAME: ClassVar[str] = "STATUS"
+    tick: int = wire("I", "tick", "device tick when sent")
+    rx_frames: int = wire("I", "frame", "valid frames received")
+    rx_bytes_invalid: int = wire("I", "byte", "bytes discarded by the receiver")
+    rx_crc_errors: int = wire("I", "frame", "candidate frames with a bad CRC")
+    rx_unknown_types: int = wire("I", "frame", "valid frames of unknown type")
+    rx_seq_gaps: int = wire("I", "event", "gaps in the host's sequence numbers")
+    late_setpoints: int = wire("I", "frame", "setpoints discarded as late or stale")
+    missed_setpoints: int = wire("I", "tick", "ENABLED ticks without a new setpoint")
+    watchdog_trips: int = wire("H", "event", "WATCHDOG faults since boot")
+    rejected_commands: int = wire("H", "frame", "commands refused (session, state)")
+    faults_total: int = wire("Hxx", "event", "faults latched since boot")
+
