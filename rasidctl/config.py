@@ -322,6 +322,27 @@ class EstimatorParams:
     measurement_variances: tuple = _spec(
         vector(3, number(gt=0.0), "positive numbers"), "encoder, accelerometer, camera variances"
     )
+    gate_sigma: float = _spec(number(gt=0.0), "innovation gate [standard deviations]")
+    window: int = _spec(integer(ge=2), "ticks of history for late camera frames")
+    accel_range: float = _spec(number(gt=0.0, unit="m/s^2"), "accelerometer range")
+
+    def _check(self, fail: Callable[[str, str], None]) -> None:
+        if self.window > 100_000:
+            fail("window", "expected at most 100000 ticks")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """The simulated sensors of level 3 (truth, independent of the filter)."""
+
+    encoder_resolution: float = _spec(number(gt=0.0, unit="m"), "encoder quantisation")
+    accel_noise: float = _spec(number(ge=0.0, unit="m/s^2"), "accelerometer noise std")
+    accel_range: float = _spec(number(gt=0.0, unit="m/s^2"), "accelerometer range")
+    camera_noise: float = _spec(number(ge=0.0, unit="m"), "camera noise std")
+    camera_hz: float = _spec(number(gt=0.0, unit="Hz"), "camera rate")
+    camera_delay: float = _spec(number(ge=0.0, unit="s"), "camera delay")
+    sensor_delay: float = _spec(number(ge=0.0, unit="s"), "encoder/accelerometer delay")
+    seed: int = _spec(integer(ge=0), "random seed")
 
 
 @dataclass(frozen=True)
@@ -358,6 +379,7 @@ class Config:
     pd: PDGains = _section(PDGains, "RASID PD gains")
     design: DesignParams = _section(DesignParams, "surface and gain design")
     estimator: EstimatorParams = _section(EstimatorParams, "Kalman filter, Table 2")
+    sensors: SensorParams = _section(SensorParams, "simulated sensors (level 3)")
     trajectory: TrajectoryParams = _section(TrajectoryParams, "trajectory defaults and presets")
 
 

@@ -30,12 +30,25 @@ design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   surface: lqr          # lqr | poles (pole placement of the sliding dynamics)
   sliding_poles: null   # z-plane poles (3) when surface = poles, e.g. [0.9, 0.8, 0.7]
 
-estimator:              # multirate Kalman filter, paper Table 2
-  camera_hz: 30.0       # Hz      vision measurement rate
-  camera_delay: 0.025   # s       vision measurement delay
+estimator:              # multirate Kalman filter, paper Table 2 (docs/estimator.md)
+  camera_hz: 30.0       # Hz      vision measurement rate (predicts capture ticks)
+  camera_delay: 0.025   # s       vision measurement delay (nominal)
   sensor_delay: 0.002   # s       encoder / accelerometer transport delay (USB)
-  input_noise: 0.01     # process noise Q_w = (input_noise) B B^T (input_noise)
+  input_noise: 2.0      # N       force noise std: Q = Γ (input_noise)^2 Γ^T; the paper (Table 2) used 0.01, which makes the filter reject the encoder (docs/estimator.md)
   measurement_variances: [2.08e-12, 2.41e-3, 2.03e-9]  # encoder m^2, accel (m/s^2)^2, camera m^2
+  gate_sigma: 5.0       # innovation gate: reject a measurement beyond this many standard deviations
+  window: 64            # ticks of history kept for late camera frames (must exceed the camera delay)
+  accel_range: 39.2266  # m/s^2   readings at or beyond the +-4 g range are clipped: not used
+
+sensors:                # the simulated sensors of level 3 (the truth, not the filter's belief)
+  encoder_resolution: 1.0e-6  # m       encoder quantisation
+  accel_noise: 0.04909        # m/s^2   accelerometer noise std (sqrt of Table 2's 2.41e-3)
+  accel_range: 39.2266        # m/s^2   +-4 g
+  camera_noise: 4.506e-5      # m       camera noise std (sqrt of Table 2's 2.03e-9)
+  camera_hz: 30.0             # Hz
+  camera_delay: 0.025         # s
+  sensor_delay: 0.0           # s       encoder/accelerometer transport delay (0: as the paper's level 3)
+  seed: 1                     # random seed of the sensor noise
 
 trajectory:             # jerk-limited point-to-point motion, repeated
   vmax: 0.5             # m/s

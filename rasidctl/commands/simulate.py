@@ -36,10 +36,14 @@ def add_trajectory_options(parser: argparse.ArgumentParser) -> None:
 def add_parser(commands) -> None:
     parser = commands.add_parser(
         "simulate",
-        help="offline simulation, level 1 (1 kHz) or 2 (with the 10 kHz PD loop)",
-        description="Simulate the VSC law with perfect state feedback against the model plant.",
+        help="offline simulation: level 1 (1 kHz), 2 (+ 10 kHz PD loop), 3 (+ sensors and estimator)",
+        description="Simulate the VSC law against the model plant, with perfect state feedback "
+        "(levels 1, 2) or on the multirate Kalman estimate from simulated sensors (level 3).",
     )
-    parser.add_argument("--level", type=int, choices=(1, 2), default=1, help="simulation level")
+    parser.add_argument(
+        "--level", type=int, choices=(1, 2, 3), default=1,
+        help="1: 1 kHz perfect feedback; 2: + the 10 kHz PD loop; 3: + sensors and the Kalman estimator",
+    )
     parser.add_argument(
         "--pd-model", choices=PD_MODELS, default="paper",
         help="level 2: 'paper' interpolates the force (as the paper), 'rasid' the setpoint (as the drive)",
@@ -60,6 +64,18 @@ def human_metrics(metrics: dict, title: str) -> str:
         value = metrics[key]
         text = f"{value:.4g}" if isinstance(value, float) else str(value)
         lines.append(f"  {label:<26} {text} {unit}".rstrip())
+    if "estimation_rms" in metrics:
+        rms = metrics["estimation_rms"]
+        lines.append(
+            f"  {'estimation RMS':<26} x1 {rms['x1_um']:.3g} um, x2 {rms['x2_um']:.3g} um, "
+            f"v1 {rms['v1_mm_s']:.3g} mm/s, v2 {rms['v2_mm_s']:.3g} mm/s"
+        )
+        est = metrics["estimator"]
+        lines.append(
+            f"  {'camera frames':<26} {est['camera_fused']} fused, {est['camera_replayed']} by replay, "
+            f"{est['camera_gated']} gated, {est['camera_missing']} missing; "
+            f"outliers: encoder {est['encoder_outliers']}, accelerometer {est['accel_outliers']}"
+        )
     if metrics.get("diverged"):
         lines.append("  DIVERGED: the tip left the ±10 m band; the run was stopped")
     return "\n".join(lines)

@@ -89,6 +89,86 @@ def simulate(
     return SimResult(t, x_d, v_d, state_arr, force_arr, setpoint_arr, metrics, level, label)
 
 
+def simulate_estimated(
+    controller: VSCController, plant, estimator, sensors, trajectory: Trajectory, rate_hz: float,
+    predict_ticks: int = 0, label: str = "level 3",
+) -> SimResult:
+    """Level 3: the controller acts on the estimator's state, not the truth.
+
+    Each tick: the sensors observe the true state and the force acting now;
+    the estimator fuses the sample that arrives (``sensor_delay`` ticks old)
+    and any camera frames; its estimate is carried forward ``predict_ticks``
+    with the forces commanded meanwhile (the paper's PD model applies
+    ``u(j−1)`` at the sample instant ``j``); the controller computes ``u(k)``
+    with Eq. 13 on the encoder reading (on the predicted base position when
+    delayed), and the plant advances.
+    """
+    t, x_d, v_d, _ = trajectory.sampled(rate_hz)
+    n = t.size
+    x0 = (x_d[0], x_d[0], 0.0, 0.0)
+    plant.reset(x0)
+    controller.reset(x_d[0])
+    sensors.reset()
+    estimator.reset(x0, tick=-1)
+    state = plant.state
+    states, forces, setpoints, estimates = [], [], [], []
+    commanded = [0.0] * max(predict_ticks, 1)
+    xd_list, vd_list = x_d.tolist(), v_d.tolist()
+    diverged = False
+    encoder = x_d[0]
+    for k in range(n):
+        sample, frames = sensors.observe(k, state, plant.last_force)
+        if sample is not None:
+            estimator.step(*sample)
+            encoder = sample[1]
+        for capture, tip in frames:
+            estimator.add_camera(capture, tip)
+        if predict_ticks:
+            # forces F(k−d+1) … F(k): the paper's PD applies u(j−1) at tick j
+            estimate = estimator.predict(commanded[-predict_ticks:])
+            x1_drive = estimate[0]
+        else:
+            estimate = estimator.state
+            x1_drive = encoder
+        u, r = controller.step(estimate, xd_list[k], vd_list[k], x1_drive=x1_drive)
+        commanded.append(u)
+        states.append(state)
+        estimates.append(estimate)
+        forces.append(u)
+        setpoints.append(r)
+        state = plant.advance(u, r)
+        if not -DIVERGED_M < state[1] < DIVERGED_M or not estimator.healthy:
+            diverged = True
+            break
+    recorded = len(states)
+    state_arr = np.full((n, 4), np.inf)
+    state_arr[:recorded] = np.array(states)
+    est_arr = np.full((n, 4), np.inf)
+    est_arr[:recorded] = np.array(estimates)
+    force_arr = np.full(n, np.nan)
+    force_arr[:recorded] = forces
+    setpoint_arr = np.full(n, np.nan)
+    setpoint_arr[:recorded] = setpoints
+    metrics = tracking_metrics(state_arr[:, 0], state_arr[:, 1], x_d, v_d, rate_hz)
+    error = est_arr - state_arr
+    rms = np.sqrt(np.mean(error**2, axis=0)) if not diverged else np.full(4, np.inf)
+    metrics.update(
+        peak_force_N=float(plant.peak_force),
+        saturated_ticks=int(controller.saturated_ticks),
+        switches=int(controller.switches),
+        diverged=diverged,
+        ticks=int(n),
+        estimation_rms={
+            "x1_um": 1e6 * float(rms[0]), "x2_um": 1e6 * float(rms[1]),
+            "v1_mm_s": 1e3 * float(rms[2]), "v2_mm_s": 1e3 * float(rms[3]),
+        },
+        estimator={k: int(v) for k, v in estimator.stats.items()},
+    )
+    result = SimResult(t, x_d, v_d, state_arr, force_arr, setpoint_arr, metrics, 3, label)
+    result.estimate = est_arr
+    return result
+
+
 def build_controller(config: Config, design: VSCDesign) -> VSCController:
     converter = SetpointConverter(config.pd.kp, config.pd.kd, config.rates.control_period)
     return VSCController(design, config.actuator.force_limit, converter)
@@ -108,7 +188,9 @@ def build_plant(config: Config, level: int, true_params: PlantParams | None = No
             raise InputError(f"unknown PD model {pd_model!r}; expected one of {', '.join(PD_MODELS)}")
         cls = ForceInterpolatingPD if pd_model == "paper" else SetpointInterpolatingPD
         return cls(ss, config.pd, period, config.rates.pd_substeps, limit)
-    raise InputError(f"unknown simulation level {level!r}; expected 1 or 2")
+    if level == 3:
+        return build_plant(config, 2, true_params, pd_model)
+    raise InputError(f"unknown simulation level {level!r}; expected 1, 2 or 3")
 
 
 def simulate_config(
@@ -123,5 +205,15 @@ def simulate_config(
     design = design_vsc(config) if design is None else design
     controller = build_controller(config, design)
     plant = build_plant(config, level, true_params, pd_model)
-    label = f"level {level}" + (f" ({pd_model} PD)" if level == 2 else "")
+    label = f"level {level}" + (f" ({pd_model} PD)" if level >= 2 else "")
+    if level == 3:
+        from rasidctl.estimator import build_estimator
+        from rasidctl.sim.sensors import SensorModel
+
+        rate = config.rates.control_hz
+        sensors = SensorModel(config.sensors, config.plant if true_params is None else true_params, rate)
+        predict_ticks = int(round(config.estimator.sensor_delay * rate)) if sensors.sensor_delay else 0
+        return simulate_estimated(
+            controller, plant, build_estimator(config), sensors, trajectory, rate, predict_ticks, label
+        )
     return simulate(controller, plant, trajectory, config.rates.control_hz, level, label)

@@ -3,8 +3,9 @@
 Every plant has ``reset(state)`` and ``advance(u, r) -> state``: given the
 controller's force ``u(k)`` [N] and setpoint ``r(k)`` [m] of tick ``k`` it
 returns ``X(k+1) = [x1, x2, ẋ1, ẋ2]`` as a tuple of floats, and keeps
-``peak_force`` (largest |force| actually applied, N) and
-``saturated_substeps``.
+``peak_force`` (largest |force| actually applied, N),
+``saturated_substeps`` and ``last_force`` (the force of the last sub-step,
+i.e. the force acting at the sample instant ``k+1`` [N]).
 
 Level 2 runs ``N = pd_hz / control_hz`` PD sub-steps per tick.  Each such
 plant has an explicit sub-step implementation (``advance_substeps``, the
@@ -54,11 +55,13 @@ class DesignModelPlant:
         self.state = tuple(float(v) for v in state)
         self.peak_force = 0.0
         self.saturated_substeps = 0
+        self.last_force = 0.0
 
     def advance(self, u: float, r: float) -> tuple:
         (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = self._a
         b0, b1, b2, b3 = self._b
         x1, x2, v1, v2 = self.state
+        self.last_force = u
         if abs(u) > self.peak_force:
             self.peak_force = abs(u)
         self.state = (
@@ -103,6 +106,7 @@ class ForceInterpolatingPD:
         self.x1_fine = float(state[0])
         self.peak_force = 0.0
         self.saturated_substeps = 0
+        self.last_force = 0.0
 
     def advance_substeps(self, u: float, r: float) -> tuple:
         """Reference implementation: ``N`` explicit PD sub-steps."""
@@ -119,6 +123,7 @@ class ForceInterpolatingPD:
                 self.saturated_substeps += 1
             self.peak_force = max(self.peak_force, abs(force))
             x = self.phi @ x + self.gamma * force
+        self.last_force = float(force)
         self.u_prev = u
         self.state = tuple(float(v) for v in x)
         return self.state
@@ -147,6 +152,7 @@ class ForceInterpolatingPD:
         peak = abs(u) if abs(u) > abs(up) else abs(up)
         if peak > self.peak_force:
             self.peak_force = peak
+        self.last_force = u  # the last sub-step applies u_N = u(k)
         self.state = (
             a00 * x1 + a01 * x2 + a02 * v1 + a03 * v2 + p0 * up + c0 * u,
             a10 * x1 + a11 * x2 + a12 * v1 + a13 * v2 + p1 * up + c1 * u,
@@ -184,6 +190,7 @@ class SetpointInterpolatingPD:
         self.x1_prev_fine = float(state[0])
         self.peak_force = 0.0
         self.saturated_substeps = 0
+        self.last_force = 0.0
 
     def _substeps(self, x: np.ndarray, x1_prev: float, r_prev: float, r: float, clamp: bool):
         forces = np.empty(self.substeps)
@@ -206,6 +213,7 @@ class SetpointInterpolatingPD:
             np.array(self.state), self.x1_prev_fine, self.r_prev, r, clamp=True
         )
         self.peak_force = max(self.peak_force, float(np.abs(forces).max()))
+        self.last_force = float(forces[-1])
         self.r_prev = r
         self.state = tuple(float(v) for v in x)
         return self.state
@@ -231,6 +239,7 @@ class SetpointInterpolatingPD:
             return self.advance_substeps(u, r)
         if peak > self.peak_force:
             self.peak_force = peak
+        self.last_force = float(forces[-1])
         z = self._m @ w
         self.x1_prev_fine = float(z[4])
         self.r_prev = r

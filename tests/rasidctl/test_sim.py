@@ -154,3 +154,37 @@ def test_base_oscillation_metric_recovers_a_beam_mode_amplitude():
     lag = 1e-3 * np.sin(np.pi * t) ** 2
     x1 = x_d + lag + np.where(burst, 1e-5 * np.sin(2 * np.pi * 34 * (t - 0.3)), 0.0)
     assert base_oscillation(x1, x_d, 1000.0) == pytest.approx(1e-5, rel=0.05)
+
+
+def test_level3_on_estimates_tracks_as_well_as_level2_within_band(default_config, trajectory):
+    """Figure 5 (paper: ≈ 0.15 mm, worse than its level 2); ours stays at the level-2 result."""
+    l2 = simulate_config(default_config, 2, trajectory).metrics["max_tip_error_mm"]
+    m = simulate_config(default_config, 3, trajectory).metrics
+    assert 0.15 < m["max_tip_error_mm"] < 0.35
+    assert m["max_tip_error_mm"] == pytest.approx(l2, rel=0.15)
+    rms = m["estimation_rms"]
+    assert rms["x1_um"] < 2.0 and rms["x2_um"] < 2.0
+    assert m["estimator"]["encoder_outliers"] == 0
+    assert m["estimator"]["camera_fused"] >= 55  # 62 frames in 2.06 s, most in O(1)
+
+
+def test_level3_with_the_drive_pd_loop_and_its_setpoint_interpolation(default_config, trajectory):
+    m = simulate_config(default_config, 3, trajectory, pd_model="rasid").metrics
+    assert 0.15 < m["max_tip_error_mm"] < 0.35
+    assert m["estimation_rms"]["x2_um"] < 2.0
+
+
+def test_table2_process_noise_makes_the_filter_reject_its_encoder_on_the_drive_loop(trajectory):
+    """The paper's (0.01) B Bᵀ (0.01): far too confident in the model, so the
+    encoder innovations exceed the gate and the estimate drifts by millimetres."""
+    paper_tuning = load_config(overrides=[("test", {"estimator": {"input_noise": 0.01}})])
+    m = simulate_config(paper_tuning, 3, trajectory, pd_model="rasid").metrics
+    assert m["estimator"]["encoder_outliers"] > 1000
+    assert m["estimation_rms"]["x2_um"] > 100.0
+
+
+def test_level3_sensor_delay_is_compensated_by_prediction(trajectory):
+    """A 2 ms transport delay on encoder and accelerometer, predicted over."""
+    delayed = load_config(overrides=[("test", {"sensors": {"sensor_delay": 0.002}})])
+    m = simulate_config(delayed, 3, trajectory).metrics
+    assert not m["diverged"] and m["max_tip_error_mm"] < 0.5
