@@ -23,7 +23,8 @@ import numpy as np
 
 from rasidctl.config import load_config
 from rasidctl.design import design_vsc
-from rasidctl.sim.loop import build_controller, build_plant, simulate
+from rasidctl.laws import build_law
+from rasidctl.sim.loop import build_plant, simulate
 from rasidctl.studies.robustness import robustness_sweep
 from rasidctl.trajectory import resolve
 
@@ -80,7 +81,8 @@ def main() -> None:
         plant = build_plant(config, level, pd_model=pd_model)
         if substeps:
             plant = SubstepPlant(plant)
-        return lambda: simulate(build_controller(config, design), plant, trajectory, rate, level)
+        law = build_law(config, "vsc-paper", trajectory, design)
+        return lambda: simulate(law.controller, plant, law.reference, rate, level)
 
     cases = [
         ("level 1 (unrolled scalar)", run(1)),

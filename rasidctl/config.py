@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -312,6 +313,17 @@ class DesignParams:
 
 
 @dataclass(frozen=True)
+class ControlParams:
+    """Settings of the control laws (:mod:`rasidctl.laws`)."""
+
+    reaching_rate: float = _spec(number(gt=0.0, le=1.0), "VSC reaching rate lambda")
+    reference: str = _spec(choice("model", "paper"), "reference of vsc and lqr")
+    lqr_q: tuple = _spec(vector(4, number(ge=0.0), "non-negative numbers"), "LQR state weight diagonal")
+    lqr_r: float = _spec(number(gt=0.0), "LQR input weight")
+    setpoint_resolution: float = _spec(number(ge=0.0, unit="m"), "setpoint quantum")
+
+
+@dataclass(frozen=True)
 class EstimatorParams:
     """Multirate Kalman filter settings (paper Table 2)."""
 
@@ -378,6 +390,7 @@ class Config:
     actuator: Actuator = _section(Actuator, "amplifier limits")
     pd: PDGains = _section(PDGains, "RASID PD gains")
     design: DesignParams = _section(DesignParams, "surface and gain design")
+    control: ControlParams = _section(ControlParams, "control laws")
     estimator: EstimatorParams = _section(EstimatorParams, "Kalman filter, Table 2")
     sensors: SensorParams = _section(SensorParams, "simulated sensors (level 3)")
     trajectory: TrajectoryParams = _section(TrajectoryParams, "trajectory defaults and presets")
@@ -406,6 +419,13 @@ def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, 
 
 _UniqueKeyLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
+)
+# YAML 1.1 (PyYAML) reads 1e4 or 3.2e-7 without a dot or sign as *strings*;
+# engineers write them everywhere, so resolve YAML 1.2 floats as floats too.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$"),
+    list("-+0123456789."),
 )
 
 

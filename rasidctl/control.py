@@ -1,18 +1,21 @@
-"""The per-tick control law: switched state feedback (Eq. 9–12) and Eq. 13.
+"""The per-tick control laws: switched state feedback (Eq. 9–12) and Eq. 13.
 
-One :class:`VSCController` runs unchanged in the offline simulations, in the
-daemon and in the tests.  ``step`` is pure computation on plain floats (no
-I/O, no numpy on the 4-element vectors: scalar arithmetic is several times
-faster at this size, see ``benchmarks/bench_sim.py``).
+The same controller objects run unchanged in the offline simulations, in
+the daemon and in the tests.  ``step(state, ref, f_ff, x1_drive)`` is pure
+computation on plain floats (no I/O, no numpy on the 4-element vectors:
+scalar arithmetic is several times faster at this size, see
+``benchmarks/bench_sim.py``) and returns ``(force [N], setpoint [m])``.
 
-Per tick ``k`` with state (estimate) ``X = [x1, x2, ẋ1, ẋ2]`` and tip
-reference ``(x_d, ẋ_d)``:
+:class:`VSCController`, per tick ``k`` with state (estimate)
+``X = [x1, x2, ẋ1, ẋ2]`` and reference ``X_d`` (:mod:`rasidctl.reference`;
+the paper's is ``[x_d, x_d, ẋ_d, ẋ_d]``):
 
-* error ``E = X − [x_d, x_d, ẋ_d, ẋ_d]`` (the paper penalises only the tip
-  error, so the base is referenced to the tip's trajectory);
-* surface ``σ = S E``;
-* gains ``K_i = α_i`` if ``σ e_i > 0`` else ``β_i`` (Eq. 9);
-* force ``u = K E`` [N], clamped to ``±F_max``;
+* error ``E = X − X_d``, surface ``σ = S E``;
+* gains ``K_i = α_i`` if ``σ e_i > 0`` else ``β_i`` (Eq. 9, Eq. 12);
+* force ``u = F_ff + K E + (1 − λ) σ / (S B)`` [N], clamped to ``±F_max``.
+  With ``λ = 1`` and ``F_ff = 0`` this is exactly the paper's law, whose
+  ``γ`` part makes ``σ(k+1) = 0`` in one step on the design model; ``λ < 1``
+  asks only ``σ(k+1) = (1 − λ) σ(k)`` (a slower, more robust reaching law);
 * Eq. 13 turns ``u`` into the RASID position setpoint ``r(k)`` [m].
 """
 
@@ -21,7 +24,6 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from rasidctl.design import VSCDesign
 
 
 class SetpointConverter:
@@ -39,14 +41,17 @@ class SetpointConverter:
         Continuous derivative gain [N s/m]; the discrete ``Kd = kd / period``.
     period : float
         The sample period at which the conversion is applied [s].
+    resolution : float
+        Setpoint quantum [m]; 0 for none.
     """
 
-    __slots__ = ("kp", "kd_discrete", "_inverse_sum", "r_prev", "x1_prev")
+    __slots__ = ("kp", "kd_discrete", "_inverse_sum", "r_prev", "x1_prev", "resolution")
 
-    def __init__(self, kp: float, kd: float, period: float) -> None:
+    def __init__(self, kp: float, kd: float, period: float, resolution: float = 0.0) -> None:
         self.kp = float(kp)
         self.kd_discrete = float(kd) / float(period)
         self._inverse_sum = 1.0 / (self.kp + self.kd_discrete)
+        self.resolution = float(resolution)
         self.r_prev = 0.0
         self.x1_prev = 0.0
 
@@ -56,8 +61,16 @@ class SetpointConverter:
         self.r_prev = float(x1 if r is None else r)
 
     def __call__(self, u: float, x1: float) -> float:
+        """The setpoint for force ``u`` [N] at base position ``x1`` [m].
+
+        With a ``resolution`` (the wire's setpoint quantum, 1 µm) the result
+        is rounded, and the rounded value is what the next tick's ``r(k−1)``
+        uses — as the drive sees it — so rounding errors never accumulate.
+        """
         kd = self.kd_discrete
         r = (u + kd * self.r_prev + (self.kp + kd) * x1 - kd * self.x1_prev) * self._inverse_sum
+        if self.resolution:
+            r = round(r / self.resolution) * self.resolution
         self.r_prev = r
         self.x1_prev = x1
         return r
@@ -68,7 +81,7 @@ class SetpointConverter:
 
 
 class VSCController:
-    """The paper's variable-structure tip controller.
+    """The variable-structure tip controller (Eq. 9–12, plus options).
 
     Parameters
     ----------
@@ -78,6 +91,8 @@ class VSCController:
         Amplifier saturation ``F_max`` [N].
     converter : SetpointConverter
         Eq. 13 at the control period.
+    reaching_rate : float
+        ``λ`` in (0, 1]; 1 is the paper's law.
 
     Attributes
     ----------
@@ -88,10 +103,17 @@ class VSCController:
         Values of the last tick (diagnostics).
     """
 
-    def __init__(self, design: VSCDesign, force_limit: float, converter: SetpointConverter) -> None:
+    def __init__(
+        self, design, force_limit: float, converter: SetpointConverter, reaching_rate: float = 1.0
+    ) -> None:
         self.S = tuple(float(v) for v in design.S)
         self.alpha = tuple(float(v) for v in design.alpha)
         self.beta = tuple(float(v) for v in design.beta)
+        SB = float(getattr(design, "SB", 0.0))
+        if not 0.0 < reaching_rate <= 1.0:
+            raise ValueError(f"reaching_rate must be in (0, 1], got {reaching_rate!r}")
+        self.reaching_rate = float(reaching_rate)
+        self._sigma_gain = (1.0 - reaching_rate) / SB if reaching_rate < 1.0 else 0.0
         self.force_limit = float(force_limit)
         self.converter = converter
         self.reset(0.0)
@@ -106,16 +128,16 @@ class VSCController:
         self.sigma = 0.0
         self.force_unclamped = 0.0
 
-    def force(self, state: Sequence[float], x_d: float, v_d: float) -> float:
-        """Switched-gain force ``u = K E`` [N], clamped; updates the counters."""
-        e1 = state[0] - x_d
-        e2 = state[1] - x_d
-        e3 = state[2] - v_d
-        e4 = state[3] - v_d
+    def force(self, state: Sequence[float], ref: Sequence[float], f_ff: float = 0.0) -> float:
+        """Switched-gain force ``u`` [N], clamped; updates the counters."""
+        e1 = state[0] - ref[0]
+        e2 = state[1] - ref[1]
+        e3 = state[2] - ref[2]
+        e4 = state[3] - ref[3]
         S, alpha, beta = self.S, self.alpha, self.beta
         sigma = S[0] * e1 + S[1] * e2 + S[2] * e3 + S[3] * e4
         pattern = 0
-        u = 0.0
+        u = f_ff + self._sigma_gain * sigma
         if sigma * e1 > 0.0:
             u += alpha[0] * e1
             pattern |= 1
@@ -141,6 +163,9 @@ class VSCController:
                 self.switches += 1
             self._pattern = pattern
         self.sigma = sigma
+        return self._clamp(u)
+
+    def _clamp(self, u: float) -> float:
         self.force_unclamped = u
         self.ticks += 1
         limit = self.force_limit
@@ -150,12 +175,69 @@ class VSCController:
         return u
 
     def step(
-        self, state: Sequence[float], x_d: float, v_d: float, x1_drive: float | None = None
+        self, state: Sequence[float], ref: Sequence[float], f_ff: float = 0.0, x1_drive: float | None = None
     ) -> tuple[float, float]:
         """One 1 kHz tick: ``(force [N], RASID setpoint r [m])``.
 
         ``x1_drive`` is the base position the drive's PD loop sees (its
         encoder) for Eq. 13; by default the state's ``x1``.
         """
-        u = self.force(state, x_d, v_d)
+        u = self.force(state, ref, f_ff)
         return u, self.converter(u, state[0] if x1_drive is None else x1_drive)
+
+
+class LQRController(VSCController):
+    """Full state feedback ``u = F_ff − K E`` with the same estimator: the
+    paper's comparison ("data was collected using an LQR control approach").
+
+    ``K`` is the discrete LQR gain of the 4-state design model.
+    """
+
+    def __init__(self, gain: Sequence[float], force_limit: float, converter: SetpointConverter) -> None:
+        self.K = tuple(float(v) for v in gain)
+        self.force_limit = float(force_limit)
+        self.converter = converter
+        self.reaching_rate = 1.0
+        self.reset(0.0)
+
+    def force(self, state: Sequence[float], ref: Sequence[float], f_ff: float = 0.0) -> float:
+        K = self.K
+        u = f_ff - (
+            K[0] * (state[0] - ref[0]) + K[1] * (state[1] - ref[1])
+            + K[2] * (state[2] - ref[2]) + K[3] * (state[3] - ref[3])
+        )
+        return self._clamp(u)
+
+
+class PDPassThrough:
+    """The paper's baseline: the tip trajectory goes straight to the drive's PD.
+
+    The setpoint is the reference tip position ``x_d``; the returned force is
+    what the PD law will roughly produce (for logs and the estimator's
+    prediction), ``kp (r − x1)``.
+    """
+
+    def __init__(self, kp: float, force_limit: float) -> None:
+        self.kp = float(kp)
+        self.force_limit = float(force_limit)
+        self.reset(0.0)
+
+    def reset(self, x1: float) -> None:
+        self.ticks = 0
+        self.saturated_ticks = 0
+        self.switches = 0
+        self.sigma = 0.0
+        self.force_unclamped = 0.0
+
+    def step(
+        self, state: Sequence[float], ref: Sequence[float], f_ff: float = 0.0, x1_drive: float | None = None
+    ) -> tuple[float, float]:
+        r = ref[1]
+        x1 = state[0] if x1_drive is None else x1_drive
+        u = self.kp * (r - x1)
+        self.ticks += 1
+        limit = self.force_limit
+        if u > limit or u < -limit:
+            self.saturated_ticks += 1
+            u = math.copysign(limit, u)
+        return u, r

@@ -30,6 +30,13 @@ design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   surface: lqr          # lqr | poles (pole placement of the sliding dynamics)
   sliding_poles: null   # z-plane poles (3) when surface = poles, e.g. [0.9, 0.8, 0.7]
 
+control:                # the control laws (rasidctl/laws.py); --controller picks one
+  reaching_rate: 0.3    # vsc: lambda in sigma(k+1) = (1 - lambda) sigma(k); 1.0 = the paper's Eq. 12 law
+  reference: model      # vsc/lqr: model (flat full-state reference + force feed-forward) | paper ([x_d x_d v_d v_d])
+  lqr_q: [0.0, 1.0e8, 1.0, 0.0]  # lqr: diagonal state weight (x1, x2, v1, v2)
+  lqr_r: 1.0e-4         # lqr: input weight
+  setpoint_resolution: 1.0e-6  # m   setpoint quantum on the wire (Eq. 13 rounds to it)
+
 estimator:              # multirate Kalman filter, paper Table 2 (docs/estimator.md)
   camera_hz: 30.0       # Hz      vision measurement rate (predicts capture ticks)
   camera_delay: 0.025   # s       vision measurement delay (nominal)

@@ -301,3 +301,19 @@ def design_vsc(config: Config) -> VSCDesign:
         surface = pole_placement_surface(discrete.Ad, discrete.Bd, config.design.sliding_poles)
     gains = switching_gains(surface.S, discrete.Ad, discrete.Bd, config.design.eps)
     return VSCDesign(discrete=discrete, surface=surface, gains=gains, analysis=analyse(config.plant))
+
+
+def lqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: float) -> np.ndarray:
+    """Full-state discrete LQR gain ``K`` (``u = −K X``) for the LQR baseline.
+
+    Minimises ``Σ Xᵀ Q X + r u²`` (:func:`scipy.linalg.solve_discrete_are`).
+    """
+    Rm = np.atleast_2d(float(R))
+    try:
+        P = scipy.linalg.solve_discrete_are(Ad, Bd, np.asarray(Q, dtype=float), Rm)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"the LQR Riccati equation has no solution: {exc}") from None
+    K = np.linalg.solve(Rm + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    if np.any(np.abs(np.linalg.eigvals(Ad - Bd @ K)) >= 1.0 - MARGINAL_TOLERANCE):
+        raise DesignError("the LQR closed loop is not asymptotically stable; weight x2 in control.lqr_q")
+    return K[0]

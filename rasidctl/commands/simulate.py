@@ -8,6 +8,7 @@ import sys
 
 from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
 from rasidctl.commands.options import add_true_option, load_with_flags, true_plant
+from rasidctl.laws import LAWS
 from rasidctl.plain import plain
 from rasidctl.recording import write_csv
 from rasidctl.sim.loop import PD_MODELS, simulate_config
@@ -47,6 +48,10 @@ def add_parser(commands) -> None:
     parser.add_argument(
         "--pd-model", choices=PD_MODELS, default="paper",
         help="level 2: 'paper' interpolates the force (as the paper), 'rasid' the setpoint (as the drive)",
+    )
+    parser.add_argument(
+        "--controller", choices=LAWS, default="vsc-paper",
+        help="control law (default vsc-paper: exactly the paper's; vsc is ours, see rasidctl/laws.py)",
     )
     add_trajectory_options(parser)
     add_design_options(parser)
@@ -88,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     config = load_with_flags(args, DESIGN_FLAGS)
     plant = true_plant(args, config)
     trajectory = resolve(args.trajectory, config, cycles=args.cycles)
-    result = simulate_config(config, args.level, trajectory, true_params=plant, pd_model=args.pd_model)
+    result = simulate_config(
+        config, args.level, trajectory, true_params=plant, pd_model=args.pd_model, controller=args.controller
+    )
     if args.csv:
         write_csv(args.csv, result.t, result.x_d, result.v_d, result.state, result.force, result.setpoint)
     if args.plot or args.plot_trajectory:
@@ -104,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
             t, x_d, v_d, a_d = trajectory.sampled(config.rates.control_hz)
             plots.plot_trajectory(t, x_d, v_d, a_d, args.plot_trajectory)
     if args.json:
-        json.dump(plain({"level": args.level, "trajectory": trajectory.name, **result.metrics}), sys.stdout)
+        json.dump(plain({"level": args.level, "controller": args.controller, "trajectory": trajectory.name,
+                         **result.metrics}), sys.stdout)
         sys.stdout.write("\n")
     else:
         print(human_metrics(result.metrics, f"Simulation {result.label}, trajectory {trajectory.name} "

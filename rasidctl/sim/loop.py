@@ -7,12 +7,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rasidctl.config import Config, PlantParams
-from rasidctl.control import SetpointConverter, VSCController
-from rasidctl.design import VSCDesign, design_vsc, discretise
+from rasidctl.design import VSCDesign, discretise
 from rasidctl.errors import InputError
 from rasidctl.model import pendulum_state_space
 from rasidctl.sim.metrics import tracking_metrics
 from rasidctl.sim.plants import DesignModelPlant, ForceInterpolatingPD, SetpointInterpolatingPD
+from rasidctl.laws import build_law
+from rasidctl.reference import Reference
 from rasidctl.trajectory import Trajectory
 
 #: A run whose tip leaves ±this band [m] has diverged; the loop stops there.
@@ -50,20 +51,23 @@ class SimResult:
 
 
 def simulate(
-    controller: VSCController, plant, trajectory: Trajectory, rate_hz: float, level: int = 1, label: str = ""
+    controller, plant, reference: Reference, rate_hz: float, level: int = 1, label: str = ""
 ) -> SimResult:
-    """Close the loop with perfect state feedback for the whole trajectory."""
-    t, x_d, v_d, _ = trajectory.sampled(rate_hz)
+    """Close the loop with perfect state feedback for the whole reference."""
+    t = reference.t
+    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
     n = t.size
-    plant.reset((x_d[0], x_d[0], 0.0, 0.0))
-    controller.reset(x_d[0])
+    x0 = tuple(float(v) for v in reference.state[0])
+    plant.reset(x0)
+    controller.reset(x0[0])
     state = plant.state
     states, forces, setpoints = [], [], []
     step, advance = controller.step, plant.advance
-    xd_list, vd_list = x_d.tolist(), v_d.tolist()
+    rows = reference.rows()
     diverged = False
     for k in range(n):
-        u, r = step(state, xd_list[k], vd_list[k])
+        ref, f_ff = rows[k]
+        u, r = step(state, ref, f_ff)
         states.append(state)
         forces.append(u)
         setpoints.append(r)
@@ -90,7 +94,7 @@ def simulate(
 
 
 def simulate_estimated(
-    controller: VSCController, plant, estimator, sensors, trajectory: Trajectory, rate_hz: float,
+    controller, plant, estimator, sensors, reference: Reference, rate_hz: float,
     predict_ticks: int = 0, label: str = "level 3",
 ) -> SimResult:
     """Level 3: the controller acts on the estimator's state, not the truth.
@@ -103,19 +107,20 @@ def simulate_estimated(
     with Eq. 13 on the encoder reading (on the predicted base position when
     delayed), and the plant advances.
     """
-    t, x_d, v_d, _ = trajectory.sampled(rate_hz)
+    t = reference.t
+    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
     n = t.size
-    x0 = (x_d[0], x_d[0], 0.0, 0.0)
+    x0 = tuple(float(v) for v in reference.state[0])
     plant.reset(x0)
-    controller.reset(x_d[0])
+    controller.reset(x0[0])
     sensors.reset()
     estimator.reset(x0, tick=-1)
     state = plant.state
     states, forces, setpoints, estimates = [], [], [], []
     commanded = [0.0] * max(predict_ticks, 1)
-    xd_list, vd_list = x_d.tolist(), v_d.tolist()
+    rows = reference.rows()
     diverged = False
-    encoder = x_d[0]
+    encoder = x0[0]
     for k in range(n):
         sample, frames = sensors.observe(k, state, plant.last_force)
         if sample is not None:
@@ -130,7 +135,8 @@ def simulate_estimated(
         else:
             estimate = estimator.state
             x1_drive = encoder
-        u, r = controller.step(estimate, xd_list[k], vd_list[k], x1_drive=x1_drive)
+        ref, f_ff = rows[k]
+        u, r = controller.step(estimate, ref, f_ff, x1_drive=x1_drive)
         commanded.append(u)
         states.append(state)
         estimates.append(estimate)
@@ -169,11 +175,6 @@ def simulate_estimated(
     return result
 
 
-def build_controller(config: Config, design: VSCDesign) -> VSCController:
-    converter = SetpointConverter(config.pd.kp, config.pd.kd, config.rates.control_period)
-    return VSCController(design, config.actuator.force_limit, converter)
-
-
 def build_plant(config: Config, level: int, true_params: PlantParams | None = None, pd_model: str = "paper"):
     """The plant of a simulation level with the true parameters (default: nominal)."""
     params = config.plant if true_params is None else true_params
@@ -200,20 +201,24 @@ def simulate_config(
     true_params: PlantParams | None = None,
     pd_model: str = "paper",
     design: VSCDesign | None = None,
+    controller: str = "vsc-paper",
 ) -> SimResult:
-    """Design from ``config`` (nominal plant) and simulate against ``true_params``."""
-    design = design_vsc(config) if design is None else design
-    controller = build_controller(config, design)
+    """Design from ``config`` (nominal plant) and simulate against ``true_params``.
+
+    ``controller`` is one of :data:`rasidctl.laws.LAWS`; the default is the
+    paper's law, which is what the levels reproduce.
+    """
+    law = build_law(config, controller, trajectory, design)
     plant = build_plant(config, level, true_params, pd_model)
-    label = f"level {level}" + (f" ({pd_model} PD)" if level >= 2 else "")
+    label = f"level {level}" + (f" ({pd_model} PD)" if level >= 2 else "") + f", {controller}"
+    rate = config.rates.control_hz
     if level == 3:
         from rasidctl.estimator import build_estimator
         from rasidctl.sim.sensors import SensorModel
 
-        rate = config.rates.control_hz
         sensors = SensorModel(config.sensors, config.plant if true_params is None else true_params, rate)
         predict_ticks = int(round(config.estimator.sensor_delay * rate)) if sensors.sensor_delay else 0
         return simulate_estimated(
-            controller, plant, build_estimator(config), sensors, trajectory, rate, predict_ticks, label
+            law.controller, plant, build_estimator(config), sensors, law.reference, rate, predict_ticks, label
         )
-    return simulate(controller, plant, trajectory, config.rates.control_hz, level, label)
+    return simulate(law.controller, plant, law.reference, rate, level, label)

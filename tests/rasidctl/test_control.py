@@ -12,8 +12,13 @@ from hypothesis import strategies as st
 from rasidctl.control import SetpointConverter, VSCController
 from rasidctl.design import design_vsc
 
+def paper_ref(x_d, v_d):
+    """The paper's reference [x_d, x_d, ẋ_d, ẋ_d]."""
+    return (x_d, x_d, v_d, v_d)
+
+
 HAND_DESIGN = SimpleNamespace(
-    S=[1.0, 2.0, 0.5, 0.1], alpha=[-10.0, -20.0, -1.0, -2.0], beta=[10.0, 20.0, 1.0, 2.0]
+    S=[1.0, 2.0, 0.5, 0.1], alpha=[-10.0, -20.0, -1.0, -2.0], beta=[10.0, 20.0, 1.0, 2.0], SB=0.25
 )
 
 
@@ -21,14 +26,14 @@ def test_hand_checked_tick():
     """E = [0.5, -0.5, 10, -20]·1e-3: σ = 2.5e-3 > 0 so gains α1, β2, α3, β4;
     u = -10(0.0005) + 20(-0.0005) - 1(0.01) + 2(-0.02) = -0.065 N."""
     controller = VSCController(HAND_DESIGN, force_limit=100.0, converter=SetpointConverter(1e5, 1e3, 1e-3))
-    u = controller.force([0.002, 0.001, 0.01, -0.02], x_d=0.0015, v_d=0.0)
+    u = controller.force([0.002, 0.001, 0.01, -0.02], paper_ref(0.0015, 0.0))
     assert controller.sigma == pytest.approx(0.0025, abs=1e-15)
     assert u == pytest.approx(-0.065, abs=1e-15)
 
 
 def test_force_is_clamped_and_the_saturated_tick_counted():
     controller = VSCController(HAND_DESIGN, force_limit=100.0, converter=SetpointConverter(1e5, 1e3, 1e-3))
-    u = controller.force([0.0, 0.0, 0.0, 0.0], x_d=100.0, v_d=0.0)  # E = -100 m
+    u = controller.force([0.0, 0.0, 0.0, 0.0], paper_ref(100.0, 0.0))  # E = -100 m
     assert abs(controller.force_unclamped) > 100.0
     assert u == pytest.approx(np.sign(controller.force_unclamped) * 100.0)
     assert controller.saturated_ticks == 1
@@ -38,7 +43,7 @@ def test_switch_counter_counts_changes_of_the_gain_pattern():
     controller = VSCController(HAND_DESIGN, force_limit=1e9, converter=SetpointConverter(1e5, 1e3, 1e-3))
     states = [[1, 1, 1, 1], [1, 1, 1, 1], [-1, -1, -1, -1], [1, -1, 1, 1]]
     for state in states:
-        controller.force(state, 0.0, 0.0)
+        controller.force(state, paper_ref(0.0, 0.0))
     # all positive → all σe>0 (pattern 15); all negative → σ<0, e<0 → 15 again;
     # mixed → a different pattern: one switch
     assert controller.switches == 1
@@ -50,7 +55,7 @@ def test_switch_counter_counts_changes_of_the_gain_pattern():
 def test_law_matches_a_vectorised_evaluation_of_eq9_to_eq12(default_config, state, x_d, v_d):
     design = design_vsc(default_config)
     controller = VSCController(design, force_limit=1e12, converter=SetpointConverter(1e5, 1e3, 1e-3))
-    u = controller.force(state, x_d, v_d)
+    u = controller.force(state, paper_ref(x_d, v_d))
     E = np.array(state) - np.array([x_d, x_d, v_d, v_d])
     sigma = design.S @ E
     K = np.where(sigma * E > 0, design.alpha, design.beta)
@@ -74,7 +79,66 @@ def test_eq13_setpoint_makes_the_pd_law_produce_the_commanded_force(u, x1, x1_pr
 def test_step_returns_force_and_setpoint_and_uses_the_drive_encoder_for_eq13():
     controller = VSCController(HAND_DESIGN, 100.0, SetpointConverter(1e5, 1e3, 1e-3))
     controller.reset(0.0)
-    u, r = controller.step([0.002, 0.001, 0.01, -0.02], 0.0015, 0.0, x1_drive=0.0021)
+    u, r = controller.step([0.002, 0.001, 0.01, -0.02], paper_ref(0.0015, 0.0), x1_drive=0.0021)
     reference = SetpointConverter(1e5, 1e3, 1e-3)
     reference.reset(0.0)
     assert (u, r) == (pytest.approx(-0.065), pytest.approx(reference(-0.065, 0.0021)))
+
+
+def test_reaching_rate_adds_one_minus_lambda_sigma_over_sb_and_feedforward():
+    """u = F_ff + K E + (1 − λ) σ / SB; λ = 1 is the paper's law."""
+    state, ref = [0.002, 0.001, 0.01, -0.02], paper_ref(0.0015, 0.0)
+    paper = VSCController(HAND_DESIGN, 100.0, SetpointConverter(1e5, 1e3, 1e-3))
+    ours = VSCController(HAND_DESIGN, 100.0, SetpointConverter(1e5, 1e3, 1e-3), reaching_rate=0.3)
+    u_paper = paper.force(state, ref)
+    u_ours = ours.force(state, ref, f_ff=2.0)
+    assert u_ours == pytest.approx(u_paper + 2.0 + 0.7 * 0.0025 / 0.25, abs=1e-12)
+
+
+def test_reaching_rate_outside_zero_one_is_refused():
+    with pytest.raises(ValueError, match="reaching_rate"):
+        VSCController(HAND_DESIGN, 100.0, SetpointConverter(1e5, 1e3, 1e-3), reaching_rate=0.0)
+
+
+def test_reaching_law_makes_sigma_decay_geometrically_on_the_design_model(default_config):
+    """On the design model, σ(k+1) = (1 − λ) σ(k) + switching term (ε SB ‖E‖₁)."""
+    design = design_vsc(default_config)
+    lam = 0.3
+    controller = VSCController(design, 1e12, SetpointConverter(1e5, 1e3, 1e-3), reaching_rate=lam)
+    Ad, Bd = design.discrete.Ad, design.discrete.Bd[:, 0]
+    E = np.array([1e-4, 2e-4, 1e-3, -1e-3])
+    u = controller.force(tuple(E), (0.0, 0.0, 0.0, 0.0))
+    sigma, sigma_next = design.S @ E, design.S @ (Ad @ E + Bd * u)
+    switching = design.gains.eps * abs(design.SB) * np.abs(E).sum()
+    assert abs(sigma_next - (1 - lam) * sigma) == pytest.approx(switching, rel=1e-6)
+
+
+def test_setpoint_resolution_rounds_and_remembers_the_rounded_value():
+    converter = SetpointConverter(1.5e5, 1200.0, 1e-3, resolution=1e-6)
+    converter.reset(0.0)
+    r = converter(10.0, 0.0)
+    assert r == pytest.approx(round(r / 1e-6) * 1e-6, abs=1e-18)
+    assert converter.r_prev == r
+    # rounding errors do not accumulate: the force implied by the sent values
+    # stays within one quantum's worth of (kp + Kd) of the command
+    x1_prev = 0.0
+    for u in (10.0, 20.0, -5.0, 30.0):
+        r_prev = converter.r_prev
+        r = converter(u, 0.0)
+        assert abs(converter.force(r, r_prev, 0.0, x1_prev) - u) <= 0.5e-6 * (1.5e5 + 1.2e6) + 1e-9
+
+
+def test_lqr_controller_is_minus_k_times_the_error_plus_feedforward():
+    from rasidctl.control import LQRController
+
+    controller = LQRController([1.0, 2.0, 3.0, 4.0], 100.0, SetpointConverter(1e5, 1e3, 1e-3))
+    u = controller.force([0.1, 0.2, 0.3, 0.4], (0.0, 0.1, 0.0, 0.0), f_ff=1.0)
+    assert u == pytest.approx(1.0 - (0.1 + 0.2 + 0.9 + 1.6))
+
+
+def test_pd_baseline_sends_the_tip_reference_as_the_setpoint():
+    from rasidctl.control import PDPassThrough
+
+    pd = PDPassThrough(1.5e5, 100.0)
+    u, r = pd.step([0.0, 0.0, 0.0, 0.0], (0.0001, 0.0002, 0.0, 0.0))
+    assert r == 0.0002 and u == pytest.approx(30.0)
