@@ -112,8 +112,3 @@ def test_surface_that_leaves_the_position_mode_marginal_exits_with_the_design_co
     assert code == 3
     assert err.startswith("rasidctl design: error: the sliding-mode dynamics")
     assert len(err.strip().splitlines()) == 1
-
-
-def test_rasid_sim_says_not_yet_implemented_with_exit_code_2():
-    proc = subprocess.run([sys.executable, "-m", "sim_device.cli"], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "not yet implemented" in proc.stderr

@@ -1,0 +1,62 @@
+# rasid-sim defaults. SI units everywhere (m, kg, s, rad, N); device units only
+# on the wire. `rasid-sim --config FILE` overrides these key by key; unknown
+# keys and bad values are refused (exit 2) naming the key path.
+
+seed: 1                   # master seed of every random stream (noise, jitter, faults)
+
+plant:                    # the TRUE machine (default: paper Table 1)
+  m1: 8.0                 # base mass [kg]
+  m2: 2.55                # beam + tip mass [kg]
+  L: 0.526                # pivot to tip [m]
+  r: 0.377                # pivot to beam centre of mass [m]
+  I: 0.4367               # beam moment of inertia about its centre of mass [kg m^2]
+  k: 32199.0              # torsional stiffness [N m/rad]
+  b: 9.8863               # torsional damping [N m s/rad]
+  small_angle: false      # true: linearised pendulum (exactly Eq. 4 under ZOH)
+  substeps: 1             # plant integration steps per PD sub-step (>= 1)
+  x1_0: 0.0               # initial base position [m]
+  theta_0: 0.0            # initial beam angle [rad]
+
+drive:
+  tick_rate: 1000         # SENSOR rate [Hz]
+  pd_substeps: 10         # PD sub-steps per tick (10 kHz loop)
+  kp: 150000.0            # PD proportional gain [N/m]
+  kd: 1200.0              # PD derivative gain [N s/m]
+  force_limit: 100.0      # current-mode amplifier clamp [N]
+  encoder_resolution: 1.0e-6   # [m/count]
+  watchdog_ticks: 5       # consecutive ENABLED ticks without a setpoint -> WATCHDOG
+  travel_min: -0.05       # lower travel limit [m]
+  travel_max: 0.15        # upper travel limit [m]
+  stop_decel: 5.0         # controlled stop deceleration [m/s^2]
+  estop_decel: 9.0        # ESTOP deceleration [m/s^2]
+  stop_hold: 0.05         # hold at rest before power-off [s]
+  stop_margin: 1.0e-4     # a stop never ends closer than this to a travel limit [m]
+  status_every: 100       # STATUS period [ticks] (10 Hz)
+  start_tick: 0           # first tick counter value (e.g. 4294966296 to test wrap-around)
+  device_serial: 1
+  device_name: RASIDSIM   # at most 8 ASCII characters
+
+accelerometer:
+  noise_std: 0.04909      # [m/s^2]  (sqrt of Table 2's 2.41e-3)
+  range_g: 4.0            # full scale +/- [g]
+  bits: 16                # ADC bits (scale = range / 2^(bits-1) = 122070 ng/LSB)
+
+camera:
+  rate: 30.0              # [Hz] (0 = no camera)
+  delay: 0.025            # capture -> CAMERA frame [s] (a whole number of ticks)
+  noise_std: 45.06e-6     # [m]  (sqrt of Table 2's 2.03e-9)
+
+usb:
+  latency: 0.002          # drive -> host delay of SENSOR/CAMERA/FAULT/STATUS [s]
+  jitter: 0.0003          # +/- half-width of the latency jitter [s] (realtime only)
+  jitter_dist: uniform    # uniform | normal (std = jitter/2, truncated at +/- jitter)
+  rx_latency: 0.0         # extra host -> drive delay [s] (realtime only)
+
+clock:
+  mode: realtime          # realtime | lockstep
+  lockstep_timeout: 0.05  # lockstep: advance anyway after this wall time [s]
+  spin: 0.0002            # realtime: sleep until this long before a deadline, then spin [s]
+  freeze_threshold: 0.002 # realtime: a tick later than this is an emulator freeze [s]
+  rt_priority: 0          # realtime: SCHED_FIFO priority (0 = normal scheduling)
+
+faults: []                # fault injection: spec strings or mappings, see docs/emulator.md

@@ -1,0 +1,419 @@
+"""The drive: state machine, watchdog, limits and the per-tick function.
+
+Pure: no I/O, no clock. A clock (:mod:`sim_device.clocks`) calls
+:meth:`Drive.receive` for every host message that arrived before tick ``k``
+and then :meth:`Drive.tick`, which advances the drive and the plant by one
+tick and appends the frames of tick ``k`` to a list as ``(message class,
+wire values)`` pairs, in the order docs/protocol.md §9 prescribes: FAULT
+frames of tick k, SENSOR(k), CAMERA frames completed in tick k, STATUS every
+``status_every`` ticks.
+
+Semantics of SENSOR(k) (sampled at the start of tick k)
+-------------------------------------------------------
+* ``encoder_counts`` = ``floor(x1 / res + 0.5)`` (round to nearest).
+* ``accel_raw`` = tip along-track acceleration at the tick start under the
+  force being applied (``x2''`` from the equations of motion) + noise,
+  clipped to the range, in ADC counts.
+* ``force_mn`` = ``F_1``: the PD force of the first sub-step of tick k,
+  after clamping, i.e. the force applied from that instant.
+* ``sp_applied_tick`` / ``sp_for_tick``: tick at which the last accepted
+  setpoint was first used and its ``for_tick`` (0 until SETPOINT_VALID).
+* ``flags``: SETPOINT_VALID, SETPOINT_MISSED (no new setpoint for tick k
+  while ENABLED), FORCE_SATURATED (the clamp acted in (k-1, k]).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from firmware_protocol import (PROTOCOL_VERSION, Camera as CameraMsg, ClearFault, Disable,
+                               DriveState, Enable, Estop, Fault, FaultCode, FaultFlag,
+                               Hello, HelloAck, SensorFlag, Sensor, Setpoint, Status,
+                               answer_hello, tick_delta)
+
+from .config import SimConfig
+from .pd import Servo
+from .plant import Plant
+from .sensors import Accelerometer, Camera, Encoder
+
+__all__ = ["Drive"]
+
+ENABLED = int(DriveState.ENABLED)
+DISABLED = int(DriveState.DISABLED)
+FAULT = int(DriveState.FAULT)
+STOPPING = int(DriveState.STOPPING)
+F_VALID = int(SensorFlag.SETPOINT_VALID)
+F_MISSED = int(SensorFlag.SETPOINT_MISSED)
+F_SAT = int(SensorFlag.FORCE_SATURATED)
+LIMIT_BIT = int(FaultFlag.LIMIT)
+_U32 = 0xFFFFFFFF
+_U16 = 0xFFFF
+
+
+class Drive:
+    """Emulated RASID drive (no I/O).
+
+    Parameters
+    ----------
+    cfg : SimConfig
+        Validated configuration.
+    rng : random.Random, optional
+        Parent of the noise streams (default: seeded from ``cfg.seed``).
+    status_source : callable, optional
+        Returns ``(rx_frames, rx_bytes_invalid, rx_crc_errors,
+        rx_unknown_types, rx_seq_gaps)`` of the link's decoder for STATUS.
+
+    Attributes
+    ----------
+    state : int
+        DriveState.
+    fault_flags : int
+        FaultFlag bits latched.
+    tick_no : int
+        Wire tick of the next tick to run.
+    n : int
+        Ticks run so far.
+    session_open : bool
+        A HELLO has been accepted (the drive streams only then).
+    suspended : bool
+        Set by the clock during an injected stall: no frames out, watchdog
+        paused.
+    row : tuple
+        Ground truth of the last tick: ``(tick, t, x1, x2, v1, v2, theta,
+        force, state, setpoint)``.
+    """
+
+    def __init__(self, cfg: SimConfig, rng: random.Random | None = None,
+                 status_source=None) -> None:
+        self.cfg = cfg
+        d = cfg.drive
+        rng = rng or random.Random(cfg.seed)
+        self.rate = d.tick_rate
+        self.period = 1.0 / d.tick_rate
+        pc = cfg.plant
+        self.plant = Plant(pc.params, self.period / d.pd_substeps, pc.substeps,
+                           pc.small_angle, x1=pc.x1_0, theta=pc.theta_0)
+        self.servo = Servo(d.kp, d.kd, d.force_limit, d.pd_substeps, self.period,
+                           d.encoder_resolution)
+        self.servo.reset_reading(self.plant)
+        self.encoder = Encoder(d.encoder_resolution)
+        self.res = d.encoder_resolution
+        a = cfg.accelerometer
+        self.accel = Accelerometer(a.noise_std, a.range_g, a.bits,
+                                   random.Random(rng.getrandbits(64)))
+        c = cfg.camera
+        self.camera = Camera(c.rate, d.tick_rate, cfg.camera_delay_ticks, c.noise_std,
+                             random.Random(rng.getrandbits(64)))
+        self.tmin = int(round(d.travel_min / d.encoder_resolution))
+        self.tmax = int(round(d.travel_max / d.encoder_resolution))
+        self.stop_lo = d.travel_min + d.stop_margin
+        self.stop_hi = d.travel_max - d.stop_margin
+        if self.stop_lo > self.stop_hi:
+            self.stop_lo = self.stop_hi = 0.5 * (d.travel_min + d.travel_max)
+        self.wd = d.watchdog_ticks
+        self.status_every = d.status_every
+        self.status_source = status_source
+        self.nodetect = None   # callable(n) -> bool, set by the clock for fault injection
+        self.template = HelloAck(
+            version_major=PROTOCOL_VERSION.major, version_minor=PROTOCOL_VERSION.minor,
+            accepted=0, session=0, device_serial=d.device_serial,
+            device_name=d.device_name, tick_rate_hz=d.tick_rate,
+            pd_rate_hz=d.tick_rate * d.pd_substeps,
+            encoder_nm_per_count=self.encoder.nm_per_count,
+            accel_ng_per_lsb=self.accel.ng_per_lsb, accel_range_mg=self.accel.range_mg,
+            watchdog_ticks=d.watchdog_ticks, force_limit_mn=int(round(d.force_limit * 1000)),
+            kp_n_per_m=float(d.kp), kd_ns_per_m=float(d.kd),
+            travel_min_counts=self.tmin, travel_max_counts=self.tmax,
+            camera_rate_mhz=self.camera.rate_mhz,
+            camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)))
+        # state machine
+        self.n = 0
+        self.tick_no = d.start_tick
+        self.state = DISABLED
+        self.fault_flags = 0
+        self.session: int | None = None
+        self.session_open = False
+        self.suspended = False
+        self.new_faults: list[tuple[int, int, str]] = []
+        self.pending_sp: tuple[int, int] | None = None
+        self.last_for_tick: int | None = None
+        self.sp_valid = False
+        self.sp_applied = 0
+        self.sp_for = 0
+        self.missed_consec = 0
+        self.just_enabled = False
+        self.prev_count = self.servo.count
+        self.stop_active = False
+        self.stop_decel = d.stop_decel
+        self.stop_pos = 0.0
+        self.stop_v = 0.0
+        self.stop_hold_left = 0
+        self.stop_hold_ticks = int(round(d.stop_hold * d.tick_rate))
+        # counters (STATUS and the exit report)
+        self.missed_setpoints = 0
+        self.late_setpoints = 0
+        self.rejected_commands = 0
+        self.watchdog_trips = 0
+        self.faults_total = 0
+        self.setpoints_applied = 0
+        self.row: tuple = ()
+
+    # ------------------------------------------------------------------
+    # host messages (effective from the next tick)
+    # ------------------------------------------------------------------
+
+    def receive(self, msg) -> HelloAck | None:
+        """Handle one host message that arrived before tick :attr:`tick_no`.
+
+        Returns
+        -------
+        HelloAck or None
+            The answer to a HELLO (to be sent at once), else None.
+        """
+        t = type(msg)
+        if t is Setpoint:
+            self._setpoint(msg)
+        elif t is Hello:
+            return self._hello(msg)
+        elif t is Enable:
+            self._enable(msg)
+        elif t is Disable:
+            if self.state == ENABLED:
+                self._begin_stop(self.cfg.drive.stop_decel)
+        elif t is Estop:
+            self.latch(int(FaultCode.ESTOP), "ESTOP received")
+        elif t is ClearFault:
+            self._clear_fault(msg)
+        else:  # a drive -> host message looped back: not a command
+            self.rejected_commands += 1
+        return None
+
+    def _hello(self, msg: Hello) -> HelloAck:
+        ack = answer_hello(msg, self.template)
+        if ack.accepted:
+            self.session = msg.session
+            self.session_open = True
+            self.pending_sp = None
+            if self.state == ENABLED:
+                self._begin_stop(self.cfg.drive.stop_decel)
+        return ack
+
+    def _enable(self, msg: Enable) -> None:
+        if not self.session_open or msg.session != self.session:
+            self.rejected_commands += 1
+            return
+        if self.state == ENABLED:
+            return
+        if self.state != DISABLED or self.fault_flags:
+            self.rejected_commands += 1
+            return
+        self.state = ENABLED
+        self.just_enabled = True
+        self.sp_valid = False
+        self.sp_applied = self.sp_for = 0
+        self.last_for_tick = None
+        self.pending_sp = None
+        self.missed_consec = 0
+
+    def _clear_fault(self, msg: ClearFault) -> None:
+        if not self.session_open or msg.session != self.session or self.state != FAULT:
+            self.rejected_commands += 1
+            return
+        if self.fault_flags & LIMIT_BIT and not self.tmin <= self.servo.count <= self.tmax:
+            self.rejected_commands += 1   # the cause persists
+            return
+        self.fault_flags = 0
+        self.state = DISABLED
+
+    def _setpoint(self, msg: Setpoint) -> None:
+        if self.state != ENABLED:
+            self.rejected_commands += 1
+            return
+        ft = msg.for_tick
+        age = tick_delta(self.tick_no, ft)
+        if age < 0:
+            self.rejected_commands += 1
+            return
+        if age > self.wd:
+            self.late_setpoints += 1
+            return
+        ref = self.pending_sp[0] if self.pending_sp is not None else self.last_for_tick
+        if ref is not None and tick_delta(ft, ref) <= 0:
+            self.late_setpoints += 1
+            return
+        self.pending_sp = (ft, msg.position_counts)
+
+    # ------------------------------------------------------------------
+    # faults and the controlled stop
+    # ------------------------------------------------------------------
+
+    def latch(self, code: int, detail: str) -> None:
+        """Latch fault ``code`` (once per event) and react (docs/protocol.md §9).
+
+        ENABLED -> controlled stop, then FAULT; DISABLED -> FAULT at once.
+        """
+        bit = 1 << (code - 1)
+        if self.fault_flags & bit:
+            return
+        self.fault_flags |= bit
+        self.faults_total += 1
+        if code == FaultCode.WATCHDOG:
+            self.watchdog_trips += 1
+        self.new_faults.append((self.tick_no, code, detail[:32]))
+        decel = self.cfg.drive.estop_decel if code == FaultCode.ESTOP else self.cfg.drive.stop_decel
+        if self.state == ENABLED:
+            self._begin_stop(decel)
+        elif self.state == STOPPING:
+            if code == FaultCode.ESTOP:
+                self.stop_decel = decel
+        elif self.state == DISABLED:
+            self.state = FAULT
+
+    def inject_fault(self, code: int) -> None:
+        """Fault injection: latch ``code`` as if the hardware reported it."""
+        self.latch(code, f"injected {FaultCode(code).name}")
+
+    def note_freeze(self) -> None:
+        """The emulator itself was frozen (realtime clock): restart the
+        watchdog count so the host is not blamed for the emulator's pause."""
+        self.missed_consec = 0
+
+    def _begin_stop(self, decel: float) -> None:
+        self.state = STOPPING
+        self.stop_active = False
+        self.stop_decel = decel
+
+    def _stop_target(self, cnt: int) -> float | None:
+        """Next end-of-tick target of the controlled stop; None when done."""
+        res = self.res
+        T = self.period
+        if not self.stop_active:
+            self.stop_active = True
+            self.stop_pos = cnt * res
+            self.stop_v = (cnt - self.prev_count) * res * self.rate
+            self.stop_hold_left = self.stop_hold_ticks
+        v = self.stop_v
+        pos = self.stop_pos
+        if v != 0.0:
+            dv = self.stop_decel * T
+            v_new = v - dv if v > dv else (v + dv if v < -dv else 0.0)
+            pos += 0.5 * (v + v_new) * T
+            self.stop_v = v_new
+        elif self.stop_hold_left > 0:
+            self.stop_hold_left -= 1
+        else:
+            self.stop_active = False
+            self.state = FAULT if self.fault_flags else DISABLED
+            return None
+        if pos < self.stop_lo:
+            pos = self.stop_lo
+            self.stop_v = 0.0
+        elif pos > self.stop_hi:
+            pos = self.stop_hi
+            self.stop_v = 0.0
+        self.stop_pos = pos
+        return pos
+
+    # ------------------------------------------------------------------
+    # the tick
+    # ------------------------------------------------------------------
+
+    def tick(self, out: list) -> None:
+        """Run tick :attr:`tick_no`: sample, emit, then integrate to the next tick.
+
+        Parameters
+        ----------
+        out : list
+            Receives ``(message class, wire values tuple)`` for every frame
+            of this tick (nothing before a session, nothing while suspended).
+        """
+        k = self.tick_no
+        n = self.n
+        plant = self.plant
+        servo = self.servo
+        cnt = servo.read_encoder(plant)
+        if self.just_enabled:
+            self.just_enabled = False
+            servo.hold_at(servo.x1q)
+        if (cnt < self.tmin or cnt > self.tmax) and not self.fault_flags & LIMIT_BIT:
+            if cnt > self.tmax:
+                self.latch(2, f"encoder {cnt} > max {self.tmax}")
+            else:
+                self.latch(2, f"encoder {cnt} < min {self.tmin}")
+        flags = 0
+        r_new = None
+        if self.state == ENABLED:
+            sp = self.pending_sp
+            if sp is not None:
+                self.pending_sp = None
+                r_new = sp[1] * self.res
+                self.sp_applied = k
+                self.sp_for = sp[0]
+                self.last_for_tick = sp[0]
+                self.sp_valid = True
+                self.missed_consec = 0
+                self.setpoints_applied += 1
+            else:
+                self.missed_setpoints += 1
+                flags = F_MISSED
+                if not self.suspended:
+                    self.missed_consec += 1
+                    if self.missed_consec >= self.wd:
+                        self.latch(1, f"no setpoint for {self.missed_consec} ticks")
+        state = self.state
+        if state == STOPPING:
+            r_new = self._stop_target(cnt)
+            state = self.state
+        f = servo.command(r_new, state == ENABLED or state == STOPPING)
+        a2, x1, x2, v1, v2 = plant.sample(f)
+        raw = self.accel.sample(a2)
+        th = plant.th
+        cam = self.camera
+        cam.maybe_capture(n, k, x2)
+        if servo.sat:
+            servo.sat = False
+            flags |= F_SAT
+        if self.sp_valid:
+            flags |= F_VALID
+        ff = self.fault_flags
+        if self.session_open and not self.suspended:
+            if self.new_faults:
+                for at, code, detail in self.new_faults:
+                    out.append((Fault, (at, code, ff, detail.encode("ascii", "replace"))))
+                self.new_faults.clear()
+            out.append((Sensor, (k, cnt, raw, state, flags, ff, self.sp_applied, self.sp_for,
+                                 math.floor(f * 1000.0 + 0.5))))
+            if cam.queue and cam.queue[0][0] <= n:
+                nodetect = self.nodetect
+                for ck, tip, idx in cam.due(n):
+                    if nodetect is not None and nodetect(n):
+                        out.append((CameraMsg, (ck, 0, 0, idx)))
+                    else:
+                        out.append((CameraMsg, (ck, tip, 255, idx)))
+            if k % self.status_every == 0:
+                out.append((Status, self._status_values(k)))
+        elif cam.queue and cam.queue[0][0] <= n:
+            cam.due(n)   # frames completed with nobody to send them to
+        self.row = (k, n * self.period, x1, x2, v1, v2, th, f, state, servo.r)
+        servo.integrate(plant)
+        self.prev_count = cnt
+        self.n = n + 1
+        self.tick_no = (k + 1) & _U32
+
+    def _status_values(self, k: int) -> tuple:
+        src = self.status_source() if self.status_source is not None else (0, 0, 0, 0, 0)
+        return (k, src[0] & _U32, src[1] & _U32, src[2] & _U32, src[3] & _U32, src[4] & _U32,
+                self.late_setpoints & _U32, self.missed_setpoints & _U32,
+                self.watchdog_trips & _U16, self.rejected_commands & _U16,
+                self.faults_total & _U16)
+
+    def counters(self) -> dict:
+        """Drive counters for the exit report."""
+        return {"ticks": self.n, "state": DriveState(self.state).name,
+                "fault_flags": self.fault_flags, "setpoints_applied": self.setpoints_applied,
+                "missed_setpoints": self.missed_setpoints,
+                "late_setpoints": self.late_setpoints,
+                "rejected_commands": self.rejected_commands,
+                "watchdog_trips": self.watchdog_trips, "faults_total": self.faults_total,
+                "camera_frames": self.camera.frames}

@@ -1,0 +1,34 @@
+"""Exceptions of the emulated drive.
+
+Everything ``sim_device`` raises on purpose derives from :class:`SimDeviceError`;
+where a builtin describes the failure too, the exception also derives from it.
+"""
+
+from __future__ import annotations
+
+__all__ = ["SimDeviceError", "ConfigError", "FaultSpecError", "LinkError",
+           "HostDisconnected"]
+
+
+class SimDeviceError(Exception):
+    """Root of every exception raised by :mod:`sim_device`."""
+
+
+class ConfigError(SimDeviceError, ValueError):
+    """Bad configuration: unknown key, wrong type or impossible value.
+
+    The message is one line and names the source and the key path, e.g.
+    ``bad.yaml: plant.m2: expected a number > 0 [kg], got -1``.
+    """
+
+
+class FaultSpecError(ConfigError):
+    """A malformed fault-injection spec (``--fault`` or ``faults:`` entry)."""
+
+
+class LinkError(SimDeviceError, OSError):
+    """The pseudo-terminal could not be created or used."""
+
+
+class HostDisconnected(SimDeviceError):
+    """The host closed its end of the pty (EIO / HUP on the master)."""

@@ -1,0 +1,213 @@
+"""The pseudo-terminal the drive serves, and framing of outgoing messages.
+
+The drive owns the pty master; the host opens the slave (``/dev/pts/N``)
+like a serial port. The slave is put in raw mode with termios (no echo, no
+line discipline), so binary frames pass untouched. A pty reports HUP on the
+master while no process has the slave open: before the host first connects
+that only means "nobody yet"; after it, HUP / EIO means the host closed its
+end (:class:`HostDisconnected`).
+
+Framing uses ``firmware_protocol``'s layouts and CRC. :class:`FrameWriter`
+packs ``(message class, wire values)`` pairs with the class's own
+``FRAME_STRUCT`` (what :func:`firmware_protocol.encode_frame` does, without
+building a dataclass per SENSOR frame); a test checks it byte for byte
+against ``encode_frame``.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import termios
+import tty
+from binascii import crc_hqx
+from pathlib import Path
+
+from firmware_protocol.constants import SYNC0, SYNC1
+from firmware_protocol.crc import CRC16_INIT
+
+from .errors import HostDisconnected, LinkError
+
+__all__ = ["FrameWriter", "PtyLink"]
+
+_OUT_CAP = 1 << 20   # bytes held for a host that does not read, beyond: dropped
+
+
+class FrameWriter:
+    """Frames messages with the drive's running sequence number.
+
+    Attributes
+    ----------
+    seq : int
+        Next SEQ (uint16, wraps).
+    frames_out : int
+        Frames framed so far.
+    """
+
+    __slots__ = ("seq", "frames_out")
+
+    def __init__(self, start_seq: int = 0) -> None:
+        self.seq = start_seq & 0xFFFF
+        self.frames_out = 0
+
+    def encode(self, cls, values: tuple) -> bytes:
+        """Frame bytes for message class ``cls`` with wire ``values``."""
+        seq = self.seq
+        body = cls.FRAME_STRUCT.pack(SYNC0, SYNC1, cls.SIZE, cls.TYPE_ID, seq, *values)
+        self.seq = (seq + 1) & 0xFFFF
+        self.frames_out += 1
+        crc = crc_hqx(body, CRC16_INIT)
+        return body + bytes((crc & 0xFF, crc >> 8))
+
+    def encode_message(self, msg) -> bytes:
+        """Frame bytes for a message instance."""
+        return self.encode(type(msg), msg.wire_values())
+
+
+class PtyLink:
+    """Non-blocking pty master with an output buffer.
+
+    Parameters
+    ----------
+    link_path : path, optional
+        Also create this symlink to the slave (removed by :meth:`close`).
+
+    Attributes
+    ----------
+    slave_name : str
+        Path the host opens, e.g. ``/dev/pts/5``.
+    connected : bool
+        The host has opened the slave at least once.
+    bytes_in, bytes_out, bytes_dropped : int
+        Totals (dropped = not accepted by a host that stopped reading).
+
+    Raises
+    ------
+    LinkError
+        The pty or the symlink cannot be created.
+    """
+
+    def __init__(self, link_path: str | Path | None = None) -> None:
+        try:
+            master, slave = os.openpty()
+        except OSError as exc:
+            raise LinkError(f"cannot open a pseudo-terminal: {exc.strerror}") from None
+        try:
+            tty.setraw(slave, termios.TCSANOW)
+            attrs = termios.tcgetattr(slave)
+            attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG
+                          | termios.IEXTEN)
+            termios.tcsetattr(slave, termios.TCSANOW, attrs)
+            self.slave_name = os.ttyname(slave)
+        finally:
+            os.close(slave)
+        os.set_blocking(master, False)
+        self.fd = master
+        self.connected = False
+        self.out = bytearray()
+        self.bytes_in = self.bytes_out = self.bytes_dropped = 0
+        self._poll = select.poll()
+        self._poll.register(master, select.POLLIN)
+        self.link_path: Path | None = None
+        if link_path is not None:
+            p = Path(link_path)
+            try:
+                if p.is_symlink():
+                    p.unlink()
+                elif p.exists():
+                    raise LinkError(f"--pty-link {p}: exists and is not a symlink")
+                p.symlink_to(self.slave_name)
+            except OSError as exc:
+                os.close(master)
+                raise LinkError(f"--pty-link {p}: {exc.strerror or exc}") from None
+            self.link_path = p
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def _host_present(self) -> bool:
+        """Poll once: is the slave open now? Marks :attr:`connected`."""
+        for _fd, ev in self._poll.poll(0):
+            if ev & select.POLLHUP:
+                if self.connected:
+                    raise HostDisconnected("host closed the pty")
+                return False
+        self.connected = True
+        return True
+
+    def wait_readable(self, timeout: float) -> bool:
+        """Block up to ``timeout`` seconds for host bytes (False on timeout).
+
+        Before the host connects this just sleeps (the master is in HUP).
+        """
+        if timeout < 0:
+            timeout = 0.0
+        if not self.connected and not self._host_present():
+            if timeout > 0:
+                select.select([], [], [], timeout)
+            return False
+        r, _, _ = select.select([self.fd], [], [], timeout)
+        return bool(r)
+
+    def read(self) -> bytes:
+        """Whatever the host sent (b"" if nothing)."""
+        if not self.connected and not self._host_present():
+            return b""
+        try:
+            data = os.read(self.fd, 65536)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EIO:
+                raise HostDisconnected("host closed the pty") from None
+            raise
+        if not data:
+            raise HostDisconnected("host closed the pty")
+        self.bytes_in += len(data)
+        return data
+
+    def write(self, data: bytes) -> None:
+        """Queue bytes for the host and push what the pty accepts now."""
+        out = self.out
+        if len(out) + len(data) > _OUT_CAP:
+            self.bytes_dropped += len(data)
+            return
+        out += data
+        self.flush()
+
+    def flush(self) -> None:
+        """Write buffered bytes (non-blocking; the rest stays queued)."""
+        out = self.out
+        if not out:
+            return
+        try:
+            n = os.write(self.fd, out)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.EPIPE):
+                if self.connected:
+                    raise HostDisconnected("host closed the pty") from None
+                self.bytes_dropped += len(out)
+                out.clear()
+                return
+            raise
+        self.bytes_out += n
+        del out[:n]
+
+    def close(self) -> None:
+        """Close the master (the host sees EOF) and remove the symlink."""
+        if self.fd >= 0:
+            try:
+                os.close(self.fd)
+            except OSError:
+                pass
+            self.fd = -1
+        if self.link_path is not None:
+            try:
+                if self.link_path.is_symlink():
+                    self.link_path.unlink()
+            except OSError:
+                pass
+            self.link_path = None
