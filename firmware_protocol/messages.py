@@ -328,9 +328,13 @@ class Setpoint(Message):
 
     ``for_tick`` is the tick of the SENSOR frame the setpoint was computed from;
     the drive echoes it in SENSOR.sp_for_tick once applied, which gives the
-    host the true closed-loop delay. ``force_ff_mn`` is the force the host's
-    law asked for (before Eq. 13); the drive does not apply it in protocol 1.x,
-    it is for logs and diagnostics only.
+    host the true closed-loop delay. ``apply_tick`` schedules the setpoint:
+    it becomes the PD target exactly for the interval starting at that tick
+    (the drive buffers it until then), so USB jitter does not change *when*
+    a setpoint acts; 0 means "from the next tick" (unscheduled).
+    ``force_ff_mn`` is the force the host's law asked for (before Eq. 13);
+    the drive does not apply it in protocol 1.x, it is for logs and
+    diagnostics only.
     """
 
     TYPE_ID: ClassVar[int] = 0x55
@@ -339,6 +343,8 @@ class Setpoint(Message):
     position_counts: int = wire("i", "count", "base position setpoint, encoder counts")
     force_ff_mn: int = wire("i", "mN", "host's commanded force (diagnostic, not applied)",
                             default=0)
+    apply_tick: int = wire("I", "tick", "tick whose interval this target is for; 0 = the next tick",
+                           default=0)
 
 
 @register
@@ -402,7 +408,11 @@ class Sensor(Message):
     Encoder and accelerometer are sampled together at ``tick``. ``force_mn`` is
     the force the amplifier applies at that instant (the PD output after
     clamping, held for the PD sub-step that starts at ``tick``): the host's
-    estimator needs it for the accelerometer's force feedthrough. ``sp_applied_tick`` / ``sp_for_tick`` identify the last applied
+    estimator needs it for the accelerometer's force feedthrough.
+    ``force_mean_mn`` is the mean of the PD sub-step forces over the interval
+    that ended at ``tick``: the input of the host's process model, which the
+    instantaneous force represents badly when the PD's derivative term
+    varies from sub-step to sub-step. ``sp_applied_tick`` / ``sp_for_tick`` identify the last applied
     SETPOINT (the tick it was first used, and its ``for_tick``); both are 0
     until SensorFlag.SETPOINT_VALID is set.
     """
@@ -418,6 +428,8 @@ class Sensor(Message):
     sp_applied_tick: int = wire("I", "tick", "tick at which the last setpoint was first applied")
     sp_for_tick: int = wire("I", "tick", "for_tick of that setpoint")
     force_mn: int = wire("i", "mN", "force applied at the sample instant")
+    force_mean_mn: int = wire("i", "mN", "mean force applied over the interval (tick-1, tick]",
+                              default=0)
 
 
 @register

@@ -381,6 +381,46 @@ class TrajectoryParams:
     presets: Mapping[str, TrajectoryPreset] = _mapping_of(TrajectoryPreset, "named moves")
 
 
+def _travel(value: Any) -> tuple:
+    lo, hi = vector(2, number(), "numbers")(value)
+    if not lo < 0.0 < hi:
+        raise _Invalid("[min, max] with min < 0 < max [m, relative to the start position]")
+    return (lo, hi)
+
+
+@dataclass(frozen=True)
+class RuntimeParams:
+    """The daemon's timeouts, phases and safety limits (SI units)."""
+
+    device: str | None = _spec(optional(lambda v: _nonempty_string(v)), "tty path of the drive")
+    handshake_timeout: float = _spec(number(gt=0.0, unit="s"), "handshake timeout")
+    enable_timeout: float = _spec(number(gt=0.0, unit="s"), "enable timeout")
+    link_timeout: float = _spec(number(gt=0.0, unit="s"), "link-loss timeout")
+    setpoint_lead: int = _spec(integer(ge=1), "ticks from a sample to its setpoint's action")
+    settle: float = _spec(number(ge=0.0, unit="s"), "hold before the trajectory")
+    final_hold: float = _spec(number(ge=0.0, unit="s"), "hold after the trajectory")
+    stop_deceleration: float = _spec(number(gt=0.0, unit="m/s^2"), "controlled-stop deceleration")
+    tip_error_limit: float = _spec(number(gt=0.0, unit="m"), "tip following-error limit")
+    base_error_limit: float = _spec(number(gt=0.0, unit="m"), "base following-error limit")
+    travel: tuple = _spec(_travel, "travel limits relative to the start")
+    speed_limit: float = _spec(number(gt=0.0, unit="m/s"), "base speed limit")
+    saturation_limit: float = _spec(number(gt=0.0, unit="s"), "time at the force limit")
+    outlier_limit: float = _spec(number(gt=0.0, le=1.0), "fraction of outlier ticks")
+    camera_stale: float = _spec(number(gt=0.0, unit="s"), "camera silence limit")
+    camera_stale_policy: str = _spec(choice("warn", "trip"), "what a stale camera does")
+    stats_interval: float = _spec(number(gt=0.0, unit="s"), "stats log interval")
+
+    def _check(self, fail: Callable[[str, str], None]) -> None:
+        if self.setpoint_lead > 16:
+            fail("setpoint_lead", "expected at most 16 ticks (the drive schedules at most 16 ahead)")
+
+
+def _nonempty_string(value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _Invalid("a non-empty path")
+    return value
+
+
 @dataclass(frozen=True)
 class Config:
     """The whole validated configuration."""
@@ -394,6 +434,7 @@ class Config:
     estimator: EstimatorParams = _section(EstimatorParams, "Kalman filter, Table 2")
     sensors: SensorParams = _section(SensorParams, "simulated sensors (level 3)")
     trajectory: TrajectoryParams = _section(TrajectoryParams, "trajectory defaults and presets")
+    runtime: RuntimeParams = _section(RuntimeParams, "the daemon")
 
 
 # --------------------------------------------------------------------------

@@ -66,3 +66,22 @@ trajectory:             # jerk-limited point-to-point motion, repeated
   presets:              # named moves; unset limits fall back to the values above
     55mm:
       distance: 0.055   # m       the paper's 0 <-> 55 mm move
+
+runtime:                # the daemon, rasidctl run (docs/operations.md)
+  device: null          # tty of the drive, e.g. /dev/rasid; null: start the built-in emulator on a pty
+  handshake_timeout: 3.0       # s      HELLO repeated every 100 ms until answered
+  enable_timeout: 1.0          # s      ENABLE until SENSOR reports ENABLED
+  link_timeout: 0.05           # s      no SENSOR frame for this long while enabled: link lost
+  setpoint_lead: 4             # ticks  a setpoint computed from sample k acts at tick k + lead (scheduled)
+  settle: 0.3                  # s      hold before the trajectory (the estimator converges)
+  final_hold: 0.2              # s      hold after the trajectory, before DISABLE
+  stop_deceleration: 5.0       # m/s^2  controlled stop after a trip or a signal
+  tip_error_limit: 0.002       # m      |x2 - x2_d| beyond this: trip
+  base_error_limit: 0.005      # m      |x1 - x1_d| beyond this: trip
+  travel: [-0.02, 0.08]        # m      base position relative to the start position
+  speed_limit: 1.0             # m/s    |x1'| beyond this: trip
+  saturation_limit: 0.25       # s      continuous time at the force limit
+  outlier_limit: 0.5           # fraction of the last 100 ticks with an encoder/accelerometer outlier
+  camera_stale: 0.5            # s      no camera frame for this long while running
+  camera_stale_policy: warn    # warn | trip
+  stats_interval: 1.0          # s      one stats log line per interval

@@ -88,6 +88,16 @@ def discretise(ss: StateSpace, dt: float, method: str) -> DiscreteModel:
     return DiscreteModel(Ad=Ad, Bd=Bd, Cd=Cd, Dd=Dd, dt=dt, method=method, gamma2=gamma2)
 
 
+def zoh(ss: StateSpace, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold ``(Φ, Γ)`` of ``Ẋ = A X + B F`` at ``period`` [s] (one input)."""
+    n = ss.A.shape[0]
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n] = ss.A * period
+    block[:n, n] = ss.B[:, 0] * period
+    expm = scipy.linalg.expm(block)
+    return expm[:n, :n], expm[:n, n]
+
+
 def regular_form_transform(Bd: np.ndarray) -> np.ndarray:
     """The regular-form transformation ``T_r`` with ``T_r Bd = [0; B2]`` (Eq. 6).
 

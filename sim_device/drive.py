@@ -51,6 +51,11 @@ _U32 = 0xFFFFFFFF
 _U16 = 0xFFFF
 
 
+
+#: Scheduled setpoints kept at most, and how far ahead one may be (ticks).
+MAX_SCHEDULED = 16
+MAX_SCHEDULE_AHEAD = 16
+
 class Drive:
     """Emulated RASID drive (no I/O).
 
@@ -137,6 +142,8 @@ class Drive:
         self.suspended = False
         self.new_faults: list[tuple[int, int, str]] = []
         self.pending_sp: tuple[int, int] | None = None
+        self.scheduled: dict[int, tuple[int, int]] = {}  # apply tick -> (for_tick, counts)
+        self.enable_grace = max(50, 10 * d.watchdog_ticks)
         self.last_for_tick: int | None = None
         self.sp_valid = False
         self.sp_applied = 0
@@ -214,6 +221,7 @@ class Drive:
         self.sp_applied = self.sp_for = 0
         self.last_for_tick = None
         self.pending_sp = None
+        self.scheduled.clear()
         self.missed_consec = 0
 
     def _clear_fault(self, msg: ClearFault) -> None:
@@ -237,6 +245,17 @@ class Drive:
             return
         if age > self.wd:
             self.late_setpoints += 1
+            return
+        if msg.apply_tick:
+            # scheduled: the target of exactly the interval starting at apply_tick
+            ahead = tick_delta(msg.apply_tick, self.tick_no)
+            if ahead < 0:
+                self.late_setpoints += 1
+            elif ahead > MAX_SCHEDULE_AHEAD or (len(self.scheduled) >= MAX_SCHEDULED
+                                                 and msg.apply_tick not in self.scheduled):
+                self.rejected_commands += 1
+            else:
+                self.scheduled[msg.apply_tick] = (ft, msg.position_counts)
             return
         ref = self.pending_sp[0] if self.pending_sp is not None else self.last_for_tick
         if ref is not None and tick_delta(ft, ref) <= 0:
@@ -344,9 +363,17 @@ class Drive:
         flags = 0
         r_new = None
         if self.state == ENABLED:
-            sp = self.pending_sp
-            if sp is not None:
+            sp = self.scheduled.pop(k, None) if self.scheduled else None
+            if sp is None:
+                sp = self.pending_sp
                 self.pending_sp = None
+            elif self.pending_sp is not None:
+                self.pending_sp = None  # a scheduled target wins over an unscheduled one
+            if self.scheduled:  # targets for ticks that have passed can never apply
+                for stale in [t for t in self.scheduled if tick_delta(t, k) < 0]:
+                    del self.scheduled[stale]
+                    self.late_setpoints += 1
+            if sp is not None:
                 r_new = sp[1] * self.res
                 self.sp_applied = k
                 self.sp_for = sp[0]
@@ -359,7 +386,10 @@ class Drive:
                 flags = F_MISSED
                 if not self.suspended:
                     self.missed_consec += 1
-                    if self.missed_consec >= self.wd:
+                    # armed by the first applied setpoint; before it a grace
+                    # covers the host's round trip (docs/protocol.md §9)
+                    limit = self.wd if self.sp_valid else self.enable_grace
+                    if self.missed_consec >= limit:
                         self.latch(1, f"no setpoint for {self.missed_consec} ticks")
         state = self.state
         if state == STOPPING:
@@ -383,7 +413,8 @@ class Drive:
                     out.append((Fault, (at, code, ff, detail.encode("ascii", "replace"))))
                 self.new_faults.clear()
             out.append((Sensor, (k, cnt, raw, state, flags, ff, self.sp_applied, self.sp_for,
-                                 math.floor(f * 1000.0 + 0.5))))
+                                 math.floor(f * 1000.0 + 0.5),
+                                 math.floor(servo.force_mean * 1000.0 + 0.5))))
             if cam.queue and cam.queue[0][0] <= n:
                 nodetect = self.nodetect
                 for ck, tip, idx in cam.due(n):

@@ -87,7 +87,7 @@ class Servo:
     """
 
     __slots__ = ("kp", "kd", "kdT", "limit", "n", "t_pd", "res", "inv_res", "r", "r_end",
-                 "dr", "x1q_prev", "x1q", "force", "count", "sat", "powered")
+                 "dr", "x1q_prev", "x1q", "force", "force_mean", "count", "sat", "powered")
 
     def __init__(self, kp: float, kd: float, force_limit: float, substeps: int,
                  tick_period: float, resolution: float) -> None:
@@ -103,6 +103,7 @@ class Servo:
         self.dr = 0.0
         self.x1q_prev = self.x1q = 0.0
         self.force = 0.0
+        self.force_mean = 0.0  # mean sub-step force of the last integrated tick [N]
         self.count = 0
         self.sat = False
         self.powered = False
@@ -197,6 +198,7 @@ class Servo:
         powered = self.powered
         sat = self.sat
         sin, cos, floor = math.sin, math.cos, math.floor
+        total = 0.0
         for j in range(self.n):
             for i in range(nsub):
                 if small:
@@ -218,6 +220,8 @@ class Servo:
                             f = -lim
                             sat = True
                     x1q_prev = x1q
+                if i == 0:
+                    total += f
                 bf = b_F * f
                 if small:
                     g = 0.0
@@ -233,3 +237,4 @@ class Servo:
                 Vc += vc_f * f
         plant.Xc, plant.Vc, plant.th, plant.om, plant.g_prev = Xc, Vc, th, om, gp
         self.r, self.x1q_prev, self.force, self.sat = r, x1q_prev, f, sat
+        self.force_mean = total / self.n

@@ -95,6 +95,10 @@ class Kalman4:
         )
         return xn, Pn
 
+    def predict_mean(self, x: tuple, P: tuple, f_mean: float) -> tuple[tuple, tuple]:
+        """Predict with the *mean* force over the tick held (``Γ1 = g0 + g1``)."""
+        return self.predict(x, P, f_mean, f_mean)
+
     def propagate(self, v: tuple) -> tuple:
         """``Φ v`` (carries a pending camera correction forward)."""
         (f00, f01, f02, f03), (f10, f11, f12, f13), (f20, f21, f22, f23), (f30, f31, f32, f33) = self.phi

@@ -136,6 +136,7 @@ class _Record:
     x: tuple
     P: tuple
     snapshots: tuple = ()  # (pending, v at this tick)
+    force_mean: float | None = None
 
     def corrected_x(self) -> tuple:
         x = self.x
@@ -244,28 +245,43 @@ class MultirateEstimator:
 
     # ----------------------------------------------------------------- 1 kHz
 
-    def step(self, tick: int, encoder: float, accel: float, force: float) -> None:
-        """Fuse one SENSOR sample taken at ``tick`` (see the module docstring)."""
+    def step(self, tick: int, encoder: float, accel: float, force: float, force_mean: float | None = None) -> None:
+        """Fuse one SENSOR sample taken at ``tick`` (see the module docstring).
+
+        ``force`` is the force at the sample instant [N] (accelerometer
+        feedthrough; with no ``force_mean`` also the end point of the linear
+        force model); ``force_mean`` the mean force over the tick that ended
+        at ``tick``, when the drive reports it — the better process input
+        when the force varies inside a tick (a 10 kHz PD on a quantised
+        encoder).
+        """
         tick = int(tick)
         if tick <= self.tick:
             self.stats["stale_sensor"] += 1
             return
         if not math.isfinite(force):
             force = self.force
+        if force_mean is not None and not math.isfinite(force_mean):
+            force_mean = None
         gap = tick - self.tick
         if gap > 1:
             start = self.force
             for i in range(1, gap):
                 self.stats["missing_ticks"] += 1
                 self._advance(self.tick + 1, math.nan, math.nan, start + (force - start) * i / gap, tick)
-        self._advance(tick, float(encoder), float(accel), float(force), tick)
+        self._advance(tick, float(encoder), float(accel), float(force), tick, force_mean)
         self.stats["ticks"] += 1
         self._expire()
 
-    def _advance(self, tick: int, encoder: float, accel: float, force: float, now: int) -> None:
+    def _advance(
+        self, tick: int, encoder: float, accel: float, force: float, now: int, force_mean: float | None = None
+    ) -> None:
         m = self.model
         gate_sq = self.gate_sq
-        x, P = self._kernel.predict(self.x, self.P, self.force, force)
+        if force_mean is None:
+            x, P = self._kernel.predict(self.x, self.P, self.force, force)
+        else:
+            x, P = self._kernel.predict_mean(self.x, self.P, force_mean)
         pending = self._pending
         propagate = self._kernel.propagate
         for p in pending:
@@ -314,7 +330,7 @@ class MultirateEstimator:
             pending.append(_Pending(tick, x[_X2], variance, k, offsets))
         self.x, self.P, self.force, self.tick = x, P, force, tick
         self.history.append(
-            _Record(tick, encoder, accel, force, x, P, tuple((p, p.v) for p in pending) if pending else ())
+            _Record(tick, encoder, accel, force, x, P, tuple((p, p.v) for p in pending) if pending else (), force_mean)
         )
 
     # ---------------------------------------------------------------- camera
@@ -409,7 +425,7 @@ class MultirateEstimator:
         self.stats["replays"] += 1
         for record in records[start + 1 :]:
             self.stats["replayed_ticks"] += 1
-            self._advance(record.tick, record.encoder, record.accel, record.force, now)
+            self._advance(record.tick, record.encoder, record.accel, record.force, now, record.force_mean)
         self._resolve_ready()
 
     def _count(self, outcome: CameraOutcome) -> CameraOutcome:
@@ -418,12 +434,17 @@ class MultirateEstimator:
 
     # ------------------------------------------------------------- prediction
 
-    def predict(self, forces) -> tuple:
-        """``x̂(k + n | k)`` for the forces ``F(k+1) … F(k+n)`` that will act."""
-        kernel = self._kernel
+    def predict(self, forces, mean: bool = False) -> tuple:
+        """``x̂(k + n | k)`` for the forces that will act over the next ``n`` ticks.
+
+        ``forces`` are the forces at the sample instants ``F(k+1) … F(k+n)``
+        (linear in between), or with ``mean=True`` the mean forces of the
+        intervals ``(k, k+1] … (k+n−1, k+n]`` (held).
+        """
+        predict = self._kernel.predict
         x, P = self.x, self.P
         previous = self.force
         for f in forces:
-            x, P = kernel.predict(x, P, previous, f)
+            x, P = predict(x, P, f if mean else previous, f)
             previous = f
         return x

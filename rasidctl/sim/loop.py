@@ -95,15 +95,17 @@ def simulate(
 
 def simulate_estimated(
     controller, plant, estimator, sensors, reference: Reference, rate_hz: float,
-    predict_ticks: int = 0, label: str = "level 3",
+    predict_ticks: int = 0, label: str = "level 3", pd_predictor=None,
 ) -> SimResult:
     """Level 3: the controller acts on the estimator's state, not the truth.
 
     Each tick: the sensors observe the true state and the force acting now;
     the estimator fuses the sample that arrives (``sensor_delay`` ticks old)
     and any camera frames; its estimate is carried forward ``predict_ticks``
-    with the forces commanded meanwhile (the paper's PD model applies
-    ``u(j−1)`` at the sample instant ``j``); the controller computes ``u(k)``
+    — through the drive's PD with the setpoints sent meanwhile when a
+    ``pd_predictor`` is given, else with the forces commanded meanwhile (the
+    paper's PD model applies ``u(j−1)`` at the sample instant ``j``); the
+    controller computes ``u(k)``
     with Eq. 13 on the encoder reading (on the predicted base position when
     delayed), and the plant advances.
     """
@@ -118,18 +120,23 @@ def simulate_estimated(
     state = plant.state
     states, forces, setpoints, estimates = [], [], [], []
     commanded = [0.0] * max(predict_ticks, 1)
+    targets = [x0[0]] * (predict_ticks + 1)
     rows = reference.rows()
     diverged = False
     encoder = x0[0]
     for k in range(n):
-        sample, frames = sensors.observe(k, state, plant.last_force)
+        sample, frames = sensors.observe(k, state, plant.last_force, plant.mean_force)
         if sample is not None:
             estimator.step(*sample)
             encoder = sample[1]
         for capture, tip in frames:
             estimator.add_camera(capture, tip)
-        if predict_ticks:
-            # forces F(k−d+1) … F(k): the paper's PD applies u(j−1) at tick j
+        if predict_ticks and pd_predictor is not None:
+            # through the drive's PD with the targets of the intervals since the sample
+            estimate = pd_predictor.predict(estimator.state, targets[-predict_ticks:], targets[-predict_ticks - 1])
+            x1_drive = estimate[0]
+        elif predict_ticks:
+            # the paper's PD applies u(j−1) at tick j: linear between those
             estimate = estimator.predict(commanded[-predict_ticks:])
             x1_drive = estimate[0]
         else:
@@ -138,6 +145,7 @@ def simulate_estimated(
         ref, f_ff = rows[k]
         u, r = controller.step(estimate, ref, f_ff, x1_drive=x1_drive)
         commanded.append(u)
+        targets.append(r)
         states.append(state)
         estimates.append(estimate)
         forces.append(u)
@@ -190,6 +198,10 @@ def build_plant(config: Config, level: int, true_params: PlantParams | None = No
         cls = ForceInterpolatingPD if pd_model == "paper" else SetpointInterpolatingPD
         return cls(ss, config.pd, period, config.rates.pd_substeps, limit)
     if level == 3:
+        if pd_model == "rasid":  # the drive's PD runs on its quantised encoder
+            return SetpointInterpolatingPD(
+                ss, config.pd, period, config.rates.pd_substeps, limit, config.sensors.encoder_resolution
+            )
         return build_plant(config, 2, true_params, pd_model)
     raise InputError(f"unknown simulation level {level!r}; expected 1, 2 or 3")
 
@@ -218,7 +230,13 @@ def simulate_config(
 
         sensors = SensorModel(config.sensors, config.plant if true_params is None else true_params, rate)
         predict_ticks = int(round(config.estimator.sensor_delay * rate)) if sensors.sensor_delay else 0
+        predictor = None
+        if pd_model == "rasid":
+            from rasidctl.estimator.pd_predictor import PDPredictor
+
+            predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
         return simulate_estimated(
-            law.controller, plant, build_estimator(config), sensors, law.reference, rate, predict_ticks, label
+            law.controller, plant, build_estimator(config), sensors, law.reference, rate, predict_ticks, label,
+            predictor,
         )
     return simulate(law.controller, plant, law.reference, rate, level, label)

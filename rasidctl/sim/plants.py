@@ -4,8 +4,9 @@ Every plant has ``reset(state)`` and ``advance(u, r) -> state``: given the
 controller's force ``u(k)`` [N] and setpoint ``r(k)`` [m] of tick ``k`` it
 returns ``X(k+1) = [x1, x2, ẋ1, ẋ2]`` as a tuple of floats, and keeps
 ``peak_force`` (largest |force| actually applied, N),
-``saturated_substeps`` and ``last_force`` (the force of the last sub-step,
-i.e. the force acting at the sample instant ``k+1`` [N]).
+``saturated_substeps``, ``last_force`` (the force of the last sub-step,
+i.e. the force acting at the sample instant ``k+1`` [N]) and ``mean_force``
+(the mean force over the tick [N]).
 
 Level 2 runs ``N = pd_hz / control_hz`` PD sub-steps per tick.  Each such
 plant has an explicit sub-step implementation (``advance_substeps``, the
@@ -21,20 +22,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from rasidctl.config import PDGains
+from rasidctl.design import zoh
 from rasidctl.model import StateSpace
-
-
-def zoh(ss: StateSpace, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold ``(Φ, Γ)`` of ``Ẋ = A X + B F`` at ``period`` [s]."""
-    n = ss.A.shape[0]
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n] = ss.A * period
-    block[:n, n] = ss.B[:, 0] * period
-    expm = scipy.linalg.expm(block)
-    return expm[:n, :n], expm[:n, n]
 
 
 class DesignModelPlant:
@@ -55,13 +46,13 @@ class DesignModelPlant:
         self.state = tuple(float(v) for v in state)
         self.peak_force = 0.0
         self.saturated_substeps = 0
-        self.last_force = 0.0
+        self.last_force = self.mean_force = 0.0
 
     def advance(self, u: float, r: float) -> tuple:
         (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = self._a
         b0, b1, b2, b3 = self._b
         x1, x2, v1, v2 = self.state
-        self.last_force = u
+        self.last_force = self.mean_force = u
         if abs(u) > self.peak_force:
             self.peak_force = abs(u)
         self.state = (
@@ -106,12 +97,13 @@ class ForceInterpolatingPD:
         self.x1_fine = float(state[0])
         self.peak_force = 0.0
         self.saturated_substeps = 0
-        self.last_force = 0.0
+        self.last_force = self.mean_force = 0.0
 
     def advance_substeps(self, u: float, r: float) -> tuple:
         """Reference implementation: ``N`` explicit PD sub-steps."""
         x = np.array(self.state)
         kp, kd, limit = self.kp, self.kd, self.force_limit
+        total = 0.0
         for j in range(1, self.substeps + 1):
             u_j = self.u_prev + (u - self.u_prev) * j / self.substeps
             x1 = x[0]
@@ -123,7 +115,9 @@ class ForceInterpolatingPD:
                 self.saturated_substeps += 1
             self.peak_force = max(self.peak_force, abs(force))
             x = self.phi @ x + self.gamma * force
+            total += force
         self.last_force = float(force)
+        self.mean_force = total / self.substeps
         self.u_prev = u
         self.state = tuple(float(v) for v in x)
         return self.state
@@ -153,6 +147,8 @@ class ForceInterpolatingPD:
         if peak > self.peak_force:
             self.peak_force = peak
         self.last_force = u  # the last sub-step applies u_N = u(k)
+        n = self.substeps
+        self.mean_force = up + (u - up) * (n + 1) / (2 * n)
         self.state = (
             a00 * x1 + a01 * x2 + a02 * v1 + a03 * v2 + p0 * up + c0 * u,
             a10 * x1 + a11 * x2 + a12 * v1 + a13 * v2 + p1 * up + c1 * u,
@@ -174,30 +170,39 @@ class SetpointInterpolatingPD:
     differs from ``u`` by the PD's own dynamics within the tick.
     """
 
-    def __init__(self, plant: StateSpace, pd: PDGains, period: float, substeps: int, force_limit: float) -> None:
+    def __init__(
+        self, plant: StateSpace, pd: PDGains, period: float, substeps: int, force_limit: float,
+        encoder_resolution: float = 0.0,
+    ) -> None:
         self.substeps = int(substeps)
         self.fine_period = period / self.substeps
         self.phi, self.gamma = zoh(plant, self.fine_period)
         self.kp = pd.kp
         self.kd = pd.kd / self.fine_period
         self.force_limit = float(force_limit)
+        self.encoder_resolution = float(encoder_resolution)
         self.reset((0.0, 0.0, 0.0, 0.0))
         self._lift()
 
     def reset(self, state) -> None:
         self.state = tuple(float(v) for v in state)
         self.r_prev = float(state[0])
-        self.x1_prev_fine = float(state[0])
+        self.x1_prev_fine = self._quantise(float(state[0]))
         self.peak_force = 0.0
         self.saturated_substeps = 0
-        self.last_force = 0.0
+        self.last_force = self.mean_force = 0.0
+
+    def _quantise(self, x1: float) -> float:
+        res = getattr(self, "encoder_resolution", 0.0)
+        return round(x1 / res) * res if res else x1
 
     def _substeps(self, x: np.ndarray, x1_prev: float, r_prev: float, r: float, clamp: bool):
         forces = np.empty(self.substeps)
         r_last = r_prev
+        quantise = self._quantise
         for j in range(1, self.substeps + 1):
             r_j = r_prev + (r - r_prev) * j / self.substeps
-            x1 = x[0]
+            x1 = quantise(x[0]) if clamp else x[0]
             force = self.kp * (r_j - x1) + self.kd * (r_j - r_last - x1 + x1_prev)
             if clamp and abs(force) > self.force_limit:
                 force = math.copysign(self.force_limit, force)
@@ -214,6 +219,7 @@ class SetpointInterpolatingPD:
         )
         self.peak_force = max(self.peak_force, float(np.abs(forces).max()))
         self.last_force = float(forces[-1])
+        self.mean_force = float(forces.mean())
         self.r_prev = r
         self.state = tuple(float(v) for v in x)
         return self.state
@@ -231,7 +237,12 @@ class SetpointInterpolatingPD:
         self._f = np.array(columns_force).T  # N x 7
 
     def advance(self, u: float, r: float) -> tuple:
-        """Lifted map; falls back to the sub-steps in a tick that saturates."""
+        """Lifted map; falls back to the sub-steps in a tick that saturates.
+
+        With a quantised encoder the PD law is not linear: always sub-steps.
+        """
+        if self.encoder_resolution:
+            return self.advance_substeps(u, r)
         w = np.array((*self.state, self.x1_prev_fine, self.r_prev, r))
         forces = self._f @ w
         peak = float(np.abs(forces).max())
@@ -240,6 +251,7 @@ class SetpointInterpolatingPD:
         if peak > self.peak_force:
             self.peak_force = peak
         self.last_force = float(forces[-1])
+        self.mean_force = float(forces.mean())
         z = self._m @ w
         self.x1_prev_fine = float(z[4])
         self.r_prev = r

@@ -42,14 +42,15 @@ class SensorModel:
         f = self.params.camera_hz / self.rate_hz
         return math.floor(tick * f) > math.floor((tick - 1) * f)
 
-    def observe(self, tick: int, state, force: float):
+    def observe(self, tick: int, state, force: float, force_mean: float | None = None):
         """Record tick ``tick``; return what arrives now.
 
         Returns
         -------
         sample : tuple or None
-            ``(sample_tick, encoder [m], accel [m/s²], force [N])`` of the
-            sample that arrives at ``tick`` (``sensor_delay`` ticks old).
+            ``(sample_tick, encoder [m], accel [m/s²], force [N], mean
+            force [N])`` of the sample that arrives at ``tick``
+            (``sensor_delay`` ticks old).
         frames : list of (capture_tick, tip [m])
             Camera frames arriving at ``tick``.
         """
@@ -60,7 +61,7 @@ class SensorModel:
         accel = h[0] * state[0] + h[1] * state[1] + h[2] * state[2] + h[3] * state[3] + self._e * force
         accel += p.accel_noise * self.rng.standard_normal()
         accel = min(max(accel, -p.accel_range), p.accel_range)
-        self._samples.append((tick, encoder, accel, force))
+        self._samples.append((tick, encoder, accel, force, force_mean))
         if self.is_capture(tick):
             tip = state[1] + p.camera_noise * self.rng.standard_normal()
             self._camera.append((tick + self.camera_delay, tick, tip))

@@ -63,7 +63,7 @@ class _CrashingDecoder(FrameDecoder):
 
 class _SlowDecoder(FrameDecoder):
     def feed(self, data):
-        if len(data) > 500:                 # burn 3 ms of CPU
+        if len(data) > 100:                 # burn 3 ms of CPU on all but tiny feeds
             end = time.thread_time() + 0.003
             while time.thread_time() < end:
                 pass

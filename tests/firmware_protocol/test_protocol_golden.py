@@ -64,11 +64,12 @@ def test_stored_frame_parses_by_the_spec_alone(vec):
 
 
 def test_setpoint_vector_matches_a_hand_assembled_frame():
-    # SETPOINT(for_tick=1234, position_counts=55000, force_ff_mn=12500), seq 5,
-    # built field by field from the spec table (all little-endian).
-    body = (b"\xa5\x5a" + bytes([12, 0x55]) + (5).to_bytes(2, "little")
+    # SETPOINT(for_tick=1234, position_counts=55000, force_ff_mn=12500,
+    # apply_tick=0), seq 5, built field by field from the spec table (all
+    # little-endian).
+    body = (b"\xa5\x5a" + bytes([16, 0x55]) + (5).to_bytes(2, "little")
             + (1234).to_bytes(4, "little") + (55000).to_bytes(4, "little", signed=True)
-            + (12500).to_bytes(4, "little", signed=True))
+            + (12500).to_bytes(4, "little", signed=True) + (0).to_bytes(4, "little"))
     expected = body + crc16_bitwise(body).to_bytes(2, "little")
     vec = next(v for v in VECTORS if v.case == "SETPOINT/positive")
     assert vec.frame == expected
@@ -77,9 +78,8 @@ def test_setpoint_vector_matches_a_hand_assembled_frame():
 def test_sensor_vector_field_offsets_match_the_spec_table():
     vec = next(v for v in VECTORS if v.case == "SENSOR/enabled")
     p = vec.frame[6:-2]
-    tick, enc, acc, state, flags, ff, applied, for_tick, force = struct.unpack(
-        "<IiiBBHIIi", p)
-    assert (tick, enc, acc, state, flags, ff, applied, for_tick, force) == tuple(
+    values = struct.unpack("<IiiBBHIIii", p)
+    assert values == tuple(
         vec.fields[k] for k in ("tick", "encoder_counts", "accel_raw", "state", "flags",
                                 "fault_flags", "sp_applied_tick", "sp_for_tick",
-                                "force_mn"))
+                                "force_mn", "force_mean_mn"))

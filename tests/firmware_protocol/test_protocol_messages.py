@@ -30,7 +30,7 @@ def test_bit7_of_the_type_id_is_the_direction():
 def test_payload_sizes_are_the_documented_ones_and_fit_the_global_maximum():
     sizes = {c.NAME: c.SIZE for c in REGISTRY.values()}
     assert sizes == {"HELLO": 8, "ENABLE": 4, "DISABLE": 0, "CLEAR_FAULT": 4,
-                     "SETPOINT": 12, "ESTOP": 0, "HELLO_ACK": 64, "SENSOR": 28,
+                     "SETPOINT": 16, "ESTOP": 0, "HELLO_ACK": 64, "SENSOR": 32,
                      "CAMERA": 12, "FAULT": 40, "STATUS": 40}
     assert max(sizes.values()) == MAX_PAYLOAD
 

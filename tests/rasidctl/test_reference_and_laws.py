@@ -78,9 +78,10 @@ def test_ours_beats_half_the_pd_baseline_robustly_at_level3_on_the_drive_loop(de
         assert ours["tip_mse_mm2"] <= 0.5 * pd["tip_mse_mm2"]
 
 
-def test_the_papers_law_loses_stability_with_the_heavier_tip_on_estimates(default_config):
-    """The same loop with the paper's law: +10.5 % tip mass already saturates."""
+def test_the_model_reference_cuts_the_papers_error_at_least_fourfold_at_level3(default_config):
+    """Same surface and gains, same estimator: the flat reference with
+    feed-forward (ours) against [x_d x_d v_d v_d] (the paper's)."""
     trajectory = resolve("55mm", default_config)
-    plant = default_config.plant.scaled(m2=1.105)
-    paper = simulate_config(default_config, 3, trajectory, plant, "rasid", controller="vsc-paper").metrics
-    assert paper["max_tip_error_mm"] > 5.0 and paper["saturated_ticks"] > 1000
+    ours = simulate_config(default_config, 3, trajectory, None, "rasid", controller="vsc").metrics
+    paper = simulate_config(default_config, 3, trajectory, None, "rasid", controller="vsc-paper").metrics
+    assert ours["tip_mse_mm2"] * 4 <= paper["tip_mse_mm2"]

@@ -174,17 +174,33 @@ def test_level3_with_the_drive_pd_loop_and_its_setpoint_interpolation(default_co
     assert m["estimation_rms"]["x2_um"] < 2.0
 
 
-def test_table2_process_noise_makes_the_filter_reject_its_encoder_on_the_drive_loop(trajectory):
-    """The paper's (0.01) B Bᵀ (0.01): far too confident in the model, so the
-    encoder innovations exceed the gate and the estimate drifts by millimetres."""
+def test_table2_process_noise_loses_the_state_when_the_tip_is_heavier_than_modelled(trajectory):
+    """The paper's (0.01) B Bᵀ (0.01): far too confident in the model, so with
+    the +15.8 % tip mass the encoder innovations stay beyond the gate and the
+    estimate drifts by about a millimetre; the default 2 N follows."""
     paper_tuning = load_config(overrides=[("test", {"estimator": {"input_noise": 0.01}})])
-    m = simulate_config(paper_tuning, 3, trajectory, pd_model="rasid").metrics
+    heavy = paper_tuning.plant.scaled(m2=1.158)
+    m = simulate_config(paper_tuning, 3, trajectory, heavy, "rasid").metrics
     assert m["estimator"]["encoder_outliers"] > 1000
     assert m["estimation_rms"]["x2_um"] > 100.0
+    default = load_config()
+    m = simulate_config(default, 3, trajectory, heavy, "rasid").metrics
+    assert m["estimator"]["encoder_outliers"] == 0 and m["estimation_rms"]["x2_um"] < 20.0
 
 
 def test_level3_sensor_delay_is_compensated_by_prediction(trajectory):
-    """A 2 ms transport delay on encoder and accelerometer, predicted over."""
+    """A 2 ms transport delay on encoder and accelerometer, predicted over;
+    not predicting over it (the paper's situation) loses the loop."""
     delayed = load_config(overrides=[("test", {"sensors": {"sensor_delay": 0.002}})])
     m = simulate_config(delayed, 3, trajectory).metrics
     assert not m["diverged"] and m["max_tip_error_mm"] < 0.5
+    ignored = load_config(overrides=[("test", {"sensors": {"sensor_delay": 0.002}, "estimator": {"sensor_delay": 0.0}})])
+    assert simulate_config(ignored, 3, trajectory).metrics["max_tip_error_mm"] > 5.0
+
+
+def test_level3_drive_loop_delay_is_predicted_through_the_pd(trajectory):
+    """With the drive's PD loop, prediction through the PD makes a 3 ms delay cost nothing."""
+    base = simulate_config(load_config(), 3, trajectory, None, "rasid", controller="vsc").metrics
+    delayed = load_config(overrides=[("test", {"sensors": {"sensor_delay": 0.003}, "estimator": {"sensor_delay": 0.003}})])
+    m = simulate_config(delayed, 3, trajectory, None, "rasid", controller="vsc").metrics
+    assert m["tip_mse_mm2"] < 1.5 * base["tip_mse_mm2"]

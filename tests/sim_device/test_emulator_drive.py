@@ -129,6 +129,8 @@ def test_force_is_clamped_and_flagged():
 
 def test_watchdog_trips_after_n_missed_ticks_stops_then_latches_fault():
     d = enabled()
+    d.receive(Setpoint(for_tick=d.tick_no - 1, position_counts=0))  # arms the watchdog
+    tick(d)
     frames = []
     for _ in range(5):
         frames += tick(d)
@@ -204,3 +206,44 @@ def test_frame_writer_is_byte_identical_to_firmware_protocol_encode_frame():
         frame = w.encode(cls, values)
         assert decode_frame(frame).message == as_msg(cls, values)
     assert len(REGISTRY) == 11
+
+
+def test_watchdog_gives_a_grace_before_the_first_setpoint():
+    d = enabled()  # one tick already ran without a setpoint
+    for _ in range(d.enable_grace - 2):
+        tick(d)
+    assert d.state == DriveState.ENABLED  # the host's round trip is not a fault
+    frames = tick(d)
+    assert any(c is Fault for c, _ in frames)
+
+
+def test_a_scheduled_setpoint_acts_exactly_at_its_apply_tick():
+    d = enabled()
+    target = d.tick_no + 3
+    d.receive(Setpoint(for_tick=d.tick_no - 1, position_counts=40, apply_tick=target))
+    applied = []
+    for _ in range(5):
+        k = d.tick_no
+        s = sensor(tick(d))
+        applied.append((k, s.sp_applied_tick, s.sp_for_tick))
+    assert [a for k, a, f in applied if a] == [target, target]  # first used at target, then held
+    assert applied[2][1] == 0 and applied[3][1] == target
+
+
+def test_a_scheduled_setpoint_for_a_past_tick_is_discarded_as_late():
+    d = enabled()
+    tick(d)
+    before = d.late_setpoints
+    d.receive(Setpoint(for_tick=d.tick_no - 2, position_counts=40, apply_tick=d.tick_no - 1))
+    assert d.late_setpoints == before + 1
+    d.receive(Setpoint(for_tick=d.tick_no - 2, position_counts=40, apply_tick=d.tick_no + 40))
+    assert d.rejected_commands >= 1  # too far ahead
+
+
+def test_sensor_reports_the_mean_force_of_the_last_interval():
+    d = enabled()
+    d.receive(Setpoint(for_tick=d.tick_no - 1, position_counts=50))
+    tick(d)  # the interval with the new target: sub-step forces vary
+    s = sensor(tick(d))
+    assert s.force_mean_mn != 0
+    assert s.force_mean_mn != s.force_mn  # the derivative kick of sub-step 1 is not the mean

@@ -1,0 +1,81 @@
+"""Prediction over the loop delay through the drive's own PD loop.
+
+A setpoint acts ``D`` ticks after the sample it was computed from; over those
+ticks the force is not the host's command but what the drive's 10 kHz PD
+loop makes of the setpoints already scheduled::
+
+    r_j = r(i−1) + (r(i) − r(i−1)) j / N                       (interpolation)
+    F_j = kp (r_j − x1_j) + (kd / T_f)(r_j − r_{j−1} − x1_j + x1_{j−1})
+
+This is linear in ``w = [x1, x2, ẋ1, ẋ2, x1_prev, r(i−1), r(i)]`` (no
+saturation), so one tick of the drive is one exact affine map
+``z(i+1) = M w`` with ``z = [x, x1_prev]`` — computed once by feeding unit
+vectors through the sub-steps (as :class:`rasidctl.sim.plants.SetpointInterpolatingPD`
+does for the simulation).  Predicting ``D`` ticks is ``D`` 5×7 products.
+
+Measured in simulation (level 3, the drive's PD loop, a 3 ms transport
+delay): predicting with the commanded forces instead leaves a prediction
+error that the deadbeat part of the law amplifies (tip MSE 0.023 mm²
+instead of 0.002 mm² without delay); see ``docs/results.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rasidctl.config import PDGains, PlantParams
+from rasidctl.design import zoh
+from rasidctl.model import pendulum_state_space
+
+
+class PDPredictor:
+    """Carries a state estimate forward through the drive's PD loop.
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The (nominal) plant.
+    pd : PDGains
+        The drive's gains (as announced in HELLO_ACK).
+    period : float
+        Tick period [s].
+    substeps : int
+        PD sub-steps per tick.
+    """
+
+    def __init__(self, plant: PlantParams, pd: PDGains, period: float, substeps: int) -> None:
+        ss = pendulum_state_space(plant)
+        self.fine_period = period / substeps
+        phi, gamma = zoh(ss, self.fine_period)
+        kp, kd = pd.kp, pd.kd / self.fine_period
+        columns = []
+        for i in range(7):
+            w = np.zeros(7)
+            w[i] = 1.0
+            x, x1_prev, r_prev, r = w[:4].copy(), w[4], w[5], w[6]
+            r_last = r_prev
+            for j in range(1, substeps + 1):
+                r_j = r_prev + (r - r_prev) * j / substeps
+                force = kp * (r_j - x[0]) + kd * (r_j - r_last - x[0] + x1_prev)
+                r_last, x1_prev = r_j, x[0]
+                x = phi @ x + gamma * force
+            columns.append(np.append(x, x1_prev))
+        M = np.array(columns).T  # 5 x 7
+        self._rows = tuple(tuple(float(v) for v in row) for row in M)
+
+    def predict(self, state, targets, r_prev: float) -> tuple:
+        """``x̂`` after the ticks whose PD targets are ``targets`` (oldest first).
+
+        ``state`` is the estimate at the start of the first of those ticks and
+        ``r_prev`` the target of the tick before it.
+        """
+        x1, x2, v1, v2 = state
+        x1p = x1 - v1 * self.fine_period  # the encoder one sub-step earlier
+        rows = self._rows
+        for r in targets:
+            w = (x1, x2, v1, v2, x1p, r_prev, r)
+            x1, x2, v1, v2, x1p = (
+                sum(a * b for a, b in zip(row, w)) for row in rows
+            )
+            r_prev = r
+        return (x1, x2, v1, v2)

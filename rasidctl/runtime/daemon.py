@@ -1,0 +1,263 @@
+"""``rasidctl run`` from start to exit code.
+
+connect → handshake → constants check → enable → settle → trajectory →
+hold → disable → exit, with a controlled stop on any trip or signal.  Every
+ending names its cause in the log and in the exit code
+(:mod:`rasidctl.exitcodes`), flushes the telemetry and, on a fault, dumps
+the last frames each way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+import math
+import signal
+import sys
+from dataclasses import dataclass, field
+
+from rasidctl import exitcodes
+from rasidctl.config import Config
+from rasidctl.estimator import build_estimator
+from rasidctl.laws import Law
+from rasidctl.logs import get_logger
+from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
+from rasidctl.runtime.errors import RuntimeStop
+from rasidctl.runtime.link import SerialLink
+from rasidctl.runtime.loop import ControlLoop, Phase
+from rasidctl.runtime.session import FrameQueue, check_constants, disable, enable, handshake
+from rasidctl.runtime.telemetry import Recorder
+from rasidctl.runtime.units import DeviceUnits
+
+#: How often the link-loss and camera timers are checked [s].
+TIMER_PERIOD = 0.005
+
+
+@dataclass
+class RunOptions:
+    config: Config
+    law: Law
+    trajectory_name: str
+    device: str | None = None
+    clock: str = "realtime"
+    true_params: list = field(default_factory=list)
+    sim_faults: list = field(default_factory=list)
+    record: str | None = None
+    live_status: bool = False
+    notifier: object | None = None  # sd_notify-like: .ready(), .status(text), .watchdog(), .stopping()
+
+
+@dataclass
+class RunResult:
+    code: int
+    summary: dict
+
+
+def _percentile(values, q):
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    return ordered[min(int(q * len(ordered)), len(ordered) - 1)]
+
+
+async def _run(options: RunOptions) -> RunResult:
+    log = get_logger()
+    config = options.config
+    loop = asyncio.get_running_loop()
+    summary: dict = {"controller": options.law.name, "trajectory": options.trajectory_name, "faults": []}
+    emulator = None
+    link = None
+    recorder = None
+    control = None
+    stop_event = asyncio.Event()
+    signalled: list = []
+
+    def on_signal(name: str) -> None:
+        signalled.append(name)
+        if control is not None and control.started:
+            control.request_stop(name)
+        stop_event.set()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, on_signal, sig.name)
+
+    async def until_stopped(coroutine):
+        """Run a start-up step unless a signal arrives first."""
+        task = asyncio.ensure_future(coroutine)
+        waiter = asyncio.ensure_future(stop_event.wait())
+        done, _ = await asyncio.wait({task, waiter}, return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        if task in done:
+            return task.result()
+        task.cancel()
+        raise RuntimeStop("signal", exitcodes.OK, f"{signalled[0]} before the drive was enabled; nothing moved")
+
+    try:
+        device = options.device or config.runtime.device
+        if device is None:
+            emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults)
+            device = await loop.run_in_executor(None, emulator.start)
+            log.info("emulator started", pty=device, clock=options.clock, true=dict(options.true_params) or None)
+        link = SerialLink(device)
+        link.open()
+        frames = FrameQueue()
+        link.attach(loop, frames.on_frame, frames.on_lost)
+        ack = await until_stopped(handshake(link, frames, config.runtime.handshake_timeout))
+        check_constants(ack, config)
+        units = DeviceUnits.from_hello_ack(ack)
+        log.info("drive connected", device=device, name=ack.device_name, serial=ack.device_serial,
+                 protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
+        if options.record:
+            recorder = Recorder(options.record)
+        # everything the tick needs exists before ENABLE is sent
+        estimator = build_estimator(config)
+        control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None)
+        finished = loop.create_future()
+
+        def on_phase(phase: Phase) -> None:
+            if options.notifier is not None:
+                options.notifier.status(f"phase {phase.value}")
+            if phase == Phase.DONE and not finished.done():
+                finished.set_result(None)
+
+        control.on_phase = on_phase
+
+        def on_enabled(batch, t_rx: float) -> None:
+            control.start(batch[0].message)
+            link.on_frame, link.on_lost = control.on_frames, control.link_lost
+            control.on_frames(batch, t_rx)
+
+        # a full collection takes tens of ms: do it now, then freeze what exists
+        # and collect only young objects in idle time (the stats callback)
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        await until_stopped(enable(link, frames, ack, config.runtime.enable_timeout, on_enabled))
+        if options.notifier is not None:
+            options.notifier.ready()
+        log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=options.law.name,
+                 trajectory=options.trajectory_name, ticks=control.end)
+        if signalled:
+            control.request_stop(signalled[0])
+
+        def timers() -> None:
+            if finished.done():
+                return
+            control.check_timers()
+            if options.notifier is not None and control.trip is None:
+                options.notifier.watchdog()
+            loop.call_later(TIMER_PERIOD, timers)
+
+        def stats() -> None:
+            if finished.done():
+                return
+            line = control.take_stats()
+            gc.collect(0)  # idle time between ticks; gen 0 only
+            if options.live_status:
+                sys.stderr.write(
+                    f"\r{line['phase']:<8} tick {line['ticks']:>7}  x2 {line['x2_mm']:+9.4f} mm  "
+                    f"delay {line['delay_ticks']}  latency p99 {line['reply_latency_us_p99']:7.1f} us  "
+                    f"missed {line['missed_ticks']}  "
+                )
+                sys.stderr.flush()
+            else:
+                log.info("stats", **line)
+            for warning in control.warnings:
+                log.warning("camera", detail=warning)
+            control.warnings.clear()
+            loop.call_later(config.runtime.stats_interval, stats)
+
+        loop.call_later(TIMER_PERIOD, timers)
+        loop.call_later(config.runtime.stats_interval, stats)
+        await finished
+        gc.enable()
+        if options.live_status:
+            sys.stderr.write("\n")
+        # disable the drive (best effort if the link is gone)
+        if link.is_open:
+            link.detach()
+            frames = FrameQueue()
+            link.attach(loop, frames.on_frame, frames.on_lost)
+            if options.notifier is not None:
+                options.notifier.stopping()
+            disabled = await disable(link, frames)
+            if not disabled:
+                log.warning("disable not confirmed by the drive")
+        trip = control.trip
+        if trip is not None:
+            log.error("trip", cause=trip.cause, detail=trip.detail, exit_code=trip.code)
+            for line in link.post_mortem()[-40:]:
+                log.error("post-mortem", frame=line)
+            code, reason = trip.code, f"{trip.cause}: {trip.detail}"
+        elif control.stop_reason is not None:
+            code, reason = exitcodes.OK, f"stopped by {control.stop_reason}"
+        else:
+            code, reason = exitcodes.OK, "trajectory complete"
+        control.take_stats()
+        latencies = control.latency_all
+        summary.update(
+            exit_reason=reason,
+            exit_code=code,
+            ticks=control.ticks,
+            missed_ticks=control.missed_ticks,
+            skipped_frames=control.skipped_frames,
+            delay_ticks=control.delay,
+            reply_latency_us_p50=round(_percentile(latencies, 0.5), 1),
+            reply_latency_us_p99=round(_percentile(latencies, 0.99), 1),
+            peak_force_N=round(control.max_abs_force, 3),
+            faults=control.faults,
+            estimator={k: v for k, v in control.estimator.stats.items() if v},
+            link=link.stats(),
+        )
+        if recorder is not None:
+            recorder.close()
+            summary["telemetry_rows"] = recorder.rows
+            if recorder.error:
+                summary["telemetry_error"] = recorder.error
+        if emulator is not None:
+            link.close()
+            await loop.run_in_executor(None, emulator.stop)
+            truth = emulator.read_truth()
+            if truth is not None:
+                scored = score_on_truth(truth, control.tick0, control.run_start, control.reference, control.x0)
+                summary.update(scored, scored_on="emulator ground truth")
+        return RunResult(code, summary)
+    except RuntimeStop as stop:
+        if stop.code == exitcodes.OK:
+            log.info("stopped", detail=stop.detail)
+        else:
+            log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
+        summary.update(exit_reason=f"{stop.cause}: {stop.detail}", exit_code=stop.code)
+        return RunResult(stop.code, summary)
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.remove_signal_handler(sig)
+        if gc.isenabled() is False:
+            gc.enable()
+        if recorder is not None:
+            recorder.close()
+        if link is not None:
+            link.close()
+        if emulator is not None:
+            emulator.stop()
+            emulator.cleanup()
+
+
+def run(options: RunOptions) -> RunResult:
+    """Run the daemon to completion in a fresh event loop."""
+    return asyncio.run(_run(options))
+
+
+def summary_defaults(summary: dict) -> dict:
+    """The documented ``--json`` keys, present even when a run ended early."""
+    keys = ("max_tip_error_mm", "tip_mse_mm2", "peak_force_N", "ticks", "missed_ticks",
+            "reply_latency_us_p50", "reply_latency_us_p99")
+    out = dict(summary)
+    for key in keys:
+        out.setdefault(key, None)
+    out.setdefault("faults", [])
+    out.setdefault("exit_reason", "unknown")
+    for key, value in list(out.items()):
+        if isinstance(value, float) and math.isnan(value):
+            out[key] = None
+    return out

@@ -1,0 +1,141 @@
+"""The embedded default: run against ``rasid-sim`` on a pty, score on its truth.
+
+With no ``--device``, ``rasidctl run`` starts the emulator as a child process
+(``python -m sim_device``), reads the pty path it prints, drives it, and at
+the end stops it (SIGTERM) and scores the run on the emulator's ground-truth
+file — the true tip position, not the estimate.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from rasidctl import exitcodes
+from rasidctl.runtime.errors import RuntimeStop
+
+
+class EmbeddedEmulator:
+    """A ``rasid-sim`` child process serving a pty."""
+
+    def __init__(self, clock: str = "realtime", true_params=(), faults=(), extra_args=()) -> None:
+        self.clock = clock
+        self.true_params = list(true_params)
+        self.faults = list(faults)
+        self.extra_args = list(extra_args)
+        self._dir = tempfile.TemporaryDirectory(prefix="rasidctl-emulator-")
+        self.truth_path = Path(self._dir.name) / "truth.csv"
+        self.process: subprocess.Popen | None = None
+        self.pty: str | None = None
+        self.stderr_path = Path(self._dir.name) / "rasid-sim.stderr"
+
+    def start(self, timeout: float = 20.0) -> str:
+        """Start the emulator; return the pty path it serves."""
+        args = [sys.executable, "-m", "sim_device", "--clock", self.clock, "--truth", str(self.truth_path)]
+        if self.clock == "lockstep":
+            # a scoring run: the drive waits for every answer (a frozen VM must
+            # not make it skip ticks); a stalled host still trips our link check
+            config = Path(self._dir.name) / "emulator.yaml"
+            config.write_text("clock:\n  lockstep_timeout: 2.0\n")
+            args += ["--config", str(config)]
+        for name, value in self.true_params:
+            args += ["--true", f"{name}={value}"]
+        for fault in self.faults:
+            args += ["--fault", fault]
+        args += self.extra_args
+        self._stderr = self.stderr_path.open("wb")
+        try:
+            self.process = subprocess.Popen(
+                args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._stderr,
+                start_new_session=True,
+            )
+        except OSError as exc:
+            raise RuntimeStop("emulator", exitcodes.EMULATOR, f"cannot start rasid-sim: {exc}") from None
+        import selectors
+
+        with selectors.DefaultSelector() as sel:
+            sel.register(self.process.stdout, selectors.EVENT_READ)
+            if not sel.select(timeout):
+                self.stop()
+                raise RuntimeStop("emulator", exitcodes.EMULATOR, f"rasid-sim printed no pty path within {timeout:g} s")
+        line = self.process.stdout.readline().decode(errors="replace").strip()
+        if not line.startswith("/"):
+            code = self.process.poll()
+            self.stop()
+            raise RuntimeStop(
+                "emulator", exitcodes.EMULATOR,
+                f"rasid-sim did not start (exit {code}): {self.stderr_text().strip() or line or 'no output'}",
+            )
+        self.pty = line
+        return line
+
+    def stderr_text(self) -> str:
+        try:
+            return self.stderr_path.read_text(errors="replace")[-2000:]
+        except OSError:
+            return ""
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGTERM the emulator and wait; returns its exit code."""
+        if self.process is None:
+            return None
+        if self.process.poll() is None:
+            try:
+                os.killpg(self.process.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(5)
+        if self.process.stdout is not None:
+            self.process.stdout.close()
+        self._stderr.close()
+        return self.process.returncode
+
+    def read_truth(self) -> dict[str, np.ndarray] | None:
+        if not self.truth_path.exists():
+            return None
+        with self.truth_path.open(newline="") as handle:
+            reader = csv.reader(handle)
+            header = next(reader, None)
+            rows = [row for row in reader if row]
+        if header is None or not rows:
+            return None
+        data = np.array([[float(v) for v in row] for row in rows if len(row) == len(header)])
+        return {name: data[:, i] for i, name in enumerate(header)}
+
+    def cleanup(self) -> None:
+        self._dir.cleanup()
+
+
+def score_on_truth(truth: dict, tick0: int, run_start: int, reference, x0: float) -> dict:
+    """Tip error of the true tip against the reference over the run and hold.
+
+    ``reference`` is the list of ``(X_d, F_d)`` rows; ``tick0`` the device
+    tick of the first enabled sample; ``run_start`` ticks after it the
+    trajectory begins.
+    """
+    ticks = truth["tick"].astype(np.int64)
+    index = ticks - tick0 - run_start
+    n = len(reference)
+    valid = (index >= 0) & (index < n)
+    if not np.any(valid):
+        return {}
+    x2_ref = np.array([row[0][1] for row in reference]) + x0
+    error = truth["x2"][valid] - x2_ref[index[valid]]
+    return {
+        "max_tip_error_mm": 1e3 * float(np.max(np.abs(error))),
+        "rms_tip_error_mm": 1e3 * float(np.sqrt(np.mean(error**2))),
+        "tip_mse_mm2": 1e6 * float(np.mean(error**2)),
+        "peak_force_N": float(np.max(np.abs(truth["force"][valid]))),
+        "scored_ticks": int(np.count_nonzero(valid)),
+    }

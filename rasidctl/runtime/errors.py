@@ -1,0 +1,24 @@
+"""Why the daemon stops: every cause carries its exit code."""
+
+from __future__ import annotations
+
+from rasidctl import exitcodes
+from rasidctl.errors import RasidctlError
+
+
+class RuntimeStop(RasidctlError):
+    """The daemon must stop; ``cause`` names why, ``code`` is the exit code.
+
+    Raised for bad starts (device, handshake, incompatible drive) and used
+    as the record of a trip during the run.
+    """
+
+    def __init__(self, cause: str, code: int, detail: str) -> None:
+        self.cause = cause
+        self.code = int(code)
+        self.detail = detail
+        super().__init__(f"{cause}: {detail}")
+
+
+def device_error(detail: str) -> RuntimeStop:
+    return RuntimeStop("device", exitcodes.DEVICE, detail)

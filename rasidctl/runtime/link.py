@@ -1,0 +1,184 @@
+"""The serial link to the drive: pyserial for the port, asyncio for the reads.
+
+The port is opened with pyserial (exclusive, raw, non-blocking); its file
+descriptor is watched by the event loop (``loop.add_reader``), so a read
+happens exactly when bytes arrive and the arrival of a SENSOR frame *is* the
+tick — no timer paces the loop.  Each read is fed to the protocol's
+:class:`~firmware_protocol.FrameDecoder` (which never raises) and every
+decoded frame is handed to ``on_frame`` with its receive time.  Writes go
+straight to the descriptor; a write that would block is counted and dropped
+(a setpoint that cannot leave now is useless next tick).
+
+The link keeps the statistics the once-a-second log line reports and a
+post-mortem ring of the last frames in each direction, dumped decoded on a
+fault.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import time
+from collections import deque
+from typing import Callable
+
+import serial
+
+from firmware_protocol import Direction, FrameDecoder, FrameEncoder
+
+from rasidctl.runtime.errors import device_error
+
+#: Frames kept per direction for the post-mortem dump.
+RING_FRAMES = 64
+
+
+class SerialLink:
+    """One open connection to a drive.
+
+    Parameters
+    ----------
+    path : str
+        The tty (``/dev/rasid``, ``/dev/ttyACM0``, a pty slave …).
+    baudrate : int
+        Ignored by USB-CDC devices and ptys; kept for real UARTs.
+    """
+
+    def __init__(self, path: str, baudrate: int = 3_000_000) -> None:
+        self.path = path
+        self.baudrate = baudrate
+        self.decoder = FrameDecoder(direction=Direction.DRIVE_TO_HOST)
+        self.encoder = FrameEncoder()
+        self.on_frame: Callable | None = None
+        self.on_lost: Callable[[str], None] | None = None
+        self.rx_ring: deque = deque(maxlen=RING_FRAMES)
+        self.tx_ring: deque = deque(maxlen=RING_FRAMES)
+        self.bytes_in = 0
+        self.frames_out = 0
+        self.tx_dropped = 0
+        self.lost_reason: str | None = None
+        self._serial: serial.Serial | None = None
+        self._fd: int | None = None
+        self._loop = None
+
+    # ------------------------------------------------------------ open/close
+
+    def open(self) -> None:
+        """Open the port; raise :class:`RuntimeStop` (device) naming the cause."""
+        if not os.path.exists(self.path):
+            raise device_error(f"{self.path}: no such device")
+        try:
+            import stat
+
+            mode = os.stat(self.path).st_mode
+            if not stat.S_ISCHR(mode):
+                raise device_error(f"{self.path}: not a character device (a tty is expected)")
+            self._serial = serial.Serial(
+                self.path, baudrate=self.baudrate, timeout=0, write_timeout=0, exclusive=True
+            )
+        except PermissionError:
+            raise device_error(f"{self.path}: permission denied (is the user in group dialout?)") from None
+        except serial.SerialException as exc:
+            text = str(exc)
+            if "exclusively lock" in text or "Resource temporarily unavailable" in text:
+                raise device_error(f"{self.path}: busy (another process has it open)") from None
+            if "Inappropriate ioctl" in text or "Errno 25" in text:
+                raise device_error(f"{self.path}: not a tty") from None
+            raise device_error(f"{self.path}: cannot open: {text}") from None
+        except OSError as exc:
+            raise device_error(f"{self.path}: cannot open: {exc.strerror or exc}") from None
+        self._fd = self._serial.fileno()
+        os.set_blocking(self._fd, False)
+
+    def attach(self, loop, on_frame: Callable, on_lost: Callable[[str], None]) -> None:
+        """Start delivering frames from the event loop ``loop``."""
+        self.on_frame, self.on_lost, self._loop = on_frame, on_lost, loop
+        loop.add_reader(self._fd, self._readable)
+
+    def detach(self) -> None:
+        if self._loop is not None and self._fd is not None:
+            try:
+                self._loop.remove_reader(self._fd)
+            except (ValueError, OSError):
+                pass
+        self._loop = None
+
+    def close(self) -> None:
+        self.detach()
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except (OSError, serial.SerialException):
+                pass
+        self._serial = None
+        self._fd = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._fd is not None and self.lost_reason is None
+
+    # ------------------------------------------------------------------ I/O
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self._fd, 65536)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            self._lost(f"read failed: {exc.strerror or exc}")
+            return
+        if not data:
+            self._lost("the device closed the connection")
+            return
+        now = time.monotonic()
+        self.bytes_in += len(data)
+        frames = self.decoder.feed(data)
+        if frames:
+            ring = self.rx_ring
+            for frame in frames:
+                ring.append((now, frame))
+            self.on_frame(frames, now)
+
+    def _lost(self, reason: str) -> None:
+        if self.lost_reason is None:
+            self.lost_reason = reason
+            self.detach()
+            if self.on_lost is not None:
+                self.on_lost(reason)
+
+    def send(self, message) -> bool:
+        """Encode and write ``message``; ``False`` if it could not be sent now."""
+        if self._fd is None or self.lost_reason is not None:
+            return False
+        data = self.encoder.encode(message)
+        try:
+            written = os.write(self._fd, data)
+        except BlockingIOError:
+            self.tx_dropped += 1
+            return False
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
+                self._lost(f"write failed: {exc.strerror or exc}")
+            self.tx_dropped += 1
+            return False
+        if written != len(data):  # a partial frame would desynchronise the drive
+            self.tx_dropped += 1
+            return False
+        self.frames_out += 1
+        self.tx_ring.append((time.monotonic(), message))
+        return True
+
+    # --------------------------------------------------------- diagnostics
+
+    def stats(self) -> dict:
+        d = self.decoder.stats().as_dict()
+        d.update(bytes_in=self.bytes_in, frames_out=self.frames_out, tx_dropped=self.tx_dropped)
+        return d
+
+    def post_mortem(self) -> list[str]:
+        """The last frames each way, decoded, oldest first."""
+        lines = []
+        for t, frame in self.rx_ring:
+            lines.append(f"{t:.6f} rx seq={frame.seq} {frame.message.describe()}")
+        for t, message in self.tx_ring:
+            lines.append(f"{t:.6f} tx {message.describe()}")
+        return sorted(lines)

@@ -1,0 +1,437 @@
+"""The device-clocked control loop: one SENSOR frame is one tick.
+
+Every read of the serial port hands its frames to :meth:`ControlLoop.on_frames`
+(the asyncio reader callback — there is no timer pacing the loop).  Per
+tick, for the newest SENSOR frame of the read::
+
+    units → estimator.step (encoder, accelerometer, applied force)
+          → camera frames (fused at their capture tick)
+          → predict over the measured loop delay D with the forces in flight
+          → law.step (VSC / LQR / PD, the same objects the simulations run)
+          → Eq. 13 → SETPOINT(for_tick = sensor tick) → write
+          → safety monitors → telemetry tuple onto the writer's queue
+
+Nothing in the tick logs, allocates beyond a few tuples, or touches a file.
+
+Loop delay: every setpoint is *scheduled* (``apply_tick = k + D`` with
+``D = runtime.setpoint_lead``), so it acts exactly ``D`` ticks after the
+sample it was computed from, whatever the USB jitter; the drive confirms it
+in SENSOR (``sp_applied_tick − sp_for_tick``, logged as
+``measured_delay_ticks``).  The law is given ``x̂(k + D | k)``, predicted
+through the drive's own PD loop with the targets already scheduled
+(:class:`rasidctl.estimator.pd_predictor.PDPredictor`), and the reference
+of tick ``k + D``.  (An unscheduled setpoint
+would act "when it arrives": one tick of jitter then changes the delay, and
+with Eq. 13's large discrete derivative gain that is a force error of
+hundreds of newtons — measured: every law goes unstable in simulation with
+the delay off by one tick.)
+
+Phases: ``settle`` (hold at the start position while the estimator
+converges), ``run`` (the trajectory), ``hold`` (rest at the end), then
+``done``.  A trip or a signal switches to ``stopping``: the setpoint
+decelerates from the estimated base velocity at ``stop_deceleration`` to
+rest and holds, then the loop is ``done`` and the daemon disables the drive.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from enum import Enum
+
+from firmware_protocol import Camera, DriveState, Fault, FaultCode, Sensor, SensorFlag, Setpoint, Status, tick_delta
+
+from rasidctl import exitcodes
+from rasidctl.config import Config
+from rasidctl.estimator.pd_predictor import PDPredictor
+from rasidctl.runtime.errors import RuntimeStop
+from rasidctl.runtime.units import DeviceUnits
+
+#: Window of ticks over which the estimator's outlier rate is judged.
+OUTLIER_WINDOW = 100
+#: After a freeze of this process, how long since the last SENSOR frame the
+#: link-loss check pretends it has been [s].
+TIMER_GRACE = 0.005
+
+
+class Phase(str, Enum):
+    SETTLE = "settle"
+    RUN = "run"
+    HOLD = "hold"
+    STOPPING = "stopping"
+    DONE = "done"
+
+
+PHASE_CODE = {phase: i for i, phase in enumerate(Phase)}
+
+
+class ControlLoop:
+    """The per-tick work of the daemon and its safety monitors.
+
+    Parameters
+    ----------
+    config : Config
+    law : rasidctl.laws.Law
+        Controller and reference (planned from 0; offset to the start position).
+    estimator : MultirateEstimator
+    units : DeviceUnits
+    link : SerialLink
+    record : callable, optional
+        Called with one tuple per tick (the telemetry queue's ``put``).
+    """
+
+    def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None) -> None:
+        self.config = config
+        self.law = law
+        self.controller = law.controller
+        self.reference = law.reference.rows()
+        self.estimator = estimator
+        self.units = units
+        self.link = link
+        self.record = record
+        rt = config.runtime
+        rate = config.rates.control_hz
+        self.rate = rate
+        self.settle_ticks = int(round(rt.settle * rate))
+        self.hold_ticks = int(round(rt.final_hold * rate))
+        self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
+        self.predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
+        self._targets: dict = {}  # apply tick (ours) -> PD target [m] as sent
+        self.trip: RuntimeStop | None = None
+        self.stop_reason: str | None = None
+        self.phase = Phase.SETTLE
+        self.on_phase = None  # callback(phase), e.g. systemd STATUS
+        self.on_done = None  # callback() when phase becomes DONE
+        self.started = False
+        # statistics (aggregated, logged once per interval)
+        self.ticks = 0
+        self.missed_ticks = 0
+        self.skipped_frames = 0
+        self.latencies_us: list = []
+        self.latency_all: list = []
+        self.faults: list = []
+        self.last_status: Status | None = None
+        self.camera_quality_zero = 0
+        self.max_abs_force = 0.0
+        self.measured_delay = 0
+        self.setpoints_missed = 0
+        self.host_freezes = 0
+        self._last_check = time.monotonic()
+        self.last_sensor_time = time.monotonic()
+        self.last_camera_time = time.monotonic()
+        self.camera_stale_warned = False
+        self.warnings: list = []
+        self._saturated_run = 0
+        self._outlier_flags: list = [0] * OUTLIER_WINDOW
+        self._outlier_sum = 0
+        self._outlier_index = 0
+        self._last_outliers = 0
+
+    # --------------------------------------------------------------- start
+
+    def start(self, first: Sensor) -> None:
+        """Begin at the first ENABLED SENSOR frame: the start position is the encoder's."""
+        self.tick0 = first.tick
+        self._raw_tick = first.tick
+        self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
+        self.x0 = self.units.base_position(first.encoder_counts)
+        force = self.units.force(first.force_mn)
+        self.estimator.reset((self.x0, self.x0, 0.0, 0.0), tick=-1, force=force)
+        self._raw_tick = (first.tick - 1) & 0xFFFFFFFF
+        self.controller.reset(self.x0)
+        self._held_target = self.x0  # the drive holds its enable position until a setpoint
+        self._targets.clear()
+        self.run_start = self.settle_ticks
+        self.run_end = self.settle_ticks + len(self.reference)
+        self.end = self.run_end + self.hold_ticks
+        lo, hi = self.config.runtime.travel
+        self.travel = (self.x0 + lo, self.x0 + hi)
+        self.last_sensor_time = self.last_camera_time = self._last_check = time.monotonic()
+        self.t_start = self.last_sensor_time
+        self.started = True
+        self.phase = Phase.SETTLE
+        if self.on_phase is not None:
+            self.on_phase(Phase.SETTLE)
+
+    def _set_phase(self, phase: Phase) -> None:
+        if phase == self.phase:
+            return
+        self.phase = phase
+        if self.on_phase is not None:
+            self.on_phase(phase)
+        if phase == Phase.DONE and self.on_done is not None:
+            self.on_done()
+
+    # ---------------------------------------------------------------- tick
+
+    def on_frames(self, frames, t_rx: float) -> None:
+        """Reader callback: all frames of one read; control on the newest SENSOR."""
+        if self.phase == Phase.DONE:
+            return
+        newest = None
+        for frame in frames:
+            message = frame.message
+            if type(message) is Sensor:
+                if newest is not None:
+                    self.skipped_frames += 1  # answered only the newest of a burst
+                    self._fuse_sensor(newest)
+                newest = message
+            elif type(message) is Camera:
+                self._camera(message)
+            elif type(message) is Fault:
+                self._drive_fault(message)
+            elif type(message) is Status:
+                self.last_status = message
+        if newest is not None:
+            self._fuse_sensor(newest)
+            self._control(newest, t_rx)
+
+    def _unwrap(self, raw: int) -> int:
+        step = tick_delta(raw, self._raw_tick)
+        self._raw_tick = raw
+        return self.tick + step
+
+    def _fuse_sensor(self, msg: Sensor) -> None:
+        tick = self._unwrap(msg.tick)
+        gap = tick - self.tick - 1
+        if gap > 0:
+            self.missed_ticks += gap
+        self.tick = tick
+        units = self.units
+        x1 = units.base_position(msg.encoder_counts)
+        accel = units.tip_acceleration(msg.accel_raw)
+        force = units.force(msg.force_mn)
+        self.estimator.step(tick, x1, accel, force, units.force(msg.force_mean_mn))
+        self.encoder = x1
+        self.applied_force = force
+        if abs(force) > self.max_abs_force:
+            self.max_abs_force = abs(force)
+        if msg.flags & SensorFlag.SETPOINT_VALID:
+            self.measured_delay = tick_delta(msg.sp_applied_tick, msg.sp_for_tick)
+        if msg.flags & SensorFlag.SETPOINT_MISSED and self.phase != Phase.SETTLE:
+            self.setpoints_missed += 1
+        self.ticks += 1
+        self.last_sensor_time = time.monotonic()
+        self.last_msg = msg
+
+    def _camera(self, msg: Camera) -> None:
+        if msg.quality == 0:
+            self.camera_quality_zero += 1
+            return
+        capture = self.tick + tick_delta(msg.capture_tick, self._raw_tick)
+        self.estimator.add_camera(capture, self.units.tip_position(msg.tip_um))
+        self.last_camera_time = time.monotonic()
+        self.camera_stale_warned = False
+
+    def _drive_fault(self, msg: Fault) -> None:
+        try:
+            name = FaultCode(msg.code).name
+        except ValueError:
+            name = f"code {msg.code}"
+        detail = msg.detail.strip() if isinstance(msg.detail, str) else str(msg.detail)
+        self.faults.append(f"{name}: {detail}")
+        self.trip_now(RuntimeStop("drive fault", exitcodes.DRIVE_FAULT, f"{name} — {detail}"), can_command=False)
+
+    def _control(self, msg: Sensor, t_rx: float) -> None:
+        est = self.estimator
+        k = self.tick
+        D = self.delay
+        # the PD targets of intervals k … k+D−1 (scheduled earlier; a tick
+        # without one holds the previous target), through the drive's PD
+        targets_by_tick = self._targets
+        current = targets_by_tick.get(k - 1, self._held_target)
+        r_prev = current
+        targets = []
+        for j in range(k, k + D):
+            current = targets_by_tick.get(j, current)
+            targets.append(current)
+        self._held_target = r_prev
+        state = self.predictor.predict(est.state, targets, r_prev)
+        phase = self.phase
+        if phase == Phase.STOPPING:
+            u, r, ref = self._stop_setpoint(k + D)
+        else:
+            index = k + D - self.run_start
+            (x1d, x2d, v1d, v2d), f_ff = self.reference[min(max(index, 0), len(self.reference) - 1)]
+            x0 = self.x0
+            ref = (x1d + x0, x2d + x0, v1d, v2d)
+            u, r = self.controller.step(state, ref, f_ff, state[0])
+        counts = self.units.setpoint_counts(r)
+        self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, force_ff_mn=self.units.millinewton(u),
+                                apply_tick=(msg.tick + D) & 0xFFFFFFFF or 1))
+        targets_by_tick[k + D] = self.units.base_position(counts)
+        targets_by_tick.pop(k - 2, None)
+        latency = (time.monotonic() - t_rx) * 1e6
+        self.latencies_us.append(latency)
+        if self.record is not None:
+            x = est.state
+            self.record((
+                k / self.rate, msg.tick, ref[1], ref[3], x[0], x[1], x[2], x[3], u, r,
+                PHASE_CODE[phase], D, self.encoder, msg.accel_raw, self.applied_force, msg.flags, latency,
+            ))
+        if phase != Phase.STOPPING:
+            self._monitor(k, ref, u)
+            if k >= self.end:
+                self._set_phase(Phase.DONE)
+            elif k >= self.run_end and phase != Phase.HOLD:
+                self._set_phase(Phase.HOLD)
+            elif self.run_start <= k < self.run_end and phase != Phase.RUN:
+                self._set_phase(Phase.RUN)
+
+    # -------------------------------------------------------------- safety
+
+    def _monitor(self, k: int, ref, u: float) -> None:
+        """Trip on following error, travel, speed, saturation, estimator health."""
+        rt = self.config.runtime
+        x = self.estimator.state
+        # compare the estimate at tick k with the reference of tick k
+        index = min(max(k - self.run_start, 0), len(self.reference) - 1)
+        (x1d, x2d, _, _), _ = self.reference[index]
+        tip_error = x[1] - (x2d + self.x0)
+        base_error = x[0] - (x1d + self.x0)
+        if abs(tip_error) > rt.tip_error_limit:
+            self.trip_now(RuntimeStop("following error", exitcodes.FOLLOWING_ERROR,
+                                      f"tip error {1e3 * tip_error:+.3f} mm beyond ±{1e3 * rt.tip_error_limit:g} mm"))
+        elif abs(base_error) > rt.base_error_limit:
+            self.trip_now(RuntimeStop("following error", exitcodes.FOLLOWING_ERROR,
+                                      f"base error {1e3 * base_error:+.3f} mm beyond ±{1e3 * rt.base_error_limit:g} mm"))
+        elif not self.travel[0] <= x[0] <= self.travel[1]:
+            self.trip_now(RuntimeStop("travel limit", exitcodes.TRAVEL_LIMIT,
+                                      f"base at {1e3 * (x[0] - self.x0):+.2f} mm from the start, outside "
+                                      f"[{1e3 * rt.travel[0]:g}, {1e3 * rt.travel[1]:g}] mm"))
+        elif abs(x[2]) > rt.speed_limit:
+            self.trip_now(RuntimeStop("speed limit", exitcodes.SPEED_LIMIT,
+                                      f"base speed {x[2]:+.3f} m/s beyond ±{rt.speed_limit:g} m/s"))
+        if self.trip is not None:
+            return
+        saturated = abs(u) >= self.config.actuator.force_limit
+        self._saturated_run = self._saturated_run + 1 if saturated else 0
+        if self._saturated_run > rt.saturation_limit * self.rate:
+            self.trip_now(RuntimeStop("force saturation", exitcodes.SATURATION,
+                                      f"force at the {self.config.actuator.force_limit:g} N limit for "
+                                      f"{self._saturated_run / self.rate:.3f} s"))
+            return
+        stats = self.estimator.stats
+        outliers = stats["encoder_outliers"] + stats["accel_outliers"]
+        flag = 1 if outliers != self._last_outliers else 0
+        self._last_outliers = outliers
+        i = self._outlier_index
+        self._outlier_sum += flag - self._outlier_flags[i]
+        self._outlier_flags[i] = flag
+        self._outlier_index = (i + 1) % OUTLIER_WINDOW
+        if not self.estimator.healthy:
+            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR, "the estimate or its covariance is not finite"))
+        elif self._outlier_sum > rt.outlier_limit * OUTLIER_WINDOW:
+            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+                                      f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
+                                      f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"))
+
+    def check_timers(self) -> None:
+        """Called every few ms from the event loop: link loss and stale camera."""
+        if not self.started or self.phase == Phase.DONE:
+            return
+        now = time.monotonic()
+        rt = self.config.runtime
+        late = now - self._last_check
+        self._last_check = now
+        if late > 0.5 * rt.link_timeout:
+            # this process (or the whole VM) was frozen: the silence is ours,
+            # not the link's; frames queued meanwhile arrive in a burst
+            self.host_freezes += 1
+            self.last_sensor_time = max(self.last_sensor_time, now - TIMER_GRACE)
+            return
+        silent = now - self.last_sensor_time
+        if silent > rt.link_timeout:
+            self.trip_now(RuntimeStop("link lost", exitcodes.LINK_LOST,
+                                      f"no SENSOR frame for {1e3 * silent:.0f} ms (limit {1e3 * rt.link_timeout:g} ms)"),
+                          can_command=False)
+            return
+        camera_silent = now - self.last_camera_time
+        if self.phase == Phase.RUN and camera_silent > rt.camera_stale and not self.camera_stale_warned:
+            self.camera_stale_warned = True
+            if rt.camera_stale_policy == "trip":
+                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
+                                          f"no camera frame for {camera_silent:.2f} s"))
+            else:
+                self.warnings.append(f"no camera frame for {camera_silent:.2f} s; continuing on encoder and accelerometer")
+
+    def link_lost(self, reason: str) -> None:
+        self.trip_now(RuntimeStop("link lost", exitcodes.LINK_LOST, reason), can_command=False)
+
+    # --------------------------------------------------------------- stops
+
+    def trip_now(self, stop: RuntimeStop, can_command: bool = True) -> None:
+        """Record the first trip and start the controlled stop (or end at once)."""
+        if self.trip is None and self.stop_reason is None:
+            self.trip = stop
+        self._begin_stop(can_command)
+
+    def request_stop(self, reason: str) -> None:
+        """A signal asked for a controlled stop (exit code 0)."""
+        if self.trip is None and self.stop_reason is None:
+            self.stop_reason = reason
+        if not self.started:
+            self._set_phase(Phase.DONE)
+            return
+        self._begin_stop(True)
+
+    def _begin_stop(self, can_command: bool) -> None:
+        if self.phase in (Phase.STOPPING, Phase.DONE):
+            if not can_command and self.phase == Phase.STOPPING:
+                self._set_phase(Phase.DONE)
+            return
+        if not can_command or not self.started:
+            self._set_phase(Phase.DONE)
+            return
+        x = self.estimator.state
+        self._stop_from = (self.tick, x[0], x[2])
+        self._set_phase(Phase.STOPPING)
+
+    def _stop_setpoint(self, k: int):
+        """Decelerate from the base's position and velocity to rest, then hold."""
+        k0, x_start, v_start = self._stop_from
+        a = self.config.runtime.stop_deceleration
+        t = max(k - k0, 0) / self.rate
+        t_stop = abs(v_start) / a
+        if t < t_stop:
+            r = x_start + v_start * t - math.copysign(0.5 * a * t * t, v_start)
+        else:
+            r = x_start + math.copysign(0.5 * v_start * v_start / a, v_start) if v_start else x_start
+        if t > t_stop + 0.05:
+            self._set_phase(Phase.DONE)
+        x = self.estimator.state
+        u = self.config.pd.kp * (r - x[0])
+        return u, r, (r, r, 0.0, 0.0)
+
+    # --------------------------------------------------------------- stats
+
+    def take_stats(self) -> dict:
+        """Aggregate since the last call (for the once-a-second log line)."""
+        lat = sorted(self.latencies_us)
+        self.latency_all.extend(lat)
+        self.latencies_us = []
+
+        def pct(values, q):
+            return values[min(int(q * len(values)), len(values) - 1)] if values else float("nan")
+
+        x = self.estimator.state if self.started else (math.nan,) * 4
+        stats = {
+            "phase": self.phase.value,
+            "ticks": self.ticks,
+            "missed_ticks": self.missed_ticks,
+            "skipped_frames": self.skipped_frames,
+            "delay_ticks": self.delay,
+            "measured_delay_ticks": self.measured_delay,
+            "drive_missed_setpoints": self.setpoints_missed,
+            "host_freezes": self.host_freezes,
+            "reply_latency_us_p50": round(pct(lat, 0.5), 1),
+            "reply_latency_us_p99": round(pct(lat, 0.99), 1),
+            "x2_mm": round(1e3 * (x[1] - self.x0), 4) if self.started else None,
+        }
+        link = self.link.stats()
+        stats.update({k: link[k] for k in ("crc_errors", "bytes_invalid", "seq_gaps", "tx_dropped") if k in link})
+        est = self.estimator.stats
+        stats.update(camera_fused=est["camera_fused"] + est["camera_replayed"], outliers=est["encoder_outliers"] + est["accel_outliers"])
+        if self.last_status is not None:
+            stats["drive_late_setpoints"] = self.last_status.late_setpoints
+        return stats

@@ -1,0 +1,60 @@
+"""Device units ↔ SI, from the constants the drive announces (HELLO_ACK).
+
+This is the only place that knows the wire's units (docs/protocol.md §3)::
+
+    x1 [m]    = encoder counts · encoder_nm_per_count · 1e-9
+    a  [m/s²] = accel_raw · accel_ng_per_lsb · 1e-9 · 9.80665
+    F  [N]    = force_mn · 1e-3
+    x2 [m]    = tip_um · 1e-6
+    setpoint counts = round(r [m] / (encoder_nm_per_count · 1e-9))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+STANDARD_GRAVITY = 9.80665
+
+
+@dataclass(frozen=True)
+class DeviceUnits:
+    """Scale factors of one drive."""
+
+    metres_per_count: float
+    accel_per_lsb: float  # m/s² per LSB
+    accel_range: float  # m/s²
+    force_limit: float  # N
+    travel_min: float  # m
+    travel_max: float  # m
+
+    @classmethod
+    def from_hello_ack(cls, ack) -> "DeviceUnits":
+        return cls(
+            metres_per_count=ack.encoder_nm_per_count * 1e-9,
+            accel_per_lsb=ack.accel_ng_per_lsb * 1e-9 * STANDARD_GRAVITY,
+            accel_range=ack.accel_range_mg * 1e-3 * STANDARD_GRAVITY,
+            force_limit=ack.force_limit_mn * 1e-3,
+            travel_min=ack.travel_min_counts * ack.encoder_nm_per_count * 1e-9,
+            travel_max=ack.travel_max_counts * ack.encoder_nm_per_count * 1e-9,
+        )
+
+    def base_position(self, counts: int) -> float:
+        return counts * self.metres_per_count
+
+    def tip_acceleration(self, raw: int) -> float:
+        return raw * self.accel_per_lsb
+
+    @staticmethod
+    def force(millinewton: int) -> float:
+        return millinewton * 1e-3
+
+    @staticmethod
+    def tip_position(micrometre: int) -> float:
+        return micrometre * 1e-6
+
+    def setpoint_counts(self, metres: float) -> int:
+        return int(round(metres / self.metres_per_count))
+
+    @staticmethod
+    def millinewton(newton: float) -> int:
+        return int(round(newton * 1000.0))

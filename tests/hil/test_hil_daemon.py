@@ -1,0 +1,165 @@
+"""The daemon against the emulator over a real pty (lockstep clock): runs,
+faults, signals, bad starts."""
+
+from __future__ import annotations
+
+import json
+import os
+import pty
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rasidctl import exitcodes
+from rasidctl.recording import read_csv
+
+LOCKSTEP = ("--clock", "lockstep")
+
+
+def assert_complete_recording(path, minimum_rows=10):
+    data = read_csv(path)
+    assert len(data["tick"]) >= minimum_rows
+    assert all(len(v) == len(data["tick"]) for v in data.values())
+    return data
+
+
+def test_55mm_trajectory_completes_and_the_tip_follows_within_band(daemon, tmp_path):
+    record = tmp_path / "run.csv"
+    code, summary, err = daemon("--trajectory", "55mm", *LOCKSTEP, "--record", str(record))
+    assert code == 0, err[-2000:]
+    assert summary["exit_reason"] == "trajectory complete"
+    assert summary["scored_on"] == "emulator ground truth"
+    assert summary["max_tip_error_mm"] < 1.0
+    assert summary["tip_mse_mm2"] < 0.06
+    assert summary["peak_force_N"] <= 100.0
+    assert summary["missed_ticks"] == 0
+    assert summary["ticks"] > 2500
+    data = assert_complete_recording(record, 2500)
+    assert data["x2"].max() == pytest.approx(0.055, abs=1e-3)  # reached the far end
+
+
+def test_pd_baseline_runs_the_same_trajectory(daemon):
+    code, summary, err = daemon("--trajectory", "55mm", "--cycles", "1", *LOCKSTEP, "--controller", "pd")
+    assert code == 0, err[-2000:]
+    assert 0.2 < summary["max_tip_error_mm"] < 2.0
+
+
+def test_byte_corruption_is_counted_and_survived(daemon):
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "corrupt:rate=0.0005")
+    assert code == 0, err[-2000:]
+    assert summary["link"]["crc_errors"] > 0
+
+
+def test_dropped_sensor_frames_are_counted_as_missed_ticks(daemon):
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "drop:type=SENSOR,rate=0.01")
+    assert code == 0, err[-2000:]
+    assert summary["missed_ticks"] > 0
+
+
+def test_a_stall_beyond_the_link_timeout_trips_link_lost(daemon, tmp_path):
+    record = tmp_path / "run.csv"
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "stall:at=0.6,ms=300",
+                                "--record", str(record))
+    assert code == exitcodes.LINK_LOST, err[-2000:]
+    assert "link lost" in summary["exit_reason"]
+    assert '"event": "trip"' in err and "post-mortem" in err
+    assert_complete_recording(record)
+
+
+def test_a_disconnect_trips_link_lost(daemon, tmp_path):
+    record = tmp_path / "run.csv"
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "disconnect:at=0.8", "--record", str(record))
+    assert code == exitcodes.LINK_LOST, err[-2000:]
+    assert_complete_recording(record)
+
+
+def test_a_drive_fault_trips_with_its_code_and_name(daemon, tmp_path):
+    record = tmp_path / "run.csv"
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "fault:at=0.7,code=OVERCURRENT",
+                                "--record", str(record))
+    assert code == exitcodes.DRIVE_FAULT, err[-2000:]
+    assert any("OVERCURRENT" in fault for fault in summary["faults"])
+    assert_complete_recording(record)
+
+
+def test_a_far_too_heavy_tip_trips_a_safety_monitor_not_a_crash(daemon):
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--controller", "vsc-paper", "--true", "m2=3.6")
+    assert code in (exitcodes.FOLLOWING_ERROR, exitcodes.SATURATION, exitcodes.ESTIMATOR,
+                    exitcodes.TRAVEL_LIMIT, exitcodes.SPEED_LIMIT), (code, summary, err[-2000:])
+    assert "Traceback" not in err
+
+
+def test_sigterm_mid_move_stops_in_a_controlled_way_and_exits_0(tmp_path):
+    record = tmp_path / "run.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rasidctl", "run", "--json", "--clock", "lockstep", "--cycles", "3",
+         "--record", str(record)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # wait until it is moving
+        time.sleep(0.2)
+        if record.exists() and len(record.read_text().splitlines()) > 900:
+            break
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err[-2000:]
+    summary = json.loads(out)
+    assert summary["exit_reason"] == "stopped by SIGTERM"
+    data = assert_complete_recording(record, 900)
+    # the last rows are the controlled stop (phase code of 'stopping' = 3) and at rest
+    assert 3 in set(data["phase"][-50:].astype(int))
+    assert abs(data["v1"][-1]) < 0.05
+
+
+# ---------------------------------------------------------------- bad starts
+
+def test_a_missing_device_is_refused_with_code_10(daemon):
+    code, summary, err = daemon("--device", "/dev/does-not-exist")
+    assert code == exitcodes.DEVICE
+    assert "no such device" in summary["exit_reason"]
+    assert "Traceback" not in err
+
+
+def test_a_regular_file_as_device_is_refused_with_code_10(daemon, tmp_path):
+    path = tmp_path / "not-a-tty"
+    path.write_text("x")
+    code, summary, err = daemon("--device", str(path))
+    assert code == exitcodes.DEVICE and "not a character device" in summary["exit_reason"]
+
+
+def test_a_silent_device_times_out_the_handshake_with_code_11(daemon, tmp_path):
+    master, slave = pty.openpty()
+    try:
+        config = tmp_path / "c.yaml"
+        config.write_text("runtime:\n  handshake_timeout: 0.5\n")
+        code, summary, err = daemon("--device", os.ttyname(slave), "--config", str(config))
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert code == exitcodes.HANDSHAKE_TIMEOUT
+    assert "no HELLO_ACK" in summary["exit_reason"]
+
+
+def test_a_drive_with_other_pd_gains_is_refused_with_code_12(daemon, tmp_path):
+    config = tmp_path / "c.yaml"
+    config.write_text("pd:\n  kp: 120000\n")
+    code, summary, err = daemon("--config", str(config), *LOCKSTEP)
+    assert code == exitcodes.INCOMPATIBLE
+    assert "kp: drive announces 150000 N/m, configuration says 120000 N/m" in summary["exit_reason"]
+
+
+def test_an_invalid_config_is_refused_with_code_2_and_nothing_started(daemon, tmp_path):
+    config = tmp_path / "c.yaml"
+    config.write_text("runtime:\n  link_timeout: -1\n")
+    code, summary, err = daemon("--config", str(config))
+    assert code == exitcodes.USAGE and summary is None
+    assert err.strip().endswith("runtime.link_timeout: expected a number > 0 [s], got -1")
+
+
+def test_emulator_options_with_a_device_are_refused(daemon):
+    code, summary, err = daemon("--device", "/dev/ttyS0", "--true", "m2=3")
+    assert code == exitcodes.USAGE and "emulator only" in err
