@@ -22,6 +22,10 @@ from rasidctl import exitcodes
 from rasidctl.runtime.errors import RuntimeStop
 
 
+#: Watchdog of the embedded emulator in realtime mode [ticks].
+REALTIME_WATCHDOG_TICKS = 20
+
+
 class EmbeddedEmulator:
     """A ``rasid-sim`` child process serving a pty."""
 
@@ -39,12 +43,16 @@ class EmbeddedEmulator:
     def start(self, timeout: float = 20.0) -> str:
         """Start the emulator; return the pty path it serves."""
         args = [sys.executable, "-m", "sim_device", "--clock", self.clock, "--truth", str(self.truth_path)]
+        config = Path(self._dir.name) / "emulator.yaml"
         if self.clock == "lockstep":
             # a scoring run: the drive waits for every answer (a frozen VM must
             # not make it skip ticks); a stalled host still trips our link check
-            config = Path(self._dir.name) / "emulator.yaml"
             config.write_text("clock:\n  lockstep_timeout: 2.0\n")
-            args += ["--config", str(config)]
+        else:
+            # realtime on a shared VM: the machine freezes for tens of ms now and
+            # then (docs/emulator.md); a 20 ms watchdog rides out the common ones
+            config.write_text(f"drive:\n  watchdog_ticks: {REALTIME_WATCHDOG_TICKS}\n")
+        args += ["--config", str(config)]
         for name, value in self.true_params:
             args += ["--true", f"{name}={value}"]
         for fault in self.faults:

@@ -49,6 +49,9 @@ from rasidctl.runtime.units import DeviceUnits
 
 #: Window of ticks over which the estimator's outlier rate is judged.
 OUTLIER_WINDOW = 100
+#: Ticks the drive is ahead of the newest sample we hold (USB latency + 1):
+#: samples older than ``D − ANSWER_MARGIN`` cannot be answered in time.
+ANSWER_MARGIN = 3
 #: After a freeze of this process, how long since the last SENSOR frame the
 #: link-loss check pretends it has been [s].
 TIMER_GRACE = 0.005
@@ -165,26 +168,37 @@ class ControlLoop:
     # ---------------------------------------------------------------- tick
 
     def on_frames(self, frames, t_rx: float) -> None:
-        """Reader callback: all frames of one read; control on the newest SENSOR."""
+        """Reader callback: all frames of one read.
+
+        Normally a read holds one SENSOR frame.  After a stall of this process
+        several arrive at once; every one is fused, and the newest few are
+        answered — their scheduled ticks (``tick + D``) are still ahead of the
+        drive (which is about ``ANSWER_MARGIN`` ticks past the newest sample);
+        older ones could only arrive late.
+        """
         if self.phase == Phase.DONE:
             return
-        newest = None
+        sensors = 0
+        for frame in frames:
+            if type(frame.message) is Sensor:
+                sensors += 1
+        answer_from = sensors - max(1, self.delay - ANSWER_MARGIN)
+        index = 0
         for frame in frames:
             message = frame.message
             if type(message) is Sensor:
-                if newest is not None:
-                    self.skipped_frames += 1  # answered only the newest of a burst
-                    self._fuse_sensor(newest)
-                newest = message
+                self._fuse_sensor(message)
+                if index >= answer_from and self.phase != Phase.DONE:
+                    self._control(message, t_rx)
+                else:
+                    self.skipped_frames += 1
+                index += 1
             elif type(message) is Camera:
                 self._camera(message)
             elif type(message) is Fault:
                 self._drive_fault(message)
             elif type(message) is Status:
                 self.last_status = message
-        if newest is not None:
-            self._fuse_sensor(newest)
-            self._control(newest, t_rx)
 
     def _unwrap(self, raw: int) -> int:
         step = tick_delta(raw, self._raw_tick)
