@@ -89,12 +89,12 @@ def _latency(n: int) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {"codec": [], "pack+unpack": [], "pack+crc+unpack": []}
     clock = time.perf_counter_ns
     for k in range(n):
-        msg = Sensor(k, 27500 + k % 100, -1638, 1, 1, 0, k, k + 1, -99875)
+        msg = Sensor(k, 27500 + k % 100, -1638, 1, 1, 0, k, k + 1, -99875, -97250)
         seq = k & 0xFFFF
         t0 = clock()
         frames = dec.feed(encode_frame(msg, seq))
         t1 = clock()
-        values = (k, 27500 + k % 100, -1638, 1, 1, 0, k, k + 1, -99875)
+        values = (k, 27500 + k % 100, -1638, 1, 1, 0, k, k + 1, -99875, -97250)
         t2 = clock()
         pst.unpack(pst.pack(*values))
         t3 = clock()

@@ -39,7 +39,7 @@ import math
 import time
 from enum import Enum
 
-from firmware_protocol import Camera, DriveState, Fault, FaultCode, Sensor, SensorFlag, Setpoint, Status, tick_delta
+from firmware_protocol import Camera, Fault, FaultCode, Sensor, SensorFlag, Setpoint, Status, tick_delta
 
 from rasidctl import exitcodes
 from rasidctl.config import Config

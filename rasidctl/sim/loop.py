@@ -55,7 +55,6 @@ def simulate(
 ) -> SimResult:
     """Close the loop with perfect state feedback for the whole reference."""
     t = reference.t
-    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
     n = t.size
     x0 = tuple(float(v) for v in reference.state[0])
     plant.reset(x0)
@@ -75,13 +74,21 @@ def simulate(
         if not -DIVERGED_M < state[1] < DIVERGED_M:
             diverged = True
             break
-    recorded = len(states)
-    state_arr = np.full((n, 4), np.inf)
-    state_arr[:recorded] = np.array(states)
-    force_arr = np.full(n, np.nan)
-    force_arr[:recorded] = forces
-    setpoint_arr = np.full(n, np.nan)
-    setpoint_arr[:recorded] = setpoints
+    return _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, level, label)
+
+
+def _padded(rows: list, n: int, width: int | None, fill: float) -> np.ndarray:
+    """``rows`` as an array of ``n`` rows, the unrecorded tail (after a divergence) filled."""
+    out = np.full((n, width) if width else n, fill)
+    out[: len(rows)] = np.array(rows) if rows else fill
+    return out
+
+
+def _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, level, label) -> SimResult:
+    """Arrays and scores of a run (shared by the perfect-feedback and estimated loops)."""
+    n = reference.t.size
+    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
+    state_arr = _padded(states, n, 4, np.inf)
     metrics = tracking_metrics(state_arr[:, 0], state_arr[:, 1], x_d, v_d, rate_hz)
     metrics.update(
         peak_force_N=float(plant.peak_force),
@@ -90,7 +97,10 @@ def simulate(
         diverged=diverged,
         ticks=int(n),
     )
-    return SimResult(t, x_d, v_d, state_arr, force_arr, setpoint_arr, metrics, level, label)
+    return SimResult(
+        reference.t, x_d, v_d, state_arr, _padded(forces, n, None, np.nan), _padded(setpoints, n, None, np.nan),
+        metrics, level, label,
+    )
 
 
 def simulate_estimated(
@@ -110,7 +120,6 @@ def simulate_estimated(
     delayed), and the plant advances.
     """
     t = reference.t
-    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
     n = t.size
     x0 = tuple(float(v) for v in reference.state[0])
     plant.reset(x0)
@@ -154,31 +163,16 @@ def simulate_estimated(
         if not -DIVERGED_M < state[1] < DIVERGED_M or not estimator.healthy:
             diverged = True
             break
-    recorded = len(states)
-    state_arr = np.full((n, 4), np.inf)
-    state_arr[:recorded] = np.array(states)
-    est_arr = np.full((n, 4), np.inf)
-    est_arr[:recorded] = np.array(estimates)
-    force_arr = np.full(n, np.nan)
-    force_arr[:recorded] = forces
-    setpoint_arr = np.full(n, np.nan)
-    setpoint_arr[:recorded] = setpoints
-    metrics = tracking_metrics(state_arr[:, 0], state_arr[:, 1], x_d, v_d, rate_hz)
-    error = est_arr - state_arr
-    rms = np.sqrt(np.mean(error**2, axis=0)) if not diverged else np.full(4, np.inf)
-    metrics.update(
-        peak_force_N=float(plant.peak_force),
-        saturated_ticks=int(controller.saturated_ticks),
-        switches=int(controller.switches),
-        diverged=diverged,
-        ticks=int(n),
+    result = _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, 3, label)
+    est_arr = _padded(estimates, n, 4, np.inf)
+    rms = np.sqrt(np.mean((est_arr - result.state) ** 2, axis=0)) if not diverged else np.full(4, np.inf)
+    result.metrics.update(
         estimation_rms={
             "x1_um": 1e6 * float(rms[0]), "x2_um": 1e6 * float(rms[1]),
             "v1_mm_s": 1e3 * float(rms[2]), "v2_mm_s": 1e3 * float(rms[3]),
         },
         estimator={k: int(v) for k, v in estimator.stats.items()},
     )
-    result = SimResult(t, x_d, v_d, state_arr, force_arr, setpoint_arr, metrics, 3, label)
     result.estimate = est_arr
     return result
 
