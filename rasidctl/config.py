@@ -397,6 +397,7 @@ class RuntimeParams:
     enable_timeout: float = _spec(number(gt=0.0, unit="s"), "enable timeout")
     link_timeout: float = _spec(number(gt=0.0, unit="s"), "link-loss timeout")
     setpoint_lead: int = _spec(integer(ge=1), "ticks from a sample to its setpoint's action")
+    bridge_ticks: int = _spec(integer(ge=0), "provisional planned setpoints beyond the lead")
     settle: float = _spec(number(ge=0.0, unit="s"), "hold before the trajectory")
     final_hold: float = _spec(number(ge=0.0, unit="s"), "hold after the trajectory")
     stop_deceleration: float = _spec(number(gt=0.0, unit="m/s^2"), "controlled-stop deceleration")
@@ -413,6 +414,8 @@ class RuntimeParams:
     def _check(self, fail: Callable[[str, str], None]) -> None:
         if self.setpoint_lead > 16:
             fail("setpoint_lead", "expected at most 16 ticks (the drive schedules at most 16 ahead)")
+        if self.setpoint_lead + self.bridge_ticks > 16:
+            fail("bridge_ticks", "expected setpoint_lead + bridge_ticks <= 16 (the drive schedules at most 16 ahead)")
 
 
 def _nonempty_string(value: Any) -> str:

@@ -73,6 +73,7 @@ runtime:                # the daemon, rasidctl run (docs/operations.md)
   enable_timeout: 1.0          # s      ENABLE until SENSOR reports ENABLED
   link_timeout: 0.05           # s      no SENSOR frame for this long while enabled: link lost
   setpoint_lead: 6             # ticks  a setpoint computed from sample k acts at tick k + lead (scheduled; USB ≈ 3)
+  bridge_ticks: 9              # ticks  also schedule the planned setpoint this far beyond the lead (0: off)
   settle: 0.3                  # s      hold before the trajectory (the estimator converges)
   final_hold: 0.2              # s      hold after the trajectory, before DISABLE
   stop_deceleration: 5.0       # m/s^2  controlled stop after a trip or a signal

@@ -100,6 +100,8 @@ class ControlLoop:
         self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
         self.predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
         self._targets: dict = {}  # apply tick (ours) -> PD target [m] as sent
+        self._bridge: dict = {}  # apply tick -> provisional (planned) target [m]
+        self.bridge_ticks = rt.bridge_ticks
         self.trip: RuntimeStop | None = None
         self.stop_reason: str | None = None
         self.phase = Phase.SETTLE
@@ -144,6 +146,8 @@ class ControlLoop:
         self.controller.reset(self.x0)
         self._held_target = self.x0  # the drive holds its enable position until a setpoint
         self._targets.clear()
+        self._bridge.clear()
+        self._plan = self._planned_setpoints()
         self.run_start = self.settle_ticks
         self.run_end = self.settle_ticks + len(self.reference)
         self.end = self.run_end + self.hold_ticks
@@ -253,11 +257,12 @@ class ControlLoop:
         # the PD targets of intervals k … k+D−1 (scheduled earlier; a tick
         # without one holds the previous target), through the drive's PD
         targets_by_tick = self._targets
-        current = targets_by_tick.get(k - 1, self._held_target)
+        bridge = self._bridge
+        current = targets_by_tick.get(k - 1) or bridge.get(k - 1, self._held_target)
         r_prev = current
         targets = []
         for j in range(k, k + D):
-            current = targets_by_tick.get(j, current)
+            current = targets_by_tick.get(j) or bridge.get(j, current)
             targets.append(current)
         self._held_target = r_prev
         state = self.predictor.predict(est.state, targets, r_prev)
@@ -275,6 +280,17 @@ class ControlLoop:
                                 apply_tick=(msg.tick + D) & 0xFFFFFFFF or 1))
         targets_by_tick[k + D] = self.units.base_position(counts)
         targets_by_tick.pop(k - 2, None)
+        if self.bridge_ticks and phase != Phase.STOPPING:
+            # a provisional target further ahead: the planned trajectory's own
+            # Eq. 13 setpoint. The closed-loop one overwrites it in time; if
+            # this process stalls, the drive follows the plan instead of
+            # holding a stale target (docs/architecture.md, "bridging")
+            ahead = k + D + self.bridge_ticks
+            r_plan = self._plan_setpoint(ahead)
+            counts = self.units.setpoint_counts(r_plan)
+            self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, apply_tick=(msg.tick + D + self.bridge_ticks) & 0xFFFFFFFF or 1))
+            bridge[ahead] = self.units.base_position(counts)
+            bridge.pop(k - 2, None)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
         if self.record is not None:
@@ -291,6 +307,21 @@ class ControlLoop:
                 self._set_phase(Phase.HOLD)
             elif self.run_start <= k < self.run_end and phase != Phase.RUN:
                 self._set_phase(Phase.RUN)
+
+    def _planned_setpoints(self) -> list:
+        """Eq. 13 along the reference itself: the setpoints of a perfect run."""
+        from rasidctl.control import SetpointConverter
+
+        cfg = self.config
+        converter = SetpointConverter(cfg.pd.kp, cfg.pd.kd, cfg.rates.control_period, cfg.control.setpoint_resolution)
+        converter.reset(self.x0)
+        return [converter(f_ff, x1d + self.x0) for (x1d, _, _, _), f_ff in self.reference]
+
+    def _plan_setpoint(self, k: int) -> float:
+        index = k - self.run_start
+        if index < 0:
+            return self.x0
+        return self._plan[min(index, len(self._plan) - 1)]
 
     # -------------------------------------------------------------- safety
 

@@ -247,3 +247,17 @@ def test_sensor_reports_the_mean_force_of_the_last_interval():
     s = sensor(tick(d))
     assert s.force_mean_mn != 0
     assert s.force_mean_mn != s.force_mn  # the derivative kick of sub-step 1 is not the mean
+
+
+def test_a_later_setpoint_for_the_same_apply_tick_replaces_the_provisional_one():
+    d = enabled()
+    target = d.tick_no + 4
+    d.receive(Setpoint(for_tick=d.tick_no - 1, position_counts=10, apply_tick=target))   # provisional
+    tick(d)
+    closed_for = d.tick_no - 1
+    d.receive(Setpoint(for_tick=closed_for, position_counts=25, apply_tick=target))   # closed loop
+    while d.tick_no < target:
+        tick(d)
+    s = sensor(tick(d))
+    assert s.sp_applied_tick == target and s.sp_for_tick == closed_for
+    assert d.servo.r_end == pytest.approx(25e-6)
