@@ -39,6 +39,12 @@ def test_55mm_trajectory_completes_and_the_tip_follows_within_band(daemon, tmp_p
     assert summary["ticks"] > 2500
     data = assert_complete_recording(record, 2500)
     assert data["x2"].max() == pytest.approx(0.055, abs=1e-3)  # reached the far end
+    # the recording draws as a paper-style figure
+    png = tmp_path / "run.png"
+    proc = subprocess.run([sys.executable, "-m", "rasidctl", "plot", str(record), "-o", str(png)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_pd_baseline_runs_the_same_trajectory(daemon):
