@@ -17,191 +17,31 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import math
-import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
-import yaml
 
+from rasidctl.config_values import (
+    Invalid,
+    Parser,
+    choice,
+    describe,
+    integer,
+    nonempty_string,
+    number,
+    optional,
+    travel,
+    vector,
+    weight_matrix,
+    z_poles,
+)
+from rasidctl.config_yaml import parse_yaml, read_yaml_file
 from rasidctl.errors import ConfigError
 
 DEFAULTS_SOURCE = "defaults"
-
-# --------------------------------------------------------------------------
-# Value parsers.  Each takes the raw YAML value and returns the converted one
-# or raises _Invalid with a phrase describing what was expected.
-# --------------------------------------------------------------------------
-
-
-class _Invalid(Exception):
-    """Internal: a value does not match its field; carries the expectation."""
-
-
-Parser = Callable[[Any], Any]
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _real(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _Invalid("a number")
-    number = float(value)
-    if not math.isfinite(number):
-        raise _Invalid("a finite number")
-    return number
-
-
-def number(
-    *, gt: float | None = None, ge: float | None = None, le: float | None = None, unit: str = ""
-) -> Parser:
-    """A finite real number with optional bounds (``gt``, ``ge``, ``le``)."""
-    bounds = []
-    if gt is not None:
-        bounds.append(f"> {gt:g}")
-    if ge is not None:
-        bounds.append(f">= {ge:g}")
-    if le is not None:
-        bounds.append(f"<= {le:g}")
-    expected = "a number" + (" " + " and ".join(bounds) if bounds else "")
-    expected += f" [{unit}]" if unit else ""
-
-    def parse(value: Any) -> float:
-        try:
-            number_ = _real(value)
-        except _Invalid as exc:
-            raise _Invalid(expected if str(exc) == "a number" else str(exc)) from None
-        if (
-            (gt is not None and not number_ > gt)
-            or (ge is not None and not number_ >= ge)
-            or (le is not None and not number_ <= le)
-        ):
-            raise _Invalid(expected)
-        return number_
-
-    return parse
-
-
-def integer(*, ge: int | None = None) -> Parser:
-    """A whole number (YAML int, not bool) with an optional lower bound."""
-    expected = "a whole number" + (f" >= {ge}" if ge is not None else "")
-
-    def parse(value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _Invalid(expected)
-        if ge is not None and value < ge:
-            raise _Invalid(expected)
-        return int(value)
-
-    return parse
-
-
-def choice(*options: str) -> Parser:
-    """One of a fixed set of strings."""
-    expected = "one of " + ", ".join(options)
-
-    def parse(value: Any) -> str:
-        if not isinstance(value, str) or value not in options:
-            raise _Invalid(expected)
-        return value
-
-    return parse
-
-
-def vector(length: int, element: Parser, what: str) -> Parser:
-    """A list of exactly ``length`` elements, each parsed by ``element``."""
-
-    def parse(value: Any) -> tuple:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise _Invalid(f"a list of {length} {what}")
-        out = []
-        for index, item in enumerate(value):
-            try:
-                out.append(element(item))
-            except _Invalid as exc:
-                raise _Invalid(f"element {index}: expected {exc}") from None
-        return tuple(out)
-
-    return parse
-
-
-def optional(inner: Parser) -> Parser:
-    """``null`` or a value accepted by ``inner``."""
-
-    def parse(value: Any) -> Any:
-        return None if value is None else inner(value)
-
-    return parse
-
-
-def _weight_matrix(order: int) -> Parser:
-    """A symmetric positive semi-definite, non-zero weight matrix.
-
-    Accepts the diagonal as a list of ``order`` numbers, or the full matrix as
-    a list of ``order`` rows.  Returned as a tuple of row tuples.
-    """
-    expected = (
-        f"a list of {order} non-negative numbers (the diagonal) or a symmetric "
-        f"positive semi-definite {order}x{order} matrix, not all zero"
-    )
-
-    def parse(value: Any) -> tuple:
-        if not isinstance(value, (list, tuple)) or len(value) != order:
-            raise _Invalid(expected)
-        try:
-            if all(isinstance(row, (list, tuple)) for row in value):
-                rows = [vector(order, _real, "numbers")(row) for row in value]
-                matrix = np.array(rows, dtype=float)
-            else:
-                matrix = np.diag([_real(item) for item in value])
-        except _Invalid:
-            raise _Invalid(expected) from None
-        if not np.allclose(matrix, matrix.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
-            raise _Invalid(expected + " (it is not symmetric)")
-        eig = np.linalg.eigvalsh(matrix)
-        if eig.min() < -1e-12 * max(1.0, abs(eig).max()):
-            raise _Invalid(expected + f" (smallest eigenvalue {eig.min():.3g})")
-        if not np.any(matrix):
-            raise _Invalid(expected + " (it is all zero)")
-        return tuple(tuple(float(x) for x in row) for row in matrix)
-
-    return parse
-
-
-def _z_poles(count: int) -> Parser:
-    """``count`` z-plane poles inside the unit circle, real or as [re, im]."""
-    expected = (
-        f"a list of {count} poles inside the unit circle, each a number or "
-        "[re, im]; complex poles in conjugate pairs"
-    )
-
-    def parse(value: Any) -> tuple:
-        if not isinstance(value, (list, tuple)) or len(value) != count:
-            raise _Invalid(expected)
-        poles = []
-        try:
-            for item in value:
-                if isinstance(item, (list, tuple)):
-                    re, im = vector(2, _real, "numbers")(item)
-                    poles.append(complex(re, im))
-                else:
-                    poles.append(complex(_real(item), 0.0))
-        except _Invalid:
-            raise _Invalid(expected) from None
-        if any(abs(p) >= 1.0 for p in poles):
-            raise _Invalid(expected + " (a pole has |z| >= 1)")
-        if sorted((p.real, p.imag) for p in poles) != sorted((p.real, -p.imag) for p in poles):
-            raise _Invalid(expected + " (complex poles must come in conjugate pairs)")
-        return tuple(poles)
-
-    return parse
-
 
 _REQUIRED = object()
 
@@ -295,12 +135,12 @@ class PDGains:
 class DesignParams:
     """Sliding-surface and switching-gain design settings."""
 
-    q: tuple = _spec(_weight_matrix(3), "state weight Q of the reduced (n-1) system")
+    q: tuple = _spec(weight_matrix(3), "state weight Q of the reduced (n-1) system")
     r: float = _spec(number(gt=0.0), "input weight")
     eps: float = _spec(number(gt=0.0), "Eq. 12 margin epsilon")
     method: str = _spec(choice("foh", "zoh"), "discretisation method of the design model")
     surface: str = _spec(choice("lqr", "poles"), "how the sliding surface is designed")
-    sliding_poles: tuple | None = _spec(optional(_z_poles(3)), "z-plane sliding poles")
+    sliding_poles: tuple | None = _spec(optional(z_poles(3)), "z-plane sliding poles")
 
     @property
     def q_matrix(self) -> np.ndarray:
@@ -381,18 +221,11 @@ class TrajectoryParams:
     presets: Mapping[str, TrajectoryPreset] = _mapping_of(TrajectoryPreset, "named moves")
 
 
-def _travel(value: Any) -> tuple:
-    lo, hi = vector(2, number(), "numbers")(value)
-    if not lo < 0.0 < hi:
-        raise _Invalid("[min, max] with min < 0 < max [m, relative to the start position]")
-    return (lo, hi)
-
-
 @dataclass(frozen=True)
 class RuntimeParams:
     """The daemon's timeouts, phases and safety limits (SI units)."""
 
-    device: str | None = _spec(optional(lambda v: _nonempty_string(v)), "tty path of the drive")
+    device: str | None = _spec(optional(nonempty_string), "tty path of the drive")
     handshake_timeout: float = _spec(number(gt=0.0, unit="s"), "handshake timeout")
     enable_timeout: float = _spec(number(gt=0.0, unit="s"), "enable timeout")
     link_timeout: float = _spec(number(gt=0.0, unit="s"), "link-loss timeout")
@@ -403,7 +236,7 @@ class RuntimeParams:
     stop_deceleration: float = _spec(number(gt=0.0, unit="m/s^2"), "controlled-stop deceleration")
     tip_error_limit: float = _spec(number(gt=0.0, unit="m"), "tip following-error limit")
     base_error_limit: float = _spec(number(gt=0.0, unit="m"), "base following-error limit")
-    travel: tuple = _spec(_travel, "travel limits relative to the start")
+    travel: tuple = _spec(travel, "travel limits relative to the start")
     speed_limit: float = _spec(number(gt=0.0, unit="m/s"), "base speed limit")
     saturation_limit: float = _spec(number(gt=0.0, unit="s"), "time at the force limit")
     outlier_limit: float = _spec(number(gt=0.0, le=1.0), "fraction of outlier ticks")
@@ -416,12 +249,6 @@ class RuntimeParams:
             fail("setpoint_lead", "expected at most 16 ticks (the drive schedules at most 16 ahead)")
         if self.setpoint_lead + self.bridge_ticks > 16:
             fail("bridge_ticks", "expected setpoint_lead + bridge_ticks <= 16 (the drive schedules at most 16 ahead)")
-
-
-def _nonempty_string(value: Any) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise _Invalid("a non-empty path")
-    return value
 
 
 @dataclass(frozen=True)
@@ -438,90 +265,6 @@ class Config:
     sensors: SensorParams = _section(SensorParams, "simulated sensors (level 3)")
     trajectory: TrajectoryParams = _section(TrajectoryParams, "trajectory defaults and presets")
     runtime: RuntimeParams = _section(RuntimeParams, "the daemon")
-
-
-# --------------------------------------------------------------------------
-# Loading and merging
-# --------------------------------------------------------------------------
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A SafeLoader that refuses duplicate keys instead of keeping the last."""
-
-
-def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
-    seen: dict = {}
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
-            )
-        seen[key] = True
-    return loader.construct_mapping(node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
-)
-# YAML 1.1 (PyYAML) reads 1e4 or 3.2e-7 without a dot or sign as *strings*;
-# engineers write them everywhere, so resolve YAML 1.2 floats as floats too.
-_UniqueKeyLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$"),
-    list("-+0123456789."),
-)
-
-
-def parse_yaml(text: str, source: str) -> dict:
-    """Parse a YAML document into a mapping.
-
-    Raises
-    ------
-    ConfigError
-        On a syntax error (with line and column), a duplicate key, or a
-        top-level value that is not a mapping.  An empty document is ``{}``.
-    """
-    try:
-        document = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - SafeLoader subclass
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        raise ConfigError(source, "", f"invalid YAML: {where}{exc.problem or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(source, "", f"invalid YAML: {exc}") from None
-    if document is None:
-        return {}
-    if not isinstance(document, dict):
-        raise ConfigError(
-            source, "", f"expected a mapping of sections at the top level, got {type(document).__name__}"
-        )
-    return document
-
-
-def read_yaml_file(path: str | Path) -> dict:
-    """Read and parse a YAML configuration file.
-
-    Raises
-    ------
-    ConfigError
-        If the file is missing, unreadable, not UTF-8 text or not valid YAML.
-    """
-    path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(source, "", "no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(source, "", "is a directory, expected a YAML file") from None
-    except PermissionError:
-        raise ConfigError(source, "", "permission denied") from None
-    except UnicodeDecodeError:
-        raise ConfigError(source, "", "not UTF-8 text") from None
-    except OSError as exc:
-        raise ConfigError(source, "", f"cannot read: {exc.strerror or exc}") from None
-    return parse_yaml(text, source)
 
 
 def _defaults_document() -> dict:
@@ -554,7 +297,7 @@ def _build(cls: type, raw: Any, path: tuple, sources: dict) -> Any:
     dotted = ".".join(str(p) for p in path)
     if not isinstance(raw, Mapping):
         raise ConfigError(
-            _source_of(path, sources), dotted, f"expected a mapping (section), got {_describe(raw)}"
+            _source_of(path, sources), dotted, f"expected a mapping (section), got {describe(raw)}"
         )
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in raw:
@@ -586,7 +329,7 @@ def _build(cls: type, raw: Any, path: tuple, sources: dict) -> Any:
         elif "mapping_of" in meta:
             if not isinstance(value, Mapping):
                 raise ConfigError(
-                    _source_of(key_path, sources), key_dotted, f"expected a mapping of names, got {_describe(value)}"
+                    _source_of(key_path, sources), key_dotted, f"expected a mapping of names, got {describe(value)}"
                 )
             values[name] = {
                 str(item): _build(meta["mapping_of"], sub, key_path + (str(item),), sources)
@@ -595,9 +338,9 @@ def _build(cls: type, raw: Any, path: tuple, sources: dict) -> Any:
         else:
             try:
                 values[name] = meta["parse"](value)
-            except _Invalid as exc:
+            except Invalid as exc:
                 raise ConfigError(
-                    _source_of(key_path, sources), key_dotted, f"expected {exc}, got {_describe(value)}"
+                    _source_of(key_path, sources), key_dotted, f"expected {exc}, got {describe(value)}"
                 ) from None
     instance = cls(**values)
     check = getattr(instance, "_check", None)

@@ -1,0 +1,197 @@
+"""Value parsers of the configuration schema (used by :mod:`rasidctl.config`).
+
+Each parser takes a raw YAML value and returns the converted value or raises
+:class:`Invalid` with a phrase saying what was expected; the schema turns
+that into a :class:`~rasidctl.errors.ConfigError` naming source and key.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+# --------------------------------------------------------------------------
+# Value parsers.  Each takes the raw YAML value and returns the converted one
+# or raises Invalid with a phrase describing what was expected.
+# --------------------------------------------------------------------------
+
+
+class Invalid(Exception):
+    """A value does not match its field; the message is the expectation."""
+
+
+Parser = Callable[[Any], Any]
+
+
+def describe(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def real(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise Invalid("a number")
+    number = float(value)
+    if not math.isfinite(number):
+        raise Invalid("a finite number")
+    return number
+
+
+def number(
+    *, gt: float | None = None, ge: float | None = None, le: float | None = None, unit: str = ""
+) -> Parser:
+    """A finite real number with optional bounds (``gt``, ``ge``, ``le``)."""
+    bounds = []
+    if gt is not None:
+        bounds.append(f"> {gt:g}")
+    if ge is not None:
+        bounds.append(f">= {ge:g}")
+    if le is not None:
+        bounds.append(f"<= {le:g}")
+    expected = "a number" + (" " + " and ".join(bounds) if bounds else "")
+    expected += f" [{unit}]" if unit else ""
+
+    def parse(value: Any) -> float:
+        try:
+            number_ = real(value)
+        except Invalid as exc:
+            raise Invalid(expected if str(exc) == "a number" else str(exc)) from None
+        if (
+            (gt is not None and not number_ > gt)
+            or (ge is not None and not number_ >= ge)
+            or (le is not None and not number_ <= le)
+        ):
+            raise Invalid(expected)
+        return number_
+
+    return parse
+
+
+def integer(*, ge: int | None = None) -> Parser:
+    """A whole number (YAML int, not bool) with an optional lower bound."""
+    expected = "a whole number" + (f" >= {ge}" if ge is not None else "")
+
+    def parse(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise Invalid(expected)
+        if ge is not None and value < ge:
+            raise Invalid(expected)
+        return int(value)
+
+    return parse
+
+
+def choice(*options: str) -> Parser:
+    """One of a fixed set of strings."""
+    expected = "one of " + ", ".join(options)
+
+    def parse(value: Any) -> str:
+        if not isinstance(value, str) or value not in options:
+            raise Invalid(expected)
+        return value
+
+    return parse
+
+
+def vector(length: int, element: Parser, what: str) -> Parser:
+    """A list of exactly ``length`` elements, each parsed by ``element``."""
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != length:
+            raise Invalid(f"a list of {length} {what}")
+        out = []
+        for index, item in enumerate(value):
+            try:
+                out.append(element(item))
+            except Invalid as exc:
+                raise Invalid(f"element {index}: expected {exc}") from None
+        return tuple(out)
+
+    return parse
+
+
+def optional(inner: Parser) -> Parser:
+    """``null`` or a value accepted by ``inner``."""
+
+    def parse(value: Any) -> Any:
+        return None if value is None else inner(value)
+
+    return parse
+
+
+def weight_matrix(order: int) -> Parser:
+    """A symmetric positive semi-definite, non-zero weight matrix.
+
+    Accepts the diagonal as a list of ``order`` numbers, or the full matrix as
+    a list of ``order`` rows.  Returned as a tuple of row tuples.
+    """
+    expected = (
+        f"a list of {order} non-negative numbers (the diagonal) or a symmetric "
+        f"positive semi-definite {order}x{order} matrix, not all zero"
+    )
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != order:
+            raise Invalid(expected)
+        try:
+            if all(isinstance(row, (list, tuple)) for row in value):
+                rows = [vector(order, real, "numbers")(row) for row in value]
+                matrix = np.array(rows, dtype=float)
+            else:
+                matrix = np.diag([real(item) for item in value])
+        except Invalid:
+            raise Invalid(expected) from None
+        if not np.allclose(matrix, matrix.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
+            raise Invalid(expected + " (it is not symmetric)")
+        eig = np.linalg.eigvalsh(matrix)
+        if eig.min() < -1e-12 * max(1.0, abs(eig).max()):
+            raise Invalid(expected + f" (smallest eigenvalue {eig.min():.3g})")
+        if not np.any(matrix):
+            raise Invalid(expected + " (it is all zero)")
+        return tuple(tuple(float(x) for x in row) for row in matrix)
+
+    return parse
+
+
+def z_poles(count: int) -> Parser:
+    """``count`` z-plane poles inside the unit circle, real or as [re, im]."""
+    expected = (
+        f"a list of {count} poles inside the unit circle, each a number or "
+        "[re, im]; complex poles in conjugate pairs"
+    )
+
+    def parse(value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != count:
+            raise Invalid(expected)
+        poles = []
+        try:
+            for item in value:
+                if isinstance(item, (list, tuple)):
+                    re, im = vector(2, real, "numbers")(item)
+                    poles.append(complex(re, im))
+                else:
+                    poles.append(complex(real(item), 0.0))
+        except Invalid:
+            raise Invalid(expected) from None
+        if any(abs(p) >= 1.0 for p in poles):
+            raise Invalid(expected + " (a pole has |z| >= 1)")
+        if sorted((p.real, p.imag) for p in poles) != sorted((p.real, -p.imag) for p in poles):
+            raise Invalid(expected + " (complex poles must come in conjugate pairs)")
+        return tuple(poles)
+
+    return parse
+
+
+def travel(value: Any) -> tuple:
+    lo, hi = vector(2, number(), "numbers")(value)
+    if not lo < 0.0 < hi:
+        raise Invalid("[min, max] with min < 0 < max [m, relative to the start position]")
+    return (lo, hi)
+
+
+def nonempty_string(value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise Invalid("a non-empty path")
+    return value
