@@ -123,7 +123,7 @@ class ControlLoop:
         self.host_freezes = 0
         self._last_check = time.monotonic()
         self.last_sensor_time = time.monotonic()
-        self.last_camera_time = time.monotonic()
+        self.last_camera_tick = 0
         self.camera_stale_warned = False
         self.warnings: list = []
         self._saturated_run = 0
@@ -153,7 +153,8 @@ class ControlLoop:
         self.end = self.run_end + self.hold_ticks
         lo, hi = self.config.runtime.travel
         self.travel = (self.x0 + lo, self.x0 + hi)
-        self.last_sensor_time = self.last_camera_time = self._last_check = time.monotonic()
+        self.last_sensor_time = self._last_check = time.monotonic()
+        self.last_camera_tick = 0
         self.t_start = self.last_sensor_time
         self.started = True
         self.phase = Phase.SETTLE
@@ -238,7 +239,7 @@ class ControlLoop:
             return
         capture = self.tick + tick_delta(msg.capture_tick, self._raw_tick)
         self.estimator.add_camera(capture, self.units.tip_position(msg.tip_um))
-        self.last_camera_time = time.monotonic()
+        self.last_camera_tick = self.tick
         self.camera_stale_warned = False
 
     def _drive_fault(self, msg: Fault) -> None:
@@ -349,6 +350,15 @@ class ControlLoop:
                                       f"base speed {x[2]:+.3f} m/s beyond ±{rt.speed_limit:g} m/s"))
         if self.trip is not None:
             return
+        # the camera's silence in device time (the device is the clock)
+        camera_silent = (k - self.last_camera_tick) / self.rate
+        if self.phase == Phase.RUN and camera_silent > rt.camera_stale and not self.camera_stale_warned:
+            self.camera_stale_warned = True
+            if rt.camera_stale_policy == "trip":
+                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
+                                          f"no camera frame for {camera_silent:.3f} s"))
+                return
+            self.warnings.append(f"no camera frame for {camera_silent:.3f} s; continuing on encoder and accelerometer")
         saturated = abs(u) >= self.config.actuator.force_limit
         self._saturated_run = self._saturated_run + 1 if saturated else 0
         if self._saturated_run > rt.saturation_limit * self.rate:
@@ -372,7 +382,7 @@ class ControlLoop:
                                       f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"))
 
     def check_timers(self) -> None:
-        """Called every few ms from the event loop: link loss and stale camera."""
+        """Called every few ms from the event loop: link loss (in wall time)."""
         if not self.started or self.phase == Phase.DONE:
             return
         now = time.monotonic()
@@ -391,14 +401,6 @@ class ControlLoop:
                                       f"no SENSOR frame for {1e3 * silent:.0f} ms (limit {1e3 * rt.link_timeout:g} ms)"),
                           can_command=False)
             return
-        camera_silent = now - self.last_camera_time
-        if self.phase == Phase.RUN and camera_silent > rt.camera_stale and not self.camera_stale_warned:
-            self.camera_stale_warned = True
-            if rt.camera_stale_policy == "trip":
-                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
-                                          f"no camera frame for {camera_silent:.2f} s"))
-            else:
-                self.warnings.append(f"no camera frame for {camera_silent:.2f} s; continuing on encoder and accelerometer")
 
     def link_lost(self, reason: str) -> None:
         self.trip_now(RuntimeStop("link lost", exitcodes.LINK_LOST, reason), can_command=False)

@@ -169,3 +169,39 @@ def test_an_invalid_config_is_refused_with_code_2_and_nothing_started(daemon, tm
 def test_emulator_options_with_a_device_are_refused(daemon):
     code, summary, err = daemon("--device", "/dev/ttyS0", "--true", "m2=3")
     assert code == exitcodes.USAGE and "emulator only" in err
+
+
+# ------------------------------------------------- each monitor on its cause
+
+def _config(tmp_path, text):
+    path = tmp_path / "limits.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_the_travel_monitor_trips_when_the_move_leaves_the_allowed_travel(daemon, tmp_path):
+    config = _config(tmp_path, "runtime:\n  travel: [-0.02, 0.03]\n")
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
+    assert code == exitcodes.TRAVEL_LIMIT, err[-2000:]
+    assert "outside [-20, 30] mm" in summary["exit_reason"]
+
+
+def test_the_speed_monitor_trips_on_a_move_faster_than_allowed(daemon, tmp_path):
+    config = _config(tmp_path, "runtime:\n  speed_limit: 0.2\n")
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
+    assert code == exitcodes.SPEED_LIMIT, err[-2000:]
+    assert "beyond ±0.2 m/s" in summary["exit_reason"]
+
+
+def test_the_saturation_monitor_trips_when_the_force_stays_at_the_limit(daemon, tmp_path):
+    config = _config(tmp_path, "trajectory:\n  amax: 20.0\n  jmax: 2000.0\n  vmax: 2.0\n"
+                               "runtime:\n  saturation_limit: 0.005\n  tip_error_limit: 0.05\n  base_error_limit: 0.05\n")
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
+    assert code == exitcodes.SATURATION, err[-2000:]
+    assert "force at the 100 N limit" in summary["exit_reason"]
+
+
+def test_a_silent_camera_trips_when_the_policy_says_so(daemon, tmp_path):
+    config = _config(tmp_path, "runtime:\n  camera_stale: 0.2\n  camera_stale_policy: trip\n")
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config, "--sim-fault", "nodetect:rate=1")
+    assert code == exitcodes.CAMERA_STALE, err[-2000:]
