@@ -62,20 +62,41 @@ class PDPredictor:
             columns.append(np.append(x, x1_prev))
         M = np.array(columns).T  # 5 x 7
         self._rows = tuple(tuple(float(v) for v in row) for row in M)
+        self._horizons: dict = {}
+
+    def _horizon(self, ticks: int) -> tuple:
+        """The ``ticks``-step map ``x(end) = H [x, x1_prev, r_prev, r_1 … r_ticks]`` (4 rows)."""
+        cached = self._horizons.get(ticks)
+        if cached is None:
+            M = np.array(self._rows)  # 5 x 7
+            width = 6 + ticks
+            # z = [x (4), x1_prev] as a linear function of the inputs u = [x, x1p, r_prev, r_1..r_n]
+            Z = np.zeros((5, width))
+            Z[:, :5] = np.eye(5)
+            r_prev = np.zeros(width)
+            r_prev[5] = 1.0
+            for i in range(ticks):
+                r = np.zeros(width)
+                r[6 + i] = 1.0
+                Z = M @ np.vstack([Z, r_prev, r])
+                r_prev = r
+            cached = tuple(tuple(float(v) for v in row) for row in Z[:4])
+            self._horizons[ticks] = cached
+        return cached
 
     def predict(self, state, targets, r_prev: float) -> tuple:
         """``x̂`` after the ticks whose PD targets are ``targets`` (oldest first).
 
         ``state`` is the estimate at the start of the first of those ticks and
-        ``r_prev`` the target of the tick before it.
+        ``r_prev`` the target of the tick before it.  The whole horizon is one
+        precomputed 4 × (6 + n) map (the recursion is linear).
         """
         x1, x2, v1, v2 = state
-        x1p = x1 - v1 * self.fine_period  # the encoder one sub-step earlier
-        rows = self._rows
-        for r in targets:
-            w = (x1, x2, v1, v2, x1p, r_prev, r)
-            x1, x2, v1, v2, x1p = (
-                sum(a * b for a, b in zip(row, w)) for row in rows
-            )
-            r_prev = r
-        return (x1, x2, v1, v2)
+        u = (x1, x2, v1, v2, x1 - v1 * self.fine_period, r_prev, *targets)
+        h0, h1, h2, h3 = self._horizon(len(targets))
+        return (
+            sum(a * b for a, b in zip(h0, u)),
+            sum(a * b for a, b in zip(h1, u)),
+            sum(a * b for a, b in zip(h2, u)),
+            sum(a * b for a, b in zip(h3, u)),
+        )

@@ -199,7 +199,10 @@ async def _run(options: RunOptions) -> RunResult:
             exit_reason=reason,
             exit_code=code,
             ticks=control.ticks,
-            missed_ticks=control.missed_ticks,
+            # ticks the host did not answer: SENSOR frames that never came
+            # plus those of a burst too old to answer in time
+            missed_ticks=control.missed_ticks + control.skipped_frames,
+            sensor_gaps=control.missed_ticks,
             skipped_frames=control.skipped_frames,
             delay_ticks=control.delay,
             reply_latency_us_p50=round(_percentile(latencies, 0.5), 1),

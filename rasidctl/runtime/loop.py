@@ -147,6 +147,7 @@ class ControlLoop:
         self._held_target = self.x0  # the drive holds its enable position until a setpoint
         self._targets.clear()
         self._bridge.clear()
+        self._pruned = 0
         self._plan = self._planned_setpoints()
         self.run_start = self.settle_ticks
         self.run_end = self.settle_ticks + len(self.reference)
@@ -259,11 +260,11 @@ class ControlLoop:
         # without one holds the previous target), through the drive's PD
         targets_by_tick = self._targets
         bridge = self._bridge
-        current = targets_by_tick.get(k - 1) or bridge.get(k - 1, self._held_target)
+        current = self._target_at(k - 1, self._held_target)
         r_prev = current
         targets = []
         for j in range(k, k + D):
-            current = targets_by_tick.get(j) or bridge.get(j, current)
+            current = self._target_at(j, current)
             targets.append(current)
         self._held_target = r_prev
         state = self.predictor.predict(est.state, targets, r_prev)
@@ -280,7 +281,10 @@ class ControlLoop:
         self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, force_ff_mn=self.units.millinewton(u),
                                 apply_tick=(msg.tick + D) & 0xFFFFFFFF or 1))
         targets_by_tick[k + D] = self.units.base_position(counts)
-        targets_by_tick.pop(k - 2, None)
+        while self._pruned < k - 2:  # also the ticks skipped in a burst
+            targets_by_tick.pop(self._pruned, None)
+            bridge.pop(self._pruned, None)
+            self._pruned += 1
         if self.bridge_ticks and phase != Phase.STOPPING:
             # a provisional target further ahead: the planned trajectory's own
             # Eq. 13 setpoint. The closed-loop one overwrites it in time; if
@@ -291,7 +295,6 @@ class ControlLoop:
             counts = self.units.setpoint_counts(r_plan)
             self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, apply_tick=(msg.tick + D + self.bridge_ticks) & 0xFFFFFFFF or 1))
             bridge[ahead] = self.units.base_position(counts)
-            bridge.pop(k - 2, None)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
         if self.record is not None:
@@ -308,6 +311,14 @@ class ControlLoop:
                 self._set_phase(Phase.HOLD)
             elif self.run_start <= k < self.run_end and phase != Phase.RUN:
                 self._set_phase(Phase.RUN)
+
+    def _target_at(self, tick: int, held: float) -> float:
+        """The PD target the drive applies in the interval of ``tick``:
+        the closed-loop setpoint, else the bridge, else the held one."""
+        target = self._targets.get(tick)
+        if target is None:
+            target = self._bridge.get(tick, held)
+        return target
 
     def _planned_setpoints(self) -> list:
         """Eq. 13 along the reference itself: the setpoints of a perfect run."""
@@ -465,7 +476,7 @@ class ControlLoop:
         stats = {
             "phase": self.phase.value,
             "ticks": self.ticks,
-            "missed_ticks": self.missed_ticks,
+            "missed_ticks": self.missed_ticks + self.skipped_frames,
             "skipped_frames": self.skipped_frames,
             "delay_ticks": self.delay,
             "measured_delay_ticks": self.measured_delay,

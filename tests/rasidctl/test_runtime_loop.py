@@ -98,3 +98,17 @@ def test_a_drive_fault_frame_ends_the_loop_without_commanding(loop):
 
     feed(loop, Fault(tick=1000, code=FaultCode.OVERCURRENT, fault_flags=FaultFlag.OVERCURRENT, detail="test"))
     assert loop.trip.code == exitcodes.DRIVE_FAULT and loop.phase == Phase.DONE
+
+
+def test_a_scheduled_target_of_exactly_zero_is_used_not_the_bridge(loop):
+    """Regression: a 0.0 m target is falsy; the predictor must still use it."""
+    loop._targets[5] = 0.0
+    loop._bridge[5] = 1e-3
+    assert loop._target_at(5, 2e-3) == 0.0
+    assert loop._target_at(6, 2e-3) == 2e-3  # none scheduled: the held target
+
+
+def test_target_bookkeeping_stays_bounded_through_bursts(loop):
+    for start in range(1000, 3000, 8):
+        feed(loop, *[sensor(t) for t in range(start, start + 8)])
+    assert len(loop._targets) < 20 and len(loop._bridge) < 20
