@@ -233,9 +233,9 @@ class MultirateEstimator:
     def healthy(self) -> bool:
         """Finite estimate and a covariance with a positive diagonal."""
         P = self.P
+        # a sum is NaN or ±inf if any term is (checked per tick: no generators)
         return (
-            all(math.isfinite(v) for v in self.x)
-            and all(math.isfinite(v) for v in P)
+            math.isfinite(sum(self.x)) and math.isfinite(sum(P))
             and P[0] > 0.0 and P[4] > 0.0 and P[7] > 0.0 and P[9] > 0.0
         )
 

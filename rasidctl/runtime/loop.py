@@ -47,6 +47,9 @@ from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.units import DeviceUnits
 
+#: SensorFlag bits as plain ints (IntFlag arithmetic costs ~1 µs per tick)
+_SETPOINT_VALID = int(SensorFlag.SETPOINT_VALID)
+_SETPOINT_MISSED = int(SensorFlag.SETPOINT_MISSED)
 #: Window of ticks over which the estimator's outlier rate is judged.
 OUTLIER_WINDOW = 100
 #: Ticks the drive is ahead of the newest sample we hold (USB latency + 1):
@@ -102,6 +105,7 @@ class ControlLoop:
         self._targets: dict = {}  # apply tick (ours) -> PD target [m] as sent
         self._bridge: dict = {}  # apply tick -> provisional (planned) target [m]
         self.bridge_ticks = rt.bridge_ticks
+        self._force_limit = config.actuator.force_limit
         self.trip: RuntimeStop | None = None
         self.stop_reason: str | None = None
         self.phase = Phase.SETTLE
@@ -226,9 +230,10 @@ class ControlLoop:
         self.applied_force = force
         if abs(force) > self.max_abs_force:
             self.max_abs_force = abs(force)
-        if msg.flags & SensorFlag.SETPOINT_VALID:
+        flags = msg.flags
+        if flags & _SETPOINT_VALID:
             self.measured_delay = tick_delta(msg.sp_applied_tick, msg.sp_for_tick)
-        if msg.flags & SensorFlag.SETPOINT_MISSED and self.phase != Phase.SETTLE:
+        if flags & _SETPOINT_MISSED and self.phase != Phase.SETTLE:
             self.setpoints_missed += 1
         self.ticks += 1
         self.last_sensor_time = time.monotonic()
@@ -370,7 +375,7 @@ class ControlLoop:
                                           f"no camera frame for {camera_silent:.3f} s"))
                 return
             self.warnings.append(f"no camera frame for {camera_silent:.3f} s; continuing on encoder and accelerometer")
-        saturated = abs(u) >= self.config.actuator.force_limit
+        saturated = abs(u) >= self._force_limit
         self._saturated_run = self._saturated_run + 1 if saturated else 0
         if self._saturated_run > rt.saturation_limit * self.rate:
             self.trip_now(RuntimeStop("force saturation", exitcodes.SATURATION,
