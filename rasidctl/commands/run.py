@@ -8,6 +8,7 @@ emulator's ground truth.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
@@ -20,6 +21,8 @@ from rasidctl.plain import plain
 from rasidctl.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
+#: Link-loss timeout with the embedded realtime emulator [s] (docs/emulator.md).
+EMBEDDED_LINK_TIMEOUT = 0.25
 
 
 def add_parser(commands) -> None:
@@ -80,6 +83,12 @@ def run(args: argparse.Namespace) -> int:
     if args.true:
         plant = true_plant(args, config)  # validates names and values
         true_params = [(name, getattr(plant, name)) for name, _ in args.true]
+    if device is None and args.clock == "realtime" and config.runtime.link_timeout < EMBEDDED_LINK_TIMEOUT:
+        # the emulator is another process on this (possibly shared, freezing)
+        # machine: its own stalls of tens of ms are not a lost link
+        config = dataclasses.replace(
+            config, runtime=dataclasses.replace(config.runtime, link_timeout=EMBEDDED_LINK_TIMEOUT)
+        )
     trajectory = resolve(args.trajectory, config, cycles=args.cycles)
     law = build_law(config, args.controller, trajectory)
     options = RunOptions(
