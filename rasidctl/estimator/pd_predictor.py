@@ -21,6 +21,8 @@ instead of 0.002 mm² without delay); see ``docs/results.md``.
 
 from __future__ import annotations
 
+from operator import mul
+
 import numpy as np
 
 from rasidctl.config import PDGains, PlantParams
@@ -94,9 +96,4 @@ class PDPredictor:
         x1, x2, v1, v2 = state
         u = (x1, x2, v1, v2, x1 - v1 * self.fine_period, r_prev, *targets)
         h0, h1, h2, h3 = self._horizon(len(targets))
-        return (
-            sum(a * b for a, b in zip(h0, u)),
-            sum(a * b for a, b in zip(h1, u)),
-            sum(a * b for a, b in zip(h2, u)),
-            sum(a * b for a, b in zip(h3, u)),
-        )
+        return (sum(map(mul, h0, u)), sum(map(mul, h1, u)), sum(map(mul, h2, u)), sum(map(mul, h3, u)))

@@ -268,8 +268,10 @@ class ControlLoop:
         current = self._target_at(k - 1, self._held_target)
         r_prev = current
         targets = []
-        for j in range(k, k + D):
-            current = self._target_at(j, current)
+        get, get_bridge = targets_by_tick.get, bridge.get
+        for j in range(k, k + D):  # _target_at, inlined (the hot loop)
+            target = get(j)
+            current = target if target is not None else get_bridge(j, current)
             targets.append(current)
         self._held_target = r_prev
         state = self.predictor.predict(est.state, targets, r_prev)
