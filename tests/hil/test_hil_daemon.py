@@ -205,3 +205,22 @@ def test_a_silent_camera_trips_when_the_policy_says_so(daemon, tmp_path):
     config = _config(tmp_path, "runtime:\n  camera_stale: 0.2\n  camera_stale_policy: trip\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config, "--sim-fault", "nodetect:rate=1")
     assert code == exitcodes.CAMERA_STALE, err[-2000:]
+
+
+def test_the_run_survives_the_drive_tick_counter_wrapping_past_2_to_the_32(daemon, tmp_path):
+    """The drive's uint32 tick wraps ~1.3 s into the run (49 days of uptime)."""
+    config = tmp_path / "wrap.yaml"
+    config.write_text("drive:\n  start_tick: 4294966000\nclock:\n  lockstep_timeout: 2.0\n")
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "sim_device", "--clock", "lockstep", "--config", str(config)],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+    )
+    try:
+        pty_path = sim.stdout.readline().strip()
+        code, summary, err = daemon("--device", pty_path, "--cycles", "1")
+    finally:
+        sim.terminate()
+        sim.wait(timeout=30)
+    assert code == 0, err[-2000:]
+    assert summary["exit_reason"] == "trajectory complete"
+    assert summary["missed_ticks"] == 0 and summary["ticks"] > 1300  # past the wrap
