@@ -136,6 +136,35 @@ class FrameEncoder:
         self.bytes_out += len(frame)
         return frame
 
+    def encode_values(self, cls: type, values: tuple) -> bytes:
+        """Frame a message given as its class and wire values, without
+        building the message object (the 1 kHz host path: about a third of
+        :meth:`encode`'s cost).
+
+        Parameters
+        ----------
+        cls : type
+            A registered message class, e.g. ``Setpoint``.
+        values : tuple
+            Its fields in wire order (``cls.FIELDS``), device units.
+
+        Raises
+        ------
+        EncodeError
+            A value does not fit its wire type (named, as by :meth:`encode`).
+        """
+        counter = self.counter
+        seq = counter.value
+        try:
+            body = cls.FRAME_STRUCT.pack(SYNC0, SYNC1, cls.SIZE, cls.TYPE_ID, seq, *values)
+        except Exception:  # struct.error, OverflowError, TypeError: name the field
+            return self.encode(cls.from_wire_values(values))
+        crc = crc_hqx(body, CRC16_INIT)
+        counter.value = (seq + 1) & 0xFFFF  # SequenceCounter.next(), inlined
+        self.frames_out += 1
+        self.bytes_out += len(body) + CRC_SIZE
+        return body + bytes((crc & 0xFF, crc >> 8))
+
 
 @dataclass(frozen=True)
 class DecoderStats:

@@ -87,3 +87,25 @@ def test_any_payload_of_the_right_size_decodes_without_error(cls, raw):
     payload = (raw * 64)[: cls.SIZE] if raw else bytes(cls.SIZE)
     msg = cls.decode(payload)
     assert type(msg) is cls
+
+
+@pytest.mark.parametrize("cls", [c for c in CLASSES if all(s.kind == "int" for s in c.FIELDS)],
+                         ids=lambda c: c.NAME)
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_encode_values_frames_exactly_what_encode_frames(cls, data):
+    msg = data.draw(message_strategy(cls))
+    start = data.draw(st.integers(0, 0xFFFF))
+    fast, slow = FrameEncoder(start_seq=start), FrameEncoder(start_seq=start)
+    assert fast.encode_values(cls, msg.wire_values()) == slow.encode(msg)
+    assert (fast.counter.value, fast.frames_out, fast.bytes_out) == (slow.counter.value, slow.frames_out,
+                                                                    slow.bytes_out)
+
+
+def test_encode_values_out_of_range_names_the_field_and_keeps_the_sequence():
+    from firmware_protocol import EncodeError, Setpoint
+
+    encoder = FrameEncoder(start_seq=7)
+    with pytest.raises(EncodeError, match="position_counts"):
+        encoder.encode_values(Setpoint, (1, 2**31, 0, 5))
+    assert encoder.counter.value == 7 and encoder.frames_out == 0
