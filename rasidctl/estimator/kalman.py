@@ -149,6 +149,31 @@ def update_state(x: tuple, P: tuple, index: int, z: float, r: float, gate_sq: fl
     return _fuse(x, P, ph, ph[index] + r, z - x[index], gate_sq, soft)
 
 
+def update_first_soft(x: tuple, P: tuple, z: float, r: float, gate_sq: float):
+    """:func:`update_state` for ``index = 0`` (the encoder, every tick) with
+    the soft gate, fully inlined: the same arithmetic in the same order, so
+    the same result to the last bit, without its four calls."""
+    p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = P
+    s = p00 + r
+    innovation = z - x[0]
+    if not s > 0.0 or innovation - innovation != 0.0:  # not finite
+        return x, P, None, math.inf
+    nis = innovation * innovation / s
+    if nis > gate_sq:
+        s = innovation * innovation / gate_sq  # inflated onto the gate (see update_row)
+    inv = 1.0 / s
+    k0, k1, k2, k3 = p00 * inv, p01 * inv, p02 * inv, p03 * inv
+    x = (x[0] + k0 * innovation, x[1] + k1 * innovation, x[2] + k2 * innovation, x[3] + k3 * innovation)
+    # downdate(P, ph, s) with ph = P's first column: P − k phᵀ
+    P = (
+        p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02, p03 - k0 * p03,
+        p11 - k1 * p01, p12 - k1 * p02, p13 - k1 * p03,
+        p22 - k2 * p02, p23 - k2 * p03,
+        p33 - k3 * p03,
+    )
+    return x, P, (k0, k1, k2, k3), nis
+
+
 def update_row(x: tuple, P: tuple, h: tuple, z: float, r: float, gate_sq: float, soft: bool = False):
     """Fuse ``z = h·x + v``; returns ``(x, P, k, nis)``.
 

@@ -53,7 +53,7 @@ from enum import Enum
 import numpy as np
 
 from rasidctl.estimator.kalman import (
-    Kalman4, covariance_column, downdate, pack, remove_along, unpack, update_row, update_state,
+    Kalman4, covariance_column, downdate, pack, remove_along, unpack, update_first_soft, update_row, update_state,
 )
 from rasidctl.estimator.model import FilterModel
 
@@ -91,9 +91,13 @@ class CameraSchedule:
         self.lo = -math.inf
         self.hi = math.inf
         self.absent = False
+        # ticks [_quiet_from, _next) hold no capture (cache of expects(); exact)
+        self._quiet_from = 0
+        self._next = 0
 
     def observe(self, capture: int) -> None:
         self.absent = False
+        self._quiet_from = self._next = 0  # the phase may move: forget the cache
         if self.origin is None:
             self.origin = capture
         m = round((capture - self.origin) / self.period)
@@ -104,13 +108,23 @@ class CameraSchedule:
         self.lo, self.hi = lo, hi
 
     def expects(self, tick: int) -> bool:
+        """Whether a frame is captured at ``tick``: ``tick = ceil(φ + m P)``
+        for some frame number ``m`` (the nearest one: captures are ``P > 2``
+        ticks apart)."""
         if self.origin is None or self.absent:
+            return False
+        if self._quiet_from <= tick < self._next:  # asked every tick: O(1) between captures
             return False
         # The middle of the feasible interval: a phase at its (inclusive) top
         # would round later captures up a tick too often.
+        period = self.period
         phase = self.origin + 0.5 * (self.lo + self.hi)
-        m = round((tick - phase) / self.period)
-        return math.ceil(phase + m * self.period - 1e-9) == tick
+        m = round((tick - phase) / period)
+        capture = math.ceil(phase + m * period - 1e-9)
+        if capture <= tick:
+            capture = math.ceil(phase + (m + 1) * period - 1e-9)
+        self._quiet_from, self._next = tick + 1, capture  # none strictly between
+        return math.ceil(phase + m * period - 1e-9) == tick
 
 
 @dataclass(eq=False)
@@ -232,12 +246,11 @@ class MultirateEstimator:
     @property
     def healthy(self) -> bool:
         """Finite estimate and a covariance with a positive diagonal."""
-        P = self.P
-        # a sum is NaN or ±inf if any term is (checked per tick: no generators)
-        return (
-            math.isfinite(sum(self.x)) and math.isfinite(sum(P))
-            and P[0] > 0.0 and P[4] > 0.0 and P[7] > 0.0 and P[9] > 0.0
-        )
+        x, P = self.x, self.P
+        # a sum is NaN or ±inf if any term is, and then ``s - s`` is NaN
+        # (checked per tick: unrolled, no generators, no calls)
+        s = x[0] + x[1] + x[2] + x[3] + P[0] + P[1] + P[2] + P[3] + P[4] + P[5] + P[6] + P[7] + P[8] + P[9]
+        return s - s == 0.0 and P[0] > 0.0 and P[4] > 0.0 and P[7] > 0.0 and P[9] > 0.0
 
     @property
     def camera_pending(self) -> int:
@@ -281,13 +294,13 @@ class MultirateEstimator:
         if force_mean is None:
             x, P = self._kernel.predict(self.x, self.P, self.force, force)
         else:
-            x, P = self._kernel.predict_mean(self.x, self.P, force_mean)
+            x, P = self._kernel.predict(self.x, self.P, force_mean, force_mean)  # predict_mean, one call less
         pending = self._pending
         propagate = self._kernel.propagate
         for p in pending:
             p.v = propagate(p.v)
         if encoder == encoder:  # not NaN
-            x, P, k, nis = update_state(x, P, _X1, encoder, m.r_encoder, gate_sq, soft=True)
+            x, P, k, nis = update_first_soft(x, P, encoder, m.r_encoder, gate_sq)
             self.last_nis["encoder"] = nis
             if nis > gate_sq:
                 self.stats["encoder_outliers"] += 1

@@ -375,3 +375,52 @@ def test_filter_model_input_columns_integrate_a_linear_force_ramp_exactly(config
     )
     np.testing.assert_allclose(model.g0 * f0 + model.g1 * f1, sol.y[:, -1], rtol=1e-7, atol=1e-15)
 
+
+
+def test_the_inlined_encoder_update_is_bit_identical_to_the_general_one():
+    from hypothesis import given, settings, strategies as st
+
+    from rasidctl.estimator.kalman import update_first_soft, update_state
+
+    finite = st.floats(-1e3, 1e3, allow_nan=False)
+
+    @settings(max_examples=300, deadline=None)
+    @given(x=st.tuples(finite, finite, finite, finite), a=st.tuples(*[finite] * 10),
+           z=st.one_of(finite, st.just(math.nan), st.just(math.inf)), r=st.floats(1e-12, 1.0),
+           gate=st.floats(0.5, 10.0))
+    def check(x, a, z, r, gate):
+        # a positive definite P from a (A Aᵀ + εI), packed upper triangle
+        A = np.zeros((4, 4))
+        A[np.triu_indices(4)] = a
+        M = A @ A.T + 1e-6 * np.eye(4)
+        P = tuple(float(M[i, j]) for i in range(4) for j in range(i, 4))
+        assert update_first_soft(x, P, z, r, gate * gate) == update_state(x, P, 0, z, r, gate * gate, soft=True)
+
+    check()
+
+
+def test_the_camera_schedule_cache_answers_exactly_as_the_formula():
+    from hypothesis import given, settings, strategies as st
+
+    from rasidctl.estimator.multirate import CameraSchedule
+
+    def formula(schedule, tick):
+        phase = schedule.origin + 0.5 * (schedule.lo + schedule.hi)
+        m = round((tick - phase) / schedule.period)
+        return math.ceil(phase + m * schedule.period - 1e-9) == tick
+
+    @settings(max_examples=150, deadline=None)
+    @given(period=st.floats(2.0, 60.0), first=st.integers(0, 10_000),
+           steps=st.lists(st.one_of(st.integers(1, 3), st.integers(-40, 40)), min_size=1, max_size=300),
+           observe_every=st.integers(5, 80))
+    def check(period, first, steps, observe_every):
+        schedule = CameraSchedule(period)
+        schedule.observe(first)
+        tick = first
+        for i, step in enumerate(steps):
+            tick += step  # mostly forward, sometimes a replay backwards
+            assert schedule.expects(tick) == formula(schedule, tick)
+            if i % observe_every == 0 and formula(schedule, tick):
+                schedule.observe(tick)
+
+    check()
