@@ -113,12 +113,24 @@ class FakeLink:
 
     def __init__(self) -> None:
         self.encoder = FrameEncoder()
-        self.last = None
+        self.pending: list = []
 
     def send(self, message) -> bool:
         self.encoder.encode(message)
-        self.last = message  # the closed loop hands it to the drive (untimed, outside)
+        self.pending.append(message)  # the closed loop hands it to the drive (untimed, outside)
         return True
+
+    def send_values(self, cls, *values) -> bool:
+        encode = self.encoder.encode_values
+        b"".join([encode(cls, v) for v in values])
+        self.pending.extend((cls, v) for v in values)  # built into messages outside the timed region
+        return True
+
+    def take(self) -> list:
+        """The messages sent since the last call (for the drive)."""
+        out = [m if not isinstance(m, tuple) else m[0].from_wire_values(m[1]) for m in self.pending]
+        self.pending.clear()
+        return out
 
     def stats(self) -> dict:
         return {}
@@ -179,9 +191,8 @@ def bench_compute(args) -> str:
     gc.disable()
     try:
         while len(stream) < n:
-            if link.last is not None:
-                drive.receive(link.last)
-                link.last = None
+            for message in link.take():
+                drive.receive(message)
             drive.tick(out)
             data = b"".join([writer.encode(cls, values) for cls, values in out])
             out.clear()
@@ -202,7 +213,7 @@ def bench_compute(args) -> str:
                 control.start(sensor)
             t_rx = time.monotonic()
             t0 = clock()
-            control._fuse_sensor(sensor)
+            control._fuse_sensor(sensor, t_rx)
             control._control(sensor, t_rx)
             t1 = clock()
             for c in cameras:
@@ -252,18 +263,18 @@ def bench_compute(args) -> str:
         rec["law"].append(a)
         return law_step(*a)
 
-    def rec_send(msg):
-        rec["setpoint"].append((msg.for_tick, msg.position_counts, msg.force_ff_mn, msg.apply_tick))
+    def rec_send(cls, *values):
+        rec["setpoint"].extend(values)
         return True
 
     est2.reset, est2.step, est2.add_camera = rec_reset, rec_step, rec_cam
     control2.predictor.predict = rec_predict
     control2.controller.step = rec_law
-    link2.send = rec_send
+    link2.send_values = rec_send
     control2.start(stream[0][0])
     for i, (sensor, cameras) in enumerate(stream):
         tick_index[0] = i
-        control2._fuse_sensor(sensor)
+        control2._fuse_sensor(sensor, time.monotonic())
         control2._control(sensor, time.monotonic())
         for c in cameras:
             control2._camera(c)
@@ -316,9 +327,10 @@ def bench_compute(args) -> str:
             t0 = clock()
             ctl3.step(*la)
             law_alone.append((clock() - t0) / 1e3)
-        for ft, counts, ff, apply in rec["setpoint"]:
+        encode_values = encoder3.encode_values
+        for values in rec["setpoint"]:
             t0 = clock()
-            encoder3.encode(Setpoint(for_tick=ft, position_counts=counts, force_ff_mn=ff, apply_tick=apply))
+            encode_values(Setpoint, values)
             enc_alone.append((clock() - t0) / 1e3)
         for sa, la in zip(rec["step"], rec["law"]):
             _tick, x1, accel, force, _mean = sa
@@ -352,7 +364,7 @@ def bench_compute(args) -> str:
     row(f"  PD-loop prediction alone: `PDPredictor.predict` over D = {D} ticks", pred_alone)
     row(f"  law alone: `{type(ctl3).__name__}.step` (law + Eq. 13)", law_alone)
     per_tick = len(rec["setpoint"]) / max(1, len(rec["step"]))
-    row(f"  SETPOINT build + `FrameEncoder.encode` alone (per frame; {per_tick:.2f} frames per tick)", enc_alone)
+    row(f"  SETPOINT `FrameEncoder.encode_values` alone (per frame; {per_tick:.2f} frames per tick)", enc_alone)
     parts = [pct(s, 50) for s in (est_alone, pred_alone, law_alone)] + [per_tick * pct(enc_alone, 50)]
     rest = pct(full, 50) - sum(parts)
     rows.append(["  rest: units, targets, bridge, reference, monitors (p50 difference)", "", fmt(rest), "", "", ""])

@@ -167,6 +167,38 @@ class SerialLink:
         self.tx_ring.append((time.monotonic(), message))
         return True
 
+    def send_values(self, cls, *values) -> bool:
+        """Frame one or more messages of class ``cls``, given as wire-value
+        tuples, and write them in *one* ``write`` (the 1 kHz path: no message
+        objects, one system call for the tick's setpoints).
+
+        Returns ``False`` (and counts the frames as dropped) if they could not
+        all be sent now.
+        """
+        if self._fd is None or self.lost_reason is not None:
+            return False
+        encode = self.encoder.encode_values
+        data = b"".join([encode(cls, v) for v in values])
+        try:
+            written = os.write(self._fd, data)
+        except BlockingIOError:
+            self.tx_dropped += len(values)
+            return False
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
+                self._lost(f"write failed: {exc.strerror or exc}")
+            self.tx_dropped += len(values)
+            return False
+        if written != len(data):  # a partial frame would desynchronise the drive
+            self.tx_dropped += len(values)
+            return False
+        self.frames_out += len(values)
+        now = time.monotonic()
+        ring = self.tx_ring
+        for v in values:
+            ring.append((now, (cls, v)))  # decoded only for the post-mortem
+        return True
+
     # --------------------------------------------------------- diagnostics
 
     def stats(self) -> dict:
@@ -180,5 +212,8 @@ class SerialLink:
         for t, frame in self.rx_ring:
             lines.append(f"{t:.6f} rx seq={frame.seq} {frame.message.describe()}")
         for t, message in self.tx_ring:
+            if isinstance(message, tuple):  # (cls, wire values) from send_values
+                cls, values = message
+                message = cls.from_wire_values(values)
             lines.append(f"{t:.6f} tx {message.describe()}")
         return sorted(lines)

@@ -45,6 +45,7 @@ from rasidctl import exitcodes
 from rasidctl.config import Config
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.runtime.errors import RuntimeStop
+from rasidctl.runtime.schedule import TargetSchedule
 from rasidctl.runtime.units import DeviceUnits
 
 #: SensorFlag bits as plain ints (IntFlag arithmetic costs ~1 µs per tick)
@@ -69,6 +70,8 @@ class Phase(str, Enum):
 
 
 PHASE_CODE = {phase: i for i, phase in enumerate(Phase)}
+#: Phases as module constants: the tick compares with ``is`` (no enum lookups)
+_SETTLE, _RUN, _HOLD, _STOPPING, _DONE = Phase.SETTLE, Phase.RUN, Phase.HOLD, Phase.STOPPING, Phase.DONE
 
 
 class ControlLoop:
@@ -102,10 +105,20 @@ class ControlLoop:
         self.hold_ticks = int(round(rt.final_hold * rate))
         self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
         self.predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
-        self._targets: dict = {}  # apply tick (ours) -> PD target [m] as sent
-        self._bridge: dict = {}  # apply tick -> provisional (planned) target [m]
         self.bridge_ticks = rt.bridge_ticks
+        #: the PD target of every tick as scheduled with the drive (closed-loop or bridge)
+        self.schedule = TargetSchedule(self.delay + self.bridge_ticks)
         self._force_limit = config.actuator.force_limit
+        # the tick's constants, read once (attribute chains cost per tick)
+        self._metres_per_count = units.metres_per_count
+        self._accel_per_lsb = units.accel_per_lsb
+        self._newton_per_mn = units.NEWTON_PER_MN
+        self._tip_error_limit = rt.tip_error_limit
+        self._base_error_limit = rt.base_error_limit
+        self._speed_limit = rt.speed_limit
+        self._camera_stale_ticks = rt.camera_stale * rate
+        self._saturation_ticks = rt.saturation_limit * rate
+        self._outlier_limit = rt.outlier_limit * OUTLIER_WINDOW
         self.trip: RuntimeStop | None = None
         self.stop_reason: str | None = None
         self.phase = Phase.SETTLE
@@ -149,9 +162,7 @@ class ControlLoop:
         self._raw_tick = (first.tick - 1) & 0xFFFFFFFF
         self.controller.reset(self.x0)
         self._held_target = self.x0  # the drive holds its enable position until a setpoint
-        self._targets.clear()
-        self._bridge.clear()
-        self._pruned = 0
+        self.schedule.clear()
         self._plan = self._planned_setpoints()
         self.run_start = self.settle_ticks
         self.run_end = self.settle_ticks + len(self.reference)
@@ -186,7 +197,7 @@ class ControlLoop:
         drive (which is about ``ANSWER_MARGIN`` ticks past the newest sample);
         older ones could only arrive late.
         """
-        if self.phase == Phase.DONE:
+        if self.phase is _DONE:
             return
         sensors = 0
         for frame in frames:
@@ -197,8 +208,8 @@ class ControlLoop:
         for frame in frames:
             message = frame.message
             if type(message) is Sensor:
-                self._fuse_sensor(message)
-                if index >= answer_from and self.phase != Phase.DONE:
+                self._fuse_sensor(message, t_rx)
+                if index >= answer_from and self.phase is not _DONE:
                     self._control(message, t_rx)
                 else:
                     self.skipped_frames += 1
@@ -215,28 +226,32 @@ class ControlLoop:
         self._raw_tick = raw
         return self.tick + step
 
-    def _fuse_sensor(self, msg: Sensor) -> None:
-        tick = self._unwrap(msg.tick)
-        gap = tick - self.tick - 1
-        if gap > 0:
-            self.missed_ticks += gap
-        self.tick = tick
-        units = self.units
-        x1 = units.base_position(msg.encoder_counts)
-        accel = units.tip_acceleration(msg.accel_raw)
-        force = units.force(msg.force_mn)
-        self.estimator.step(tick, x1, accel, force, units.force(msg.force_mean_mn))
+    def _fuse_sensor(self, msg: Sensor, t_rx: float) -> None:
+        """Unwrap the tick, convert to SI (:mod:`rasidctl.runtime.units`' factors) and fuse."""
+        raw = msg.tick
+        step = (raw - self._raw_tick) & 0xFFFFFFFF  # tick_delta, inlined (uint32 wrap)
+        if step >= 0x80000000:
+            step -= 0x100000000
+        self._raw_tick = raw
+        if step > 1:
+            self.missed_ticks += step - 1
+        tick = self.tick = self.tick + step
+        x1 = msg.encoder_counts * self._metres_per_count
+        to_newton = self._newton_per_mn
+        force = msg.force_mn * to_newton
+        self.estimator.step(tick, x1, msg.accel_raw * self._accel_per_lsb, force, msg.force_mean_mn * to_newton)
         self.encoder = x1
         self.applied_force = force
-        if abs(force) > self.max_abs_force:
+        if force > self.max_abs_force or -force > self.max_abs_force:
             self.max_abs_force = abs(force)
         flags = msg.flags
         if flags & _SETPOINT_VALID:
-            self.measured_delay = tick_delta(msg.sp_applied_tick, msg.sp_for_tick)
-        if flags & _SETPOINT_MISSED and self.phase != Phase.SETTLE:
+            delay = (msg.sp_applied_tick - msg.sp_for_tick) & 0xFFFFFFFF
+            self.measured_delay = delay - 0x100000000 if delay >= 0x80000000 else delay
+        if flags & _SETPOINT_MISSED and self.phase is not _SETTLE:
             self.setpoints_missed += 1
         self.ticks += 1
-        self.last_sensor_time = time.monotonic()
+        self.last_sensor_time = t_rx
         self.last_msg = msg
 
     def _camera(self, msg: Camera) -> None:
@@ -258,74 +273,90 @@ class ControlLoop:
         self.trip_now(RuntimeStop("drive fault", exitcodes.DRIVE_FAULT, f"{name} — {detail}"), can_command=False)
 
     def _control(self, msg: Sensor, t_rx: float) -> None:
-        est = self.estimator
         k = self.tick
         D = self.delay
+        schedule = self.schedule
         # the PD targets of intervals k … k+D−1 (scheduled earlier; a tick
         # without one holds the previous target), through the drive's PD
-        targets_by_tick = self._targets
-        bridge = self._bridge
-        current = self._target_at(k - 1, self._held_target)
-        r_prev = current
-        targets = []
-        get, get_bridge = targets_by_tick.get, bridge.get
-        for j in range(k, k + D):  # _target_at, inlined (the hot loop)
-            target = get(j)
-            current = target if target is not None else get_bridge(j, current)
-            targets.append(current)
+        r_prev, targets = schedule.upcoming(k, D, self._held_target)
         self._held_target = r_prev
+        est = self.estimator
         state = self.predictor.predict(est.state, targets, r_prev)
         phase = self.phase
-        if phase == Phase.STOPPING:
+        stopping = phase is _STOPPING
+        if stopping:
             u, r, ref = self._stop_setpoint(k + D)
         else:
             index = k + D - self.run_start
-            (x1d, x2d, v1d, v2d), f_ff = self.reference[min(max(index, 0), len(self.reference) - 1)]
+            reference = self.reference
+            if index < 0:
+                index = 0
+            elif index >= len(reference):
+                index = len(reference) - 1
+            (x1d, x2d, v1d, v2d), f_ff = reference[index]
             x0 = self.x0
             ref = (x1d + x0, x2d + x0, v1d, v2d)
             u, r = self.controller.step(state, ref, f_ff, state[0])
-        counts = self.units.setpoint_counts(r)
-        self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, force_ff_mn=self.units.millinewton(u),
-                                apply_tick=(msg.tick + D) & 0xFFFFFFFF or 1))
-        targets_by_tick[k + D] = self.units.base_position(counts)
-        while self._pruned < k - 2:  # also the ticks skipped in a burst
-            targets_by_tick.pop(self._pruned, None)
-            bridge.pop(self._pruned, None)
-            self._pruned += 1
-        if self.bridge_ticks and phase != Phase.STOPPING:
+        metres_per_count = self._metres_per_count
+        raw = msg.tick
+        try:
+            counts = round(r / metres_per_count)
+            force_mn = round(u * 1000.0)
+        except (ValueError, OverflowError):  # NaN or ±inf: never onto the wire
+            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+                                      f"the law produced a non-finite command (u = {u}, setpoint = {r}); "
+                                      "the drive keeps its last target until disabled"), can_command=False)
+            return
+        apply_tick = (raw + D) & 0xFFFFFFFF
+        # apply_tick 0 means "unscheduled" on the wire: the one tick in 2^32
+        # whose number is 0 gets no setpoint, the drive holds the previous
+        # target there (and the schedule knows it)
+        frames = [(raw, counts, force_mn, apply_tick)] if apply_tick else []
+        ahead = 0
+        if self.bridge_ticks and not stopping:
             # a provisional target further ahead: the planned trajectory's own
             # Eq. 13 setpoint. The closed-loop one overwrites it in time; if
             # this process stalls, the drive follows the plan instead of
             # holding a stale target (docs/architecture.md, "bridging")
             ahead = k + D + self.bridge_ticks
-            r_plan = self._plan_setpoint(ahead)
-            counts = self.units.setpoint_counts(r_plan)
-            self.link.send(Setpoint(for_tick=msg.tick, position_counts=counts, apply_tick=(msg.tick + D + self.bridge_ticks) & 0xFFFFFFFF or 1))
-            bridge[ahead] = self.units.base_position(counts)
+            index = ahead - self.run_start
+            plan = self._plan
+            r_plan = self.x0 if index < 0 else plan[index if index < len(plan) else len(plan) - 1]
+            bridge_counts = round(r_plan / metres_per_count)
+            bridge_tick = (raw + D + self.bridge_ticks) & 0xFFFFFFFF
+            if bridge_tick:
+                frames.append((raw, bridge_counts, 0, bridge_tick))
+            else:
+                ahead = 0
+        # one write for the tick; the schedule records only what left (a
+        # dropped write leaves the drive on what it already had)
+        if frames and self.link.send_values(Setpoint, *frames):
+            if apply_tick:
+                schedule.put(k + D, counts * metres_per_count)
+            if ahead:
+                schedule.put(ahead, bridge_counts * metres_per_count)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
         if self.record is not None:
             x = est.state
             self.record((
-                k / self.rate, msg.tick, ref[1], ref[3], x[0], x[1], x[2], x[3], u, r,
+                k / self.rate, raw, ref[1], ref[3], x[0], x[1], x[2], x[3], u, r,
                 PHASE_CODE[phase], D, self.encoder, msg.accel_raw, self.applied_force, msg.flags, latency,
             ))
-        if phase != Phase.STOPPING:
-            self._monitor(k, ref, u)
+        if not stopping:
+            self._monitor(k, u)
             if k >= self.end:
-                self._set_phase(Phase.DONE)
-            elif k >= self.run_end and phase != Phase.HOLD:
-                self._set_phase(Phase.HOLD)
-            elif self.run_start <= k < self.run_end and phase != Phase.RUN:
-                self._set_phase(Phase.RUN)
+                self._set_phase(_DONE)
+            elif k >= self.run_end:
+                if phase is not _HOLD:
+                    self._set_phase(_HOLD)
+            elif k >= self.run_start and phase is not _RUN:
+                self._set_phase(_RUN)
 
     def _target_at(self, tick: int, held: float) -> float:
         """The PD target the drive applies in the interval of ``tick``:
-        the closed-loop setpoint, else the bridge, else the held one."""
-        target = self._targets.get(tick)
-        if target is None:
-            target = self._bridge.get(tick, held)
-        return target
+        the scheduled one (closed-loop, else bridge), else the held one."""
+        return self.schedule.get(tick, held)
 
     def _planned_setpoints(self) -> list:
         """Eq. 13 along the reference itself: the setpoints of a perfect run."""
@@ -344,15 +375,66 @@ class ControlLoop:
 
     # -------------------------------------------------------------- safety
 
-    def _monitor(self, k: int, ref, u: float) -> None:
+    def _monitor(self, k: int, u: float) -> None:
         """Trip on following error, travel, speed, saturation, estimator health."""
-        rt = self.config.runtime
         x = self.estimator.state
         # compare the estimate at tick k with the reference of tick k
-        index = min(max(k - self.run_start, 0), len(self.reference) - 1)
-        (x1d, x2d, _, _), _ = self.reference[index]
+        index = k - self.run_start
+        reference = self.reference
+        if index < 0:
+            index = 0
+        elif index >= len(reference):
+            index = len(reference) - 1
+        (x1d, x2d, _, _), _ = reference[index]
         tip_error = x[1] - (x2d + self.x0)
         base_error = x[0] - (x1d + self.x0)
+        if not (-self._tip_error_limit <= tip_error <= self._tip_error_limit
+                and -self._base_error_limit <= base_error <= self._base_error_limit
+                and self.travel[0] <= x[0] <= self.travel[1]
+                and -self._speed_limit <= x[2] <= self._speed_limit):
+            self._trip_on_state(x, tip_error, base_error)
+            if self.trip is not None:
+                return
+        # the camera's silence in device time (the device is the clock)
+        if self.phase is _RUN and k - self.last_camera_tick > self._camera_stale_ticks \
+                and not self.camera_stale_warned:
+            self.camera_stale_warned = True
+            camera_silent = (k - self.last_camera_tick) / self.rate
+            if self.config.runtime.camera_stale_policy == "trip":
+                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
+                                          f"no camera frame for {camera_silent:.3f} s"))
+                return
+            self.warnings.append(f"no camera frame for {camera_silent:.3f} s; continuing on encoder and accelerometer")
+        if u >= self._force_limit or -u >= self._force_limit:
+            self._saturated_run += 1
+            if self._saturated_run > self._saturation_ticks:
+                self.trip_now(RuntimeStop("force saturation", exitcodes.SATURATION,
+                                          f"force at the {self._force_limit:g} N limit for "
+                                          f"{self._saturated_run / self.rate:.3f} s"))
+                return
+        else:
+            self._saturated_run = 0
+        estimator = self.estimator
+        stats = estimator.stats
+        outliers = stats["encoder_outliers"] + stats["accel_outliers"]
+        flag = 1 if outliers != self._last_outliers else 0
+        self._last_outliers = outliers
+        i = self._outlier_index
+        self._outlier_sum += flag - self._outlier_flags[i]
+        self._outlier_flags[i] = flag
+        self._outlier_index = i + 1 if i + 1 < OUTLIER_WINDOW else 0
+        if not estimator.healthy:
+            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR, "the estimate or its covariance is not finite"))
+        elif self._outlier_sum > self._outlier_limit:
+            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+                                      f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
+                                      f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"))
+
+    def _trip_on_state(self, x, tip_error: float, base_error: float) -> None:
+        """The state left its bounds (following error, travel, speed): trip,
+        naming the first bound broken.  (NaN breaks none: the estimator's
+        health check names it.)"""
+        rt = self.config.runtime
         if abs(tip_error) > rt.tip_error_limit:
             self.trip_now(RuntimeStop("following error", exitcodes.FOLLOWING_ERROR,
                                       f"tip error {1e3 * tip_error:+.3f} mm beyond ±{1e3 * rt.tip_error_limit:g} mm"))
@@ -366,38 +448,6 @@ class ControlLoop:
         elif abs(x[2]) > rt.speed_limit:
             self.trip_now(RuntimeStop("speed limit", exitcodes.SPEED_LIMIT,
                                       f"base speed {x[2]:+.3f} m/s beyond ±{rt.speed_limit:g} m/s"))
-        if self.trip is not None:
-            return
-        # the camera's silence in device time (the device is the clock)
-        camera_silent = (k - self.last_camera_tick) / self.rate
-        if self.phase == Phase.RUN and camera_silent > rt.camera_stale and not self.camera_stale_warned:
-            self.camera_stale_warned = True
-            if rt.camera_stale_policy == "trip":
-                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
-                                          f"no camera frame for {camera_silent:.3f} s"))
-                return
-            self.warnings.append(f"no camera frame for {camera_silent:.3f} s; continuing on encoder and accelerometer")
-        saturated = abs(u) >= self._force_limit
-        self._saturated_run = self._saturated_run + 1 if saturated else 0
-        if self._saturated_run > rt.saturation_limit * self.rate:
-            self.trip_now(RuntimeStop("force saturation", exitcodes.SATURATION,
-                                      f"force at the {self.config.actuator.force_limit:g} N limit for "
-                                      f"{self._saturated_run / self.rate:.3f} s"))
-            return
-        stats = self.estimator.stats
-        outliers = stats["encoder_outliers"] + stats["accel_outliers"]
-        flag = 1 if outliers != self._last_outliers else 0
-        self._last_outliers = outliers
-        i = self._outlier_index
-        self._outlier_sum += flag - self._outlier_flags[i]
-        self._outlier_flags[i] = flag
-        self._outlier_index = (i + 1) % OUTLIER_WINDOW
-        if not self.estimator.healthy:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR, "the estimate or its covariance is not finite"))
-        elif self._outlier_sum > rt.outlier_limit * OUTLIER_WINDOW:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
-                                      f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
-                                      f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"))
 
     def check_timers(self) -> None:
         """Called every few ms from the event loop: link loss (in wall time)."""

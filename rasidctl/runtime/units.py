@@ -27,6 +27,11 @@ class DeviceUnits:
     travel_min: float  # m
     travel_max: float  # m
 
+    #: SENSOR.force_mn, SETPOINT.force_ff_mn: newtons per millinewton
+    NEWTON_PER_MN = 1e-3
+    #: CAMERA.tip_um: metres per micrometre
+    METRE_PER_UM = 1e-6
+
     @classmethod
     def from_hello_ack(cls, ack) -> "DeviceUnits":
         return cls(
@@ -46,15 +51,15 @@ class DeviceUnits:
 
     @staticmethod
     def force(millinewton: int) -> float:
-        return millinewton * 1e-3
+        return millinewton * DeviceUnits.NEWTON_PER_MN
 
     @staticmethod
     def tip_position(micrometre: int) -> float:
-        return micrometre * 1e-6
+        return micrometre * DeviceUnits.METRE_PER_UM
 
     def setpoint_counts(self, metres: float) -> int:
-        return int(round(metres / self.metres_per_count))
+        return round(metres / self.metres_per_count)
 
     @staticmethod
     def millinewton(newton: float) -> int:
-        return int(round(newton * 1000.0))
+        return round(newton * 1000.0)

@@ -29,6 +29,10 @@ class FakeLink:
         self.sent.append(message)
         return True
 
+    def send_values(self, cls, *values):
+        self.sent.extend(cls.from_wire_values(v) for v in values)
+        return True
+
     def stats(self):
         return {}
 
@@ -100,15 +104,66 @@ def test_a_drive_fault_frame_ends_the_loop_without_commanding(loop):
     assert loop.trip.code == exitcodes.DRIVE_FAULT and loop.phase == Phase.DONE
 
 
-def test_a_scheduled_target_of_exactly_zero_is_used_not_the_bridge(loop):
+def test_a_scheduled_target_of_exactly_zero_is_used_not_the_held_one(loop):
     """Regression: a 0.0 m target is falsy; the predictor must still use it."""
-    loop._targets[5] = 0.0
-    loop._bridge[5] = 1e-3
+    loop.schedule.put(5, 0.0)
     assert loop._target_at(5, 2e-3) == 0.0
     assert loop._target_at(6, 2e-3) == 2e-3  # none scheduled: the held target
 
 
-def test_target_bookkeeping_stays_bounded_through_bursts(loop):
+def test_after_bursts_the_schedule_holds_exactly_the_targets_last_sent(loop):
     for start in range(1000, 3000, 8):
         feed(loop, *[sensor(t) for t in range(start, start + 8)])
-    assert len(loop._targets) < 20 and len(loop._bridge) < 20
+    k = loop.tick
+    sent = {}
+    for m in loop.link.sent:  # later setpoints for a tick replace earlier ones, as on the drive
+        sent[m.apply_tick - 1000] = m.position_counts * 1e-6
+    for tick in range(k - 1, k + loop.delay + loop.bridge_ticks + 1):
+        assert loop._target_at(tick, -1.0) == pytest.approx(sent.get(tick, -1.0), abs=1e-12)
+
+
+def test_no_setpoint_is_scheduled_for_tick_zero_after_the_counter_wraps(default_config):
+    """apply_tick 0 means "unscheduled" on the wire: that tick gets no setpoint."""
+    trajectory = resolve("55mm", default_config, cycles=1)
+    control = ControlLoop(default_config, build_law(default_config, "vsc", trajectory),
+                          build_estimator(default_config), DeviceUnits.from_hello_ack(ACK), FakeLink())
+    start = 0xFFFFFFFF - 20
+    control.start(sensor(start))
+    for i in range(40):
+        feed(control, sensor((start + i) & 0xFFFFFFFF))
+    applies = [m.apply_tick for m in control.link.sent]
+    assert 0 not in applies
+    assert 1 in applies and 0xFFFFFFFF in applies  # its neighbours are scheduled
+    zero = 0x100000000 - start  # our tick (0 at the first frame) of device tick 0
+    assert control._target_at(zero - 1, -1.0) != -1.0
+    assert control._target_at(zero, -1.0) == -1.0  # the drive holds: nothing scheduled
+
+
+def test_a_write_that_fails_is_not_entered_in_the_schedule(loop):
+    loop.link.send_values = lambda cls, *values: False
+    feed(loop, sensor(1000))
+    assert loop._target_at(loop.tick + loop.delay, -1.0) == -1.0
+
+
+def test_a_non_finite_command_trips_without_reaching_the_wire_or_raising(loop):
+    feed(loop, sensor(1000))
+    sent = len(loop.link.sent)
+    loop.controller.step = lambda *args: (float("nan"), float("nan"))
+    feed(loop, sensor(1001))  # must not raise inside the reader callback
+    assert loop.trip is not None and loop.trip.code == exitcodes.ESTIMATOR
+    assert "non-finite" in loop.trip.detail
+    assert loop.phase == Phase.DONE  # nothing more is commanded; the daemon disables
+    assert len(loop.link.sent) == sent
+
+
+def test_the_estimator_health_check_sees_nan_and_a_non_positive_variance(loop):
+    est = loop.estimator
+    assert est.healthy
+    x, P = est.x, est.P
+    est.x = (x[0], float("nan"), x[2], x[3])
+    assert not est.healthy
+    est.x = x
+    est.P = P[:4] + (0.0,) + P[5:]
+    assert not est.healthy
+    est.P = P[:9] + (float("inf"),)
+    assert not est.healthy

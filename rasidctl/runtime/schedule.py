@@ -1,0 +1,94 @@
+"""The PD targets the drive will apply, tick by tick, as the host sent them.
+
+Every setpoint the daemon sends is scheduled for one tick (``apply_tick``);
+the drive buffers it and makes it its PD target for exactly that tick's
+interval, and a tick with no setpoint holds the previous target
+(docs/protocol.md, SETPOINT).  A later setpoint for the same tick replaces
+an earlier one: the closed-loop setpoint for tick ``j`` (sent at ``j − D``)
+replaces the provisional "bridge" setpoint for ``j`` (sent at
+``j − D − B``).  :class:`TargetSchedule` is the host's copy of that buffer,
+which the PD-loop predictor needs to know what acts between a sample and
+the moment its own setpoint takes effect.
+
+It is a ring indexed by ``tick mod size``, each slot tagged with its tick,
+so writing, looking up and forgetting old ticks cost nothing per tick (no
+dictionary growth, no pruning loop in the 1 kHz path).
+"""
+
+from __future__ import annotations
+
+#: Tag of a slot that holds no target.
+_EMPTY = -(1 << 62)
+
+
+class TargetSchedule:
+    """Ring buffer of scheduled PD targets [m] by (unwrapped) tick.
+
+    Parameters
+    ----------
+    horizon : int
+        The furthest ahead of the current tick a target is ever scheduled
+        (``setpoint_lead + bridge_ticks``) [ticks].  The ring holds at least
+        twice that plus the tick behind, so a slot is never reused while its
+        tick can still be asked for.
+    """
+
+    __slots__ = ("_mask", "_targets", "_ticks")
+
+    def __init__(self, horizon: int) -> None:
+        size = 64
+        while size < 2 * (horizon + 2):
+            size *= 2
+        self._mask = size - 1
+        self._targets = [0.0] * size
+        self._ticks = [_EMPTY] * size
+
+    def clear(self) -> None:
+        """Forget every scheduled target."""
+        self._ticks[:] = [_EMPTY] * len(self._ticks)
+
+    def put(self, tick: int, target: float) -> None:
+        """The drive will apply ``target`` [m] in the interval of ``tick``
+        (replacing whatever was scheduled for that tick)."""
+        i = tick & self._mask
+        self._targets[i] = target
+        self._ticks[i] = tick
+
+    def get(self, tick: int, held: float) -> float:
+        """The target scheduled for ``tick``, else ``held`` (none scheduled:
+        the drive keeps its previous target)."""
+        i = tick & self._mask
+        return self._targets[i] if self._ticks[i] == tick else held
+
+    def upcoming(self, k: int, count: int, held: float) -> tuple[float, list]:
+        """The target in force at tick ``k − 1`` and those of ticks
+        ``k … k + count − 1``.
+
+        Parameters
+        ----------
+        k : int
+            The tick of the newest sample.
+        count : int
+            How many ticks ahead (the loop delay ``D``).
+        held : float
+            The target in force before ``k − 1`` if none was scheduled for it [m].
+
+        Returns
+        -------
+        r_prev : float
+            Target of the interval of tick ``k − 1`` [m].
+        targets : list of float
+            Target of each interval ``k … k + count − 1`` [m]; a tick with
+            none scheduled holds the one before.
+        """
+        mask, values, ticks = self._mask, self._targets, self._ticks
+        i = (k - 1) & mask
+        current = values[i] if ticks[i] == k - 1 else held
+        r_prev = current
+        targets = []
+        for j in range(k, k + count):
+            i = j & mask
+            if ticks[i] == j:
+                current = values[i]
+            targets.append(current)
+        return r_prev, targets
