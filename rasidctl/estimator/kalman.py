@@ -52,15 +52,24 @@ class Kalman4:
 
     def predict(self, x: tuple, P: tuple, f0: float, f1: float) -> tuple[tuple, tuple]:
         """``x ← Φ x + g0 F(k) + g1 F(k+1)``, ``P ← Φ P Φᵀ + Q``."""
+        return self.predict_state(x, f0, f1), self.predict_covariance(P)
+
+    def predict_state(self, x: tuple, f0: float, f1: float) -> tuple:
+        """``x ← Φ x + g0 F(k) + g1 F(k+1)`` (the state half of :meth:`predict`)."""
         (f00, f01, f02, f03), (f10, f11, f12, f13), (f20, f21, f22, f23), (f30, f31, f32, f33) = self.phi
         x0, x1, x2, x3 = x
         a, b = self.g0, self.g1
-        xn = (
+        return (
             f00 * x0 + f01 * x1 + f02 * x2 + f03 * x3 + a[0] * f0 + b[0] * f1,
             f10 * x0 + f11 * x1 + f12 * x2 + f13 * x3 + a[1] * f0 + b[1] * f1,
             f20 * x0 + f21 * x1 + f22 * x2 + f23 * x3 + a[2] * f0 + b[2] * f1,
             f30 * x0 + f31 * x1 + f32 * x2 + f33 * x3 + a[3] * f0 + b[3] * f1,
         )
+
+    def predict_covariance(self, P: tuple) -> tuple:
+        """``P ← Φ P Φᵀ + Q`` (the covariance half of :meth:`predict`; it
+        needs no measurement, so the daemon computes it after its write)."""
+        (f00, f01, f02, f03), (f10, f11, f12, f13), (f20, f21, f22, f23), (f30, f31, f32, f33) = self.phi
         p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = P
         # A = Φ P (row i of Φ times column j of the symmetric P)
         a00 = f00 * p00 + f01 * p01 + f02 * p02 + f03 * p03
@@ -81,7 +90,7 @@ class Kalman4:
         a33 = f30 * p03 + f31 * p13 + f32 * p23 + f33 * p33
         # P' = A Φᵀ + Q, upper triangle: P'_ij = Σ_m A_im Φ_jm
         q = self.q
-        Pn = (
+        return (
             a00 * f00 + a01 * f01 + a02 * f02 + a03 * f03 + q[0],
             a00 * f10 + a01 * f11 + a02 * f12 + a03 * f13 + q[1],
             a00 * f20 + a01 * f21 + a02 * f22 + a03 * f23 + q[2],
@@ -93,7 +102,6 @@ class Kalman4:
             a20 * f30 + a21 * f31 + a22 * f32 + a23 * f33 + q[8],
             a30 * f30 + a31 * f31 + a32 * f32 + a33 * f33 + q[9],
         )
-        return xn, Pn
 
     def predict_mean(self, x: tuple, P: tuple, f_mean: float) -> tuple[tuple, tuple]:
         """Predict with the *mean* force over the tick held (``Γ1 = g0 + g1``)."""

@@ -214,6 +214,7 @@ class MultirateEstimator:
         """Start at tick ``tick`` with estimate ``x0`` [m, m, m/s, m/s]."""
         self.x = tuple(float(v) for v in x0)
         self.P = pack(np.diag([1e-12, 1e-8, 1e-8, 1e-6]) if P0 is None else P0)
+        self._prior: tuple | None = None  # (P it was computed from, Φ P Φᵀ + Q)
         self.tick = int(tick)
         self.force = float(force)
         self._pending: list[_Pending] = []
@@ -291,10 +292,16 @@ class MultirateEstimator:
     ) -> None:
         m = self.model
         gate_sq = self.gate_sq
+        kernel = self._kernel
         if force_mean is None:
-            x, P = self._kernel.predict(self.x, self.P, self.force, force)
+            x = kernel.predict_state(self.x, self.force, force)
         else:
-            x, P = self._kernel.predict(self.x, self.P, force_mean, force_mean)  # predict_mean, one call less
+            x = kernel.predict_state(self.x, force_mean, force_mean)  # predict_mean: the mean force held
+        prior = self._prior
+        if prior is not None and prior[0] is self.P:  # computed ahead by prepare_next()
+            P = prior[1]
+        else:
+            P = kernel.predict_covariance(self.P)
         pending = self._pending
         propagate = self._kernel.propagate
         for p in pending:
@@ -345,6 +352,18 @@ class MultirateEstimator:
         self.history.append(
             _Record(tick, encoder, accel, force, x, P, tuple((p, p.v) for p in pending) if pending else (), force_mean)
         )
+
+    def prepare_next(self) -> None:
+        """Compute the next tick's prior covariance ``Φ P Φᵀ + Q`` now.
+
+        It needs no measurement, so the daemon calls this after its write,
+        off the sample → setpoint path; :meth:`step` uses it if ``P`` has not
+        changed since (a camera frame or replay in between makes a new ``P``,
+        and the prior is then computed as usual).  The result is the same to
+        the last bit either way.
+        """
+        if self._prior is None or self._prior[0] is not self.P:
+            self._prior = (self.P, self._kernel.predict_covariance(self.P))
 
     # ---------------------------------------------------------------- camera
 

@@ -337,6 +337,7 @@ class ControlLoop:
                 schedule.put(ahead, bridge_counts * metres_per_count)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
+        est.prepare_next()  # the next prior covariance, now that the setpoint is out
         if self.record is not None:
             x = est.state
             self.record((

@@ -424,3 +424,27 @@ def test_the_camera_schedule_cache_answers_exactly_as_the_formula():
                 schedule.observe(tick)
 
     check()
+
+
+def test_preparing_the_prior_covariance_ahead_changes_no_bit_of_the_estimate(model):
+    """The daemon computes Φ P Φᵀ + Q after its write (prepare_next); with
+    camera frames, out-of-order arrivals and replays in between, the estimate
+    and covariance must be exactly those of the plain filter."""
+    data = scenario(model, seed=4)
+    deliveries = nominal_deliveries(data["frames"])
+    captures = sorted(data["frames"])
+    late = captures[5]  # one frame arrives late: it is fused by a replay
+    deliveries = {a: [f for f in fs if f[0] != late] for a, fs in deliveries.items()}
+    deliveries.setdefault(late + DELAY + 4, []).append((late, data["frames"][late]))
+    plain, ahead = estimator(model), estimator(model)
+    for est in (plain, ahead):
+        est.reset(np.zeros(4), P0, tick=0)
+    for k in range(1, data["n"] + 1):
+        for est in (plain, ahead):
+            est.step(k, data["enc"][k], data["acc"][k], data["force"][k])
+        ahead.prepare_next()
+        for capture, tip in deliveries.get(k, []):
+            plain.add_camera(capture, tip)
+            ahead.add_camera(capture, tip)
+        assert ahead.state == plain.state and ahead.P == plain.P, f"differs at tick {k}"
+    assert ahead.stats["replays"] >= 1
