@@ -106,6 +106,7 @@ from daemon_bench_pty import (  # noqa: E402
     DriveSide,
     spawn,
     echo_main,
+    pin_drive_and_hosts,
 )
 
 class FakeLink:
@@ -417,6 +418,15 @@ def run_echo(args, tmp: str) -> dict:
         stop_children()
 
 
+#: The daemon's monitors, loosened for the link benchmark (not --strict-monitors).
+RELAXED_MONITORS = """\
+runtime:
+  link_timeout: 0.5
+  tip_error_limit: 0.05
+  base_error_limit: 0.05
+"""
+
+
 def run_daemon(args, tmp: str) -> dict:
     from rasidctl.config import load_config
 
@@ -427,6 +437,12 @@ def run_daemon(args, tmp: str) -> dict:
     try:
         cmd = [sys.executable, "-m", "rasidctl", "run", "--device", side.slave_path, "--json",
                "--controller", args.controller, "--cycles", str(cycles)]
+        if not args.strict_monitors:
+            # a timing benchmark: a VM freeze must not end the window early
+            # (the monitors themselves are tested in tests/hil)
+            relaxed = os.path.join(tmp, "relaxed.yaml")
+            Path(relaxed).write_text(RELAXED_MONITORS)
+            cmd += ["--config", relaxed]
         proc = spawn(cmd, err_path)
         result = side.run(proc, "daemon", args.seconds, args.warmup)
         text = proc.stdout.read().decode().strip().splitlines()
@@ -468,6 +484,12 @@ def main(argv=None) -> int:
     parser.add_argument("--spin", type=float, default=2e-4, help="drive side: spin before each deadline [s]")
     parser.add_argument("--skip-compute", action="store_true", help="only the link runs (2, 3)")
     parser.add_argument("--skip-link", action="store_true", help="only the compute benchmark (1)")
+    parser.add_argument("--strict-monitors", action="store_true",
+                        help="run the daemon with its default monitors (a VM freeze may then end the "
+                             "window with a following-error trip); default: link timeout 0.5 s, "
+                             "tip/base error limits 50 mm")
+    parser.add_argument("--no-pin", action="store_true",
+                        help="do not pin the drive side and the hosts to separate CPUs")
     parser.add_argument("--role", choices=("bench", "echo"), default="bench", help=argparse.SUPPRESS)
     parser.add_argument("--device", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -496,6 +518,12 @@ def main(argv=None) -> int:
             print()
             sys.stdout.flush()
         if not args.skip_link:
+            cpus = sorted(os.sched_getaffinity(0))
+            if not args.no_pin and len(cpus) >= 2:
+                pin_drive_and_hosts({cpus[0]}, set(cpus[1:]))
+                print(f"Link runs: drive side pinned to CPU {cpus[0]}, hosts to CPU "
+                      f"{', '.join(map(str, cpus[1:]))} (`--no-pin` to let the scheduler place them).")
+                print()
             with tempfile.TemporaryDirectory(prefix="bench_daemon_") as tmp:
                 echo = run_echo(args, tmp)
                 daemon = run_daemon(args, tmp)

@@ -177,6 +177,7 @@ class DriveSide:
         warm_ticks = round(warmup * 1000)
         sent: dict = {}  # SENSOR tick -> time just before its write
         replies: dict = {}  # for_tick -> time of the read that completed it
+        applies: dict = {}  # for_tick -> apply_tick of that (first) reply (0: the next tick)
         duplicates = [0]
         rxq: list = []
         out: list = []
@@ -212,6 +213,7 @@ class DriveSide:
                             duplicates[0] += 1
                         else:
                             replies[k] = now
+                            applies[k] = m.apply_tick
                 rxq.append(m)
 
         if kind == "echo":  # the echo does no handshake: open the session ourselves
@@ -321,7 +323,7 @@ class DriveSide:
         if enabled_tick is None or start_tick is None or end_tick is None or counters0 is None:
             return result
         ticks = [k for k in range(start_tick, end_tick) if k in sent]
-        latency, late, never = [], 0, 0
+        latency, late, never, past_deadline = [], 0, 0, 0
         run = longest = trips5 = trips20 = 0
         for k in ticks:
             tw = sent[k]
@@ -336,6 +338,12 @@ class DriveSide:
                 if tn is not None and tr > tn:
                     late += 1
                     missed = True
+                # its own deadline: before the drive runs the tick it is for
+                # (the next one if unscheduled, else its apply_tick)
+                apply = applies.get(k) or k + 1
+                deadline = sent.get(apply)
+                if deadline is not None and tr > deadline:
+                    past_deadline += 1
             if missed:
                 run += 1
                 longest = max(longest, run)
@@ -350,7 +358,7 @@ class DriveSide:
         window_s = len(ticks) / 1000.0
         result.update(
             ticks=len(ticks), window_s=window_s, wall_s=(t_window1 - t_window0) if t_window1 else None,
-            latency_us=latency, late=late, never=never, longest_miss_run=longest,
+            latency_us=latency, late=late, never=never, past_deadline=past_deadline, longest_miss_run=longest,
             runs5=trips5, runs20=trips20, duplicates=duplicates[0],
             drive_missed=counters1["missed_setpoints"] - counters0["missed_setpoints"],
             drive_late=counters1["late_setpoints"] - counters0["late_setpoints"],
@@ -364,10 +372,26 @@ class DriveSide:
         return result
 
 
+#: CPUs the host processes (echo, daemon) are pinned to; None: not pinned.
+HOST_CPUS: set | None = None
+
+
+def pin_drive_and_hosts(drive_cpus: set, host_cpus: set) -> None:
+    """This process (the drive side) on ``drive_cpus``, every host spawned
+    from now on on ``host_cpus``: the echo and the daemon then meet the same
+    placement (on 2 CPUs, unpinned, a host sharing the spinning drive's CPU
+    measured 2-3x the latency of one that did not)."""
+    global HOST_CPUS
+    os.sched_setaffinity(0, drive_cpus)
+    HOST_CPUS = set(host_cpus)
+
+
 def spawn(cmd: list[str], stderr_path: str) -> subprocess.Popen:
     with open(stderr_path, "w") as err:
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err,
                                 start_new_session=True)  # Ctrl-C reaches only us; we stop it
+    if HOST_CPUS:
+        os.sched_setaffinity(proc.pid, HOST_CPUS)
     CHILDREN.append(proc)
     return proc
 

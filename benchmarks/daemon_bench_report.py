@@ -32,9 +32,12 @@ def report_link(echo: dict, daemon: dict, args) -> str:
                          fmt(pct(lat, 99.9)), fmt(max(lat) if lat else None), own,
                          fmt(100 * r["host_cpu"], 0) if r.get("host_cpu") is not None else "–"])
         misses = r["late"] + r["never"]
-        per_min = misses / (r["window_s"] / 60.0) if r["window_s"] else math.nan
-        r["misses"], r["per_min"] = misses, per_min
-        miss_rows.append([name, r["ticks"], r["late"], r["never"], misses, fmt(per_min, 1), r["longest_miss_run"],
+        minutes = r["window_s"] / 60.0 if r["window_s"] else math.nan
+        per_min = misses / minutes
+        deadline_misses = r["past_deadline"] + r["never"]
+        r["misses"], r["per_min"], r["deadline_per_min"] = misses, per_min, deadline_misses / minutes
+        miss_rows.append([name, r["ticks"], r["late"], r["never"], misses, fmt(per_min, 1), r["past_deadline"],
+                          fmt(r["deadline_per_min"], 1), r["longest_miss_run"],
                           f"{r['runs5']} / {r['runs20']}", r["drive_missed"], r["drive_late"]])
         wl, wr = r["wake_late_us"], r["write_late_us"]
         mach = r.get("machine")
@@ -61,18 +64,28 @@ def report_link(echo: dict, daemon: dict, args) -> str:
         lines.append("")
     lines.append("## 3. Missed ticks (no SETPOINT before the next SENSOR was written, or none at all)")
     lines.append("")
-    lines.append(table(["host", "ticks", "late", "never", "missed", "per minute", "longest run",
-                        "runs ≥ 5 / ≥ 20", "drive SETPOINT_MISSED ticks", "drive late setpoints"], miss_rows))
+    lines.append(table(["host", "ticks", "late", "never", "missed", "per minute", "past own deadline",
+                        "deadline misses per minute", "longest run", "runs ≥ 5 / ≥ 20",
+                        "drive SETPOINT_MISSED ticks", "drive late setpoints"], miss_rows))
     lines.append("")
     if echo.get("ticks") and daemon.get("ticks"):
-        e, d = echo["per_min"], daemon["per_min"]
-        if e > 0:
-            ratio = d / e
-            verdict = "met" if ratio <= 1.1 else "**not met**"
-            lines.append(f"daemon / echo misses per minute: {ratio:.2f}× (goal ≤ 1.1×: {verdict}).")
-        else:
-            verdict = "met" if d == 0 else "**not met** (the echo missed none)"
-            lines.append(f"daemon / echo misses per minute: {d:.1f} vs 0 — ratio undefined; goal ≤ 1.1×: {verdict}.")
+        for label, key in (("misses per minute (after the next SENSOR)", "per_min"),
+                           ("deadline misses per minute (never, or after the tick it is for)", "deadline_per_min")):
+            e, d = echo[key], daemon[key]
+            if e > 0:
+                ratio = d / e
+                verdict = "met" if ratio <= 1.1 else "**not met**"
+                lines.append(f"daemon / echo {label}: {ratio:.2f}× (goal ≤ 1.1×: {verdict}).  ")
+            else:
+                verdict = "met" if d == 0 else "**not met** (the echo missed none)"
+                lines.append(f"daemon / echo {label}: {d:.1f} vs 0 — ratio undefined; goal ≤ 1.1×: {verdict}.  ")
+        lines.append("")
+        lines.append("\"late\": the reply came after the next SENSOR was written; \"never\": no reply (the "
+                     "daemon deliberately does not answer the old samples of a burst after a stall: their "
+                     "setpoints could only arrive after the tick they are for).  \"past own deadline\": the "
+                     "reply arrived after the drive ran the tick it is for — the next tick for the echo "
+                     "(unscheduled), `apply_tick` for the daemon (scheduled D ticks ahead); that, with "
+                     "\"never\", is a miss the drive feels.")
         lines.append("")
         lines.append("\"runs ≥ 5 / ≥ 20\": stretches of consecutive misses that would have tripped a 5-tick "
                      "(rasid-sim default) / 20-tick (embedded emulator, realtime) watchdog; the drive here "
@@ -102,7 +115,10 @@ def report_link(echo: dict, daemon: dict, args) -> str:
             f"measured_delay_ticks {st.get('measured_delay_ticks')}, tx_dropped "
             f"{(me.get('link') or {}).get('tx_dropped')}; extra SETPOINT frames with an already answered for_tick "
             f"(the bridge setpoints) {daemon.get('duplicates')}; "
-            f"drive state at window end {daemon.get('drive_state')}."
+            f"drive state at window end {daemon.get('drive_state')}.  Monitors: "
+            + ("the defaults (`--strict-monitors`)." if args.strict_monitors else
+               "link timeout 0.5 s, tip/base error limits 50 mm, so that a VM freeze does not end the "
+               "timing window (`--strict-monitors` for the defaults).")
         )
         if daemon.get("host_exit_early") is not None:
             lines.append(f"**The daemon exited before the window ended** (code {daemon['host_exit_early']}).")
