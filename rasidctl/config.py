@@ -27,12 +27,15 @@ import numpy as np
 from rasidctl.config_values import (
     Invalid,
     Parser,
+    boolean,
     choice,
+    cpu_list,
     describe,
     integer,
     nonempty_string,
     number,
     optional,
+    priority,
     travel,
     vector,
     weight_matrix,
@@ -222,6 +225,15 @@ class TrajectoryParams:
 
 
 @dataclass(frozen=True)
+class RealtimeParams:
+    """Opt-in real-time hardening of the daemon (:mod:`rasidctl.runtime.realtime`)."""
+
+    sched_priority: int | None = _spec(optional(priority), "SCHED_FIFO priority of the control thread")
+    cpu_affinity: tuple | None = _spec(optional(cpu_list), "CPUs of the control thread")
+    lock_memory: bool = _spec(boolean, "mlockall(MCL_CURRENT | MCL_FUTURE)")
+
+
+@dataclass(frozen=True)
 class RuntimeParams:
     """The daemon's timeouts, phases and safety limits (SI units)."""
 
@@ -243,6 +255,7 @@ class RuntimeParams:
     camera_stale: float = _spec(number(gt=0.0, unit="s"), "camera silence limit")
     camera_stale_policy: str = _spec(choice("warn", "trip"), "what a stale camera does")
     stats_interval: float = _spec(number(gt=0.0, unit="s"), "stats log interval")
+    realtime: RealtimeParams = _section(RealtimeParams, "real-time hardening (opt-in)")
 
     def _check(self, fail: Callable[[str, str], None]) -> None:
         if self.setpoint_lead > 16:

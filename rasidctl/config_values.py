@@ -191,6 +191,30 @@ def travel(value: Any) -> tuple:
     return (lo, hi)
 
 
+def boolean(value: Any) -> bool:
+    """``true`` or ``false`` (a YAML boolean, not 0/1 or a string)."""
+    if not isinstance(value, bool):
+        raise Invalid("true or false")
+    return value
+
+
+def priority(value: Any) -> int:
+    """A SCHED_FIFO priority: a whole number from 1 to 99."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 99:
+        raise Invalid("a whole number from 1 to 99 (SCHED_FIFO priority)")
+    return int(value)
+
+
+def cpu_list(value: Any) -> tuple:
+    """A non-empty list of distinct CPU numbers (whole numbers >= 0)."""
+    expected = "a non-empty list of distinct CPU numbers (whole numbers >= 0), e.g. [1]"
+    if not isinstance(value, (list, tuple)) or not value:
+        raise Invalid(expected)
+    if any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in value) or len(set(value)) != len(value):
+        raise Invalid(expected)
+    return tuple(int(c) for c in value)
+
+
 def nonempty_string(value: Any) -> str:
     if not isinstance(value, str) or not value.strip():
         raise Invalid("a non-empty path")

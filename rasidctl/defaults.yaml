@@ -86,3 +86,7 @@ runtime:                # the daemon, rasidctl run (docs/operations.md)
   camera_stale: 0.5            # s      no camera frame for this long while running
   camera_stale_policy: warn    # warn | trip
   stats_interval: 1.0          # s      one stats log line per interval
+  realtime:                    # opt-in real-time hardening, applied before ENABLE and logged (docs/operations.md)
+    sched_priority: null       # 1..99: SCHED_FIFO priority of the control thread; null: leave the scheduling as it is
+    cpu_affinity: null         # list of CPUs for the control thread, e.g. [1]; null: leave it as it is
+    lock_memory: false         # true: mlockall(MCL_CURRENT | MCL_FUTURE); needs LimitMEMLOCK=infinity or CAP_IPC_LOCK
