@@ -1,8 +1,13 @@
 """``rasidctl run``: the 1 kHz controller daemon.
 
-With no ``--device`` (and no ``runtime.device`` in the configuration) it
-starts the built-in emulator on a pty, drives it and scores the run on the
-emulator's ground truth.
+With no ``--device`` (and no ``runtime.device`` in the configuration), or
+with ``--emulator``, it starts the built-in emulator on a pty, drives it and
+scores the run on the emulator's ground truth.
+
+Under systemd it notifies the service manager (``NOTIFY_SOCKET``,
+``WATCHDOG_USEC``; :mod:`rasidctl.runtime.notify`); ``--record-dir`` keeps
+one recording and one JSON summary per run, named by the run's UTC start
+time (``deploy/rasidctl.service`` points it at the unit's StateDirectory).
 """
 
 from __future__ import annotations
@@ -11,12 +16,15 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
+from pathlib import Path
 
 from rasidctl import exitcodes
 from rasidctl.commands.options import add_config_option, add_true_option, load_with_flags, true_plant
 from rasidctl.commands.simulate import add_trajectory_options
+from rasidctl.errors import InputError
 from rasidctl.laws import LAWS, build_law
-from rasidctl.logs import configure
+from rasidctl.logs import configure, get_logger
 from rasidctl.plain import plain
 from rasidctl.trajectory import resolve
 
@@ -36,9 +44,14 @@ def add_parser(commands) -> None:
     parser.add_argument("--device", metavar="PATH", help="tty of the drive, e.g. /dev/rasid")
     add_trajectory_options(parser)
     parser.add_argument("--controller", choices=LAWS, default="vsc", help="control law (default vsc, ours)")
-    parser.add_argument("--record", metavar="FILE.csv", help="record every tick to a CSV file")
+    record = parser.add_mutually_exclusive_group()
+    record.add_argument("--record", metavar="FILE.csv", help="record every tick to a CSV file")
+    record.add_argument("--record-dir", metavar="DIR",
+                        help="record every tick to DIR/run-<UTC start>.csv and the summary to the .json beside it")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     emulator = parser.add_argument_group("embedded emulator (no --device)")
+    emulator.add_argument("--emulator", action="store_true",
+                          help="use the built-in emulator even if the configuration names a device (a dry run)")
     emulator.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                           help="emulator clock: realtime (default) or lockstep (deterministic)")
     add_true_option(emulator)
@@ -66,11 +79,39 @@ def _summary_text(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _record_path(directory: str) -> Path:
+    """``DIR/run-<UTC now>.csv``, a new name even for two runs in one second."""
+    folder = Path(directory)
+    if not folder.is_dir():
+        raise InputError(f"--record-dir {directory}: not a directory")
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    path = folder / f"run-{stamp}.csv"
+    n = 1
+    while path.exists() or path.with_suffix(".json").exists():
+        path = folder / f"run-{stamp}-{n}.csv"
+        n += 1
+    return path
+
+
+def _write_summary(path: Path, summary: dict) -> None:
+    try:
+        path.write_text(json.dumps(plain(summary)) + "\n", encoding="utf-8")
+    except OSError as exc:
+        get_logger().warning("summary not written", path=str(path), detail=exc.strerror or str(exc))
+
+
 def run(args: argparse.Namespace) -> int:
-    from rasidctl.runtime.daemon import RunOptions, run as run_daemon, summary_defaults
+    from rasidctl.runtime.daemon import RunOptions, summary_defaults
+    from rasidctl.runtime.daemon import run as run_daemon
+    from rasidctl.runtime.notify import notifier_from_environment
 
     configure()
+    if args.emulator and args.device:
+        sys.stderr.write("rasidctl run: error: --emulator and --device exclude each other\n")
+        return exitcodes.USAGE
     config = load_with_flags(args, RUN_FLAGS)
+    if args.emulator:
+        config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, device=None))
     device = config.runtime.device
     if device is not None and (args.true or args.sim_fault or args.clock != "realtime"):
         sys.stderr.write("rasidctl run: error: --clock, --true and --sim-fault apply to the emulator only, "
@@ -91,13 +132,23 @@ def run(args: argparse.Namespace) -> int:
         )
     trajectory = resolve(args.trajectory, config, cycles=args.cycles)
     law = build_law(config, args.controller, trajectory)
+    record = args.record
+    if args.record_dir is not None:
+        record = str(_record_path(args.record_dir))
+    notifier = notifier_from_environment()
+    if notifier.enabled or notifier.problem:
+        get_logger().info("systemd notify", **notifier.describe())
     options = RunOptions(
         config=config, law=law, trajectory_name=trajectory.name, device=device, clock=args.clock,
-        true_params=true_params, sim_faults=args.sim_fault, record=args.record,
-        live_status=sys.stderr.isatty() and not args.json,
+        true_params=true_params, sim_faults=args.sim_fault, record=record,
+        live_status=sys.stderr.isatty() and not args.json, notifier=notifier,
     )
     result = run_daemon(options)
     summary = summary_defaults(result.summary)
+    if record is not None:
+        summary["record"] = record
+    if args.record_dir is not None:
+        _write_summary(Path(record).with_suffix(".json"), summary)
     if args.json:
         json.dump(plain(summary), sys.stdout)
         sys.stdout.write("\n")

@@ -5,6 +5,15 @@ hold → disable → exit, with a controlled stop on any trip or signal.  Every
 ending names its cause in the log and in the exit code
 (:mod:`rasidctl.exitcodes`), flushes the telemetry and, on a fault, dumps
 the last frames each way.
+
+Under systemd (:mod:`rasidctl.runtime.notify`) the daemon reports each step
+as ``STATUS=``, ``READY=1`` once the drive is enabled and holding,
+``WATCHDOG=1`` from the 5 ms timer while the loop is healthy (rate-limited
+to half the watchdog period) and ``STOPPING=1`` as soon as it begins to
+stop.  Phase changes happen inside the tick; their notification is
+deferred to the event loop (``call_soon``), so no tick makes a syscall for
+it.  The opt-in real-time measures (:mod:`rasidctl.runtime.realtime`) are
+applied after every start-up allocation, just before ENABLE.
 """
 
 from __future__ import annotations
@@ -14,10 +23,12 @@ import gc
 import math
 import signal
 import sys
+import time
 from dataclasses import dataclass, field
 
 from rasidctl import exitcodes
 from rasidctl.config import Config
+from rasidctl.errors import RasidctlError
 from rasidctl.estimator import build_estimator
 from rasidctl.laws import Law
 from rasidctl.logs import get_logger
@@ -25,12 +36,20 @@ from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.loop import ControlLoop, Phase
+from rasidctl.runtime.notify import Notifier
+from rasidctl.runtime.realtime import apply_realtime
 from rasidctl.runtime.session import FrameQueue, check_constants, disable, enable, handshake
 from rasidctl.runtime.telemetry import Recorder
 from rasidctl.runtime.units import DeviceUnits
 
 #: How often the link-loss and camera timers are checked [s].
 TIMER_PERIOD = 0.005
+#: What each phase means, for ``STATUS=`` (``systemctl status``).
+_PHASE_TEXT = {
+    Phase.SETTLE: "enabled, holding at the start position",
+    Phase.RUN: "following the trajectory",
+    Phase.HOLD: "trajectory done, holding at rest",
+}
 
 
 @dataclass
@@ -44,7 +63,9 @@ class RunOptions:
     sim_faults: list = field(default_factory=list)
     record: str | None = None
     live_status: bool = False
-    notifier: object | None = None  # sd_notify-like: .ready(), .status(text), .watchdog(), .stopping()
+    #: sd_notify-like: ``.ready(status)``, ``.status(text)``, ``.watchdog()``, ``.stopping(status)``;
+    #: ``None``: no notifications (:class:`rasidctl.runtime.notify.Notifier`)
+    notifier: object | None = None
 
 
 @dataclass
@@ -64,6 +85,7 @@ async def _run(options: RunOptions) -> RunResult:
     log = get_logger()
     config = options.config
     loop = asyncio.get_running_loop()
+    notifier = options.notifier if options.notifier is not None else Notifier()
     summary: dict = {"controller": options.law.name, "trajectory": options.trajectory_name, "faults": []}
     emulator = None
     link = None
@@ -95,13 +117,16 @@ async def _run(options: RunOptions) -> RunResult:
     try:
         device = options.device or config.runtime.device
         if device is None:
+            notifier.status("starting the built-in emulator")
             emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults)
             device = await loop.run_in_executor(None, emulator.start)
             log.info("emulator started", pty=device, clock=options.clock, true=dict(options.true_params) or None)
+        notifier.status(f"connecting to {device}")
         link = SerialLink(device)
         link.open()
         frames = FrameQueue()
         link.attach(loop, frames.on_frame, frames.on_lost)
+        notifier.status(f"handshake with {device}")
         ack = await until_stopped(handshake(link, frames, config.runtime.handshake_timeout))
         check_constants(ack, config)
         units = DeviceUnits.from_hello_ack(ack)
@@ -114,9 +139,19 @@ async def _run(options: RunOptions) -> RunResult:
         control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None)
         finished = loop.create_future()
 
+        def notify_phase(phase: Phase) -> None:
+            """Out of the tick (``call_soon``): the phase as STATUS, STOPPING=1 when stopping."""
+            if phase == Phase.SETTLE:
+                return  # READY=1 carries it
+            if phase in (Phase.STOPPING, Phase.DONE):
+                why = str(control.trip) if control.trip is not None else control.stop_reason
+                text = f"phase {phase.value}" + (f": {why}" if why else "")
+                notifier.stopping(text)
+            else:
+                notifier.status(f"phase {phase.value}: {_PHASE_TEXT[phase]}")
+
         def on_phase(phase: Phase) -> None:
-            if options.notifier is not None:
-                options.notifier.status(f"phase {phase.value}")
+            loop.call_soon(notify_phase, phase)
             if phase == Phase.DONE and not finished.done():
                 finished.set_result(None)
 
@@ -127,25 +162,39 @@ async def _run(options: RunOptions) -> RunResult:
             link.on_frame, link.on_lost = control.on_frames, control.link_lost
             control.on_frames(batch, t_rx)
 
+        # real-time measures last: mlockall locks what start-up allocated,
+        # SCHED_FIFO does not reach the threads started above
+        realtime = apply_realtime(config.runtime.realtime)
+        summary["realtime"] = realtime.as_dict()
+        log.info("realtime", applied=realtime.applied or None, **realtime.state)
+        for refusal in realtime.refused:
+            log.warning("realtime not applied", detail=refusal)
         # a full collection takes tens of ms: do it now, then freeze what exists
         # and collect only young objects in idle time (the stats callback)
         gc.collect()
         gc.freeze()
         gc.disable()
+        notifier.status(f"enabling the drive {ack.device_name} (serial {ack.device_serial})")
         await until_stopped(enable(link, frames, ack, config.runtime.enable_timeout, on_enabled))
-        if options.notifier is not None:
-            options.notifier.ready()
+        notifier.ready(f"phase settle: {_PHASE_TEXT[Phase.SETTLE]}")
         log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=options.law.name,
                  trajectory=options.trajectory_name, ticks=control.end)
         if signalled:
             control.request_stop(signalled[0])
+        link_timeout = config.runtime.link_timeout
+
+        def healthy() -> bool:
+            """Alive and moving as planned: no trip, no stop, frames arriving."""
+            return (control.trip is None and control.stop_reason is None
+                    and control.phase in (Phase.SETTLE, Phase.RUN, Phase.HOLD)
+                    and time.monotonic() - control.last_sensor_time < link_timeout)
 
         def timers() -> None:
             if finished.done():
                 return
             control.check_timers()
-            if options.notifier is not None and control.trip is None:
-                options.notifier.watchdog()
+            if healthy():
+                notifier.watchdog()
             loop.call_later(TIMER_PERIOD, timers)
 
         def stats() -> None:
@@ -173,13 +222,13 @@ async def _run(options: RunOptions) -> RunResult:
         gc.enable()
         if options.live_status:
             sys.stderr.write("\n")
+        notifier.stopping()  # normally sent already, at the phase change
         # disable the drive (best effort if the link is gone)
         if link.is_open:
             link.detach()
             frames = FrameQueue()
             link.attach(loop, frames.on_frame, frames.on_lost)
-            if options.notifier is not None:
-                options.notifier.stopping()
+            notifier.status("disabling the drive")
             disabled = await disable(link, frames)
             if not disabled:
                 log.warning("disable not confirmed by the drive")
@@ -247,8 +296,22 @@ async def _run(options: RunOptions) -> RunResult:
 
 
 def run(options: RunOptions) -> RunResult:
-    """Run the daemon to completion in a fresh event loop."""
-    return asyncio.run(_run(options))
+    """Run the daemon to completion in a fresh event loop.
+
+    The last notification is ``STATUS=exit: <reason> (code N)``, which
+    ``systemctl status`` shows after the exit (until the next start),
+    followed by a barrier so that it is not lost.
+    """
+    notifier = options.notifier if options.notifier is not None else Notifier()
+    try:
+        result = asyncio.run(_run(options))
+    except RasidctlError as exc:  # e.g. an unwritable --record file: the CLI reports it
+        notifier.stopping(f"exit: error: {exc}")
+        notifier.barrier()
+        raise
+    notifier.stopping(f"exit: {result.summary.get('exit_reason', 'unknown')} (code {result.code})")
+    notifier.barrier()  # the exit status line must reach systemd before we are gone
+    return result
 
 
 def summary_defaults(summary: dict) -> dict:
