@@ -14,6 +14,7 @@ import sys
 from typing import Sequence
 
 from rasidctl import __version__, exitcodes
+from rasidctl.commands import check_config as check_config_command
 from rasidctl.commands import design as design_command
 from rasidctl.commands import plot as plot_command
 from rasidctl.commands import run as run_command
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rasidctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrorParser)
     commands.required = True
-    for command in (run_command, design_command, simulate_command, sweep_command, plot_command):
+    for command in (run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command):
         command.add_parser(commands)
     return parser
 
