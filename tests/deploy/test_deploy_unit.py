@@ -1,0 +1,239 @@
+"""deploy/: the unit verifies and is hardened (systemd-analyze), and the unit, the
+udev rule, the example configuration and docs/operations.md agree with each other."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from unitfile import (
+    EXAMPLE_CONFIG,
+    INSTALLED_BINARY,
+    INSTALLED_CONFIG,
+    ROOT,
+    RULES,
+    UNIT,
+    exec_start,
+    load_unit,
+    service,
+)
+
+from rasidctl import exitcodes
+from rasidctl.cli import build_parser
+from rasidctl.config import load_config
+
+OPERATIONS = ROOT / "docs" / "operations.md"
+#: The issue's bound on `systemd-analyze security` (0 = locked down, 10 = exposed).
+MAX_EXPOSURE = 2.0
+
+
+def systemd_analyze() -> str:
+    """The tool's path; a missing tool fails (CI installs it in .ci/run), never skips."""
+    path = shutil.which("systemd-analyze")
+    if path is None:
+        pytest.fail("systemd-analyze is not installed: `apt-get install -y systemd` (.ci/run does it when root)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def unit():
+    return load_unit()
+
+
+def installed_binary() -> str:
+    """The venv's rasidctl: what /opt/rasidctl/bin/rasidctl is on the motion PC."""
+    path = Path(sys.executable).with_name("rasidctl")
+    assert path.is_file(), f"{path} missing: install the project (pip install -e .)"
+    return str(path)
+
+
+# ------------------------------------------------------------- systemd-analyze
+
+def test_the_unit_verifies_without_a_single_warning(tmp_path):
+    # verify checks that ExecStart's program exists: point it at this
+    # installation, the only change to the file
+    text = UNIT.read_text()
+    assert text.count(f"ExecStart={INSTALLED_BINARY} ") == 1
+    unit = tmp_path / "rasidctl.service"
+    unit.write_text(text.replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} "))
+    proc = subprocess.run([systemd_analyze(), "verify", str(unit)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "" and proc.stderr.strip() == ""
+
+
+def test_verify_would_catch_a_misspelt_option(tmp_path):
+    # the test above means something: verify does report mistakes
+    unit = tmp_path / "rasidctl.service"
+    text = UNIT.read_text().replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} ")
+    unit.write_text(text.replace("ProtectSystem=strict", "ProtectSytem=strict"))
+    proc = subprocess.run([systemd_analyze(), "verify", str(unit)], capture_output=True, text=True, timeout=120)
+    assert "Unknown key" in proc.stderr and "ProtectSytem" in proc.stderr
+
+
+def exposure() -> float:
+    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(UNIT)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    match = re.search(r"Overall exposure level for rasidctl\.service: ([0-9.]+)", proc.stdout)
+    assert match, proc.stdout[-2000:]
+    return float(match.group(1))
+
+
+def test_the_exposure_score_is_at_most_2_and_is_the_one_recorded_in_the_docs():
+    score = exposure()
+    assert score <= MAX_EXPOSURE
+    recorded = re.findall(r"Overall exposure level for rasidctl\.service: ([0-9.]+)", OPERATIONS.read_text())
+    assert recorded == [f"{score:.1f}"], "docs/operations.md must quote the measured score"
+
+
+def test_the_threshold_option_agrees_with_the_score():
+    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", f"--threshold={int(MAX_EXPOSURE * 10)}",
+                           "--no-pager", str(UNIT)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-1500:]
+
+
+# --------------------------------------------------------------- the unit itself
+
+def test_the_unit_is_type_notify_supervised_and_restarted_on_failure(unit):
+    assert service(unit, "Type") == "notify"
+    assert service(unit, "NotifyAccess") == "main"
+    assert service(unit, "Restart") == "on-failure"
+    assert service(unit, "WatchdogSec") == "2s"
+    assert service(unit, "KillMode") == "mixed"
+
+
+def test_the_unit_is_bound_to_the_drive_device_and_started_by_it(unit):
+    assert unit["Unit"]["BindsTo"] == ["dev-rasid.device"]
+    assert unit["Unit"]["After"] == ["dev-rasid.device"]
+    assert unit["Install"]["WantedBy"] == ["dev-rasid.device"]
+
+
+def test_restarts_are_prevented_exactly_where_a_person_is_needed(unit):
+    prevented = {int(code) for code in service(unit, "RestartPreventExitStatus").split()}
+    codes = {name: value for name, value in vars(exitcodes).items() if name.isupper()}
+    assert prevented <= set(codes.values())
+    person = {"USAGE", "DESIGN", "INCOMPATIBLE", "EMULATOR", "LINK_LOST", "DRIVE_FAULT", "FOLLOWING_ERROR",
+              "TRAVEL_LIMIT", "SPEED_LIMIT", "SATURATION", "ESTIMATOR", "CAMERA_STALE"}
+    assert prevented == {codes[name] for name in person}
+    for transient in ("INTERNAL", "DEVICE", "HANDSHAKE_TIMEOUT", "DRIVE_STATE"):
+        assert codes[transient] not in prevented
+
+
+def test_the_unit_runs_unprivileged_with_the_tty_group_only(unit):
+    assert service(unit, "User") == "rasidctl" and service(unit, "Group") == "rasidctl"
+    assert service(unit, "SupplementaryGroups") == "dialout"
+    assert unit["Service"]["CapabilityBoundingSet"] == []  # present and empty: no capability at all
+    assert service(unit, "NoNewPrivileges") == "yes"
+    assert service(unit, "DevicePolicy") == "closed"
+    assert set(unit["Service"]["DeviceAllow"]) == {"/dev/rasid rw", "char-ttyUSB rw", "char-ttyACM rw"}
+    assert service(unit, "PrivateDevices") is None  # it would hide the drive
+
+
+def test_the_unit_has_no_network(unit):
+    assert service(unit, "PrivateNetwork") == "yes"
+    assert service(unit, "RestrictAddressFamilies") == "AF_UNIX"
+    assert service(unit, "IPAddressDeny") == "any"
+
+
+def test_real_time_is_granted_and_matches_the_example_config(unit):
+    realtime = load_config(EXAMPLE_CONFIG).runtime.realtime
+    assert service(unit, "CPUSchedulingPolicy") == "fifo"
+    assert service(unit, "CPUSchedulingResetOnFork") == "yes"
+    limit = int(service(unit, "LimitRTPRIO"))
+    assert int(service(unit, "CPUSchedulingPriority")) <= limit
+    assert realtime.sched_priority is not None and realtime.sched_priority <= limit
+    assert realtime.lock_memory and service(unit, "LimitMEMLOCK") == "infinity"
+    assert service(unit, "RestrictRealtime") in (None, "no")  # SCHED_FIFO is the point
+    # the syscall filter keeps what runtime.realtime calls
+    filters = unit["Service"]["SystemCallFilter"]
+    assert "@system-service" in filters and not any("@resources" in f or "@memlock" in f for f in filters)
+
+
+def test_the_file_system_is_read_only_but_for_the_state_directory(unit):
+    assert service(unit, "ProtectSystem") == "strict"
+    assert service(unit, "ProtectHome") == "yes"
+    assert service(unit, "StateDirectory") == "rasidctl"
+    assert service(unit, "MemoryDenyWriteExecute") == "yes"
+
+
+def test_exec_start_is_a_valid_run_command_recording_into_the_state_directory(unit):
+    argv = exec_start(unit, {"STATE_DIRECTORY": "/var/lib/rasidctl"})
+    assert argv[0] == INSTALLED_BINARY
+    args = build_parser().parse_args(argv[1:])
+    assert args.command == "run"
+    assert args.config == INSTALLED_CONFIG
+    assert args.record_dir == "/var/lib/rasidctl"
+    assert args.json and args.device is None and not args.emulator  # the device comes from the config
+
+
+# ------------------------------------------------------------- the udev rule
+
+def rule_fields() -> dict:
+    lines = [ln for ln in RULES.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert len(lines) == 1, lines
+    fields = {}
+    for key, op, value in re.findall(r'([A-Z_]+(?:\{[^}]+\})?)\s*(==|\+=|=)\s*"([^"]*)"', lines[0]):
+        fields[(key, op)] = value
+    assert len(fields) == lines[0].count('"') // 2, "every assignment is KEY op \"value\""
+    return fields
+
+
+def test_the_udev_rule_names_groups_and_tags_the_drive_for_systemd(unit):
+    fields = rule_fields()
+    assert fields[("SUBSYSTEM", "==")] == "tty"
+    for attribute in ("ATTRS{idVendor}", "ATTRS{idProduct}", "ATTRS{serial}"):
+        assert (attribute, "==") in fields
+    assert fields[("SYMLINK", "+=")] == "rasid"
+    assert fields[("GROUP", "=")] == "dialout" == service(unit, "SupplementaryGroups")
+    assert fields[("MODE", "=")] == "0660"
+    assert fields[("TAG", "+=")] == "systemd"
+    assert fields[("ENV{ID_MM_DEVICE_IGNORE}", "=")] == "1"
+
+
+def test_the_udev_placeholders_are_documented_and_match_nothing_until_replaced():
+    fields = rule_fields()
+    placeholders = (fields[("ATTRS{idVendor}", "==")], fields[("ATTRS{idProduct}", "==")],
+                    fields[("ATTRS{serial}", "==")])
+    assert placeholders == ("VVVV", "PPPP", "SERIAL")
+    docs = OPERATIONS.read_text()
+    for placeholder in placeholders:
+        assert placeholder in docs and placeholder in RULES.read_text().split("SUBSYSTEM")[0]
+
+
+def test_the_device_name_is_the_same_in_rule_unit_and_config(unit):
+    assert "/dev/" + rule_fields()[("SYMLINK", "+=")] == "/dev/rasid"
+    assert load_config(EXAMPLE_CONFIG).runtime.device == "/dev/rasid"
+    assert "/dev/rasid rw" in unit["Service"]["DeviceAllow"]
+    assert unit["Unit"]["BindsTo"] == ["dev-rasid.device"]  # systemd's name for /dev/rasid
+
+
+# --------------------------------------------------------- the example config
+
+def test_the_example_config_is_valid_and_every_key_is_commented():
+    load_config(EXAMPLE_CONFIG)
+    for number, line in enumerate(EXAMPLE_CONFIG.read_text().splitlines(), 1):
+        if re.match(r"\s*[A-Za-z_0-9]+:", line):
+            assert "#" in line, f"{EXAMPLE_CONFIG.name}:{number}: key without a comment: {line.strip()}"
+
+
+# ------------------------------------------------------------------- the docs
+
+def test_the_operations_guide_explains_every_exit_code():
+    docs = OPERATIONS.read_text()
+    table = dict(re.findall(r"^\| (\d+) \| (.+) \|$", docs, flags=re.MULTILINE))
+    codes = {value for name, value in vars(exitcodes).items() if name.isupper()}
+    assert {int(code) for code in table} >= codes
+    for code in codes:
+        assert len(table[str(code)]) > 30  # says what happened and what to do
+
+
+def test_the_operations_guide_has_the_operators_commands():
+    docs = OPERATIONS.read_text()
+    for command in ("journalctl -u rasidctl -o json", "systemctl enable --now rasidctl",
+                    "udevadm control --reload", "/var/lib/rasidctl", "rasidctl check-config",
+                    "systemd-analyze security --offline=true", "--emulator"):
+        assert command in docs, command
