@@ -29,7 +29,7 @@ from rasidctl.plain import plain
 from rasidctl.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
-#: Link-loss timeout with the embedded realtime emulator [s] (docs/emulator.md).
+#: Link-loss timeout with the embedded emulator, either clock [s] (docs/emulator.md).
 EMBEDDED_LINK_TIMEOUT = 0.25
 
 
@@ -124,9 +124,10 @@ def run(args: argparse.Namespace) -> int:
     if args.true:
         plant = true_plant(args, config)  # validates names and values
         true_params = [(name, getattr(plant, name)) for name, _ in args.true]
-    if device is None and args.clock == "realtime" and config.runtime.link_timeout < EMBEDDED_LINK_TIMEOUT:
+    if device is None and config.runtime.link_timeout < EMBEDDED_LINK_TIMEOUT:
         # the emulator is another process on this (possibly shared, freezing)
-        # machine: its own stalls of tens of ms are not a lost link
+        # machine: its own stalls of tens of ms are not a lost link (in
+        # lockstep too: a starved emulator is slow, not gone)
         config = dataclasses.replace(
             config, runtime=dataclasses.replace(config.runtime, link_timeout=EMBEDDED_LINK_TIMEOUT)
         )

@@ -131,6 +131,11 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
     state: list = []
 
     def on_frame(batch, t_rx: float) -> None:
+        # One answer per SENSOR frame that is not yet ENABLED, none to other
+        # frames: the answers then depend only on the drive's frames, not on
+        # how the reads chunked them (a lockstep drive advances on each, so
+        # an extra ENABLE for a lone STATUS read shifted every later
+        # setpoint by a tick and made "deterministic" runs differ).
         if done.done():
             return
         for i, frame in enumerate(batch):
@@ -142,11 +147,10 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
                 done.set_result(None)
                 on_enabled(batch[i:], t_rx)
                 return
-        last = state[-1] if state else None
-        if last == DriveState.FAULT:
-            link.send(ClearFault(session=ack.session))
-        else:  # DISABLED, STOPPING or nothing seen yet: (re)send ENABLE
-            link.send(Enable(session=ack.session))
+            if message.state == DriveState.FAULT:
+                link.send(ClearFault(session=ack.session))
+            else:  # DISABLED or STOPPING: the ENABLE is not through yet (re-send)
+                link.send(Enable(session=ack.session))
 
     link.on_frame = on_frame
     link.send(Enable(session=ack.session))  # a drive with a latched fault rejects it; the loop clears it

@@ -67,7 +67,7 @@ def test_dropped_sensor_frames_are_counted_as_missed_ticks(daemon):
 
 def test_a_stall_beyond_the_link_timeout_trips_link_lost(daemon, tmp_path):
     record = tmp_path / "run.csv"
-    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "stall:at=0.6,ms=300",
+    code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "stall:at=0.6,ms=600",
                                 "--record", str(record))
     assert code == exitcodes.LINK_LOST, err[-2000:]
     assert "link lost" in summary["exit_reason"]
