@@ -17,6 +17,7 @@ from rasidctl import __version__, exitcodes
 from rasidctl.commands import check_config as check_config_command
 from rasidctl.commands import design as design_command
 from rasidctl.commands import plot as plot_command
+from rasidctl.commands import reproduce as reproduce_command
 from rasidctl.commands import run as run_command
 from rasidctl.commands import simulate as simulate_command
 from rasidctl.commands import sweep as sweep_command
@@ -39,7 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rasidctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrorParser)
     commands.required = True
-    for command in (run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command):
+    for command in (
+        run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command,
+        reproduce_command,
+    ):
         command.add_parser(commands)
     return parser
 

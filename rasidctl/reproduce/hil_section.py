@@ -1,0 +1,126 @@
+"""Hardware in the loop: the real daemon against the emulated drive (Figure 8).
+
+Each run is the command the report prints, ``rasidctl run --clock lockstep
+--controller C --true m2=M --json``, as a child process (the daemon owns
+its event loop, signals and garbage-collector policy), scored on the
+emulator's ground truth.
+
+The runs go one at a time.  A lockstep run is deterministic only while
+the daemon and the emulator are not starved of CPU: measured on this
+2-core machine with three busy loops beside it, one run in three tripped
+on the daemon's 50 ms link timeout (the emulator process was descheduled)
+and one of the force-limited runs (``vsc`` with ``λ = 1``, +10.5 % tip)
+completed with a different MSE.  Two runs at once (four busy processes on
+two cores) are such a load.  A run that ends with "link lost" (exit 20) is
+repeated, up to :data:`ATTEMPTS` times in all; the report counts repeats.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from rasidctl import exitcodes
+from rasidctl.reproduce.context import Context, clean
+from rasidctl.reproduce.laws_section import LAW_ORDER, tip_masses
+
+#: Keys of the daemon's ``--json`` summary kept in the report.
+SUMMARY_KEYS = (
+    "exit_code", "exit_reason", "max_tip_error_mm", "rms_tip_error_mm", "tip_mse_mm2", "peak_force_N",
+    "ticks", "missed_ticks", "delay_ticks", "reply_latency_us_p50", "reply_latency_us_p99", "scored_on",
+)
+#: Wall-clock measurements: meaningful for realtime runs only (lockstep waits for the host).
+LATENCY_KEYS = ("reply_latency_us_p50", "reply_latency_us_p99")
+#: A run that takes longer than this [s] is stopped and reported as failed.
+RUN_TIMEOUT = 300.0
+#: Lockstep attempts per run when the link is lost (a stall of this machine, not of the law).
+ATTEMPTS = 3
+#: Our law with the paper's deadbeat reaching (λ = 1), as a ``--config`` file.
+REACHING_RATE_1_YAML = "control:\n  reaching_rate: 1.0\n"
+
+
+def run_command(controller: str, m2: float | None, clock: str, config: str | None = None) -> list[str]:
+    """The ``rasidctl run`` arguments of one run (``m2`` None: the nominal plant)."""
+    args = ["rasidctl", "run", "--clock", clock, "--controller", controller]
+    if config is not None:
+        args += ["--config", config]
+    if m2 is not None:
+        args += ["--true", f"m2={m2:g}"]
+    return args + ["--json"]
+
+
+def daemon_run(args: list[str], log_dir: Path, name: str) -> dict:
+    """Run ``rasidctl run …`` as ``python -m rasidctl``; its summary, or why it failed.
+
+    The daemon's log (stderr) is kept in ``log_dir/name.log`` only when the
+    run did not end with exit code 0.
+    """
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "rasidctl", *args[1:]], capture_output=True, text=True,
+            timeout=RUN_TIMEOUT, stdin=subprocess.DEVNULL, env=dict(os.environ),
+        )
+    except subprocess.TimeoutExpired:
+        return {"exit_code": None, "exit_reason": f"no result within {RUN_TIMEOUT:g} s"}
+    try:
+        summary = json.loads(proc.stdout)
+    except ValueError:
+        summary = {"exit_reason": (proc.stderr.strip().splitlines() or ["no summary"])[-1][:200]}
+    summary["exit_code"] = proc.returncode
+    if proc.returncode != 0:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        (log_dir / f"{name}.log").write_text(proc.stderr, encoding="utf-8")
+    keys = SUMMARY_KEYS if "lockstep" not in args else [k for k in SUMMARY_KEYS if k not in LATENCY_KEYS]
+    return clean({key: summary.get(key) for key in keys})
+
+
+def lockstep_run(args: list[str], log_dir: Path, name: str) -> tuple[dict, int]:
+    """A lockstep run, repeated after a lost link; (summary, attempts)."""
+    for attempt in range(1, ATTEMPTS + 1):
+        summary = daemon_run(args, log_dir, f"{name}-attempt{attempt}")
+        if summary.get("exit_code") != exitcodes.LINK_LOST:
+            break
+    return summary, attempt
+
+
+def run_lockstep(ctx: Context, log_dir: Path) -> dict:
+    """Every law × the paper's three tip masses, lockstep, one run at a time.
+
+    Also our law with ``control.reaching_rate: 1`` (``vsc_reaching_rate_1``),
+    the variant the offline laws table shows to be better than the default.
+    """
+    masses = tip_masses(ctx.config)
+    results: dict = {}
+    repeated = 0
+    with tempfile.TemporaryDirectory(prefix="rasidctl-reproduce-") as tmp:
+        lam1 = str(Path(tmp) / "reaching_rate_1.yaml")
+        Path(lam1).write_text(REACHING_RATE_1_YAML, encoding="utf-8")
+        jobs = [(law, m2, None) for law in LAW_ORDER for m2 in masses] + [("vsc", m2, lam1) for m2 in masses]
+        done = ctx.progress.counter(len(jobs), "daemon runs")
+        for n, (law, m2, config) in enumerate(jobs, start=1):
+            name = f"lockstep-{law}{'-lambda1' if config else ''}-m2={m2:g}"
+            summary, attempts = lockstep_run(run_command(law, m2, "lockstep", config), log_dir, name)
+            results[(law, m2, config is not None)] = summary
+            repeated += attempts - 1
+            done(n)
+    laws = [{"controller": law, "runs": [{"m2": m2, **results[(law, m2, False)]} for m2 in masses]}
+            for law in LAW_ORDER]
+    return {"masses": masses, "command": "rasidctl run --clock lockstep --controller C --true m2=M --json",
+            "laws": laws, "vsc_reaching_rate_1": [{"m2": m2, **results[("vsc", m2, True)]} for m2 in masses],
+            "repeated_after_link_loss": repeated}
+
+
+def run_realtime(ctx: Context, log_dir: Path, controller: str = "vsc") -> dict:
+    """``rasidctl run --json`` with the realtime clock, one run after the other."""
+    count = ctx.settings.realtime_runs
+    runs = []
+    done = ctx.progress.counter(count, "realtime runs")
+    for i in range(count):
+        args = ["rasidctl", "run", "--controller", controller, "--json"]
+        runs.append(daemon_run(args, log_dir, f"realtime-{controller}-{i + 1}"))
+        done(i + 1)
+    return {"controller": controller, "runs": runs, "command": f"rasidctl run --controller {controller} --json"}

@@ -1,0 +1,141 @@
+"""The report: ``render(data) -> markdown``, a pure function of ``results.json``.
+
+The page is fixed prose around tables; every number comes from the data
+(ours) or from the paper's published values.  :func:`headline` is the
+"at a glance" table that the README shows.
+"""
+
+from __future__ import annotations
+
+from rasidctl import paper
+from rasidctl.reproduce import published
+from rasidctl.reproduce.fmt import MISSING, g, table
+from rasidctl.reproduce.render_beyond import ok, ratios, render_delay, render_hil, render_laws, render_realtime
+from rasidctl.reproduce.render_paper import render_design, render_model, render_offline, render_table3
+
+TITLE = "# Results: paper vs rasidctl"
+#: Section headings every complete report has (the tests check them).
+SECTIONS = (
+    "## At a glance",
+    "## Table 1 and the model facts",
+    "## Experimental sliding surface and gains",
+    "## Offline simulations, levels 1–3",
+    "## Robustness to parameter errors (paper Table 3)",
+    "## Beyond the paper: the control laws offline",
+    "## Hardware in the loop: the daemon against the emulator",
+    "### Realtime clock",
+    "## Beyond the paper: tracking error against the loop delay",
+    "## How this report was made",
+)
+
+
+def _bounds(rows: dict, which: str) -> str:
+    parts = []
+    for name, side in (("m2", 1), ("L", 1), ("I", 0)):
+        value = rows[name][which]
+        parts.append(MISSING if value is None else f"{'≤' if side else '≥'} {g(value[side], 4)} %")
+    return " / ".join(parts)
+
+
+def _mse_ratios(values) -> str:
+    return " / ".join(g(v, 2) for v in values)
+
+
+def headline(data: dict) -> str:
+    """The "at a glance" table: the paper's headline results next to ours."""
+    design, offline, effort = data["design"], data["offline"], data["effort"]
+    t3 = {row["parameter"]: row for row in data["table3"]["rows"]}
+    hil = {law["controller"]: law for law in data["hil"]["laws"]}
+    vsc_vs_pd, paper_vs_pd = ratios(hil["vsc"], hil["pd"]), ratios(hil["vsc-paper"], hil["pd"])
+    ours, lqr = hil["vsc"]["runs"][0], hil["lqr"]["runs"][0]
+    if ok(ours) and ok(lqr):
+        if lqr["tip_mse_mm2"] < ours["tip_mse_mm2"]:
+            versus = f"LQR better: {g(ours['tip_mse_mm2'] / lqr['tip_mse_mm2'], 2)}× lower MSE than our VSC"
+        else:
+            versus = f"VSC better: {g(lqr['tip_mse_mm2'] / ours['tip_mse_mm2'], 2)}× lower MSE than LQR"
+    else:
+        versus = MISSING
+    best2 = effort["level2"]["best"]
+    delay = {(c["controller"], c["compensate"]): c for c in data["delay"]["loop"]["curves"]}
+    fine = {c["controller"]: c for c in data["delay"]["unmodelled"]["curves"]}
+    ours_delay = delay[("vsc", True)]
+    ours_breaks = ours_delay["breaks_at_ms"]
+    whole_ok = all(r["max_tip_error_mm"] is not None and r["max_tip_error_mm"] < data["delay"]["threshold_mm"]
+                   for r in ours_delay["runs"] if r["substeps"] == 0)
+    tol = fine["vsc-paper"]["tolerates_ms"]
+    last = data["delay"]["loop"]["delays_ms"][-1]
+    rows = [
+        ["experimental S, α, β", "printed (\"Experiments\")",
+         f"within {g(100 * design['max_rel'], 2)} % per element — from `Q = diag[0, 100, 0.01]`, `r = 0.01`, "
+         "not the printed weights"],
+        ["level 1, initial design: max tip error", f"≈ {g(paper.LEVEL1_INITIAL_MAX_ERROR_MM)} mm",
+         f"{g(offline['level1_initial']['max_tip_error_mm'])} mm"],
+        [f"level 2, best within {g(published.FORCE_LIMIT_N)} N", f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm",
+         MISSING if best2 is None else f"{g(best2['max_tip_error_mm'], 2)} mm (r = {g(best2['r'], 2)})"],
+        ["level 3, estimated states", f"{g(paper.LEVEL3_MAX_ERROR_MM)} mm",
+         f"{g(offline['exp_level3']['max_tip_error_mm'])} mm"],
+        ["overshoot, x2 and v1 penalised (Fig. 6)", f"{g(paper.FIGURE6_OVERSHOOT_PCT)} %",
+         f"{g(offline['exp_level3']['overshoot_pct'])} % (level 3)"],
+        ["Table 3 tight bounds m2 / L / I",
+         " / ".join(f"{'≤' if s else '≥'} {paper.TABLE3_RANGES_PCT[n][s]} %"
+                    for n, s in (("m2", 1), ("L", 1), ("I", 0))),
+         _bounds(t3, "ours")],
+        ["in the loop, tip MSE ÷ PD's, the paper's law (nominal / +10.5 % / +15.8 % tip)",
+         "> 1: PD tracked best (Fig. 8)", _mse_ratios(paper_vs_pd)],
+        ["same, our VSC", MISSING, f"**{_mse_ratios(vsc_vs_pd)}**"],
+        ["VSC vs LQR, same estimator", "VSC better", versus],
+        ["delay that the paper's law survives (not compensated)",
+         f"≈ {g(1e3 * published.EXPERIMENT_SENSOR_DELAY_S)} ms in its experiments",
+         (MISSING if tol is None else f"{g(tol)} ms") + "; ours: "
+         + (f"every whole-tick delay up to {g(last)} ms, predicted over" if whole_ok
+            else f"breaks at {g(ours_breaks)} ms")],
+    ]
+    return table(["result", "paper", "rasidctl"], rows)
+
+
+def _header(data: dict) -> str:
+    meta = data["meta"]
+    text = (
+        f"Generated by `rasidctl reproduce` — {meta['mode']} report, {meta['date']}, {g(meta['wall_time_s'])} s "
+        f"on {meta['cores']} cores. Every number on this page comes from that run (raw data: "
+        "[`results.json`](results.json)); the paper's published values are `rasidctl/paper.py` and "
+        "`rasidctl/reproduce/published.py`. Each table names the command that gives the same numbers on its "
+        "own, on the default configuration (`rasidctl/defaults.yaml`). This page is regenerated by "
+        "`rasidctl reproduce --out docs --report results.md`; `rasidctl reproduce --out DIR [--quick]` writes "
+        "the same report to `DIR/report.md`.")
+    if meta["mode"] == "quick":
+        s = meta["settings"]
+        text += (
+            f"\n\n**Quick mode** (`--quick`): Table 3 on a {g(s['robustness_step_pct'])} % grid, loop delays "
+            f"{', '.join(g(x) for x in s['delay_ms'])} ms, un-modelled delays "
+            f"{', '.join(g(x) for x in s['fine_delay_ms'])} ms, "
+            f"{s['realtime_runs']} realtime run(s); the full report is `rasidctl reproduce` without `--quick`.")
+    return f"{TITLE}\n\n{text}"
+
+
+def _how(data: dict) -> str:
+    meta = data["meta"]
+    s = meta["settings"]
+    flag = " --quick" if meta["mode"] == "quick" else ""
+    text = (
+        f"`rasidctl reproduce{flag}`: {meta['mode']} mode, {meta['date']}, {g(meta['wall_time_s'])} s wall time "
+        f"on {meta['cores']} cores ({meta['jobs']} parallel simulation jobs, daemon runs one at a time), "
+        f"Python {meta['python']}, rasidctl "
+        f"{meta['rasidctl']}. Table 3 grid {g(s['robustness_step_pct'])} %, {len(s['delay_ms'])} loop delays, "
+        f"{len(s['fine_delay_ms'])} un-modelled delays, {s['realtime_runs']} realtime run(s).")
+    repeated = data["hil"].get("repeated_after_link_loss", 0)
+    if repeated:
+        text += (f" {repeated} lockstep run(s) were repeated after a lost link (the daemon's 50 ms link timeout: "
+                 "a stall of this machine, not of the law; `rasidctl/reproduce/hil_section.py`).")
+    rows = [[step["step"], g(step["seconds"])] for step in meta["steps"]]
+    return "\n\n".join(["## How this report was made", text, table(["step", "wall time [s]"], rows, ["l", "r"])])
+
+
+def render(data: dict) -> str:
+    """The whole report (markdown) from the report's data."""
+    parts = [
+        _header(data), "## At a glance", headline(data), render_model(data), render_design(data),
+        render_offline(data), render_table3(data), render_laws(data), render_hil(data), render_realtime(data),
+        render_delay(data), _how(data),
+    ]
+    return "\n\n".join(parts) + "\n"

@@ -1,0 +1,151 @@
+"""``reproduce``: run every section, draw the figures, write the report.
+
+Writes into ``DIR``: the report (``report.md`` by default), ``results.json``
+(every number the report shows, strict JSON) and ``figures/*.png``; the log
+of any daemon run that did not end with exit code 0 goes to ``logs/``.  The
+report is rendered from the JSON as written (:func:`.render.render`), so
+``render(json.load(results.json))`` is the report byte for byte.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+from rasidctl import __version__
+from rasidctl.config import Config, load_config
+from rasidctl.errors import InputError
+from rasidctl.reproduce import figures
+from rasidctl.reproduce.context import Context
+from rasidctl.reproduce.delay_section import LOOP_CURVES, UNMODELLED_CURVES, run_delay
+from rasidctl.reproduce.hil_section import run_lockstep, run_realtime
+from rasidctl.reproduce.laws_section import run_laws
+from rasidctl.reproduce.model_section import design_comparison, model_facts
+from rasidctl.reproduce.offline_section import run_effort, run_levels
+from rasidctl.reproduce.progress import Progress
+from rasidctl.reproduce.render import render
+from rasidctl.reproduce.robustness_section import run_table3
+from rasidctl.reproduce.settings import Settings, settings_for
+from rasidctl.trajectory import resolve
+
+RESULTS_JSON = "results.json"
+FIGURE_DIR = "figures"
+LOG_DIR = "logs"
+
+
+class OutputError(InputError):
+    """The output directory or report name cannot be used (exit 2)."""
+
+
+def prepare_output(out_dir: str | Path, report_name: str) -> Path:
+    """Create ``out_dir`` and prove it writable before any work is done."""
+    if not report_name or Path(report_name).name != report_name or not report_name.endswith(".md"):
+        raise OutputError(f"--report must be a file name ending in .md (no directories), got {report_name!r}")
+    if report_name == RESULTS_JSON:
+        raise OutputError(f"--report cannot be {RESULTS_JSON}")
+    out = Path(out_dir)
+    probe = out / f".rasidctl-reproduce-{os.getpid()}"
+    try:
+        (out / FIGURE_DIR).mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    return out
+
+
+def _write(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _meta(settings: Settings, started: str, wall: float, steps: dict, load: float | None) -> dict:
+    return {
+        "mode": settings.mode, "date": started, "wall_time_s": round(wall, 1), "load_average": load,
+        "steps": [{"step": label, "seconds": round(seconds, 1)} for label, seconds in steps.items()],
+        "cores": os.cpu_count(), "jobs": settings.jobs, "python": platform.python_version(),
+        "rasidctl": __version__,
+        "settings": {"robustness_step_pct": settings.robustness_step_pct, "delay_ms": list(settings.delay_ms),
+                     "fine_delay_ms": list(settings.fine_delay_ms), "realtime_runs": settings.realtime_runs},
+    }
+
+
+def reproduce(
+    out_dir: str | Path = "report", quick: bool = False, jobs: int | None = None, report_name: str = "report.md",
+    stream=None, live: bool | None = None, config: Config | None = None,
+) -> dict:
+    """Regenerate every result of the paper with this project; write the report.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output directory (created).
+    quick : bool
+        Coarser grids and fewer realtime runs (:mod:`.settings`).
+    jobs : int, optional
+        Parallel simulation processes (default: cores); the daemon runs go
+        one at a time (:mod:`.hil_section`).
+    report_name : str
+        File name of the report inside ``out_dir``.
+    stream, live
+        Progress display (:class:`.progress.Progress`; default stderr).
+    config : Config, optional
+        Default: the packaged defaults.  The daemon runs always use the
+        defaults (they are separate ``rasidctl run`` processes).
+
+    Returns
+    -------
+    dict
+        The report's data (what ``results.json`` holds).
+
+    Raises
+    ------
+    OutputError
+        ``out_dir`` cannot be written, or a bad ``report_name``.
+    rasidctl.plots.PlotError
+        matplotlib is not installed.
+    """
+    out = prepare_output(out_dir, report_name)
+    figures.check_matplotlib()
+    settings = settings_for(quick, jobs)
+    config = load_config() if config is None else config
+    progress = Progress(10, stream=stream, live=live)
+    ctx = Context(config, settings, progress, resolve("55mm", config))
+    started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    t0 = time.monotonic()
+    load = round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
+    data: dict = {}
+    logs = out / LOG_DIR
+    with progress.step("Table 1, model facts, experimental S/alpha/beta"):
+        data["model"] = model_facts(config)
+        data["design"] = design_comparison(config)
+    with progress.step("Levels 1-3 (Figs. 4-6)"):
+        data["offline"] = run_levels(ctx)
+    with progress.step("Effort sweeps (r from 1 to 1e-8)"):
+        data["effort"] = run_effort(ctx)
+    with progress.step(f"Table 3 sweep ({settings.robustness_step_pct:g} % grid)"):
+        data["table3"] = run_table3(ctx)
+    with progress.step("Control laws offline (level 3, drive PD)"):
+        data["laws"] = run_laws(ctx)
+    runs = len(settings.delay_ms) * len(LOOP_CURVES) + len(settings.fine_delay_ms) * len(UNMODELLED_CURVES)
+    with progress.step(f"Delay study ({runs} runs)"):
+        data["delay"] = run_delay(ctx)
+    with progress.step("HIL: daemon against the emulator, lockstep (15 runs)"):
+        data["hil"] = run_lockstep(ctx, logs)
+    with progress.step(f"Realtime daemon runs ({settings.realtime_runs})"):
+        data["realtime"] = run_realtime(ctx, logs)
+    with progress.step("Figures"):
+        data["figures"] = figures.draw_all(ctx, data, out / FIGURE_DIR)
+    data = {"meta": _meta(settings, started, time.monotonic() - t0, progress.times, load), **data}
+    with progress.step(f"Report {out / report_name}"):
+        text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+        _write(out / RESULTS_JSON, text)
+        data = json.loads(text)
+        _write(out / report_name, render(data))
+    return data

@@ -1,0 +1,54 @@
+"""How much the report runs: the full report or ``--quick``.
+
+``--quick`` keeps every section and every run the issue asks for (all four
+laws and both tip masses in the loop) and trims only resolution: a coarser
+Table 3 grid, fewer delay points, one realtime run instead of twelve.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from rasidctl.studies.delay import delay_grid
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Run sizes of one report.
+
+    Attributes
+    ----------
+    mode : str
+        ``"full"`` or ``"quick"``.
+    robustness_step_pct : float
+        Table 3 grid step [% of nominal].
+    delay_ms : tuple of float
+        Loop delays of the delay-vs-law study [ms].
+    fine_delay_ms : tuple of float
+        Un-modelled delays of the tolerance study [ms], below one tick (the
+        fraction that delays the drive's setpoint path).
+    realtime_runs : int
+        ``rasidctl run`` realtime runs of the default law.
+    jobs : int
+        Parallel simulation processes (daemon runs always go one at a time).
+    """
+
+    mode: str
+    robustness_step_pct: float
+    delay_ms: tuple
+    fine_delay_ms: tuple
+    realtime_runs: int
+    jobs: int
+
+    @property
+    def quick(self) -> bool:
+        return self.mode == "quick"
+
+
+def settings_for(quick: bool, jobs: int | None = None) -> Settings:
+    """The settings of ``--quick`` or of the full report."""
+    jobs = jobs or os.cpu_count() or 1
+    if quick:
+        return Settings("quick", 5.0, tuple(delay_grid(3.0, 1.0)), tuple(delay_grid(0.6, 0.2)), 1, jobs)
+    return Settings("full", 1.0, tuple(delay_grid(3.0, 0.5)), tuple(delay_grid(0.9, 0.1)), 12, jobs)
