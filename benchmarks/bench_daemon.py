@@ -183,6 +183,7 @@ def bench_compute(args) -> str:
     writer = FrameWriter()
     decoder = FrameDecoder(direction=Direction.DRIVE_TO_HOST)
     stream: list = []  # per tick: (sensor, [camera frames])
+    sent_closed_loop: list = []  # every SETPOINT of pass 1, to check the replay does the same work
     full: list = []
     camera_cost: list = []
     out: list = []
@@ -193,6 +194,7 @@ def bench_compute(args) -> str:
     try:
         while len(stream) < n:
             for message in link.take():
+                sent_closed_loop.append(message)
                 drive.receive(message)
             drive.tick(out)
             data = b"".join([writer.encode(cls, values) for cls, values in out])
@@ -233,6 +235,40 @@ def bench_compute(args) -> str:
         gc.unfreeze()
     trip = control.trip
     est_stats = dict(control.estimator.stats)
+
+    sent_closed_loop.extend(link.take())
+
+    # ---- pass 1b: the same ticks replayed back to back (warm caches, as the baseline) --
+    # The loop is deterministic: fed the same frames it sends the same
+    # setpoints (checked), so this is the same work without the drive's
+    # simulation running on this core between ticks.
+    link_warm = FakeLink()
+    control_warm = _control_loop(config, args.controller, cycles, units, link_warm)
+    control_warm.start(stream[0][0])
+    warm: list = []
+    sent_warm: list = []
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        for i, (sensor, cameras) in enumerate(stream):
+            t_rx = time.monotonic()
+            t0 = clock()
+            control_warm._fuse_sensor(sensor, t_rx)
+            control_warm._control(sensor, t_rx)
+            t1 = clock()
+            warm.append((t1 - t0) / 1e3)
+            for c in cameras:
+                control_warm._camera(c)
+            sent_warm.extend(link_warm.take())
+            if i % 1000 == 999:
+                control_warm.take_stats()
+                gc.collect(0)
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    if sent_warm != sent_closed_loop:
+        raise SystemExit("bench_daemon: the replay sent other setpoints than the closed loop (not the same work)")
 
     # ---- pass 2 (untimed): replay the same frames, record every stage's inputs -------
     link2 = FakeLink()
@@ -358,7 +394,10 @@ def bench_compute(args) -> str:
         rows.append([name, len(samples), fmt(pct(samples, 50)), fmt(pct(samples, 99)),
                      fmt(pct(samples, 99.9)), fmt(max(samples) if samples else None)])
 
-    row(f"**ControlLoop tick** `_fuse_sensor` + `_control` ({args.controller}, D = {D})", full)
+    row(f"**ControlLoop tick** `_fuse_sensor` + `_control` ({args.controller}, D = {D}), replayed back "
+        "to back (warm, as the baseline)", warm)
+    row("  the same ticks in the closed loop, the drive's simulation run on this core between ticks "
+        "(cold caches)", full)
     row("  CAMERA frame: `ControlLoop._camera` (arrival ticks, extra)", camera_cost)
     row("  estimator alone: `MultirateEstimator.step`", est_alone)
     row("  estimator alone: `add_camera` (arrival ticks, extra)", cam_alone)
@@ -367,7 +406,7 @@ def bench_compute(args) -> str:
     per_tick = len(rec["setpoint"]) / max(1, len(rec["step"]))
     row(f"  SETPOINT `FrameEncoder.encode_values` alone (per frame; {per_tick:.2f} frames per tick)", enc_alone)
     parts = [pct(s, 50) for s in (est_alone, pred_alone, law_alone)] + [per_tick * pct(enc_alone, 50)]
-    rest = pct(full, 50) - sum(parts)
+    rest = pct(warm, 50) - sum(parts)
     rows.append(["  rest: units, targets, bridge, reference, monitors (p50 difference)", "", fmt(rest), "", "", ""])
     row("baseline: filterpy `KalmanFilter` predict+update (4×2) + numpy dot-product law", base)
 
@@ -381,13 +420,15 @@ def bench_compute(args) -> str:
         + ", ".join(f"{k} {v}" for k, v in est_stats.items() if v)
         + "."
     )
-    r50 = pct(full, 50) / pct(base, 50)
-    r99 = pct(full, 99) / pct(base, 99)
-    goal = "met" if pct(full, 99) <= 50.0 else "**not met**"
+    r50 = pct(warm, 50) / pct(base, 50)
+    r99 = pct(warm, 99) / pct(base, 99)
     lines.append("")
-    lines.append(f"Tick p99 {fmt(pct(full, 99))} µs vs goal ≤ 50 µs: {goal}.  "
-                 f"Ratio to the baseline: p50 {r50:.2f}×, p99 {r99:.2f}× (the baseline has no delayed camera, "
-                 f"no PD-loop prediction, no Eq. 13, no SETPOINT encode, no monitors).")
+    lines.append(f"Tick p99, warm: {fmt(pct(warm, 99))} µs vs goal ≤ 50 µs: "
+                 f"{'met' if pct(warm, 99) <= 50.0 else '**not met**'}; with the drive's simulation "
+                 f"between ticks: {fmt(pct(full, 99))} µs ({'met' if pct(full, 99) <= 50.0 else '**not met**'}).  "
+                 f"Ratio to the baseline (warm to warm): p50 {r50:.2f}×, p99 {r99:.2f}× (the baseline has no "
+                 f"delayed camera, no PD-loop prediction, no Eq. 13, no SETPOINT encode, no monitors).  "
+                 f"The replay sent the same {len(sent_warm)} SETPOINTs as the closed loop.")
     return "\n".join(lines)
 
 
