@@ -53,8 +53,8 @@ the ratios.
 
 Run::
 
-    python benchmarks/bench_daemon.py              # ~1 min
-    python benchmarks/bench_daemon.py --seconds 5  # quick, noisier
+    python benchmarks/bench_daemon.py                         # ~2 min: 4 rounds of 10 s each
+    python benchmarks/bench_daemon.py --rounds 1 --seconds 5  # quick, noisier
 
 Not a test: nothing here asserts on time.  Prints markdown to stdout.
 """
@@ -94,7 +94,7 @@ from firmware_protocol import (
 
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from daemon_bench_report import report_link  # noqa: E402
+from daemon_bench_report import report_link, report_rounds  # noqa: E402
 from daemon_bench_pty import (  # noqa: E402
     ENABLED,
     SESSION,
@@ -465,6 +465,7 @@ runtime:
   link_timeout: 0.5
   tip_error_limit: 0.05
   base_error_limit: 0.05
+  saturation_limit: 5.0
 """
 
 
@@ -514,8 +515,11 @@ def run_daemon(args, tmp: str) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0,
-                        help="measured window per host configuration [s] (default 20)")
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="measured window per host and round [s] (default 10)")
+    parser.add_argument("--rounds", type=int, default=4,
+                        help="rounds of echo then daemon; ratios are reported per round and as medians "
+                             "(default 4)")
     parser.add_argument("--warmup", type=float, default=0.5,
                         help="drive ticks after ENABLE not measured [s] (default 0.5)")
     parser.add_argument("--ticks", type=int, default=20_000, help="ticks of the in-process compute benchmark")
@@ -527,8 +531,8 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-link", action="store_true", help="only the compute benchmark (1)")
     parser.add_argument("--strict-monitors", action="store_true",
                         help="run the daemon with its default monitors (a VM freeze may then end the "
-                             "window with a following-error trip); default: link timeout 0.5 s, "
-                             "tip/base error limits 50 mm")
+                             "window with a trip); default: link timeout 0.5 s, tip/base error limits "
+                             "50 mm, saturation limit 5 s")
     parser.add_argument("--no-pin", action="store_true",
                         help="do not pin the drive side and the hosts to separate CPUs")
     parser.add_argument("--role", choices=("bench", "echo"), default="bench", help=argparse.SUPPRESS)
@@ -565,10 +569,14 @@ def main(argv=None) -> int:
                 print(f"Link runs: drive side pinned to CPU {cpus[0]}, hosts to CPU "
                       f"{', '.join(map(str, cpus[1:]))} (`--no-pin` to let the scheduler place them).")
                 print()
+            rounds = []
             with tempfile.TemporaryDirectory(prefix="bench_daemon_") as tmp:
-                echo = run_echo(args, tmp)
-                daemon = run_daemon(args, tmp)
-            print(report_link(echo, daemon, args))
+                for _ in range(args.rounds):
+                    rounds.append((run_echo(args, tmp), run_daemon(args, tmp)))
+            print(report_rounds(rounds, args))
+            print(f"Details of round {len(rounds)}:")
+            print()
+            print(report_link(*rounds[-1], args))
             print()
         print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} at the end.")
     except KeyboardInterrupt:

@@ -117,8 +117,9 @@ def report_link(echo: dict, daemon: dict, args) -> str:
             f"(the bridge setpoints) {daemon.get('duplicates')}; "
             f"drive state at window end {daemon.get('drive_state')}.  Monitors: "
             + ("the defaults (`--strict-monitors`)." if args.strict_monitors else
-               "link timeout 0.5 s, tip/base error limits 50 mm, so that a VM freeze does not end the "
-               "timing window (`--strict-monitors` for the defaults).")
+               "link timeout 0.5 s, tip/base error limits 50 mm, saturation limit 5 s, so that the "
+               "recovery from a VM freeze does not end the timing window (`--strict-monitors` for the "
+               "defaults).")
         )
         if daemon.get("host_exit_early") is not None:
             lines.append(f"**The daemon exited before the window ended** (code {daemon['host_exit_early']}).")
@@ -128,3 +129,49 @@ def report_link(echo: dict, daemon: dict, args) -> str:
 
 
 # ======================================================================= echo role
+
+
+def report_rounds(rounds: list, args) -> str:
+    """One line per round (echo then daemon, back to back) and the medians.
+
+    The machine's freezes come and go within seconds; alternating short
+    windows and taking the median ratio keeps one unlucky window from
+    deciding the comparison.  Each round's own counts feed the table; the
+    details of the last round follow it.
+    """
+    rows, lat, miss, dead = [], [], [], []
+    for i, (echo, daemon) in enumerate(rounds, 1):
+        if not (echo.get("ticks") and daemon.get("ticks")):
+            rows.append([i, "–", "–", "–", "–", "–", "–", "–", daemon.get("exit_code")])
+            continue
+        minutes_e, minutes_d = echo["window_s"] / 60.0, daemon["window_s"] / 60.0
+        e50, d50 = pct(echo["latency_us"], 50), pct(daemon["latency_us"], 50)
+        e_miss, d_miss = (echo["late"] + echo["never"]) / minutes_e, (daemon["late"] + daemon["never"]) / minutes_d
+        e_dead = (echo["past_deadline"] + echo["never"]) / minutes_e
+        d_dead = (daemon["past_deadline"] + daemon["never"]) / minutes_d
+        r_lat = d50 / e50
+        r_miss = d_miss / e_miss if e_miss else math.inf if d_miss else 1.0
+        r_dead = d_dead / e_dead if e_dead else math.inf if d_dead else 1.0
+        lat.append(r_lat)
+        miss.append(r_miss)
+        dead.append(r_dead)
+        ended = "window" if daemon.get("host_exit_early") is None else f"exit {daemon['host_exit_early']} early"
+        rows.append([i, fmt(e50), fmt(d50), f"{r_lat:.2f}×", fmt(e_miss, 0), fmt(d_miss, 0), f"{r_miss:.2f}×",
+                     f"{r_dead:.2f}×", ended])
+    lines = [f"## Rounds: echo then daemon, {args.seconds:g} s each, {len(rounds)} rounds", ""]
+    lines.append(table(["round", "echo p50 [µs]", "daemon p50 [µs]", "latency ratio", "echo misses/min",
+                        "daemon misses/min", "miss ratio", "deadline-miss ratio", "daemon window"], rows))
+    lines.append("")
+    if lat:
+        def median(values):
+            ordered = sorted(values)
+            n = len(ordered)
+            return ordered[n // 2] if n % 2 else 0.5 * (ordered[n // 2 - 1] + ordered[n // 2])
+
+        m_lat, m_miss, m_dead = median(lat), median(miss), median(dead)
+        lines.append(f"Median over the rounds: reply latency p50 {m_lat:.2f}× the echo (goal ≤ 1.5×: "
+                     f"{'met' if m_lat <= 1.5 else '**not met**'}); misses per minute {m_miss:.2f}× "
+                     f"(goal ≤ 1.1×: {'met' if m_miss <= 1.1 else '**not met**'}); deadline misses "
+                     f"{m_dead:.2f}× ({'met' if m_dead <= 1.1 else '**not met**'}).")
+        lines.append("")
+    return "\n".join(lines)
