@@ -287,13 +287,7 @@ class ControlLoop:
         if stopping:
             u, r, ref = self._stop_setpoint(k + D)
         else:
-            index = k + D - self.run_start
-            reference = self.reference
-            if index < 0:
-                index = 0
-            elif index >= len(reference):
-                index = len(reference) - 1
-            (x1d, x2d, v1d, v2d), f_ff = reference[index]
+            (x1d, x2d, v1d, v2d), f_ff = self._reference_at(k + D)
             x0 = self.x0
             ref = (x1d + x0, x2d + x0, v1d, v2d)
             u, r = self.controller.step(state, ref, f_ff, state[0])
@@ -354,6 +348,18 @@ class ControlLoop:
             elif k >= self.run_start and phase is not _RUN:
                 self._set_phase(_RUN)
 
+    def _reference_at(self, tick: int) -> tuple:
+        """The reference row ``((x1d, x2d, v1d, v2d), F_ff)`` of ``tick``
+        (relative to the start position): the first row while settling, the
+        last one after the trajectory."""
+        index = tick - self.run_start
+        reference = self.reference
+        if index < 0:
+            return reference[0]
+        if index >= len(reference):
+            return reference[-1]
+        return reference[index]
+
     def _target_at(self, tick: int, held: float) -> float:
         """The PD target the drive applies in the interval of ``tick``:
         the scheduled one (closed-loop, else bridge), else the held one."""
@@ -380,13 +386,7 @@ class ControlLoop:
         """Trip on following error, travel, speed, saturation, estimator health."""
         x = self.estimator.state
         # compare the estimate at tick k with the reference of tick k
-        index = k - self.run_start
-        reference = self.reference
-        if index < 0:
-            index = 0
-        elif index >= len(reference):
-            index = len(reference) - 1
-        (x1d, x2d, _, _), _ = reference[index]
+        (x1d, x2d, _, _), _ = self._reference_at(k)
         tip_error = x[1] - (x2d + self.x0)
         base_error = x[0] - (x1d + self.x0)
         if not (-self._tip_error_limit <= tip_error <= self._tip_error_limit
