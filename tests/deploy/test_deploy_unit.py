@@ -98,10 +98,10 @@ def test_the_threshold_option_agrees_with_the_score():
 
 # --------------------------------------------------------------- the unit itself
 
-def test_the_unit_is_type_notify_supervised_and_restarted_on_failure(unit):
+def test_the_unit_is_type_notify_and_supervised_by_the_watchdog(unit):
     assert service(unit, "Type") == "notify"
     assert service(unit, "NotifyAccess") == "main"
-    assert service(unit, "Restart") == "on-failure"
+    assert service(unit, "Restart") == "no"
     assert service(unit, "WatchdogSec") == "2s"
     assert service(unit, "KillMode") == "mixed"
 
@@ -112,15 +112,13 @@ def test_the_unit_is_bound_to_the_drive_device_and_started_by_it(unit):
     assert unit["Install"]["WantedBy"] == ["dev-rasid.device"]
 
 
-def test_restarts_are_prevented_exactly_where_a_person_is_needed(unit):
-    prevented = {int(code) for code in service(unit, "RestartPreventExitStatus").split()}
-    codes = {name: value for name, value in vars(exitcodes).items() if name.isupper()}
-    assert prevented <= set(codes.values())
-    person = {"USAGE", "DESIGN", "INCOMPATIBLE", "EMULATOR", "LINK_LOST", "DRIVE_FAULT", "FOLLOWING_ERROR",
-              "TRAVEL_LIMIT", "SPEED_LIMIT", "SATURATION", "ESTIMATOR", "CAMERA_STALE"}
-    assert prevented == {codes[name] for name in person}
-    for transient in ("INTERNAL", "DEVICE", "HANDSHAKE_TIMEOUT", "DRIVE_STATE"):
-        assert codes[transient] not in prevented
+def test_the_unit_restarts_only_where_nothing_has_moved_yet(unit):
+    """A start clears the drive's latched fault and runs the move again, so
+    only start-up failures before ENABLE restart by themselves; a crash, a
+    watchdog kill, an enable failure or a trip wait for a person."""
+    forced = {int(code) for code in service(unit, "RestartForceExitStatus").split()}
+    assert forced == {exitcodes.DEVICE, exitcodes.HANDSHAKE_TIMEOUT}
+    assert "RestartPreventExitStatus" not in unit["Service"]  # nothing else restarts (Restart=no)
 
 
 def test_the_unit_runs_unprivileged_with_the_tty_group_only(unit):
