@@ -121,11 +121,11 @@ class FakeLink:
         self.pending.append(message)  # the closed loop hands it to the drive (untimed, outside)
         return True
 
-    def send_values(self, cls, *values) -> bool:
+    def send_values(self, cls, *values) -> int:
         encode = self.encoder.encode_values
         b"".join([encode(cls, v) for v in values])
         self.pending.extend((cls, v) for v in values)  # built into messages outside the timed region
-        return True
+        return len(values)
 
     def take(self) -> list:
         """The messages sent since the last call (for the drive)."""
@@ -302,7 +302,7 @@ def bench_compute(args) -> str:
 
     def rec_send(cls, *values):
         rec["setpoint"].extend(values)
-        return True
+        return len(values)
 
     est2.reset, est2.step, est2.add_camera = rec_reset, rec_step, rec_cam
     control2.predictor.predict = rec_predict

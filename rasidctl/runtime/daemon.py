@@ -44,6 +44,8 @@ from rasidctl.runtime.units import DeviceUnits
 
 #: How often the link-loss and camera timers are checked [s].
 TIMER_PERIOD = 0.005
+#: GIL switch interval while the telemetry thread runs [s] (default 5 ms).
+RECORDER_SWITCH_INTERVAL = 0.0005
 #: What each phase means, for ``STATUS=`` (``systemctl status``).
 _PHASE_TEXT = {
     Phase.SETTLE: "enabled, holding at the start position",
@@ -93,6 +95,8 @@ async def _run(options: RunOptions) -> RunResult:
     control = None
     stop_event = asyncio.Event()
     signalled: list = []
+    enable_sent = False
+    switch_interval = sys.getswitchinterval()
 
     def on_signal(name: str) -> None:
         signalled.append(name)
@@ -134,6 +138,9 @@ async def _run(options: RunOptions) -> RunResult:
                  protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
         if options.record:
             recorder = Recorder(options.record)
+            # the writer thread must not hold the GIL for the default 5 ms
+            # while a SENSOR frame waits
+            sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
         # everything the tick needs exists before ENABLE is sent
         estimator = build_estimator(config)
         control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None)
@@ -175,7 +182,11 @@ async def _run(options: RunOptions) -> RunResult:
         gc.freeze()
         gc.disable()
         notifier.status(f"enabling the drive {ack.device_name} (serial {ack.device_serial})")
-        await until_stopped(enable(link, frames, ack, config.runtime.enable_timeout, on_enabled))
+        # ENABLE is not interrupted by a signal (it takes at most
+        # enable_timeout): the signal is honoured right after, as a
+        # controlled stop from the hold, and the drive is disabled
+        enable_sent = True
+        await enable(link, frames, ack, config.runtime.enable_timeout, on_enabled)
         notifier.ready(f"phase settle: {_PHASE_TEXT[Phase.SETTLE]}")
         log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=options.law.name,
                  trajectory=options.trajectory_name, ticks=control.end)
@@ -184,10 +195,11 @@ async def _run(options: RunOptions) -> RunResult:
         link_timeout = config.runtime.link_timeout
 
         def healthy() -> bool:
-            """Alive and moving as planned: no trip, no stop, frames arriving."""
+            """Alive and moving as planned: no trip, no stop, ticks completing
+            (a frame that arrives but whose tick fails does not count)."""
             return (control.trip is None and control.stop_reason is None
                     and control.phase in (Phase.SETTLE, Phase.RUN, Phase.HOLD)
-                    and time.monotonic() - control.last_sensor_time < link_timeout)
+                    and time.monotonic() - control.last_tick_done < link_timeout)
 
         def timers() -> None:
             if finished.done():
@@ -235,6 +247,8 @@ async def _run(options: RunOptions) -> RunResult:
         trip = control.trip
         if trip is not None:
             log.error("trip", cause=trip.cause, detail=trip.detail, exit_code=trip.code)
+            if control.internal_error is not None:
+                log.error("internal error in the tick", traceback=control.internal_error)
             for line in link.post_mortem()[-40:]:
                 log.error("post-mortem", frame=line)
             code, reason = trip.code, f"{trip.cause}: {trip.detail}"
@@ -279,9 +293,18 @@ async def _run(options: RunOptions) -> RunResult:
             log.info("stopped", detail=stop.detail)
         else:
             log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
+        if enable_sent and link is not None and link.is_open and link.lost_reason is None:
+            # ENABLE went out but the run never started (e.g. enable timed
+            # out): make sure the drive does not stay enabled
+            link.detach()
+            frames = FrameQueue()
+            link.attach(loop, frames.on_frame, frames.on_lost)
+            if not await disable(link, frames):
+                log.warning("disable not confirmed by the drive")
         summary.update(exit_reason=f"{stop.cause}: {stop.detail}", exit_code=stop.code)
         return RunResult(stop.code, summary)
     finally:
+        sys.setswitchinterval(switch_interval)
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.remove_signal_handler(sig)
         if gc.isenabled() is False:

@@ -167,37 +167,41 @@ class SerialLink:
         self.tx_ring.append((time.monotonic(), message))
         return True
 
-    def send_values(self, cls, *values) -> bool:
+    def send_values(self, cls, *values) -> int:
         """Frame one or more messages of class ``cls``, given as wire-value
         tuples, and write them in *one* ``write`` (the 1 kHz path: no message
         objects, one system call for the tick's setpoints).
 
-        Returns ``False`` (and counts the frames as dropped) if they could not
-        all be sent now.
+        Returns
+        -------
+        int
+            How many of the frames, from the first, left whole (0 if the
+            write failed; the rest are counted in ``tx_dropped``).  A frame
+            cut short by a partial write is lost: the drive's decoder drops
+            its bytes and resynchronises on the next frame.
         """
         if self._fd is None or self.lost_reason is not None:
-            return False
+            return 0
         encode = self.encoder.encode_values
         data = b"".join([encode(cls, v) for v in values])
         try:
             written = os.write(self._fd, data)
         except BlockingIOError:
             self.tx_dropped += len(values)
-            return False
+            return 0
         except OSError as exc:
             if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
                 self._lost(f"write failed: {exc.strerror or exc}")
             self.tx_dropped += len(values)
-            return False
-        if written != len(data):  # a partial frame would desynchronise the drive
-            self.tx_dropped += len(values)
-            return False
-        self.frames_out += len(values)
+            return 0
+        whole = len(values) if written == len(data) else written // (len(data) // len(values))
+        self.tx_dropped += len(values) - whole
+        self.frames_out += whole
         now = time.monotonic()
         ring = self.tx_ring
-        for v in values:
+        for v in values[:whole]:
             ring.append((now, (cls, v)))  # decoded only for the post-mortem
-        return True
+        return whole
 
     # --------------------------------------------------------- diagnostics
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+import traceback
 from enum import Enum
 
 from firmware_protocol import Camera, Fault, FaultCode, Sensor, SensorFlag, Setpoint, Status, tick_delta
@@ -140,6 +141,8 @@ class ControlLoop:
         self.host_freezes = 0
         self._last_check = time.monotonic()
         self.last_sensor_time = time.monotonic()
+        self.last_tick_done = self.last_sensor_time  # t_rx of the last tick that completed
+        self.internal_error: str | None = None  # traceback of an exception inside the tick
         self.last_camera_tick = 0
         self.camera_stale_warned = False
         self.warnings: list = []
@@ -169,7 +172,7 @@ class ControlLoop:
         self.end = self.run_end + self.hold_ticks
         lo, hi = self.config.runtime.travel
         self.travel = (self.x0 + lo, self.x0 + hi)
-        self.last_sensor_time = self._last_check = time.monotonic()
+        self.last_sensor_time = self._last_check = self.last_tick_done = time.monotonic()
         self.last_camera_tick = 0
         self.t_start = self.last_sensor_time
         self.started = True
@@ -199,6 +202,14 @@ class ControlLoop:
         """
         if self.phase is _DONE:
             return
+        try:
+            self._on_frames(frames, t_rx)
+        except Exception as exc:  # a bug: never let the reader callback swallow it tick after tick
+            self.internal_error = traceback.format_exc()
+            self.trip_now(RuntimeStop("internal error", exitcodes.INTERNAL,
+                                      f"{type(exc).__name__} in the control tick: {exc}"), can_command=False)
+
+    def _on_frames(self, frames, t_rx: float) -> None:
         sensors = 0
         for frame in frames:
             if type(frame.message) is Sensor:
@@ -220,11 +231,6 @@ class ControlLoop:
                 self._drive_fault(message)
             elif type(message) is Status:
                 self.last_status = message
-
-    def _unwrap(self, raw: int) -> int:
-        step = tick_delta(raw, self._raw_tick)
-        self._raw_tick = raw
-        return self.tick + step
 
     def _fuse_sensor(self, msg: Sensor, t_rx: float) -> None:
         """Unwrap the tick, convert to SI (:mod:`rasidctl.runtime.units`' factors) and fuse."""
@@ -299,7 +305,8 @@ class ControlLoop:
         except (ValueError, OverflowError):  # NaN or ±inf: never onto the wire
             self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
                                       f"the law produced a non-finite command (u = {u}, setpoint = {r}); "
-                                      "the drive keeps its last target until disabled"), can_command=False)
+                                      "nothing more is sent; the drive follows what is already scheduled "
+                                      "until it is disabled"), can_command=False)
             return
         apply_tick = (raw + D) & 0xFFFFFFFF
         # apply_tick 0 means "unscheduled" on the wire: the one tick in 2^32
@@ -322,12 +329,14 @@ class ControlLoop:
                 frames.append((raw, bridge_counts, 0, bridge_tick))
             else:
                 ahead = 0
-        # one write for the tick; the schedule records only what left (a
-        # dropped write leaves the drive on what it already had)
-        if frames and self.link.send_values(Setpoint, *frames):
-            if apply_tick:
+        # one write for the tick; the schedule records only the frames that
+        # left whole, in order (a dropped write leaves the drive on what it had)
+        if frames:
+            written = self.link.send_values(Setpoint, *frames)
+            if written and apply_tick:
                 schedule.put(k + D, counts * metres_per_count)
-            if ahead:
+                written -= 1
+            if written and ahead:
                 schedule.put(ahead, bridge_counts * metres_per_count)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
@@ -338,8 +347,11 @@ class ControlLoop:
                 k / self.rate, raw, ref[1], ref[3], x[0], x[1], x[2], x[3], u, r,
                 PHASE_CODE[phase], D, self.encoder, msg.accel_raw, self.applied_force, msg.flags, latency,
             ))
-        if not stopping:
+        self.last_tick_done = t_rx
+        if not stopping and self.phase is phase:  # (a link lost in the write has ended the run)
             self._monitor(k, u)
+            if self.phase is not phase:  # a monitor tripped: the stop owns the phase now
+                return
             if k >= self.end:
                 self._set_phase(_DONE)
             elif k >= self.run_end:
@@ -478,7 +490,9 @@ class ControlLoop:
 
     def trip_now(self, stop: RuntimeStop, can_command: bool = True) -> None:
         """Record the first trip and start the controlled stop (or end at once)."""
-        if self.trip is None and self.stop_reason is None:
+        # the first trip counts; one that ends a signalled stop before it
+        # could finish (link lost, drive fault) counts too: exit 0 would hide it
+        if self.trip is None and (self.stop_reason is None or not can_command):
             self.trip = stop
         self._begin_stop(can_command)
 

@@ -31,7 +31,7 @@ class FakeLink:
 
     def send_values(self, cls, *values):
         self.sent.extend(cls.from_wire_values(v) for v in values)
-        return True
+        return len(values)
 
     def stats(self):
         return {}
@@ -140,7 +140,7 @@ def test_no_setpoint_is_scheduled_for_tick_zero_after_the_counter_wraps(default_
 
 
 def test_a_write_that_fails_is_not_entered_in_the_schedule(loop):
-    loop.link.send_values = lambda cls, *values: False
+    loop.link.send_values = lambda cls, *values: 0
     feed(loop, sensor(1000))
     assert loop._target_at(loop.tick + loop.delay, -1.0) == -1.0
 
@@ -167,3 +167,55 @@ def test_the_estimator_health_check_sees_nan_and_a_non_positive_variance(loop):
     assert not est.healthy
     est.P = P[:9] + (float("inf"),)
     assert not est.healthy
+
+
+def test_an_exception_inside_the_tick_trips_internal_and_stops_the_health_signal(loop):
+    feed(loop, sensor(1000))
+    done_before = loop.last_tick_done
+
+    def broken(*args):
+        raise ZeroDivisionError("a bug")
+
+    loop.controller.step = broken
+    feed(loop, sensor(1001))  # must not raise out of the reader callback
+    assert loop.trip is not None and loop.trip.code == exitcodes.INTERNAL
+    assert "ZeroDivisionError" in loop.trip.detail and "Traceback" in loop.internal_error
+    assert loop.phase == Phase.DONE
+    assert loop.last_tick_done == done_before  # the daemon's watchdog pings stop
+    feed(loop, sensor(1002))  # later frames are ignored, not re-raised
+    assert loop.ticks == 2
+
+
+def test_a_trip_on_the_tick_the_trajectory_starts_keeps_the_stop(default_config):
+    """Regression: the phase change to RUN after the monitors used to undo a
+    trip on that very tick (the trajectory then started with a trip recorded)."""
+    import dataclasses
+
+    runtime = dataclasses.replace(default_config.runtime, settle=0.0, travel=(0.01, 0.02))  # start outside
+    config = dataclasses.replace(default_config, runtime=runtime)
+    control = ControlLoop(config, build_law(config, "vsc", resolve("55mm", config, cycles=1)),
+                          build_estimator(config), DeviceUnits.from_hello_ack(ACK), FakeLink())
+    phases = []
+    control.on_phase = phases.append
+    control.start(sensor(1000))
+    assert control.run_start == 0
+    feed(control, sensor(1000))  # tick 0 = run_start: the travel monitor trips
+    assert control.trip is not None and control.trip.code == exitcodes.TRAVEL_LIMIT
+    assert control.phase == Phase.STOPPING
+    assert Phase.RUN not in phases
+
+
+def test_only_whole_frames_of_a_partial_write_enter_the_schedule(loop):
+    loop.link.send_values = lambda cls, *values: 1  # the closed-loop frame left, the bridge did not
+    feed(loop, sensor(1000))
+    k = loop.tick
+    assert loop._target_at(k + loop.delay, -1.0) != -1.0
+    assert loop._target_at(k + loop.delay + loop.bridge_ticks, -1.0) == -1.0
+
+
+def test_a_link_lost_during_a_signalled_stop_is_reported_not_hidden(loop):
+    feed(loop, sensor(1000))
+    loop.request_stop("SIGTERM")
+    loop.link_lost("the device closed the connection")
+    assert loop.trip is not None and loop.trip.code == exitcodes.LINK_LOST
+    assert loop.phase == Phase.DONE
