@@ -32,7 +32,8 @@ def test_the_realtime_main_command_follows_within_band_or_stops_safely(daemon, t
     if code == exitcodes.OK:
         assert summary["exit_reason"] == "trajectory complete"
         assert summary["scored_on"] == "emulator ground truth"
-        assert summary["max_tip_error_mm"] < 1.0 and summary["tip_mse_mm2"] < 0.06
+        # lockstep gives 0.0017 mm^2 / 0.093 mm; realtime runs here 0.0017-0.0027 / 0.09-0.30
+        assert summary["max_tip_error_mm"] < 0.5 and summary["tip_mse_mm2"] < 0.01
         assert summary["peak_force_N"] <= 100.0
     else:
         assert code in FREEZE_ENDINGS, (code, summary["exit_reason"], err[-2000:])

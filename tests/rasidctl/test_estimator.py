@@ -400,6 +400,9 @@ def test_the_inlined_encoder_update_is_bit_identical_to_the_general_one():
 
 
 def test_the_camera_schedule_cache_answers_exactly_as_the_formula():
+    """A camera at a hidden phase: its frames arrive ``delay`` ticks after
+    capture and are observed then (the phase estimate moves); the estimator
+    asks every tick, and sometimes again for older ticks (a replay)."""
     from hypothesis import given, settings, strategies as st
 
     from rasidctl.estimator.multirate import CameraSchedule
@@ -409,19 +412,23 @@ def test_the_camera_schedule_cache_answers_exactly_as_the_formula():
         m = round((tick - phase) / schedule.period)
         return math.ceil(phase + m * schedule.period - 1e-9) == tick
 
-    @settings(max_examples=150, deadline=None)
-    @given(period=st.floats(2.0, 60.0), first=st.integers(0, 10_000),
-           steps=st.lists(st.one_of(st.integers(1, 3), st.integers(-40, 40)), min_size=1, max_size=300),
-           observe_every=st.integers(5, 80))
-    def check(period, first, steps, observe_every):
+    @settings(max_examples=200, deadline=None)
+    @given(period=st.floats(2.5, 60.0), phase=st.floats(0.0, 1.0), delay=st.integers(0, 40),
+           replays=st.lists(st.integers(1, 30), max_size=20), drift=st.floats(-0.01, 0.01))
+    def check(period, phase, delay, replays, drift):
+        true_period = period * (1.0 + drift)  # the camera's clock need not match ours
+        captures = [math.ceil((phase + m) * true_period) for m in range(1, 40)]
+        arrivals = {c + delay: c for c in captures}
         schedule = CameraSchedule(period)
-        schedule.observe(first)
-        tick = first
-        for i, step in enumerate(steps):
-            tick += step  # mostly forward, sometimes a replay backwards
-            assert schedule.expects(tick) == formula(schedule, tick)
-            if i % observe_every == 0 and formula(schedule, tick):
-                schedule.observe(tick)
+        schedule.observe(captures[0])
+        replay_at = {captures[0] + 5 * (i + 1): back for i, back in enumerate(replays)}
+        for tick in range(captures[0] + 1, captures[-1] + delay + 1):
+            if tick in arrivals:
+                schedule.observe(arrivals[tick])
+            assert schedule.expects(tick) == formula(schedule, tick), tick
+            if tick in replay_at:  # a replay asks again for the ticks since an older one
+                for old in range(tick - replay_at[tick], tick + 1):
+                    assert schedule.expects(old) == formula(schedule, old), (tick, old)
 
     check()
 
