@@ -114,6 +114,40 @@ def run_lockstep(ctx: Context, log_dir: Path) -> dict:
             "repeated_after_link_loss": repeated}
 
 
+def run_margin(ctx: Context, log_dir: Path) -> dict:
+    """Our law in the loop for each reaching rate λ × true tip mass.
+
+    The trade-off behind the default ``control.reaching_rate``: a larger λ
+    tracks better at the nominal tip but asks for more force, and where the
+    tip is far from the model it saturates or trips first.  Lockstep, one
+    run at a time, each ``rasidctl run --clock lockstep --config F --true
+    m2=M --json`` with F: ``control: {reaching_rate: λ}``.
+    """
+    rates, factors = ctx.settings.margin_rates, ctx.settings.margin_factors
+    nominal = ctx.config.plant.m2
+    masses = [round(nominal * f, 3) for f in factors]
+    rows = []
+    repeated = 0
+    done = ctx.progress.counter(len(rates) * len(masses), "daemon runs")
+    n = 0
+    with tempfile.TemporaryDirectory(prefix="rasidctl-reproduce-") as tmp:
+        for rate in rates:
+            config = str(Path(tmp) / f"reaching_rate_{rate:g}.yaml")
+            Path(config).write_text(f"control:\n  reaching_rate: {rate!r}\n", encoding="utf-8")
+            runs = []
+            for m2 in masses:
+                name = f"margin-lambda{rate:g}-m2={m2:g}"
+                summary, attempts = lockstep_run(run_command("vsc", m2, "lockstep", config), log_dir, name)
+                runs.append({"m2": m2, **summary})
+                repeated += attempts - 1
+                n += 1
+                done(n)
+            rows.append({"reaching_rate": rate, "runs": runs})
+    return {"factors": list(factors), "masses": masses, "rows": rows, "repeated_after_link_loss": repeated,
+            "command": "rasidctl run --clock lockstep --config F --true m2=M --json",
+            "default_rate": ctx.config.control.reaching_rate}
+
+
 def run_realtime(ctx: Context, log_dir: Path, controller: str = "vsc") -> dict:
     """``rasidctl run --json`` with the realtime clock, one run after the other."""
     count = ctx.settings.realtime_runs

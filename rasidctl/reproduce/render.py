@@ -11,6 +11,7 @@ from rasidctl import paper
 from rasidctl.reproduce import published
 from rasidctl.reproduce.fmt import MISSING, g, table
 from rasidctl.reproduce.render_beyond import ok, ratios, render_delay, render_hil, render_laws, render_realtime
+from rasidctl.reproduce.render_margin import render_margin
 from rasidctl.reproduce.render_paper import render_design, render_model, render_offline, render_table3
 
 TITLE = "# Results: paper vs rasidctl"
@@ -23,6 +24,7 @@ SECTIONS = (
     "## Robustness to parameter errors (paper Table 3)",
     "## Beyond the paper: the control laws offline",
     "## Hardware in the loop: the daemon against the emulator",
+    "### Reaching rate against tip mass",
     "### Realtime clock",
     "## Beyond the paper: tracking error against the loop delay",
     "## How this report was made",
@@ -135,7 +137,8 @@ def render(data: dict) -> str:
     """The whole report (markdown) from the report's data."""
     parts = [
         _header(data), "## At a glance", headline(data), render_model(data), render_design(data),
-        render_offline(data), render_table3(data), render_laws(data), render_hil(data), render_realtime(data),
+        render_offline(data), render_table3(data), render_laws(data), render_hil(data), render_margin(data),
+        render_realtime(data),
         render_delay(data), _how(data),
     ]
     return "\n\n".join(parts) + "\n"

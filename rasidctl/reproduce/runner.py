@@ -22,7 +22,7 @@ from rasidctl.errors import InputError
 from rasidctl.reproduce import figures
 from rasidctl.reproduce.context import Context
 from rasidctl.reproduce.delay_section import LOOP_CURVES, UNMODELLED_CURVES, run_delay
-from rasidctl.reproduce.hil_section import run_lockstep, run_realtime
+from rasidctl.reproduce.hil_section import run_lockstep, run_margin, run_realtime
 from rasidctl.reproduce.laws_section import run_laws
 from rasidctl.reproduce.model_section import design_comparison, model_facts
 from rasidctl.reproduce.offline_section import run_effort, run_levels
@@ -115,7 +115,7 @@ def reproduce(
     figures.check_matplotlib()
     settings = settings_for(quick, jobs)
     config = load_config() if config is None else config
-    progress = Progress(10, stream=stream, live=live)
+    progress = Progress(11, stream=stream, live=live)
     ctx = Context(config, settings, progress, resolve("55mm", config))
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     t0 = time.monotonic()
@@ -138,6 +138,9 @@ def reproduce(
         data["delay"] = run_delay(ctx)
     with progress.step("HIL: daemon against the emulator, lockstep (15 runs)"):
         data["hil"] = run_lockstep(ctx, logs)
+    margin_runs = len(settings.margin_rates) * len(settings.margin_factors)
+    with progress.step(f"HIL: reaching rate against tip mass, lockstep ({margin_runs} runs)"):
+        data["margin"] = run_margin(ctx, logs)
     with progress.step(f"Realtime daemon runs ({settings.realtime_runs})"):
         data["realtime"] = run_realtime(ctx, logs)
     with progress.step("Figures"):

@@ -2,7 +2,8 @@
 
 ``--quick`` keeps every section and every run the issue asks for (all four
 laws and both tip masses in the loop) and trims only resolution: a coarser
-Table 3 grid, fewer delay points, one realtime run instead of twelve.
+Table 3 grid, fewer delay points, one realtime run instead of twelve, and
+2 × 2 instead of 4 × 5 runs of the reaching-rate margin study.
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ class Settings:
         fraction that delays the drive's setpoint path).
     realtime_runs : int
         ``rasidctl run`` realtime runs of the default law.
+    margin_rates : tuple of float
+        Reaching rates λ of the tip-mass margin study (in the loop).
+    margin_factors : tuple of float
+        True tip mass ÷ nominal of that study.
     jobs : int
         Parallel simulation processes (daemon runs always go one at a time).
     """
@@ -39,6 +44,8 @@ class Settings:
     delay_ms: tuple
     fine_delay_ms: tuple
     realtime_runs: int
+    margin_rates: tuple
+    margin_factors: tuple
     jobs: int
 
     @property
@@ -50,5 +57,7 @@ def settings_for(quick: bool, jobs: int | None = None) -> Settings:
     """The settings of ``--quick`` or of the full report."""
     jobs = jobs or os.cpu_count() or 1
     if quick:
-        return Settings("quick", 5.0, tuple(delay_grid(3.0, 1.0)), tuple(delay_grid(0.6, 0.2)), 1, jobs)
-    return Settings("full", 1.0, tuple(delay_grid(3.0, 0.5)), tuple(delay_grid(0.9, 0.1)), 12, jobs)
+        return Settings("quick", 5.0, tuple(delay_grid(3.0, 1.0)), tuple(delay_grid(0.6, 0.2)), 1,
+                        (0.3, 1.0), (0.85, 1.35), jobs)
+    return Settings("full", 1.0, tuple(delay_grid(3.0, 0.5)), tuple(delay_grid(0.9, 0.1)), 12,
+                    (0.3, 0.5, 0.7, 1.0), (0.85, 1.0, 1.25, 1.35, 1.5), jobs)

@@ -99,7 +99,7 @@ def test_quick_report_has_every_section_in_order(quick):
 
 def test_every_table_of_the_quick_report_is_complete(quick):
     found = tables(quick["report"])
-    assert len(found) == 11  # headline, Table 1, model, S/α/β, levels, Table 3, laws, HIL, 2 delay, steps
+    assert len(found) == 12  # headline, Table 1, model, S/α/β, levels, Table 3, laws, HIL, margin, 2 delay, steps
     for rows in found:
         header = rows[0]
         assert len(rows) >= 2, f"table without rows: {header}"
@@ -130,9 +130,21 @@ def test_quick_hil_ran_every_law_and_tip_mass_to_completion(quick):
     assert all(run["exit_code"] == 0 and run["tip_mse_mm2"] > 0 for run in runs), runs
 
 
+def test_the_default_reaching_rate_keeps_its_margin_from_a_lighter_to_a_much_heavier_tip(quick):
+    """The reason for the default λ: in the loop it completes with force to
+    spare at 85 % and 135 % of the design's tip mass (the quick grid)."""
+    margin = quick["data"]["margin"]
+    assert margin["factors"] == [0.85, 1.35]
+    (default,) = [row for row in margin["rows"] if row["reaching_rate"] == margin["default_rate"]]
+    for run in default["runs"]:
+        assert run["exit_code"] == 0, run
+        assert run["peak_force_N"] < 90.0 and run["tip_mse_mm2"] < 0.01, run
+    assert "**0.3 (default)**" in quick["report"]
+
+
 def test_progress_shows_each_step_once_with_its_time(quick):
     lines = [line for line in quick["proc"].stderr.splitlines() if line.startswith("[")]
-    assert [int(re.match(r"\[(\d+)/10\]", line).group(1)) for line in lines] == list(range(1, 11))
+    assert [int(re.match(r"\[(\d+)/11\]", line).group(1)) for line in lines] == list(range(1, 12))
     assert all(re.search(r" … \d+\.\d s$", line) for line in lines), lines
 
 
