@@ -17,7 +17,9 @@ class PlotError(InputError):
     """A figure cannot be drawn (matplotlib missing, unwritable path)."""
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot`` on the headless Agg backend; :class:`PlotError`
+    (one line naming the extra to install) without matplotlib."""
     try:
         import matplotlib
     except ImportError:
@@ -28,7 +30,8 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG and close it; :class:`PlotError` naming the path on failure."""
     path = Path(path)
     try:
         fig.savefig(path, dpi=110)
@@ -43,7 +46,7 @@ def _save(fig, path: str | Path) -> Path:
 
 def plot_trajectory(t, x_d, v_d, a_d, path: str | Path, title: str = "Desired trajectory (cf. paper Fig. 3)") -> Path:
     """Position, velocity and acceleration of the reference against time."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
     for ax, values, label in zip(axes, (1e3 * x_d, v_d, a_d), ("x_d [mm]", "v_d [m/s]", "a_d [m/s²]")):
         ax.plot(t, values, lw=1.2)
@@ -52,12 +55,12 @@ def plot_trajectory(t, x_d, v_d, a_d, path: str | Path, title: str = "Desired tr
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_tracking(t, x_d, x1, x2, force, path: str | Path, title: str) -> Path:
     """Tip and base against the reference, tip error, and force (cf. Figs. 4–7)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
     axes[0].plot(t, 1e3 * x_d, "k--", lw=1.0, label="desired x_d")
     axes[0].plot(t, 1e3 * x2, lw=1.2, label="tip x2")
@@ -73,12 +76,12 @@ def plot_tracking(t, x_d, x1, x2, force, path: str | Path, title: str) -> Path:
         ax.grid(alpha=0.3)
     axes[0].set_title(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_robustness(ranges: dict, paper_ranges: dict, path: str | Path, threshold_mm: float) -> Path:
     """Table 3 as horizontal bars: paper's range vs ours per parameter."""
-    plt = _pyplot()
+    plt = pyplot()
     names = list(ranges)
     fig, ax = plt.subplots(figsize=(7, 4))
     y = np.arange(len(names))
@@ -96,4 +99,4 @@ def plot_robustness(ranges: dict, paper_ranges: dict, path: str | Path, threshol
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Robustness to plant parameters (cf. paper Table 3)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -13,8 +13,7 @@ Modules, one job each:
   :mod:`.render_beyond`, :mod:`.fmt` — the markdown, a pure function of the
   data;
 * :mod:`.settings` (full vs ``--quick``), :mod:`.progress`,
-  :mod:`.context`, :mod:`.published` (the paper's values beyond
-  :mod:`rasidctl.paper`).
+  :mod:`.context`; the paper's values are :mod:`rasidctl.paper`.
 """
 
 from rasidctl.reproduce.runner import OutputError, reproduce

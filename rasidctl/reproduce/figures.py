@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rasidctl import paper, plots
-from rasidctl.plots import _pyplot, _save
+from rasidctl.plots import pyplot, save_figure
 
 #: File names of the figures, by key (all under ``DIR/figures/``).
 FIGURES = {
@@ -33,7 +33,7 @@ _LAW_COLOURS = {"pd": "0.45", "vsc-paper": "C3", "lqr": "C2", "vsc": "C0"}
 
 def check_matplotlib() -> None:
     """Raise :class:`rasidctl.plots.PlotError` now if figures cannot be drawn."""
-    _pyplot()
+    pyplot()
 
 
 def _mse(run: dict) -> float:
@@ -43,7 +43,7 @@ def _mse(run: dict) -> float:
 
 def plot_hil(hil: dict, offline_traces: dict, path: Path) -> Path:
     """Figure 8's equivalent: tip MSE of each law in the loop, and offline tip errors."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (bars, lines) = plt.subplots(1, 2, figsize=(11, 5.0), gridspec_kw={"width_ratios": [1, 1.3]})
     masses = hil["masses"]
     width = 0.8 / len(hil["laws"])
@@ -70,7 +70,7 @@ def plot_hil(hil: dict, offline_traces: dict, path: Path) -> Path:
     lines.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4)
     fig.suptitle("PD vs LQR vs VSC (cf. paper Fig. 8)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _curve_label(curve: dict) -> str:
@@ -93,7 +93,7 @@ def _draw_curves(ax, sweep: dict, threshold: float, styles: bool) -> None:
 
 def plot_delay(delay: dict, path: Path) -> Path:
     """Max tip error against loop delay (log scale), and against un-modelled delay."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 5.2))
     threshold = delay["threshold_mm"]
     _draw_curves(left, delay["loop"], threshold, styles=True)
@@ -107,7 +107,7 @@ def plot_delay(delay: dict, path: Path) -> Path:
     right.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     fig.suptitle(f"Tracking error vs delay (dotted: {threshold:g} mm)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def draw_all(ctx, data: dict, figure_dir: Path) -> dict:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from rasidctl.laws import LAWS
-from rasidctl.reproduce import published
+from rasidctl import paper
 from rasidctl.reproduce.context import Context, summary
 from rasidctl.sim.loop import simulate_config
 from rasidctl.studies.executors import open_executor, run_all
@@ -24,7 +24,7 @@ assert set(LAW_ORDER) == set(LAWS)
 def tip_masses(config) -> list[float]:
     """The nominal tip mass and the paper's two heavier ones [kg], to the gram."""
     m2 = config.plant.m2
-    return [m2] + [round(m2 * (1.0 + pct / 100.0), 3) for pct in published.TIP_MASS_INCREASES_PCT]
+    return [m2] + [round(m2 * (1.0 + pct / 100.0), 3) for pct in paper.TIP_MASS_INCREASES_PCT]
 
 
 def true_plant(config, m2: float):
@@ -64,5 +64,5 @@ def run_laws(ctx: Context) -> dict:
         chunk = runs[i * len(masses) : (i + 1) * len(masses)]
         ctx.traces.setdefault("laws_offline", {})[law] = chunk[0].pop("trace")
         table.append({"controller": law, "runs": [{"m2": m2, **run} for m2, run in zip(masses, chunk)]})
-    return {"masses": masses, "increases_pct": list(published.TIP_MASS_INCREASES_PCT), "laws": table,
+    return {"masses": masses, "increases_pct": list(paper.TIP_MASS_INCREASES_PCT), "laws": table,
             "reaching_rate": ctx.config.control.reaching_rate, "vsc_reaching_rate_1": reference_only}

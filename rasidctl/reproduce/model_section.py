@@ -2,7 +2,7 @@
 
 Everything here is computed from the configuration by the library
 (:func:`rasidctl.model.analyse`, :func:`rasidctl.design.design_vsc`); the
-paper's side comes from :mod:`rasidctl.paper` and :mod:`.published`.
+paper's side comes from :mod:`rasidctl.paper`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from rasidctl import paper
 from rasidctl.config import Config
 from rasidctl.design import design_vsc, lqr_surface, switching_gains
 from rasidctl.plain import plain
-from rasidctl.reproduce import published
 
 
 def with_design(config: Config, **changes) -> Config:
@@ -42,7 +41,7 @@ def model_facts(config: Config) -> dict:
     clamped_paper = paper.CLAMPED_FREQUENCY_HZ
     table1 = [
         {"name": name, "description": desc, "unit": unit, "paper": value, "ours": float(getattr(p, name))}
-        for name, (value, unit, desc) in published.TABLE1.items()
+        for name, (value, unit, desc) in paper.TABLE1.items()
     ]
     return plain({
         "table1": table1,

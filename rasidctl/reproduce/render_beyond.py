@@ -5,7 +5,7 @@ Pure functions of the report's data; fixed prose, numbers from the data.
 
 from __future__ import annotations
 
-from rasidctl.reproduce import published
+from rasidctl import paper
 from rasidctl.reproduce.fmt import MISSING, g, span, table
 from rasidctl.reproduce.render_paper import figure
 
@@ -106,7 +106,7 @@ def render_hil(data: dict) -> str:
     h = data["hil"]
     laws = _by_name(h)
     pd = laws["pd"]
-    increases = published.TIP_MASS_INCREASES_PCT
+    increases = paper.TIP_MASS_INCREASES_PCT
     header = ["controller"] + _mass_header(h["masses"], increases) + ["MSE vs pd (per tip mass)"]
     rows = [[HIL_TEXT[law["controller"]]] + [_cell(r, force=True) for r in law["runs"]]
             + [_ratio_text(ratios(law, pd))] for law in h["laws"]]
@@ -140,7 +140,7 @@ def render_hil(data: dict) -> str:
             f"our law's MSE is {span(lam1_ratio, 2)} × the default's in the loop as well, with a peak force of "
             f"{span([r['peak_force_N'] for r in lam1['runs']])} N against "
             f"{span([r['peak_force_N'] for r in laws['vsc']['runs']])} N (limit "
-            f"{g(published.FORCE_LIMIT_N)} N).")
+            f"{g(paper.FORCE_LIMIT_N)} N).")
     failed = [law["controller"] for law in h["laws"] + [lam1] for r in law["runs"] if not ok(r)]
     if failed:
         text.append(f"**{len(failed)} run(s) failed** ({', '.join(sorted(set(failed)))}); their logs are in "
@@ -214,7 +214,7 @@ def render_delay(data: dict) -> str:
     fine_head = ["law"] + [f"{g(x)} ms" for x in fine["delays_ms"]] + ["survives up to"]
     fine_rows = [[_curve_name(c)[0]] + [_delay_cell(r) for r in c["runs"]] + [_survives(c)] for c in fine["curves"]]
     intro = (
-        f"The paper's experiments had about {g(1e3 * published.EXPERIMENT_SENSOR_DELAY_S)} ms of delay on the "
+        f"The paper's experiments had about {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms of delay on the "
         "encoder and accelerometer (USB) that its law did not account for, and it suspected that delay for results "
         "worse than its simulations. Level 3 on the drive's PD loop (estimated states, quantised encoder) with a "
         "closed-loop delay τ: its whole ticks delay the sensor samples, the remainder delays the setpoint path "

@@ -5,7 +5,7 @@ Pure function of the report's data; fixed prose, numbers from the data.
 
 from __future__ import annotations
 
-from rasidctl.reproduce import published
+from rasidctl import paper
 from rasidctl.reproduce.fmt import g, table
 
 #: Peak force this close to the limit counts as "at the limit" [N].
@@ -17,7 +17,7 @@ def _ok(run: dict) -> bool:
 
 
 def _at_limit(run: dict) -> bool:
-    return run["peak_force_N"] >= published.FORCE_LIMIT_N - AT_LIMIT_N
+    return run["peak_force_N"] >= paper.FORCE_LIMIT_N - AT_LIMIT_N
 
 
 def _cell(run: dict) -> str:
@@ -48,7 +48,7 @@ def render_margin(data: dict) -> str:
     intro = (
         "Why the default reaching rate is what it is: our law in the loop (lockstep, as above) for each λ in "
         "σ(k+1) = (1 − λ) σ(k) and a true tip mass from lighter to much heavier than the design's. Tip MSE [mm²] / "
-        f"peak force [N] (limit {g(published.FORCE_LIMIT_N)} N), or the safety trip that ended the run. Command: "
+        f"peak force [N] (limit {g(paper.FORCE_LIMIT_N)} N), or the safety trip that ended the run. Command: "
         f"`{m['command']}` with F: `control: {{reaching_rate: λ}}`.")
     lines = []
     for row in m["rows"]:

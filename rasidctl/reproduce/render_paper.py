@@ -2,13 +2,12 @@
 
 Pure functions of the report's data (``results.json``); the prose is fixed
 text and every number in it comes from the data or from the paper's
-published values (:mod:`rasidctl.paper`, :mod:`.published`).
+published values (:mod:`rasidctl.paper`).
 """
 
 from __future__ import annotations
 
 from rasidctl import paper
-from rasidctl.reproduce import published
 from rasidctl.reproduce.fmt import MISSING, cmd, fixed, g, pct_range, roots, signed_pct, table, vector
 
 
@@ -47,7 +46,7 @@ def render_model(data: dict) -> str:
             for row in m["table1"]]
     params = table(["parameter", "paper (Table 1)", "rasidctl (`plant:` in defaults.yaml)", "unit"], rows,
                    ["l", "r", "r", "l"])
-    claims = published.MODEL_CLAIMS
+    claims = paper.MODEL_CLAIMS
     facts = table(["quantity", "paper", "rasidctl"], [
         ["plant poles [rad/s]", claims["poles"], _poles(m)],
         ["beam mode, base free", MISSING,
@@ -153,7 +152,7 @@ def render_offline(data: dict) -> str:
         f"amax {g(t['amax'])} m/s², "
         f"jmax {g(t['jmax'])} m/s³, {g(t['dwell'])} s dwells; each move {fixed(t['move_s'], 3)} s, the whole run "
         f"{fixed(t['duration_s'], 3)} s). Its acceleration phases alone need ≈ {g(t['accel_force_N'], 2)} N on the "
-        f"{g(t['moving_mass'], 4)} kg moving mass, so the {g(published.FORCE_LIMIT_N)} N limit is far less binding "
+        f"{g(t['moving_mass'], 4)} kg moving mass, so the {g(paper.FORCE_LIMIT_N)} N limit is far less binding "
         f"than it apparently was for the paper's trajectory. ε = {g(o['eps'])} throughout; the law is the paper's "
         "(`--controller vsc-paper`, the default of `simulate`).")
     l2, l3 = o["exp_level2"], o["exp_level3"]
@@ -164,10 +163,10 @@ def render_offline(data: dict) -> str:
         ["level 1, initial design `Q = diag[0 1 0]`, `r = 1` (Figure 4)",
          f"≈ {g(paper.LEVEL1_INITIAL_MAX_ERROR_MM)} mm",
          err(o["level1_initial"]), cmd("rasidctl simulate --level 1 --q 0,1,0 --r 1")],
-        [f"level 1, best at ≤ {g(published.FORCE_LIMIT_N)} N by lowering r",
+        [f"level 1, best at ≤ {g(paper.FORCE_LIMIT_N)} N by lowering r",
          f"{g(paper.LEVEL1_BEST_MAX_ERROR_MM)} mm (force-limited)", _best(e["level1"]) + _cliff_r(e["level1"]),
          cmd("rasidctl sweep effort --level 1 --q 0,1,0")],
-        [f"level 2 (10 kHz PD), best with r adjusted to stay < {g(published.FORCE_LIMIT_N)} N",
+        [f"level 2 (10 kHz PD), best with r adjusted to stay < {g(paper.FORCE_LIMIT_N)} N",
          f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm", _best(e["level2"]) + _cliff_r(e["level2"]),
          cmd("rasidctl sweep effort --level 2 --q 0,1,0")],
         ["experimental design (`Q = diag[0,100,0.01]`, `r = 0.01`), level 1", MISSING,
@@ -188,9 +187,9 @@ def render_offline(data: dict) -> str:
         ["level 3 with the drive's PD loop (on its quantised encoder)", MISSING,
          f"{err(o['exp_level3_rasid'])}; estimation RMS x1 {g(rms3['x1_um'], 2)} µm, x2 {g(rms3['x2_um'], 2)} µm",
          cmd("rasidctl simulate --level 3 --pd-model rasid")],
-        [f"level 3 with a {g(1e3 * published.EXPERIMENT_SENSOR_DELAY_S)} ms sensor delay, predicted over", MISSING,
+        [f"level 3 with a {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms sensor delay, predicted over", MISSING,
          err(o["delay2_compensated"]), f"{cmd('rasidctl simulate --level 3 --config F')} (F: {fig})"],
-        [f"level 3 with a {g(1e3 * published.EXPERIMENT_SENSOR_DELAY_S)} ms sensor delay, not compensated "
+        [f"level 3 with a {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms sensor delay, not compensated "
          "(the paper's situation)",
          "\"not as good as simulation\"", err(o["delay2_ignored"]),
          "F: `sensors: {sensor_delay: 0.002}`, `estimator: {sensor_delay: 0}`"],
@@ -200,7 +199,7 @@ def render_offline(data: dict) -> str:
     estimator = (
         f"The level-3 rows use the estimator of `docs/estimator.md` with its default force noise "
         f"σ_w = {g(o['input_noise'])} N (`estimator.input_noise`); with the paper's Table 2 tuning "
-        f"(σ_w = {g(published.TABLE2_INPUT_NOISE_N)} N) the filter disbelieves its encoder once the tip is heavier "
+        f"(σ_w = {g(paper.TABLE2_INPUT_NOISE_N)} N) the filter disbelieves its encoder once the tip is heavier "
         f"than its model — that study is in `docs/estimator.md`. The paper's level 3 got worse than its level 2 "
         f"by a factor of {g(ratio_paper, 2)}; ours by {g(ratio_ours, 3)}.")
     r1, r2 = e["level2"]["largest_failing_r"], e["level2_experimental"]["largest_failing_r"]
@@ -211,7 +210,7 @@ def render_offline(data: dict) -> str:
                   "the loop goes unstable and pins at the limit")
     why = (
         f"Why we differ: (1) the trajectory — the paper's errors of {g(paper.LEVEL1_BEST_MAX_ERROR_MM)}–"
-        f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm were limited by {g(published.FORCE_LIMIT_N)} N, ours are not, so lowering "
+        f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm were limited by {g(paper.FORCE_LIMIT_N)} N, ours are not, so lowering "
         "`r` keeps paying until the *discrete* loop runs out of stability margin instead; (2) at level 2 that margin "
         "is what ends the improvement: the PD loop interpolates the force between ticks, which adds about half a "
         f"tick of delay that the FOH design model does not contain{margin}. The tip error of the nominal design is a "

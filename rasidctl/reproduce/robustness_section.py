@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from rasidctl import paper
-from rasidctl.reproduce import published
 from rasidctl.reproduce.context import Context, clean, summary
 from rasidctl.reproduce.laws_section import tip_masses, true_plant
 from rasidctl.sim.loop import simulate_config
@@ -48,7 +47,7 @@ def run_table3(ctx: Context) -> dict:
         rows.append({"parameter": name, "paper": [lo, hi], "ours": None if ours is None else list(ours),
                      "cliff": _cliff(result.factors, result.errors_mm[name], ours)})
     heavier = [{"m2": m2, "pct": pct, **_level2_at(ctx.config, ctx.trajectory, m2)}
-               for m2, pct in zip(tip_masses(ctx.config)[1:], published.TIP_MASS_INCREASES_PCT)]
+               for m2, pct in zip(tip_masses(ctx.config)[1:], paper.TIP_MASS_INCREASES_PCT)]
     return clean({
         "step_pct": step, "level": result.level, "threshold_mm": result.threshold_mm,
         "factors_pct": [round(100.0 * f, 6) for f in result.factors],
