@@ -106,10 +106,10 @@ def test_the_unit_is_type_notify_and_supervised_by_the_watchdog(unit):
     assert service(unit, "KillMode") == "mixed"
 
 
-def test_the_unit_is_bound_to_the_drive_device_and_started_by_it(unit):
+def test_the_unit_is_bound_to_the_drive_device_but_never_started_by_it(unit):
     assert unit["Unit"]["BindsTo"] == ["dev-rasid.device"]
     assert unit["Unit"]["After"] == ["dev-rasid.device"]
-    assert unit["Install"]["WantedBy"] == ["dev-rasid.device"]
+    assert "Install" not in unit  # a person starts each run: no start when the drive (re)appears
 
 
 def test_the_unit_restarts_only_where_nothing_has_moved_yet(unit):
@@ -231,7 +231,7 @@ def test_the_operations_guide_explains_every_exit_code():
 
 def test_the_operations_guide_has_the_operators_commands():
     docs = OPERATIONS.read_text()
-    for command in ("journalctl -u rasidctl -o json", "systemctl enable --now rasidctl",
+    for command in ("journalctl -u rasidctl -o json", "systemctl start rasidctl",
                     "udevadm control --reload", "/var/lib/rasidctl", "rasidctl check-config",
                     "systemd-analyze security --offline=true", "--emulator"):
         assert command in docs, command
