@@ -49,11 +49,15 @@ def headline(data: dict) -> str:
     hil = {law["controller"]: law for law in data["hil"]["laws"]}
     vsc_vs_pd, paper_vs_pd = ratios(hil["vsc"], hil["pd"]), ratios(hil["vsc-paper"], hil["pd"])
     ours, lqr = hil["vsc"]["runs"][0], hil["lqr"]["runs"][0]
+    lam1 = data["hil"]["vsc_reaching_rate_1"][0]
+
+    def _vs(vsc_run: dict, name: str) -> str:
+        a, b = vsc_run["tip_mse_mm2"], lqr["tip_mse_mm2"]
+        return (f"{name}: LQR better ({g(a / b, 2)}×)" if b < a else f"{name}: VSC better ({g(b / a, 2)}×)")
+
     if ok(ours) and ok(lqr):
-        if lqr["tip_mse_mm2"] < ours["tip_mse_mm2"]:
-            versus = f"LQR better: {g(ours['tip_mse_mm2'] / lqr['tip_mse_mm2'], 2)}× lower MSE than our VSC"
-        else:
-            versus = f"VSC better: {g(lqr['tip_mse_mm2'] / ours['tip_mse_mm2'], 2)}× lower MSE than LQR"
+        versus = _vs(ours, "our default VSC") + ("; " + _vs(lam1, "VSC with λ = 1") if ok(lam1) else "") \
+            + " — it depends on the tuning"
     else:
         versus = MISSING
     best2 = effort["level2"]["best"]
@@ -64,6 +68,8 @@ def headline(data: dict) -> str:
     whole_ok = all(r["max_tip_error_mm"] is not None and r["max_tip_error_mm"] < data["delay"]["threshold_mm"]
                    for r in ours_delay["runs"] if r["substeps"] == 0)
     tol = fine["vsc-paper"]["tolerates_ms"]
+    realtime = data["realtime"]["runs"]
+    realtime_done = sum(1 for r in realtime if ok(r) and r.get("exit_reason") == "trajectory complete")
     last = data["delay"]["loop"]["delays_ms"][-1]
     rows = [
         ["experimental S, α, β", "printed (\"Experiments\")",
@@ -71,8 +77,9 @@ def headline(data: dict) -> str:
          "not the printed weights"],
         ["level 1, initial design: max tip error", f"≈ {g(paper.LEVEL1_INITIAL_MAX_ERROR_MM)} mm",
          f"{g(offline['level1_initial']['max_tip_error_mm'])} mm"],
-        [f"level 2, best within {g(paper.FORCE_LIMIT_N)} N", f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm",
-         MISSING if best2 is None else f"{g(best2['max_tip_error_mm'], 2)} mm (r = {g(best2['r'], 2)})"],
+        [f"level 2, best within {g(paper.FORCE_LIMIT_N)} N (`Q = diag[0 1 0]`)", f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm",
+         MISSING if best2 is None else f"{g(best2['max_tip_error_mm'], 2)} mm (r = {g(best2['r'], 2)}, limited "
+         "by stability, not force; on our trajectory)"],
         ["level 3, estimated states", f"{g(paper.LEVEL3_MAX_ERROR_MM)} mm",
          f"{g(offline['exp_level3']['max_tip_error_mm'])} mm"],
         ["overshoot, x2 and v1 penalised (Fig. 6)", f"{g(paper.FIGURE6_OVERSHOOT_PCT)} %",
@@ -84,12 +91,21 @@ def headline(data: dict) -> str:
         ["in the loop, tip MSE ÷ PD's, the paper's law (nominal / +10.5 % / +15.8 % tip)",
          "> 1: PD tracked best (Fig. 8)", _mse_ratios(paper_vs_pd)],
         ["same, our VSC", MISSING, f"**{_mse_ratios(vsc_vs_pd)}**"],
-        ["VSC vs LQR, same estimator", "VSC better", versus],
-        ["delay that the paper's law survives (not compensated)",
-         f"≈ {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms in its experiments",
-         (MISSING if tol is None else f"{g(tol)} ms") + "; ours: "
-         + (f"every whole-tick delay up to {g(last)} ms, predicted over" if whole_ok
-            else f"breaks at {g(ours_breaks)} ms")],
+        ["VSC vs LQR, same estimator (in the loop, nominal tip)", "VSC better", versus],
+        ["delay that nothing predicts over, the paper's law",
+         f"≈ {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms of sensor delay in its experiments (it ran, worse than "
+         "simulated)",
+         (MISSING if tol is None else f"survives {g(tol)} ms (in the setpoint path, below one tick)")
+         + (f"; breaks at {g(delay[('vsc-paper', False)]['breaks_at_ms'])} ms, the first loop delay tried"
+            if delay[("vsc-paper", False)]["breaks_at_ms"] is not None else "")],
+        ["same, ours (predicted over)", MISSING,
+         f"every whole-tick delay up to {g(last)} ms" if whole_ok else f"breaks at {g(ours_breaks)} ms"],
+        ["realtime clock (the default of `rasidctl run`) on this shared VM", MISSING,
+         f"{realtime_done} of {len(realtime)} runs completed; "
+         f"{'the other' if len(realtime) - realtime_done == 1 else 'the others'} ended in a safety trip"
+         if realtime_done < len(realtime) else f"{realtime_done} of {len(realtime)} runs completed"],
+        ["trajectory", "Figure 3 (not given numerically)",
+         "ours: the `55mm` preset, 0 → 55 mm → 0 twice, jerk-limited"],
     ]
     return table(["result", "paper", "rasidctl"], rows)
 

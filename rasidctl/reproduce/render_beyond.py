@@ -81,8 +81,8 @@ def render_laws(data: dict) -> str:
             f"{g(ref_only['tip_mse_mm2'])} mm² ({g(vp['tip_mse_mm2'] / ref_only['tip_mse_mm2'], 2)}× lower): it "
             "removes the bending lag that dominates the paper's error. "
             + (f"The default reaching rate λ = {g(s['reaching_rate'])} gives {g(ours['tip_mse_mm2'])} mm², "
-               f"{g(ours['tip_mse_mm2'] / ref_only['tip_mse_mm2'], 2)}× *more* than λ = 1 here, at every tip mass "
-               "tested; λ = 1 asks for more than the force limit in "
+               f"{span([a['tip_mse_mm2'] / b['tip_mse_mm2'] for a, b in zip(laws['vsc']['runs'], s['vsc_reaching_rate_1'])], 2)}"
+               "× *more* than λ = 1 at the three tip masses; λ = 1 asks for more than the force limit in "
                f"{span([r['saturated_ticks'] for r in s['vsc_reaching_rate_1']])} ticks per run, λ = "
                f"{g(s['reaching_rate'])} in {span([r['saturated_ticks'] for r in laws['vsc']['runs']])}."
                if all(ok(a) and ok(b) and a["tip_mse_mm2"] > b["tip_mse_mm2"]
@@ -91,12 +91,18 @@ def render_laws(data: dict) -> str:
     if ok(lqr) and ok(ours):
         better = lqr["tip_mse_mm2"] < ours["tip_mse_mm2"]
         text.append(
-            ("With feed-forward, full-state LQR on the same estimate is better than our VSC here "
-             f"({g(ours['tip_mse_mm2'] / lqr['tip_mse_mm2'], 2)}× lower MSE) — the paper's finding VSC < LQR "
-             "does not "
-             "hold once both use the same reference.") if better else
-            (f"Our VSC beats full-state LQR on the same estimate and reference "
-             f"({g(lqr['tip_mse_mm2'] / ours['tip_mse_mm2'], 2)}× lower MSE), as the paper found."))
+            ("With the same estimate and reference, full-state LQR (our weights, `control.lqr_q`) is better than "
+             f"our default VSC ({g(ours['tip_mse_mm2'] / lqr['tip_mse_mm2'], 2)}× lower MSE)") if better else
+            (f"Our default VSC beats full-state LQR on the same estimate and reference "
+             f"({g(lqr['tip_mse_mm2'] / ours['tip_mse_mm2'], 2)}× lower MSE)"))
+        if ok(ref_only):
+            lam1_better = ref_only["tip_mse_mm2"] < lqr["tip_mse_mm2"]
+            text[-1] += (
+                f", while our VSC with λ = 1 is {'better' if lam1_better else 'worse'} than LQR "
+                f"({g(max(ref_only['tip_mse_mm2'], lqr['tip_mse_mm2']) / min(ref_only['tip_mse_mm2'], lqr['tip_mse_mm2']), 2)}×): "
+                "the paper's ranking VSC < LQR depends on the tuning of both laws, not on the method.")
+        else:
+            text[-1] += "."
     return "\n\n".join([
         "## Beyond the paper: the control laws offline (level 3, the drive's PD loop)", intro,
         table(header, rows), " ".join(text)])
@@ -124,14 +130,19 @@ def render_hil(data: dict) -> str:
         + ", ".join(g(m, 4) for m in h["masses"]) + ".")
     vsc, vp = ratios(laws["vsc"], pd), ratios(laws["vsc-paper"], pd)
     text = []
-    if all(v is not None for v in vsc + vp):
+    if all(v is not None and v < 1.0 for v in vsc + vp):
         text.append(
             "The paper found PD better than both state-feedback laws on its machine, and its VSC better than its "
             f"LQR (Figure 8). Here our VSC reaches {span(vsc, 2)} × PD's MSE over the three tip masses, and "
-            f"even the paper's exact law {span(vp, 2)} × PD — the difference from the paper's experiments is in "
-            "the loop around the law: the delay is predicted over (through the drive's PD) instead of ignored, "
-            "every setpoint is scheduled for an exact tick so USB jitter does not change the delay, and the "
-            "estimator uses the mean PD force of each tick.")
+            f"even the paper's exact law {span(vp, 2)} × PD. What this loop does that the paper's did not: the "
+            "delay is predicted over (through the drive's PD) instead of ignored, every setpoint is scheduled for "
+            "an exact tick so USB jitter does not change the delay, and the estimator uses the mean PD force of "
+            "each tick. The other cause the paper suspected, model error, is mostly absent here: the emulator's "
+            "plant is the Table 1 pendulum (no friction, `docs/emulator.md`), wrong only in the tip mass where "
+            "the table says so, so this comparison does not separate the two.")
+    elif all(v is not None for v in vsc + vp):
+        text.append(f"Our VSC reaches {span(vsc, 2)} × PD's MSE over the three tip masses, the paper's exact law "
+                    f"{span(vp, 2)} × PD.")
     lam1_ratio = ratios(lam1, laws["vsc"])
     if all(v is not None for v in lam1_ratio):
         text.append(
@@ -230,8 +241,9 @@ def render_delay(data: dict) -> str:
     whole = [r for r in ours["runs"] if r["substeps"] == 0]
     partial = [r for r in ours["runs"] if r["substeps"] != 0]
     first = next((r for r in paper_law["runs"] if r["delay_ms"] == paper_law["breaks_at_ms"]), None)
-    text = [f"The paper's law with the delay ignored (its experiments) breaks at {_first(paper_law['breaks_at_ms'])}"
-            + (f" ({_delay_cell(first)} mm)." if first is not None else ".")]
+    text = [f"On the grid of the first table, the paper's law with the delay ignored (its experiments) breaks at "
+            f"{_first(paper_law['breaks_at_ms'])}" + (f" ({_delay_cell(first)} mm)" if first is not None else "")
+            + "; the second table resolves below one tick."]
     if whole:
         worst = max((r["max_tip_error_mm"] or float("inf")) for r in whole)
         text.append(

@@ -58,7 +58,7 @@ def render_margin(data: dict) -> str:
                      f"{_clean_range(row, factors)}{peak}")
     note = ("; ".join(lines) + ". A larger λ tracks better where the model is right and reaches the force limit, "
             "or trips, first where it is wrong; the default keeps the most force in reserve where the tip is "
-            "far from the design's, at the cost of accuracy at the nominal tip.")
+            "far from the design's, at the cost of accuracy.")
     if m.get("repeated_after_link_loss"):
         note += f" ({m['repeated_after_link_loss']} run(s) repeated after a lost link.)"
     return "\n\n".join(["### Reaching rate against tip mass", intro, table(header, rows), note])

@@ -160,11 +160,12 @@ def render_offline(data: dict) -> str:
     rms3 = o["exp_level3_rasid"]["estimation_rms"]
     fig = "`sensors: {sensor_delay: 0.002}`"
     rows = [
-        ["level 1, initial design `Q = diag[0 1 0]`, `r = 1` (Figure 4)",
+        ["level 1, initial design `Q = diag[0 1 0]`, `r = 1`",
          f"≈ {g(paper.LEVEL1_INITIAL_MAX_ERROR_MM)} mm",
          err(o["level1_initial"]), cmd("rasidctl simulate --level 1 --q 0,1,0 --r 1")],
         [f"level 1, best at ≤ {g(paper.FORCE_LIMIT_N)} N by lowering r",
-         f"{g(paper.LEVEL1_BEST_MAX_ERROR_MM)} mm (force-limited)", _best(e["level1"]) + _cliff_r(e["level1"]),
+         f"{g(paper.LEVEL1_BEST_MAX_ERROR_MM)} mm (force-limited; Figure 4)",
+         _best(e["level1"]) + _cliff_r(e["level1"]),
          cmd("rasidctl sweep effort --level 1 --q 0,1,0")],
         [f"level 2 (10 kHz PD), best with r adjusted to stay < {g(paper.FORCE_LIMIT_N)} N",
          f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm", _best(e["level2"]) + _cliff_r(e["level2"]),
@@ -176,7 +177,7 @@ def render_offline(data: dict) -> str:
          f"{err(o['exp_level2_rasid'])}, {g(o['exp_level2_rasid']['peak_force_N'])} N",
          cmd("rasidctl simulate --level 2 --pd-model rasid")],
         ["x2 and v1 penalised (v1 weight = r, Figure 6), overshoot",
-         f"{g(paper.FIGURE6_OVERSHOOT_PCT)} % (with the Kalman filter)",
+         f"{g(paper.FIGURE6_OVERSHOOT_PCT)} %",
          f"{g(l2['overshoot_pct'])} % (level 2, perfect feedback); "
          f"{g(l3['overshoot_pct'])} % (level 3, estimated states)",
          f"{cmd('rasidctl simulate --level 2')}, {cmd('rasidctl simulate --level 3')}"],
@@ -191,7 +192,7 @@ def render_offline(data: dict) -> str:
          err(o["delay2_compensated"]), f"{cmd('rasidctl simulate --level 3 --config F')} (F: {fig})"],
         [f"level 3 with a {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms sensor delay, not compensated "
          "(the paper's situation)",
-         "\"not as good as simulation\"", err(o["delay2_ignored"]),
+         "\"not as good as indicated by simulation\"", err(o["delay2_ignored"]),
          "F: `sensors: {sensor_delay: 0.002}`, `estimator: {sensor_delay: 0}`"],
     ]
     ratio_paper = paper.LEVEL3_MAX_ERROR_MM / paper.LEVEL2_MAX_ERROR_MM
@@ -223,8 +224,9 @@ def render_offline(data: dict) -> str:
         "the *setpoint* and runs its PD on the base position).")
     figs = "\n\n".join([
         figure(data, "fig3", "Figure 3 equivalent: the 55mm trajectory"),
-        figure(data, "fig4_level1_initial", "Figure 4 equivalent: level 1, initial design"),
-        figure(data, "fig4_level2_best", "Level 2 at the best r within the force limit"),
+        figure(data, "fig4_level1_initial", "Level 1, initial design (the paper's first result, ≈ 0.4 mm)"),
+        figure(data, "fig4_level2_best", "Figure 4 equivalent (lowest error within the force limit), here at "
+               "level 2 at the best r"),
         figure(data, "fig5_level3_estimated", "Figure 5 equivalent: level 3, estimated states"),
         figure(data, "fig6_level2_base_velocity_penalised", "Figure 6 equivalent: x2 and v1 penalised, level 2"),
     ])
@@ -252,7 +254,7 @@ def render_table3(data: dict) -> str:
     if cliff is not None:
         steep = cliff["next_error_mm"] > 10 * cliff["error_mm"]
         text.append(
-            ("They are cliffs, not gradual degradation: " if steep else "")
+            ("The m2 bound is a cliff, not gradual degradation: " if steep else "")
             + f"at m2 = {g(cliff['at_pct'], 4)} % the max tip error is {g(cliff['error_mm'])} mm, at "
             f"{g(cliff['next_pct'], 4)} % it is {g(cliff['next_error_mm'])} mm"
             + (" (the loop has become unstable and saturates)." if steep else "."))
@@ -260,8 +262,23 @@ def render_table3(data: dict) -> str:
     text.append(
         "With the design nominal, the paper's experimental tip masses at this level (perfect feedback, the "
         "paper's law): " + "; ".join(f"+{g(h['pct'])} % → {err(h)}" for h in heavier) + ".")
-    text.append("The wide ranges are wider than the paper's, probably because the paper's trajectory drove the "
-                "force nearer its limit.")
+    wider = [n for n, row in by_name.items() if row["ours"] is not None
+             and row["ours"][0] <= row["paper"][0] and row["ours"][1] >= row["paper"][1]
+             and tuple(row["ours"]) != tuple(row["paper"])]
+    if wider:
+        text.append(f"Our ranges contain the paper's and are wider for {', '.join(wider)}; the trajectories differ "
+                    "(the paper's is not available), which may explain part of it.")
+    text.append(
+        "These bounds are for this section's model: the paper's law (`vsc-paper`) on the *paper-style* 10 kHz PD "
+        "(`--pd-model paper`, force interpolated).")
+    drive_pd = next((law["runs"] for law in data["laws"]["laws"] if law["controller"] == "vsc-paper"), [])
+    if drive_pd[1:] and all(r.get("max_tip_error_mm") is not None and r["max_tip_error_mm"] < t["threshold_mm"]
+                            for r in drive_pd[1:]):
+        text[-1] += (
+            " The same law on the drive-like PD (`--pd-model rasid`, setpoint interpolated), as in the laws table "
+            "below and in the loop, stays within the threshold at both heavier tips: the m2 bound is a property of "
+            "this design's stability margin with the paper-style PD model, which the design sits close to, not of "
+            "the law alone.")
     return "\n\n".join([
         "## Robustness to parameter errors (paper Table 3)", intro,
         table(["parameter", "paper", "rasidctl"], rows), " ".join(text),
