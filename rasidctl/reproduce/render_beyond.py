@@ -34,7 +34,10 @@ def _cell(run: dict, force: bool = False) -> str:
         reason = run.get("exit_reason") or "no result"
         return f"failed (exit {run.get('exit_code')}: {reason})"
     text = f"{g(run['tip_mse_mm2'])} / {g(run['max_tip_error_mm'])}"
-    return text + (f" / {g(run['peak_force_N'])}" if force else "")
+    if not force:
+        return text
+    at_limit = run["peak_force_N"] >= paper.FORCE_LIMIT_N - 0.1
+    return text + f" / {g(run['peak_force_N'])}" + (" (at the limit)" if at_limit else "")
 
 
 def ratios(law: dict, pd: dict) -> list:
@@ -208,7 +211,7 @@ def _delay_cell(run: dict) -> str:
 
 def _survives(curve: dict) -> str:
     if curve["controller"] == "pd":
-        return "no feedback: it only lags"
+        return "no feedback: it only lags, more with more delay"
     return MISSING if curve["tolerates_ms"] is None else f"{g(curve['tolerates_ms'])} ms"
 
 
@@ -261,7 +264,9 @@ def render_delay(data: dict) -> str:
     return "\n\n".join([
         "## Beyond the paper: tracking error against the loop delay", intro,
         table(head, rows, ["l", "l"] + ["r"] * len(loop["delays_ms"]) + ["l"]),
-        "Delay below one tick that nothing predicts over (it delays the drive's setpoint path; max tip error [mm]):",
+        "Delay below one tick that nothing predicts over (it delays the drive's setpoint path, in 0.1 ms PD "
+        "sub-steps: `rasidctl.sim.delay.DelayedSetpointPD`, run by `rasidctl.studies.delay`; no CLI command; "
+        "max tip error [mm]):",
         table(fine_head, fine_rows, ["l"] + ["r"] * len(fine["delays_ms"]) + ["l"]), " ".join(text),
         figure(data, "delay", "Max tip error against loop delay (log scale)")])
 

@@ -30,6 +30,8 @@ def err(m: dict) -> str:
         return text + ": diverged"
     if broke(m):
         return text + ": the loop goes unstable and saturates"
+    if m.get("saturated_ticks"):
+        return text + f" (at the force limit for {m['saturated_ticks']} ticks)"
     return text
 
 
@@ -138,7 +140,9 @@ def _best(effort: dict) -> str:
 def _cliff_r(effort: dict) -> str:
     r = effort["largest_failing_r"]
     if r is None:
-        return ": the limit never binds"
+        smallest = min((run["r"] for run in effort.get("runs", []) if "r" in run), default=None)
+        return ": the limit never binds" + (f" down to r = {g(smallest, 2)}, the end of the sweep"
+                                            if smallest is not None else "")
     return f"; r ≤ {g(r, 2)} goes unstable and saturates" if effort["all_below_fail"] else f"; r = {g(r, 2)} fails"
 
 
