@@ -27,7 +27,7 @@ from rasidctl import exitcodes
 
 LOCKSTEP = ("--clock", "lockstep")
 #: Watchdog period given to the daemon [µs]; pings are due every half of it.
-WATCHDOG_USEC = 200_000
+WATCHDOG_USEC = 600_000  # half of it (300 ms) between pings: a VM freeze of up to 300 ms still passes
 
 
 class Listener:
