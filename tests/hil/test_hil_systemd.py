@@ -97,7 +97,7 @@ def run_notified(listener: Listener, *args, watchdog_usec=WATCHDOG_USEC, timeout
 
 def test_a_complete_run_reports_status_ready_watchdog_and_stopping_in_order(listener):
     notify = listener("path")
-    proc = run_notified(notify, *LOCKSTEP, "--cycles", "6")
+    proc = run_notified(notify, *LOCKSTEP, "--cycles", "20")  # ~2.5 s wall in lockstep: 8 or more pings
     assert proc.returncode == 0, proc.stderr[-2000:]
     tags = notify.tags()
     handshake = notify.index(lambda t: t.startswith("STATUS=handshake with /dev/pts/"))

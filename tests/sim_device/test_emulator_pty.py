@@ -97,7 +97,9 @@ def test_pd_alone_step_response_matches_the_linear_closed_loop(sim, host, tmp_pa
 
 
 def test_watchdog_trips_latches_and_clears_only_with_clear_fault(sim, host):
-    s = sim(config=lockstep(clock={"lockstep_timeout": 0.01}))
+    # the drive advances on its own after 100 ms of host silence: short enough for the quiet
+    # phases, long enough that a host hiccup under CI load is not taken for silence
+    s = sim(config=lockstep(clock={"lockstep_timeout": 0.1}))
     h = host(s.pty)
     h.handshake()
     h.run(20)                                   # enable, then answer 19 SENSOR frames
