@@ -7,11 +7,11 @@ master while no process has the slave open: before the host first connects
 that only means "nobody yet"; after it, HUP / EIO means the host closed its
 end (:class:`HostDisconnected`).
 
-Framing uses ``firmware_protocol``'s layouts and CRC. :class:`FrameWriter`
-packs ``(message class, wire values)`` pairs with the class's own
-``FRAME_STRUCT`` (what :func:`firmware_protocol.encode_frame` does, without
-building a dataclass per SENSOR frame); a test checks it byte for byte
-against ``encode_frame``.
+Framing is ``firmware_protocol``'s: :class:`FrameWriter` frames
+``(message class, wire values)`` pairs with
+:meth:`~firmware_protocol.FrameEncoder.encode_values` (what
+:func:`firmware_protocol.encode_frame` does, without building a dataclass
+per SENSOR frame); a test checks it byte for byte against ``encode_frame``.
 """
 
 from __future__ import annotations
@@ -21,11 +21,9 @@ import os
 import select
 import termios
 import tty
-from binascii import crc_hqx
 from pathlib import Path
 
-from firmware_protocol.constants import SYNC0, SYNC1
-from firmware_protocol.crc import CRC16_INIT
+from firmware_protocol import FrameEncoder
 
 from .errors import HostDisconnected, LinkError
 
@@ -37,6 +35,10 @@ _OUT_CAP = 1 << 20   # bytes held for a host that does not read, beyond: dropped
 class FrameWriter:
     """Frames messages with the drive's running sequence number.
 
+    A thin face on :meth:`firmware_protocol.FrameEncoder.encode_values` (the
+    host's 1 kHz path uses the same one): frames from ``(message class, wire
+    values)`` without building a message object per SENSOR frame.
+
     Attributes
     ----------
     seq : int
@@ -45,24 +47,24 @@ class FrameWriter:
         Frames framed so far.
     """
 
-    __slots__ = ("seq", "frames_out")
+    __slots__ = ("_encoder", "encode")
 
     def __init__(self, start_seq: int = 0) -> None:
-        self.seq = start_seq & 0xFFFF
-        self.frames_out = 0
+        self._encoder = FrameEncoder(start_seq)
+        #: ``encode(cls, values) -> bytes``: frame bytes for class ``cls`` with wire ``values``.
+        self.encode = self._encoder.encode_values
 
-    def encode(self, cls, values: tuple) -> bytes:
-        """Frame bytes for message class ``cls`` with wire ``values``."""
-        seq = self.seq
-        body = cls.FRAME_STRUCT.pack(SYNC0, SYNC1, cls.SIZE, cls.TYPE_ID, seq, *values)
-        self.seq = (seq + 1) & 0xFFFF
-        self.frames_out += 1
-        crc = crc_hqx(body, CRC16_INIT)
-        return body + bytes((crc & 0xFF, crc >> 8))
+    @property
+    def seq(self) -> int:
+        return self._encoder.counter.value
+
+    @property
+    def frames_out(self) -> int:
+        return self._encoder.frames_out
 
     def encode_message(self, msg) -> bytes:
         """Frame bytes for a message instance."""
-        return self.encode(type(msg), msg.wire_values())
+        return self._encoder.encode(msg)
 
 
 class PtyLink:
