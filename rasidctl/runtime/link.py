@@ -149,21 +149,8 @@ class SerialLink:
         """Encode and write ``message``; ``False`` if it could not be sent now."""
         if self._fd is None or self.lost_reason is not None:
             return False
-        data = self.encoder.encode(message)
-        try:
-            written = os.write(self._fd, data)
-        except BlockingIOError:
-            self.tx_dropped += 1
+        if not self._write(self.encoder.encode(message), 1):
             return False
-        except OSError as exc:
-            if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
-                self._lost(f"write failed: {exc.strerror or exc}")
-            self.tx_dropped += 1
-            return False
-        if written != len(data):  # a partial frame would desynchronise the drive
-            self.tx_dropped += 1
-            return False
-        self.frames_out += 1
         self.tx_ring.append((time.monotonic(), message))
         return True
 
@@ -183,24 +170,31 @@ class SerialLink:
         if self._fd is None or self.lost_reason is not None:
             return 0
         encode = self.encoder.encode_values
-        data = b"".join([encode(cls, v) for v in values])
-        try:
-            written = os.write(self._fd, data)
-        except BlockingIOError:
-            self.tx_dropped += len(values)
-            return 0
-        except OSError as exc:
-            if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
-                self._lost(f"write failed: {exc.strerror or exc}")
-            self.tx_dropped += len(values)
-            return 0
-        whole = len(values) if written == len(data) else written // (len(data) // len(values))
-        self.tx_dropped += len(values) - whole
-        self.frames_out += whole
+        whole = self._write(b"".join([encode(cls, v) for v in values]), len(values))
         now = time.monotonic()
         ring = self.tx_ring
         for v in values[:whole]:
             ring.append((now, (cls, v)))  # decoded only for the post-mortem
+        return whole
+
+    def _write(self, data: bytes, frames: int) -> int:
+        """Write ``frames`` equal-sized frames in one call; how many left whole.
+
+        A write that would block drops them (a setpoint that cannot leave now
+        is useless next tick); a vanished device ends the link. Either way
+        the frames not written whole are counted in ``tx_dropped``.
+        """
+        try:
+            written = os.write(self._fd, data)
+        except BlockingIOError:
+            written = 0
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.ENXIO, errno.EBADF, errno.EPIPE):
+                self._lost(f"write failed: {exc.strerror or exc}")
+            written = 0
+        whole = frames if written == len(data) else written // (len(data) // frames)
+        self.tx_dropped += frames - whole
+        self.frames_out += whole
         return whole
 
     # --------------------------------------------------------- diagnostics
