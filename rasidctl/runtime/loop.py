@@ -320,10 +320,7 @@ class ControlLoop:
             # this process stalls, the drive follows the plan instead of
             # holding a stale target (docs/architecture.md, "bridging")
             ahead = k + D + self.bridge_ticks
-            index = ahead - self.run_start
-            plan = self._plan
-            r_plan = self.x0 if index < 0 else plan[index if index < len(plan) else len(plan) - 1]
-            bridge_counts = round(r_plan / metres_per_count)
+            bridge_counts = round(self._plan_setpoint(ahead) / metres_per_count)
             bridge_tick = (raw + D + self.bridge_ticks) & 0xFFFFFFFF
             if bridge_tick:
                 frames.append((raw, bridge_counts, 0, bridge_tick))
@@ -371,11 +368,6 @@ class ControlLoop:
         if index >= len(reference):
             return reference[-1]
         return reference[index]
-
-    def _target_at(self, tick: int, held: float) -> float:
-        """The PD target the drive applies in the interval of ``tick``:
-        the scheduled one (closed-loop, else bridge), else the held one."""
-        return self.schedule.get(tick, held)
 
     def _planned_setpoints(self) -> list:
         """Eq. 13 along the reference itself: the setpoints of a perfect run."""

@@ -107,8 +107,8 @@ def test_a_drive_fault_frame_ends_the_loop_without_commanding(loop):
 def test_a_scheduled_target_of_exactly_zero_is_used_not_the_held_one(loop):
     """Regression: a 0.0 m target is falsy; the predictor must still use it."""
     loop.schedule.put(5, 0.0)
-    assert loop._target_at(5, 2e-3) == 0.0
-    assert loop._target_at(6, 2e-3) == 2e-3  # none scheduled: the held target
+    assert loop.schedule.get(5, 2e-3) == 0.0
+    assert loop.schedule.get(6, 2e-3) == 2e-3  # none scheduled: the held target
 
 
 def test_after_bursts_the_schedule_holds_exactly_the_targets_last_sent(loop):
@@ -119,7 +119,7 @@ def test_after_bursts_the_schedule_holds_exactly_the_targets_last_sent(loop):
     for m in loop.link.sent:  # later setpoints for a tick replace earlier ones, as on the drive
         sent[m.apply_tick - 1000] = m.position_counts * 1e-6
     for tick in range(k - 1, k + loop.delay + loop.bridge_ticks + 1):
-        assert loop._target_at(tick, -1.0) == pytest.approx(sent.get(tick, -1.0), abs=1e-12)
+        assert loop.schedule.get(tick, -1.0) == pytest.approx(sent.get(tick, -1.0), abs=1e-12)
 
 
 def test_no_setpoint_is_scheduled_for_tick_zero_after_the_counter_wraps(default_config):
@@ -135,14 +135,14 @@ def test_no_setpoint_is_scheduled_for_tick_zero_after_the_counter_wraps(default_
     assert 0 not in applies
     assert 1 in applies and 0xFFFFFFFF in applies  # its neighbours are scheduled
     zero = 0x100000000 - start  # our tick (0 at the first frame) of device tick 0
-    assert control._target_at(zero - 1, -1.0) != -1.0
-    assert control._target_at(zero, -1.0) == -1.0  # the drive holds: nothing scheduled
+    assert control.schedule.get(zero - 1, -1.0) != -1.0
+    assert control.schedule.get(zero, -1.0) == -1.0  # the drive holds: nothing scheduled
 
 
 def test_a_write_that_fails_is_not_entered_in_the_schedule(loop):
     loop.link.send_values = lambda cls, *values: 0
     feed(loop, sensor(1000))
-    assert loop._target_at(loop.tick + loop.delay, -1.0) == -1.0
+    assert loop.schedule.get(loop.tick + loop.delay, -1.0) == -1.0
 
 
 def test_a_non_finite_command_trips_without_reaching_the_wire_or_raising(loop):
@@ -209,8 +209,8 @@ def test_only_whole_frames_of_a_partial_write_enter_the_schedule(loop):
     loop.link.send_values = lambda cls, *values: 1  # the closed-loop frame left, the bridge did not
     feed(loop, sensor(1000))
     k = loop.tick
-    assert loop._target_at(k + loop.delay, -1.0) != -1.0
-    assert loop._target_at(k + loop.delay + loop.bridge_ticks, -1.0) == -1.0
+    assert loop.schedule.get(k + loop.delay, -1.0) != -1.0
+    assert loop.schedule.get(k + loop.delay + loop.bridge_ticks, -1.0) == -1.0
 
 
 def test_a_link_lost_during_a_signalled_stop_is_reported_not_hidden(loop):
