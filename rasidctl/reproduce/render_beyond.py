@@ -27,6 +27,15 @@ def ok(run: dict) -> bool:
     return run.get("exit_code") in (0, None) and run.get("tip_mse_mm2") is not None
 
 
+#: Peak force this close to the limit counts as "at the limit" [N].
+AT_LIMIT_N = 0.1
+
+
+def at_limit(run: dict) -> bool:
+    """The run's peak force reached the force limit."""
+    return run["peak_force_N"] >= paper.FORCE_LIMIT_N - AT_LIMIT_N
+
+
 def _cell(run: dict, force: bool = False) -> str:
     if "exit_code" not in run and run.get("tip_mse_mm2") is None:
         return "diverged"
@@ -36,8 +45,7 @@ def _cell(run: dict, force: bool = False) -> str:
     text = f"{g(run['tip_mse_mm2'])} / {g(run['max_tip_error_mm'])}"
     if not force:
         return text
-    at_limit = run["peak_force_N"] >= paper.FORCE_LIMIT_N - 0.1
-    return text + f" / {g(run['peak_force_N'])}" + (" (at the limit)" if at_limit else "")
+    return text + f" / {g(run['peak_force_N'])}" + (" (at the limit)" if at_limit(run) else "")
 
 
 def ratios(law: dict, pd: dict) -> list:

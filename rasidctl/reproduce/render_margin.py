@@ -7,30 +7,20 @@ from __future__ import annotations
 
 from rasidctl import paper
 from rasidctl.reproduce.fmt import g, table
-
-#: Peak force this close to the limit counts as "at the limit" [N].
-AT_LIMIT_N = 0.1
-
-
-def _ok(run: dict) -> bool:
-    return run.get("exit_code") == 0 and run.get("tip_mse_mm2") is not None
-
-
-def _at_limit(run: dict) -> bool:
-    return run["peak_force_N"] >= paper.FORCE_LIMIT_N - AT_LIMIT_N
+from rasidctl.reproduce.render_beyond import at_limit, ok
 
 
 def _cell(run: dict) -> str:
-    if not _ok(run):
+    if not ok(run):
         cause = str(run.get("exit_reason") or "no result").split(":")[0]
         return f"trip: exit {run.get('exit_code')} ({cause})"
     text = f"{g(run['tip_mse_mm2'])} / {g(run['peak_force_N'])}"
-    return text + " (at the limit)" if _at_limit(run) else text
+    return text + " (at the limit)" if at_limit(run) else text
 
 
 def _clean_range(row: dict, factors: list) -> str:
     """The tip masses (÷ nominal) that completed below the force limit."""
-    clean = [f for f, r in zip(factors, row["runs"]) if _ok(r) and not _at_limit(r)]
+    clean = [f for f, r in zip(factors, row["runs"]) if ok(r) and not at_limit(r)]
     if not clean:
         return "at none of the tip masses tested"
     if len(clean) == len(factors):
@@ -52,7 +42,7 @@ def render_margin(data: dict) -> str:
         f"`{m['command']}` with F: `control: {{reaching_rate: λ}}`.")
     lines = []
     for row in m["rows"]:
-        clean = [r["peak_force_N"] for r in row["runs"] if _ok(r) and not _at_limit(r)]
+        clean = [r["peak_force_N"] for r in row["runs"] if ok(r) and not at_limit(r)]
         peak = f" (peak force up to {g(max(clean))} N)" if clean else ""
         lines.append(f"λ = {g(row['reaching_rate'])} completes below the force limit "
                      f"{_clean_range(row, factors)}{peak}")
