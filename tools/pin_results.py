@@ -1,0 +1,139 @@
+"""Pin the numbers a refactor must not change, and compare two pins.
+
+A refactor changes no result (the project's rule). This records, for a tree:
+
+* lockstep daemon runs against the emulator (every law on the ideal drive,
+  ``vsc`` and ``lqr`` on the realistic one, ``vsc`` with a heavier tip and
+  with byte corruption on the wire): a SHA-256 of every deterministic column
+  of the recording (all but ``reply_latency_us``, which is wall clock) and
+  the summary's scores;
+* offline simulations (``simulate_config``): every law at level 3 on both PD
+  models, the paper's law at levels 1 and 2: a SHA-256 of the state, force
+  and setpoint arrays (their exact bytes) and the metrics.
+
+Usage::
+
+    python tools/pin_results.py --out before.json        # on the old tree
+    python tools/pin_results.py --out after.json         # on the new tree
+    python tools/pin_results.py --compare before.json after.json
+
+``--compare`` prints every entry that differs and exits 1 if any does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+LAWS = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
+WALL_CLOCK_COLUMNS = {"reply_latency_us"}
+SUMMARY_KEYS = ("exit_code", "exit_reason", "ticks", "scored_ticks", "tip_mse_mm2", "max_tip_error_mm",
+                "peak_force_N", "force_limit_ticks", "cmd_saturated_ticks", "missed_ticks")
+
+
+def daemon_cases() -> dict:
+    cases = {f"loop/{law}": ["--controller", law] for law in LAWS}
+    cases["loop/vsc/realistic"] = ["--controller", "vsc", "--sim-profile", "realistic"]
+    cases["loop/lqr/realistic"] = ["--controller", "lqr", "--sim-profile", "realistic"]
+    cases["loop/vsc/m2+15.8%"] = ["--controller", "vsc", "--true", "m2=2.895"]
+    cases["loop/vsc/corrupt"] = ["--controller", "vsc", "--sim-fault", "corrupt:rate=0.0005"]
+    return cases
+
+
+def run_daemon(name: str, args: list) -> tuple:
+    with tempfile.TemporaryDirectory() as tmp:
+        record = os.path.join(tmp, "run.csv")
+        cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
+               "--record", record, "--json", *args]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        try:
+            summary = json.loads(proc.stdout)
+        except ValueError:
+            return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+        digest = hashlib.sha256()
+        rows = 0
+        with open(record, newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader)
+            keep = [i for i, col in enumerate(header) if col not in WALL_CLOCK_COLUMNS]
+            digest.update(",".join(header[i] for i in keep).encode())
+            for row in reader:
+                digest.update(("\n" + ",".join(row[i] for i in keep)).encode())
+                rows += 1
+    entry = {key: summary.get(key) for key in SUMMARY_KEYS}
+    entry.update(recording_sha256=digest.hexdigest(), rows=rows)
+    return name, entry
+
+
+def offline_cases() -> dict:
+    cases = {f"sim/L3/{pd}/{law}": (3, pd, law) for law in LAWS for pd in ("rasid", "paper")}
+    cases["sim/L1/vsc-paper"] = (1, "paper", "vsc-paper")
+    cases["sim/L2/paper/vsc-paper"] = (2, "paper", "vsc-paper")
+    cases["sim/L2/rasid/vsc"] = (2, "rasid", "vsc")
+    return cases
+
+
+def run_offline(name: str, case: tuple) -> tuple:
+    from rasidctl.config import load_config
+    from rasidctl.sim import simulate_config
+    from rasidctl.trajectory import resolve
+
+    level, pd_model, law = case
+    config = load_config(law=law)
+    result = simulate_config(config, level, resolve("55mm", config), None, pd_model, controller=law)
+    digest = hashlib.sha256()
+    for array in (result.state, result.force, result.setpoint, getattr(result, "estimate", np.zeros(0))):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return name, {"arrays_sha256": digest.hexdigest(), "metrics": json.loads(json.dumps(result.metrics, default=str))}
+
+
+def pin(jobs: int) -> dict:
+    out = {}
+    with ThreadPoolExecutor(jobs) as pool:
+        for name, entry in pool.map(lambda item: run_daemon(*item), daemon_cases().items()):
+            out[name] = entry
+            print(f"{name:28s} {entry.get('tip_mse_mm2', entry.get('error'))}", file=sys.stderr)
+    for name, case in offline_cases().items():
+        out[name] = run_offline(name, case)[1]
+        print(f"{name:28s} {out[name]['metrics'].get('tip_mse_mm2')}", file=sys.stderr)
+    return out
+
+
+def compare(before: dict, after: dict) -> int:
+    differ = 0
+    for name in sorted(set(before) | set(after)):
+        if before.get(name) != after.get(name):
+            differ += 1
+            print(f"DIFFERS {name}:\n  before {before.get(name)}\n  after  {after.get(name)}")
+    print(f"{len(set(before) | set(after))} entries, {differ} differ")
+    return 1 if differ else 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", help="write the pin of this tree to this JSON file")
+    parser.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"))
+    parser.add_argument("--jobs", type=int, default=2, help="lockstep runs at once (default 2)")
+    args = parser.parse_args()
+    if args.compare:
+        with open(args.compare[0]) as a, open(args.compare[1]) as b:
+            return compare(json.load(a), json.load(b))
+    if not args.out:
+        parser.error("give --out FILE or --compare BEFORE AFTER")
+    data = pin(max(1, min(args.jobs, 8)))
+    with open(args.out, "w") as f:
+        json.dump(data, f, indent=1, sort_keys=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
