@@ -19,8 +19,8 @@ import os
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
 
-from rasidctl.errors import ConfigError  # noqa: E402, DesignError, InputError, RasidctlError
+from rasidctl.errors import ConfigError, DesignError, ExitCode, InputError, RasidctlError  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "DesignError", "InputError", "RasidctlError", "__version__"]
+__all__ = ["ConfigError", "DesignError", "ExitCode", "InputError", "RasidctlError", "__version__"]

@@ -4,7 +4,7 @@ Each subcommand lives in :mod:`rasidctl.commands` and provides
 ``add_parser(subparsers)``; the parser stores the command's ``run`` function,
 which returns the exit code.  Every deliberate error (a
 :class:`~rasidctl.errors.RasidctlError`) becomes one line on stderr and the
-exit code from :mod:`rasidctl.exitcodes`; bad flags exit with 2 as well.
+exit code from :class:`rasidctl.errors.ExitCode`; bad flags exit with 2 as well.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from rasidctl import __version__, exitcodes
+from rasidctl import __version__
 from rasidctl.commands import check_config as check_config_command
 from rasidctl.commands import design as design_command
 from rasidctl.commands import plot as plot_command
@@ -23,7 +23,7 @@ from rasidctl.commands import simulate as simulate_command
 from rasidctl.commands import sweep as sweep_command
 from rasidctl.commands import tune as tune_command
 from rasidctl.config_yaml import shorten
-from rasidctl.errors import DesignError, InputError, RasidctlError
+from rasidctl.errors import ExitCode, RasidctlError
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -34,7 +34,7 @@ class OneLineErrorParser(argparse.ArgumentParser):
         # may be 128 KiB long, a message quotes at most a few hundred characters
         message = shorten(message, 300)
         sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
-        raise SystemExit(exitcodes.USAGE)
+        raise SystemExit(ExitCode.USAGE)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,9 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_EXIT_CODES = ((InputError, exitcodes.USAGE), (DesignError, exitcodes.DESIGN))
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rasidctl`` console script; returns the exit code."""
     parser = build_parser()
@@ -63,15 +60,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args))
     except RasidctlError as exc:
-        code = next((c for kind, c in _EXIT_CODES if isinstance(exc, kind)), exitcodes.INTERNAL)
         sys.stderr.write(f"rasidctl {args.command}: error: {exc}\n")
-        return code
+        return int(exc.code)
     except KeyboardInterrupt:
         sys.stderr.write(f"rasidctl {args.command}: interrupted\n")
         return 130
     except BrokenPipeError:
         # The reader went away (e.g. `| head`); nothing useful left to do.
-        return exitcodes.OK
+        return ExitCode.OK
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -83,7 +83,7 @@ class Servo:
     count : int
         Encoder count read at the start of the tick.
     sat : bool
-        The clamp acted since the flag was last taken (:meth:`take_saturated`).
+        The clamp acted since the flag was last taken (the drive reads and clears ``sat`` each tick).
     """
 
     __slots__ = ("kp", "kd", "kdT", "limit", "n", "t_pd", "res", "inv_res", "r", "r_end",
@@ -172,12 +172,6 @@ class Servo:
     def hold_at(self, position: float) -> None:
         """Make ``position`` the current target (ENABLE: no jump) [m]."""
         self.r = self.r_end = position
-
-    def take_saturated(self) -> bool:
-        """The clamp acted since the last call (then clear the flag)."""
-        s = self.sat
-        self.sat = False
-        return s
 
     def integrate(self, plant: Plant) -> None:
         """Run the tick's N PD sub-steps and the plant (fused fast path).

@@ -9,7 +9,9 @@ A refactor changes no result (the project's rule). This records, for a tree:
   the summary's scores;
 * offline simulations (``simulate_config``): every law at level 3 on both PD
   models, the paper's law at levels 1 and 2: a SHA-256 of the state, force
-  and setpoint arrays (their exact bytes) and the metrics.
+  and setpoint arrays (their exact bytes) and the metrics;
+* the delay study (``rasidctl.studies.delay``): three laws, three delays,
+  with and without prediction.
 
 Usage::
 
@@ -96,6 +98,21 @@ def run_offline(name: str, case: tuple) -> tuple:
     return name, {"arrays_sha256": digest.hexdigest(), "metrics": json.loads(json.dumps(result.metrics, default=str))}
 
 
+def delay_cases() -> dict:
+    return {f"delay/{law}/{ms}ms/{'pred' if comp else 'nopred'}": (law, ms, comp)
+            for law in ("vsc", "vsc-paper", "lqr") for ms in (0.3, 2.0, 2.5) for comp in (True, False)}
+
+
+def run_delay(case: tuple) -> dict:
+    from rasidctl.config import load_config
+    from rasidctl.studies.delay import delay_run
+    from rasidctl.trajectory import resolve
+
+    law, ms, compensate = case
+    config = load_config(law=law)
+    return delay_run(config, resolve("55mm", config), law, ms * 1e-3, compensate)
+
+
 def pin(jobs: int) -> dict:
     out = {}
     with ThreadPoolExecutor(jobs) as pool:
@@ -105,6 +122,9 @@ def pin(jobs: int) -> dict:
     for name, case in offline_cases().items():
         out[name] = run_offline(name, case)[1]
         print(f"{name:28s} {out[name]['metrics'].get('tip_mse_mm2')}", file=sys.stderr)
+    for name, case in delay_cases().items():
+        out[name] = run_delay(case)
+        print(f"{name:28s} {out[name]['tip_mse_mm2']}", file=sys.stderr)
     return out
 
 

@@ -23,7 +23,7 @@ import os
 import stat
 import sys
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.commands.options import load_with_flags
 from rasidctl.errors import DesignError, InputError
 from rasidctl.laws import LAWS, build_law
@@ -131,4 +131,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"rasidctl check-config: warning: {problem}\n")
     plan = f"trajectory {trajectory.name} ({trajectory.duration:.2f} s: {motion.describe()})"
     print(f"OK: {args.file or 'defaults'}: valid; controller {args.controller}, {plan}; device: {where}")
-    return exitcodes.OK
+    return ExitCode.OK

@@ -19,7 +19,7 @@ import sys
 import time
 import traceback
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.commands.options import add_config_option, add_true_option, load_with_flags, true_plant
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.errors import InputError, RasidctlError
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     configure()
     if args.emulator and args.device:
         sys.stderr.write("rasidctl run: error: --emulator and --device exclude each other\n")
-        return exitcodes.USAGE
+        return ExitCode.USAGE
     config = load_with_flags(args, RUN_FLAGS)
     if args.emulator:
         config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, device=None))
@@ -157,10 +157,10 @@ def run(args: argparse.Namespace) -> int:
                                or args.sim_profile is not None):
         sys.stderr.write("rasidctl run: error: --clock, --true, --sim-fault and --sim-profile apply to the "
                          "emulator only, not with --device\n")
-        return exitcodes.USAGE
+        return ExitCode.USAGE
     if args.cycles is not None and args.cycles < 1:
         sys.stderr.write("rasidctl run: error: --cycles must be >= 1\n")
-        return exitcodes.USAGE
+        return ExitCode.USAGE
     true_params = []
     if args.true:
         plant = true_plant(args, config)  # validates names and values
@@ -192,11 +192,11 @@ def run(args: argparse.Namespace) -> int:
         result = run_daemon(options)
         code, summary = result.code, summary_defaults(result.summary)
     except RasidctlError as exc:  # a deliberate refusal that escaped the run: its exit code
-        code = exitcodes.USAGE if isinstance(exc, InputError) else exitcodes.INTERNAL
+        code = ExitCode.USAGE if isinstance(exc, InputError) else ExitCode.INTERNAL
         summary = summary_defaults({"exit_reason": f"error: {exc}", "exit_code": code})
         sys.stderr.write(f"rasidctl run: error: {exc}\n")
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the details in the log, still a summary
-        code = exitcodes.INTERNAL
+        code = ExitCode.INTERNAL
         summary = summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}", "exit_code": code})
         get_logger().error("internal error", traceback=traceback.format_exc())
         sys.stderr.write(f"rasidctl run: internal error (a bug, please report it): {type(exc).__name__}: {exc}\n")

@@ -192,8 +192,7 @@ def kernels(n: int) -> SimpleNamespace:
     * ``Kalman(phi, q, g0, g1)`` — ``predict(x, P, f0, f1)``
       (``x ← Φ x + g0 F(k) + g1 F(k+1)``, ``P ← Φ P Φᵀ + Q``), its halves
       ``predict_state`` and ``predict_covariance`` (the daemon computes the
-      covariance after its write: it needs no measurement), ``predict_mean``
-      (the mean force over the tick held, ``Γ1 = g0 + g1``) and
+      covariance after its write: it needs no measurement) and
       ``propagate(v)`` (``Φ v``: a pending camera correction carried forward);
     * ``covariance_column(P, i)`` and ``covariance_times(P, h)`` — ``P hᵀ`` for
       the unit row ``i`` or a dense row ``h``;

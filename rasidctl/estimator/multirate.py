@@ -266,10 +266,6 @@ class MultirateEstimator:
         k = self._k
         return k.all_finite(self.x, self.P) and k.positive_diagonal(self.P)
 
-    @property
-    def camera_pending(self) -> int:
-        return len(self._pending)
-
     # ----------------------------------------------------------------- 1 kHz
 
     def step(self, tick: int, encoder: float, accel: float, force: float, force_mean: float | None = None) -> None:
@@ -316,7 +312,7 @@ class MultirateEstimator:
         if force_mean is None:
             x = kernel.predict_state(self.x, self.force, force)
         else:
-            x = kernel.predict_state(self.x, force_mean, force_mean)  # predict_mean: the mean force held
+            x = kernel.predict_state(self.x, force_mean, force_mean)  # the mean force held over the tick
         prior = self._prior
         if prior is not None and prior[0] is self.P:  # computed ahead by prepare_next()
             P = prior[1]

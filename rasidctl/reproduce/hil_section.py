@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.reproduce.context import Context, clean
 from rasidctl.reproduce.laws_section import LAW_ORDER, tip_masses
 
@@ -82,7 +82,7 @@ def lockstep_run(args: list[str], log_dir: Path, name: str) -> tuple[dict, int]:
     """A lockstep run, repeated after a lost link; (summary, attempts)."""
     for attempt in range(1, ATTEMPTS + 1):
         summary = daemon_run(args, log_dir, f"{name}-attempt{attempt}")
-        if summary.get("exit_code") != exitcodes.LINK_LOST:
+        if summary.get("exit_code") != ExitCode.LINK_LOST:
             break
     return summary, attempt
 

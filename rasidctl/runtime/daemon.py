@@ -3,7 +3,7 @@
 connect → handshake → constants check → enable → settle → trajectory →
 hold → disable → exit, with a controlled stop on any trip or signal.  Every
 ending names its cause in the log and in the exit code
-(:mod:`rasidctl.exitcodes`), flushes the telemetry and, on a fault, dumps
+(:class:`rasidctl.errors.ExitCode`), flushes the telemetry and, on a fault, dumps
 the last frames each way.
 
 Under systemd (:mod:`rasidctl.runtime.notify`) the daemon reports each step
@@ -27,7 +27,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.config import Config
 from rasidctl.errors import DesignError, InputError, RasidctlError
 from rasidctl.estimator import build_estimator
@@ -49,7 +49,7 @@ TIMER_PERIOD = 0.005
 #: GIL switch interval while the telemetry thread runs [s] (default 5 ms).
 RECORDER_SWITCH_INTERVAL = 0.0005
 #: Trips that another reader of the device would cause (then named as such, exit 30).
-_LINK_TROUBLE = (exitcodes.LINK_LOST, exitcodes.SENSOR_GAP)
+_LINK_TROUBLE = (ExitCode.LINK_LOST, ExitCode.SENSOR_GAP)
 #: What each phase means, for ``STATUS=`` (``systemctl status``).
 _PHASE_TEXT = {
     Phase.SETTLE: "enabled, holding at the start position",
@@ -130,7 +130,7 @@ async def _run(options: RunOptions) -> RunResult:
         if task in done:
             return task.result()
         task.cancel()
-        raise RuntimeStop("signal", exitcodes.OK, f"{signalled[0]} before the drive was enabled; nothing moved")
+        raise RuntimeStop("signal", ExitCode.OK, f"{signalled[0]} before the drive was enabled; nothing moved")
 
     try:
         device = options.device or config.runtime.device
@@ -159,7 +159,7 @@ async def _run(options: RunOptions) -> RunResult:
                 check_motion(config, options.motion, start, (units.travel_min, units.travel_max),
                              watchdog_ticks=ack.watchdog_ticks)
             except MotionError as exc:
-                raise RuntimeStop("motion refused", exitcodes.USAGE, str(exc)) from None
+                raise RuntimeStop("motion refused", ExitCode.USAGE, str(exc)) from None
         log.info("drive connected", device=device, name=ack.device_name, serial=ack.device_serial,
                  protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
         # everything the tick needs exists before ENABLE is sent
@@ -192,7 +192,7 @@ async def _run(options: RunOptions) -> RunResult:
             except Exception as exc:  # a bug: the loop must still end (and the drive be disabled)
                 control.internal_error = traceback.format_exc()
                 control.started = True
-                control.trip_now(RuntimeStop("internal error", exitcodes.INTERNAL,
+                control.trip_now(RuntimeStop("internal error", ExitCode.INTERNAL,
                                              f"{type(exc).__name__} at the start: {exc}"), can_command=False)
                 return
             control.on_frames(batch, t_rx)
@@ -280,7 +280,7 @@ async def _run(options: RunOptions) -> RunResult:
             intruders = link.intruders()
             if intruders:  # the bytes went to another reader: say so, not "link lost"
                 trip = control.trip = RuntimeStop(
-                    "device stolen", exitcodes.DEVICE_STOLEN,
+                    "device stolen", ExitCode.DEVICE_STOLEN,
                     f"{link.path} is also open by {', '.join(intruders)}, which took frames meant for "
                     f"this daemon (the run ended on: {trip.cause}: {trip.detail})")
         if trip is not None:
@@ -291,9 +291,9 @@ async def _run(options: RunOptions) -> RunResult:
                 log.error("post-mortem", frame=line)
             code, reason = trip.code, f"{trip.cause}: {trip.detail}"
         elif control.stop_reason is not None:
-            code, reason = exitcodes.OK, f"stopped by {control.stop_reason}"
+            code, reason = ExitCode.OK, f"stopped by {control.stop_reason}"
         else:
-            code, reason = exitcodes.OK, "trajectory complete"
+            code, reason = ExitCode.OK, "trajectory complete"
         control.take_stats()
         latencies = control.latency_all
         summary.update(
@@ -340,17 +340,17 @@ async def _run(options: RunOptions) -> RunResult:
     except Exception as exc:  # noqa: BLE001 - a refusal (RuntimeStop) or a bug: the drive is disabled either way
         if isinstance(exc, RuntimeStop):
             stop = exc
-            if stop.code == exitcodes.OK:
+            if stop.code == ExitCode.OK:
                 log.info("stopped", detail=stop.detail)
             else:
                 log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
         elif isinstance(exc, RasidctlError):  # a deliberate refusal with its own exit code
-            code = exitcodes.USAGE if isinstance(exc, InputError) else (
-                exitcodes.DESIGN if isinstance(exc, DesignError) else exitcodes.INTERNAL)
+            code = ExitCode.USAGE if isinstance(exc, InputError) else (
+                ExitCode.DESIGN if isinstance(exc, DesignError) else ExitCode.INTERNAL)
             stop = RuntimeStop("error", code, str(exc))
             log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
         else:
-            stop = RuntimeStop("internal error", exitcodes.INTERNAL, f"{type(exc).__name__}: {exc}")
+            stop = RuntimeStop("internal error", ExitCode.INTERNAL, f"{type(exc).__name__}: {exc}")
             log.error("internal error", traceback=traceback.format_exc())
         if enable_sent and link is not None and link.is_open and link.lost_reason is None:
             # ENABLE went out but the run never started (e.g. enable timed

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.sim.metrics import tip_scores
 
@@ -89,20 +89,20 @@ class EmbeddedEmulator:
                 start_new_session=True,
             )
         except OSError as exc:
-            raise RuntimeStop("emulator", exitcodes.EMULATOR, f"cannot start rasid-sim: {exc}") from None
+            raise RuntimeStop("emulator", ExitCode.EMULATOR, f"cannot start rasid-sim: {exc}") from None
         import selectors
 
         with selectors.DefaultSelector() as sel:
             sel.register(self.process.stdout, selectors.EVENT_READ)
             if not sel.select(timeout):
                 self.stop()
-                raise RuntimeStop("emulator", exitcodes.EMULATOR, f"rasid-sim printed no pty path within {timeout:g} s")
+                raise RuntimeStop("emulator", ExitCode.EMULATOR, f"rasid-sim printed no pty path within {timeout:g} s")
         line = self.process.stdout.readline().decode(errors="replace").strip()
         if not line.startswith("/"):
             code = self.process.poll()
             self.stop()
             raise RuntimeStop(
-                "emulator", exitcodes.EMULATOR,
+                "emulator", ExitCode.EMULATOR,
                 f"rasid-sim did not start (exit {code}): {self.stderr_text().strip() or line or 'no output'}",
             )
         self.pty = line

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.errors import RasidctlError
 
 
@@ -21,4 +21,4 @@ class RuntimeStop(RasidctlError):
 
 
 def device_error(detail: str) -> RuntimeStop:
-    return RuntimeStop("device", exitcodes.DEVICE, detail)
+    return RuntimeStop("device", ExitCode.DEVICE, detail)

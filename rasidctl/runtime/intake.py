@@ -15,7 +15,7 @@ import math
 
 from firmware_protocol import Camera, DriveState, Fault, FaultCode, FaultFlag, Sensor, SensorFlag, Status, describe_code, tick_delta
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.phases import SETTLE
 
@@ -100,7 +100,7 @@ class SensorIntake:
         else:
             force_mean = self._force_mean_good
             self._reject("force", tick, f)
-        self.estimator.step(tick, x1, accel, force, force_mean)
+        self.pipeline.fuse(tick, x1, accel, force, force_mean)
         self.encoder = x1
         self.applied_force = force
         self.mean_force = force_mean
@@ -116,14 +116,13 @@ class SensorIntake:
             self.force_limit_ticks += 1
         self.ticks += 1
         self.last_sensor_time = t_rx
-        self.last_msg = msg
         return True
 
     def _reject(self, sensor: str, tick: int, value, clipped: bool = False) -> None:
         """One implausible reading: counted; a sensor that keeps failing trips 26."""
         failed = self.guard.bad(sensor, tick, value, clipped)
         if failed is not None:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR, failed), can_command=False)
+            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR, failed), can_command=False)
 
     def _odd_tick(self, raw: int, step: int) -> None:
         """A SENSOR frame whose tick does not advance by 1 … max_sensor_gap + 1 (and is
@@ -134,7 +133,7 @@ class SensorIntake:
             what = f"jumped forward by {step} ticks, from {self._raw_tick} to {raw}"
         else:
             what = f"ran backwards by {-step} ticks, from {self._raw_tick} to {raw}"
-        self.trip_now(RuntimeStop("sensor gap", exitcodes.SENSOR_GAP,
+        self.trip_now(RuntimeStop("sensor gap", ExitCode.SENSOR_GAP,
                                   f"the drive's tick {what} (runtime.max_sensor_gap is {self._max_gap}); "
                                   "nothing more is sent, the drive is disabled"), can_command=False)
 
@@ -144,7 +143,7 @@ class SensorIntake:
         flags = describe_code(FaultFlag, msg.fault_flags)
         if msg.fault_flags and not self.faults:
             self.faults.append(f"{flags}: in SENSOR (state {state}); no FAULT frame received")
-        self.trip_now(RuntimeStop("drive fault", exitcodes.DRIVE_FAULT,
+        self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
                                   f"the drive reports state {state}, fault flags {flags} at tick {msg.tick} "
                                   "while the host expects ENABLED"), can_command=False)
 
@@ -156,7 +155,7 @@ class SensorIntake:
             return
         new = (msg.faults_total - self.status_faults) & 0xFFFF
         if new:
-            self.trip_now(RuntimeStop("drive fault", exitcodes.DRIVE_FAULT,
+            self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
                                       f"the drive counted {new} new fault(s) (STATUS.faults_total "
                                       f"{self.status_faults} -> {msg.faults_total}) without a FAULT frame or "
                                       "FAULT state"), can_command=False)
@@ -171,7 +170,7 @@ class SensorIntake:
             self.guard.counts["camera"]["rejected"] += 1
             return
         capture = self.tick + tick_delta(msg.capture_tick, self._raw_tick)
-        self.estimator.add_camera(capture, tip)
+        self.pipeline.fuse_camera(capture, tip)
         self.last_camera_tick = self.tick
         self.camera_stale_warned = False
 
@@ -182,4 +181,4 @@ class SensorIntake:
             name = f"code {msg.code}"
         detail = _printable(msg.detail)
         self.faults.append(f"{name}: {detail}")
-        self.trip_now(RuntimeStop("drive fault", exitcodes.DRIVE_FAULT, f"{name} — {detail}"), can_command=False)
+        self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT, f"{name} — {detail}"), can_command=False)

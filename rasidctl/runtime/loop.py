@@ -46,14 +46,14 @@ import traceback
 from firmware_protocol import (Camera, Fault, Sensor, SensorLimits,
                                Setpoint, Status)
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.config import Config
 from rasidctl.estimator.pd_predictor import PDPredictor
+from rasidctl.pipeline import TickPipeline
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.intake import SensorIntake
 from rasidctl.runtime.monitors import OUTLIER_WINDOW, SafetyMonitors
 from rasidctl.runtime.phases import DONE, HOLD, PHASE_CODE, RUN, SETTLE, STOPPING, Phase
-from rasidctl.runtime.schedule import TargetSchedule
 from rasidctl.runtime.stop import ControlledStop
 from rasidctl.runtime.sensor_guard import SensorGuard
 from rasidctl.runtime.units import DeviceUnits
@@ -92,7 +92,6 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         self.config = config
         self.law = law
         self.controller = law.controller
-        self.reference = law.reference.rows()
         self.estimator = estimator
         self.units = units
         self.link = link
@@ -103,12 +102,16 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         self.settle_ticks = int(round(rt.settle * rate))
         self.hold_ticks = int(round(rt.final_hold * rate))
         self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
-        self.predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
-        # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
-        self._rejects_disturbance = law.rejects_disturbance and estimator.n == 5
         self.bridge_ticks = rt.bridge_ticks
+        #: everything between a sample and a setpoint (the simulation's too)
+        self.pipeline = TickPipeline(
+            law, estimator, self.delay,
+            PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps),
+            self.bridge_ticks, run_start=self.settle_ticks,
+        )
+        self.reference = self.pipeline.reference
         #: the PD target of every tick as scheduled with the drive (closed-loop or bridge)
-        self.schedule = TargetSchedule(self.delay + self.bridge_ticks)
+        self.schedule = self.pipeline.schedule
         self._force_limit = config.actuator.force_limit
         # the tick's constants, read once (attribute chains cost per tick)
         self._metres_per_count = units.metres_per_count
@@ -188,14 +191,10 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         counts = first.encoder_counts if problem is None else (checked.encoder_counts if checked else 0)
         force = self.units.force(first.force_mn) if problem is None else 0.0
         self.x0 = self.units.base_position(counts)
-        self.estimator.reset((self.x0, self.x0, 0.0, 0.0), tick=-1, force=force)
+        self.pipeline.reset((self.x0, self.x0, 0.0, 0.0), tick=-1, force=force)
         self._raw_tick = (first.tick - 1) & 0xFFFFFFFF
         self._enc_good = counts
         self._force_good = self._force_mean_good = force
-        self.controller.reset(self.x0)
-        self._held_target = self.x0  # the drive holds its enable position until a setpoint
-        self.schedule.clear()
-        self._plan = self._planned_setpoints()
         self.run_start = self.settle_ticks
         self.run_end = self.settle_ticks + len(self.reference)
         self.end = self.run_end + self.hold_ticks
@@ -209,7 +208,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         if self.on_phase is not None:
             self.on_phase(Phase.SETTLE)
         if problem is not None:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR,
                                       f"the first ENABLED frame is implausible: {problem}; nothing was commanded"),
                           can_command=False)
 
@@ -254,7 +253,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             self._on_frames(frames, t_rx)
         except Exception as exc:  # a bug: never let the reader callback swallow it tick after tick
             self.internal_error = traceback.format_exc()
-            self.trip_now(RuntimeStop("internal error", exitcodes.INTERNAL,
+            self.trip_now(RuntimeStop("internal error", ExitCode.INTERNAL,
                                       f"{type(exc).__name__} in the control tick: {exc}"), can_command=False)
 
     def _on_frames(self, frames, t_rx: float) -> None:
@@ -284,14 +283,10 @@ class ControlLoop(SensorIntake, SafetyMonitors):
     def _control(self, msg: Sensor, t_rx: float) -> None:
         k = self.tick
         D = self.delay
-        schedule = self.schedule
-        # the PD targets of intervals k … k+D−1 (scheduled earlier; a tick
-        # without one holds the previous target), through the drive's PD
-        r_prev, targets = schedule.upcoming(k, D, self._held_target)
-        self._held_target = r_prev
-        est = self.estimator
-        disturbance = est.disturbance
-        state = self.predictor.predict(est.state, targets, r_prev, disturbance)
+        pipe = self.pipeline
+        # x̂(k + D | k): through the drive's PD with the targets of intervals
+        # k … k+D−1 (scheduled earlier; a tick without one holds the previous)
+        state = pipe.predict(k)
         phase = self.phase
         stopping = phase is _STOPPING
         if stopping:
@@ -299,25 +294,23 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             if self.phase is _DONE:  # the stop ended (at rest, or abandoned): nothing more is sent
                 return
         else:
-            (x1d, x2d, v1d, v2d), f_ff = self._reference_at(k + D)
+            (x1d, x2d, v1d, v2d), f_ff = pipe.reference_at(k + D)
             x0 = self.x0
             ref = (x1d + x0, x2d + x0, v1d, v2d)
-            if self._rejects_disturbance:
-                f_ff -= disturbance  # the drive's force makes the base's total the law's
-            u, r = self.controller.step(state, ref, f_ff, state[0])
+            u, r = pipe.command(state, ref, f_ff)
         metres_per_count = self._metres_per_count
         raw = msg.tick
         try:
             counts = round(r / metres_per_count)
             force_mn = round(u * 1000.0)
         except (ValueError, OverflowError):  # NaN or ±inf: never onto the wire
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR,
                                       f"the law produced a non-finite command (u = {u}, setpoint = {r}); "
                                       "nothing more is sent; the drive follows what is already scheduled "
                                       "until it is disabled"), can_command=False)
             return
         if not self._enc_lo <= counts <= self._enc_hi:  # beyond the drive's travel: never onto the wire
-            self.trip_now(RuntimeStop("travel limit", exitcodes.TRAVEL_LIMIT,
+            self.trip_now(RuntimeStop("travel limit", ExitCode.TRAVEL_LIMIT,
                                       f"the law asked for a setpoint of {counts} counts, beyond the drive's "
                                       f"travel ({self.guard.valid_range('encoder').split(',')[0]}); nothing "
                                       "more is sent"), can_command=False)
@@ -334,7 +327,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             # this process stalls, the drive follows the plan instead of
             # holding a stale target (docs/architecture.md, "bridging")
             ahead = k + D + self.bridge_ticks
-            bridge_counts = round(self._plan_setpoint(ahead) / metres_per_count)
+            bridge_counts = round(pipe.planned_setpoint(ahead, self.x0) / metres_per_count)
             bridge_tick = (raw + D + self.bridge_ticks) & 0xFFFFFFFF
             if bridge_tick:
                 frames.append((raw, bridge_counts, 0, bridge_tick))
@@ -345,15 +338,15 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         if frames:
             written = self.link.send_values(Setpoint, *frames)
             if written and apply_tick:
-                schedule.put(k + D, counts * metres_per_count)
+                pipe.sent(k + D, counts * metres_per_count, u)
                 written -= 1
             if written and ahead:
-                schedule.put(ahead, bridge_counts * metres_per_count)
+                pipe.bridged(ahead, bridge_counts * metres_per_count)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
-        est.prepare_next()  # the next prior covariance, now that the setpoint is out
+        pipe.prepare_next()  # the next prior covariance, now that the setpoint is out
         if self.record is not None:
-            x = est.state
+            x = self.estimator.state
             stop = self.stop  # the row is tick k's (the stop's reference once it acts); cmd_* are k + D's
             (_, x2d, _, v2d), _ = stop.reference(k) if stop is not None and k >= stop.tick else self._reference_at(k)
             self.record((
@@ -377,14 +370,8 @@ class ControlLoop(SensorIntake, SafetyMonitors):
     def _reference_at(self, tick: int) -> tuple:
         """The reference row ``((x1d, x2d, v1d, v2d), F_ff)`` of ``tick``
         (relative to the start position): the first row while settling, the
-        last one after the trajectory."""
-        index = tick - self.run_start
-        reference = self.reference
-        if index < 0:
-            return reference[0]
-        if index >= len(reference):
-            return reference[-1]
-        return reference[index]
+        last one after the trajectory (:meth:`TickPipeline.reference_at`)."""
+        return self.pipeline.reference_at(tick)
 
     def reference_of(self, raw: int):
         """What the run's reference says of device tick ``raw`` (after the run: for
@@ -406,17 +393,6 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         """The end of the ticks the trajectory is scored on: its end, or where a
         trip or a signal left it (the controlled stop that follows is not it)."""
         return self.run_end if self.left_at is None else min(self.run_end, self.left_at)
-
-    def _planned_setpoints(self) -> list:
-        """The setpoints of a perfect run of the law along its reference (each law's own:
-        Eq. 13 at the base it would use, or the tip reference itself for ``pd-paper``)."""
-        return self.controller.planned_setpoints(self.reference, self.x0)
-
-    def _plan_setpoint(self, k: int) -> float:
-        index = k - self.run_start
-        if index < 0:
-            return self.x0
-        return self._plan[min(index, len(self._plan) - 1)]
 
     # --------------------------------------------------------------- stops
 
@@ -466,15 +442,13 @@ class ControlLoop(SensorIntake, SafetyMonitors):
                 self.stop_abandoned = (f"the base left the controlled stop by {1e3 * off:+.2f} mm (limit "
                                        f"±{1e3 * stop.abandon_error:g} mm); nothing more was commanded, the "
                                        "drive stopped itself (DISABLE)")
-                trip = RuntimeStop("following error", exitcodes.FOLLOWING_ERROR, self.stop_abandoned)
+                trip = RuntimeStop("following error", ExitCode.FOLLOWING_ERROR, self.stop_abandoned)
             else:
                 self.stop_abandoned = f"the base left the travel during the controlled stop ({1e3 * (x1 - x0):+.2f} mm)"
-                trip = RuntimeStop("travel limit", exitcodes.TRAVEL_LIMIT, self.stop_abandoned)
+                trip = RuntimeStop("travel limit", ExitCode.TRAVEL_LIMIT, self.stop_abandoned)
             self.trip_now(trip, can_command=False)  # recorded even after a signal: exit 0 would hide it
             return 0.0, state[0], (state[0], state[0], 0.0, 0.0)
         (x1d, x2d, v1d, v2d), f_ff = stop.reference(tick)
         ref = (x1d + x0, x2d + x0, v1d, v2d)
-        if self._rejects_disturbance:
-            f_ff -= self.estimator.disturbance
-        u, r = self.controller.step(state, ref, f_ff, state[0])
+        u, r = self.pipeline.command(state, ref, f_ff)
         return u, r, ref

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.phases import RUN, Phase
 
@@ -47,14 +47,14 @@ class SafetyMonitors:
             self.camera_stale_warned = True
             camera_silent = (k - self.last_camera_tick) / self.rate
             if self.config.runtime.camera_stale_policy == "trip":
-                self.trip_now(RuntimeStop("camera stale", exitcodes.CAMERA_STALE,
+                self.trip_now(RuntimeStop("camera stale", ExitCode.CAMERA_STALE,
                                           f"no camera frame for {camera_silent:.3f} s"))
                 return
             self.warnings.append(f"no camera frame for {camera_silent:.3f} s; continuing on encoder and accelerometer")
         if u >= self._force_limit or -u >= self._force_limit:
             self._saturated_run += 1
             if self._saturated_run > self._saturation_ticks:
-                self.trip_now(RuntimeStop("force saturation", exitcodes.SATURATION,
+                self.trip_now(RuntimeStop("force saturation", ExitCode.SATURATION,
                                           f"force at the {self._force_limit:g} N limit for "
                                           f"{self._saturated_run / self.rate:.3f} s"))
                 return
@@ -72,10 +72,10 @@ class SafetyMonitors:
         # an estimate that cannot be trusted cannot steer a stop either: the
         # drive stops itself (DISABLE)
         if not estimator.healthy:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR, "the estimate or its covariance is not finite"),
+            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR, "the estimate or its covariance is not finite"),
                           can_command=False)
         elif self._outlier_sum > self._outlier_limit:
-            self.trip_now(RuntimeStop("estimator", exitcodes.ESTIMATOR,
+            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR,
                                       f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
                                       f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"), can_command=False)
 
@@ -85,17 +85,17 @@ class SafetyMonitors:
         health check names it.)"""
         rt = self.config.runtime
         if abs(tip_error) > rt.tip_error_limit:
-            self.trip_now(RuntimeStop("following error", exitcodes.FOLLOWING_ERROR,
+            self.trip_now(RuntimeStop("following error", ExitCode.FOLLOWING_ERROR,
                                       f"tip error {1e3 * tip_error:+.3f} mm beyond ±{1e3 * rt.tip_error_limit:g} mm"))
         elif abs(base_error) > rt.base_error_limit:
-            self.trip_now(RuntimeStop("following error", exitcodes.FOLLOWING_ERROR,
+            self.trip_now(RuntimeStop("following error", ExitCode.FOLLOWING_ERROR,
                                       f"base error {1e3 * base_error:+.3f} mm beyond ±{1e3 * rt.base_error_limit:g} mm"))
         elif not self.travel[0] <= x[0] <= self.travel[1]:
-            self.trip_now(RuntimeStop("travel limit", exitcodes.TRAVEL_LIMIT,
+            self.trip_now(RuntimeStop("travel limit", ExitCode.TRAVEL_LIMIT,
                                       f"base at {1e3 * (x[0] - self.x0):+.2f} mm from the start, outside "
                                       f"[{1e3 * rt.travel[0]:g}, {1e3 * rt.travel[1]:g}] mm"))
         elif abs(x[2]) > rt.speed_limit:
-            self.trip_now(RuntimeStop("speed limit", exitcodes.SPEED_LIMIT,
+            self.trip_now(RuntimeStop("speed limit", ExitCode.SPEED_LIMIT,
                                       f"base speed {x[2]:+.3f} m/s beyond ±{rt.speed_limit:g} m/s"))
 
     def check_timers(self) -> None:
@@ -114,13 +114,13 @@ class SafetyMonitors:
             return
         silent = now - self.last_sensor_time
         if silent > rt.link_timeout:
-            self.trip_now(RuntimeStop("link lost", exitcodes.LINK_LOST,
+            self.trip_now(RuntimeStop("link lost", ExitCode.LINK_LOST,
                                       f"no SENSOR frame for {1e3 * silent:.0f} ms (limit {1e3 * rt.link_timeout:g} ms)"),
                           can_command=False)
             return
 
     def link_lost(self, reason: str) -> None:
-        self.trip_now(RuntimeStop("link lost", exitcodes.LINK_LOST, reason), can_command=False)
+        self.trip_now(RuntimeStop("link lost", ExitCode.LINK_LOST, reason), can_command=False)
 
     # --------------------------------------------------------------- stats
 

@@ -27,7 +27,7 @@ from firmware_protocol import (
     make_hello,
 )
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.config import Config
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.link import SerialLink
@@ -53,7 +53,7 @@ class FrameQueue:
     async def next(self, timeout: float):
         message = await asyncio.wait_for(self.queue.get(), timeout)
         if message is None:
-            raise RuntimeStop("link lost", exitcodes.LINK_LOST, self.lost or "the device went away")
+            raise RuntimeStop("link lost", ExitCode.LINK_LOST, self.lost or "the device went away")
         return message
 
 
@@ -75,13 +75,13 @@ async def handshake(link: SerialLink, frames: FrameQueue, timeout: float) -> Hel
             try:
                 check_hello_ack(message, hello)
             except IncompatibleVersion as exc:
-                raise RuntimeStop("incompatible drive", exitcodes.INCOMPATIBLE, str(exc)) from None
+                raise RuntimeStop("incompatible drive", ExitCode.INCOMPATIBLE, str(exc)) from None
             except HandshakeError:
                 continue  # stale answer to an earlier session
             return message
         if loop.time() >= deadline:
             raise RuntimeStop(
-                "handshake timeout", exitcodes.HANDSHAKE_TIMEOUT,
+                "handshake timeout", ExitCode.HANDSHAKE_TIMEOUT,
                 f"no HELLO_ACK from {link.path} within {timeout:g} s (is it a RASID drive, powered and connected?)",
             )
 
@@ -115,20 +115,7 @@ def check_constants(ack: HelloAck, config: Config) -> None:
     if invalid:  # and what differs from the configuration too: every reason in one line
         problems = ["HELLO_ACK out of its documented range: " + "; ".join(invalid)] + problems
     if problems:
-        raise RuntimeStop("incompatible drive", exitcodes.INCOMPATIBLE, "; ".join(problems))
-
-
-async def wait_for_state(frames: FrameQueue, wanted: DriveState, timeout: float) -> Sensor:
-    """Wait for a SENSOR frame reporting ``wanted``."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout
-    while True:
-        remaining = deadline - loop.time()
-        if remaining <= 0:
-            raise asyncio.TimeoutError
-        message = await frames.next(remaining)
-        if isinstance(message, Sensor) and message.state == wanted:
-            return message
+        raise RuntimeStop("incompatible drive", ExitCode.INCOMPATIBLE, "; ".join(problems))
 
 
 async def first_sensor(frames: FrameQueue, timeout: float) -> Sensor:
@@ -148,7 +135,7 @@ async def first_sensor(frames: FrameQueue, timeout: float) -> Sensor:
                 raise asyncio.TimeoutError
             message = await frames.next(remaining)
         except asyncio.TimeoutError:
-            raise RuntimeStop("enable failed", exitcodes.DRIVE_STATE,
+            raise RuntimeStop("enable failed", ExitCode.DRIVE_STATE,
                               f"no SENSOR frame within {timeout:g} s of the handshake") from None
         if isinstance(message, Sensor):
             return message
@@ -203,10 +190,10 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
     except asyncio.TimeoutError:
         name = "no SENSOR frame" if not state else f"still {describe_code(DriveState, state[-1])}"
         raise RuntimeStop(
-            "enable failed", exitcodes.DRIVE_STATE, f"drive not ENABLED within {timeout:g} s ({name})"
+            "enable failed", ExitCode.DRIVE_STATE, f"drive not ENABLED within {timeout:g} s ({name})"
         ) from None
     if frames.lost:
-        raise RuntimeStop("link lost", exitcodes.LINK_LOST, frames.lost)
+        raise RuntimeStop("link lost", ExitCode.LINK_LOST, frames.lost)
     return cleared
 
 

@@ -51,9 +51,6 @@ class DeviceUnits:
     def base_position(self, counts: int) -> float:
         return counts * self.metres_per_count
 
-    def tip_acceleration(self, raw: int) -> float:
-        return raw * self.accel_per_lsb
-
     @staticmethod
     def force(millinewton: int) -> float:
         return millinewton * DeviceUnits.NEWTON_PER_MN
@@ -61,9 +58,6 @@ class DeviceUnits:
     @staticmethod
     def tip_position(micrometre: int) -> float:
         return micrometre * DeviceUnits.METRE_PER_UM
-
-    def setpoint_counts(self, metres: float) -> int:
-        return round(metres / self.metres_per_count)
 
     @staticmethod
     def millinewton(newton: float) -> int:

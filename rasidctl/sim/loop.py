@@ -10,6 +10,7 @@ from rasidctl.config import Config, PlantParams
 from rasidctl.design import VSCDesign, discretise
 from rasidctl.errors import InputError
 from rasidctl.model import pendulum_state_space
+from rasidctl.pipeline import TickPipeline
 from rasidctl.sim.metrics import tracking_metrics
 from rasidctl.sim.plants import DesignModelPlant, ForceInterpolatingPD, SetpointInterpolatingPD
 from rasidctl.laws import build_law
@@ -104,64 +105,53 @@ def _result(reference, rate_hz, states, forces, setpoints, plant, controller, di
 
 
 def simulate_estimated(
-    controller, plant, estimator, sensors, reference: Reference, rate_hz: float,
-    predict_ticks: int = 0, label: str = "level 3", pd_predictor=None, rejects_disturbance: bool = False,
+    law, plant, estimator, sensors, rate_hz: float, predict_ticks: int = 0, label: str = "level 3",
+    pd_predictor=None,
 ) -> SimResult:
     """Level 3: the controller acts on the estimator's state, not the truth.
 
-    Each tick: the sensors observe the true state and the force acting now;
-    the estimator fuses the sample that arrives (``sensor_delay`` ticks old)
-    and any camera frames; its estimate is carried forward ``predict_ticks``
-    — through the drive's PD with the setpoints sent meanwhile when a
+    The tick pipeline is the daemon's (:class:`rasidctl.pipeline.TickPipeline`);
+    this loop keeps only the plant and the sensors. Each tick ``k``: the
+    sensors observe the true state and the force acting now; the pipeline
+    fuses the sample that arrives (``predict_ticks = D`` ticks old, of tick
+    ``k − D``) and any camera frames, carries its estimate forward ``D``
+    ticks — through the drive's PD with the setpoints sent meanwhile when a
     ``pd_predictor`` is given, else with the forces commanded meanwhile (the
-    paper's PD model applies ``u(j−1)`` at the sample instant ``j``); the
-    controller computes ``u(k)``
-    with Eq. 13 on the encoder reading (on the predicted base position when
-    delayed), and the plant advances. With ``rejects_disturbance`` (the law's,
-    :attr:`rasidctl.laws.Law.rejects_disturbance`) and an estimator with the
-    disturbance state, the estimated disturbance force is carried through the
-    prediction and subtracted from the feed-forward, as the daemon does.
+    paper's PD model applies ``u(j−1)`` at the sample instant ``j``) — and
+    the law computes ``u(k)`` with Eq. 13 on the predicted base position (on
+    the encoder reading when ``D = 0``); the plant advances. When the law
+    rejects disturbances (:attr:`rasidctl.laws.Law.rejects_disturbance`) and
+    the estimator has the disturbance state, the estimated disturbance force
+    is carried through the prediction and subtracted from the feed-forward.
+
+    Parameters
+    ----------
+    law : rasidctl.laws.Law
+        Controller and reference.
     """
-    t = reference.t
-    n = t.size
+    reference, controller = law.reference, law.controller
+    n = reference.t.size
     x0 = tuple(float(v) for v in reference.state[0])
     plant.reset(x0)
-    controller.reset(x0[0])
     sensors.reset()
-    estimator.reset(x0, tick=-1)
+    pipe = TickPipeline(law, estimator, predict_ticks, pd_predictor)
+    pipe.reset(x0, tick=-1)
     state = plant.state
     states, forces, setpoints, estimates = [], [], [], []
-    commanded = [0.0] * max(predict_ticks, 1)
-    targets = [x0[0]] * (predict_ticks + 1)
-    rows = reference.rows()
+    rows = pipe.reference
     diverged = False
-    encoder = x0[0]
+    D = predict_ticks
     for k in range(n):
         sample, frames = sensors.observe(k, state, plant.last_force, plant.mean_force)
         if sample is not None:
-            estimator.step(*sample)
-            encoder = sample[1]
+            pipe.fuse(*sample)
         for capture, tip in frames:
-            estimator.add_camera(capture, tip)
-        disturbance = estimator.disturbance
-        if predict_ticks and pd_predictor is not None:
-            # through the drive's PD with the targets of the intervals since the sample
-            estimate = pd_predictor.predict(estimator.state, targets[-predict_ticks:], targets[-predict_ticks - 1],
-                                            disturbance)
-            x1_drive = estimate[0]
-        elif predict_ticks:
-            # the paper's PD applies u(j−1) at tick j: linear between those
-            estimate = estimator.predict(commanded[-predict_ticks:])
-            x1_drive = estimate[0]
-        else:
-            estimate = estimator.state
-            x1_drive = encoder
+            pipe.fuse_camera(capture, tip)
+        estimate = pipe.predict(k - D)
         ref, f_ff = rows[k]
-        if rejects_disturbance:
-            f_ff -= disturbance
-        u, r = controller.step(estimate, ref, f_ff, x1_drive=x1_drive)
-        commanded.append(u)
-        targets.append(r)
+        u, r = pipe.command(estimate, ref, f_ff)
+        pipe.sent(k, r, u)
+        pipe.prepare_next()
         states.append(state)
         estimates.append(estimate)
         forces.append(u)
@@ -237,8 +227,5 @@ def simulate_config(
 
             predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
         estimator = build_estimator(config)
-        return simulate_estimated(
-            law.controller, plant, estimator, sensors, law.reference, rate, predict_ticks, label,
-            predictor, law.rejects_disturbance and estimator.n == 5,
-        )
+        return simulate_estimated(law, plant, estimator, sensors, rate, predict_ticks, label, predictor)
     return simulate(law.controller, plant, law.reference, rate, level, label)

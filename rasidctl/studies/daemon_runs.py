@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 
 #: A run that takes longer than this [s] is stopped and reported as failed.
 RUN_TIMEOUT = 300.0
@@ -51,6 +51,6 @@ def lockstep_run(args: list[str], log_dir: Path | None, name: str, keys: tuple |
     """A lockstep run, repeated after a lost link; ``(summary, attempts)``."""
     for attempt in range(1, ATTEMPTS + 1):
         summary = daemon_run(args, log_dir, f"{name}-attempt{attempt}", keys)
-        if summary.get("exit_code") != exitcodes.LINK_LOST:
+        if summary.get("exit_code") != ExitCode.LINK_LOST:
             break
     return summary, attempt

@@ -81,9 +81,8 @@ def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: fl
     predictor = PDPredictor(cfg.plant, cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps)
     estimator = build_estimator(cfg)
     result = simulate_estimated(
-        law.controller, plant, estimator, sensors, law.reference, rate, predict_ticks,
+        law, plant, estimator, sensors, rate, predict_ticks,
         f"level 3 (drive PD), {controller}, delay {1e3 * delay:g} ms", predictor,
-        law.rejects_disturbance and estimator.n == 5,
     )
     m = result.metrics
     return {

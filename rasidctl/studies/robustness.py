@@ -10,7 +10,6 @@ threshold (1 mm).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +98,3 @@ def robustness_sweep(
     ranges = {p: contiguous_range(factors, errors[p], threshold_mm) for p in PARAMETERS}
     return RobustnessResult(factors, errors, ranges, threshold_mm, level)
 
-
-def with_plant(config: Config, **factors: float) -> Config:
-    """A copy of ``config`` whose nominal plant is scaled (for what-if designs)."""
-    return dataclasses.replace(config, plant=config.plant.scaled(**factors))

@@ -22,7 +22,7 @@ from unitfile import (
     service,
 )
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.cli import build_parser
 from rasidctl.config import load_config
 
@@ -117,7 +117,7 @@ def test_the_unit_restarts_only_where_nothing_has_moved_yet(unit):
     only start-up failures before ENABLE restart by themselves; a crash, a
     watchdog kill, an enable failure or a trip wait for a person."""
     forced = {int(code) for code in service(unit, "RestartForceExitStatus").split()}
-    assert forced == {exitcodes.DEVICE, exitcodes.HANDSHAKE_TIMEOUT}
+    assert forced == {ExitCode.DEVICE, ExitCode.HANDSHAKE_TIMEOUT}
     assert "RestartPreventExitStatus" not in unit["Service"]  # nothing else restarts (Restart=no)
 
 
@@ -223,7 +223,7 @@ def test_the_example_config_is_valid_and_every_key_is_commented():
 def test_the_operations_guide_explains_every_exit_code():
     docs = OPERATIONS.read_text()
     table = dict(re.findall(r"^\| (\d+) \| (.+) \|$", docs, flags=re.MULTILINE))
-    codes = {value for name, value in vars(exitcodes).items() if name.isupper()}
+    codes = {int(code) for code in ExitCode}
     assert {int(code) for code in table} >= codes
     for code in codes:
         assert len(table[str(code)]) > 30  # says what happened and what to do

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.config import load_config
 from rasidctl.recording import read_csv
 from rasidctl.sim import simulate_config
@@ -47,7 +47,7 @@ def test_a_trip_at_full_acceleration_stops_a_pd_law_without_a_setpoint_jump(daem
     record = tmp_path / "run.csv"
     code, summary, err = daemon("--trajectory", "55mm", *LOCKSTEP, "--controller", law, "--config", str(config),
                                 "--sim-fault", "drop:type=CAMERA,rate=1,from=0.49", "--record", str(record))
-    assert code == exitcodes.CAMERA_STALE, err[-2000:]
+    assert code == ExitCode.CAMERA_STALE, err[-2000:]
     assert summary["stop"]["abandoned"] is None
     assert summary["stop"]["from_acceleration_m_s2"] == pytest.approx(5.0, abs=0.01)
     assert summary["peak_force_N"] < 70.0

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.recording import read_csv
 
 LOCKSTEP = ("--clock", "lockstep")
@@ -81,7 +81,7 @@ def test_a_stall_beyond_the_link_timeout_trips_link_lost(daemon, tmp_path):
     record = tmp_path / "run.csv"
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "stall:at=0.6,ms=600",
                                 "--record", str(record))
-    assert code == exitcodes.LINK_LOST, err[-2000:]
+    assert code == ExitCode.LINK_LOST, err[-2000:]
     assert "link lost" in summary["exit_reason"]
     assert '"event": "trip"' in err and "post-mortem" in err
     assert_complete_recording(record)
@@ -90,7 +90,7 @@ def test_a_stall_beyond_the_link_timeout_trips_link_lost(daemon, tmp_path):
 def test_a_disconnect_trips_link_lost(daemon, tmp_path):
     record = tmp_path / "run.csv"
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "disconnect:at=0.8", "--record", str(record))
-    assert code == exitcodes.LINK_LOST, err[-2000:]
+    assert code == ExitCode.LINK_LOST, err[-2000:]
     assert_complete_recording(record)
 
 
@@ -98,15 +98,15 @@ def test_a_drive_fault_trips_with_its_code_and_name(daemon, tmp_path):
     record = tmp_path / "run.csv"
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--sim-fault", "fault:at=0.7,code=OVERCURRENT",
                                 "--record", str(record))
-    assert code == exitcodes.DRIVE_FAULT, err[-2000:]
+    assert code == ExitCode.DRIVE_FAULT, err[-2000:]
     assert any("OVERCURRENT" in fault for fault in summary["faults"])
     assert_complete_recording(record)
 
 
 def test_a_far_too_heavy_tip_trips_a_safety_monitor_not_a_crash(daemon):
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--controller", "vsc-paper", "--true", "m2=3.6")
-    assert code in (exitcodes.FOLLOWING_ERROR, exitcodes.SATURATION, exitcodes.ESTIMATOR,
-                    exitcodes.TRAVEL_LIMIT, exitcodes.SPEED_LIMIT), (code, summary, err[-2000:])
+    assert code in (ExitCode.FOLLOWING_ERROR, ExitCode.SATURATION, ExitCode.ESTIMATOR,
+                    ExitCode.TRAVEL_LIMIT, ExitCode.SPEED_LIMIT), (code, summary, err[-2000:])
     assert "Traceback" not in err
 
 
@@ -150,7 +150,7 @@ def test_sigterm_mid_move_stops_in_a_controlled_way_and_exits_0(tmp_path):
 
 def test_a_missing_device_is_refused_with_code_10(daemon):
     code, summary, err = daemon("--device", "/dev/does-not-exist")
-    assert code == exitcodes.DEVICE
+    assert code == ExitCode.DEVICE
     assert "no such device" in summary["exit_reason"]
     assert "Traceback" not in err
 
@@ -159,7 +159,7 @@ def test_a_regular_file_as_device_is_refused_with_code_10(daemon, tmp_path):
     path = tmp_path / "not-a-tty"
     path.write_text("x")
     code, summary, err = daemon("--device", str(path))
-    assert code == exitcodes.DEVICE and "not a character device" in summary["exit_reason"]
+    assert code == ExitCode.DEVICE and "not a character device" in summary["exit_reason"]
 
 
 def test_a_silent_device_times_out_the_handshake_with_code_11(daemon, tmp_path):
@@ -172,7 +172,7 @@ def test_a_silent_device_times_out_the_handshake_with_code_11(daemon, tmp_path):
         code, summary, err = daemon("--device", name, "--config", str(config))
     finally:
         os.close(master)
-    assert code == exitcodes.HANDSHAKE_TIMEOUT
+    assert code == ExitCode.HANDSHAKE_TIMEOUT
     assert "no HELLO_ACK" in summary["exit_reason"]
 
 
@@ -183,7 +183,7 @@ def test_a_device_another_process_has_open_is_refused_busy_with_code_10_naming_i
     finally:
         os.close(master)
         os.close(slave)
-    assert code == exitcodes.DEVICE and "busy" in summary["exit_reason"]
+    assert code == ExitCode.DEVICE and "busy" in summary["exit_reason"]
     assert f"PID {os.getpid()}" in summary["exit_reason"]
     assert "Traceback" not in err
 
@@ -204,7 +204,7 @@ def test_a_drive_with_other_pd_gains_is_refused_with_code_12(daemon, tmp_path):
     finally:
         sim.terminate()
         sim.wait(timeout=30)
-    assert code == exitcodes.INCOMPATIBLE, err[-2000:]
+    assert code == ExitCode.INCOMPATIBLE, err[-2000:]
     assert "kp: drive announces 150000 N/m, configuration says 120000 N/m" in summary["exit_reason"]
     assert "Traceback" not in err
 
@@ -213,13 +213,13 @@ def test_an_invalid_config_is_refused_with_code_2_and_nothing_started(daemon, tm
     config = tmp_path / "c.yaml"
     config.write_text("runtime:\n  link_timeout: -1\n")
     code, summary, err = daemon("--config", str(config))
-    assert code == exitcodes.USAGE and summary is None
+    assert code == ExitCode.USAGE and summary is None
     assert err.strip().endswith("runtime.link_timeout: expected a number > 0 [s], got -1")
 
 
 def test_emulator_options_with_a_device_are_refused(daemon):
     code, summary, err = daemon("--device", "/dev/ttyS0", "--true", "m2=3")
-    assert code == exitcodes.USAGE and "emulator only" in err
+    assert code == ExitCode.USAGE and "emulator only" in err
 
 
 # ------------------------------------------------- each monitor on its cause
@@ -235,21 +235,21 @@ def test_a_move_beyond_the_travel_is_refused_before_anything_starts(daemon, tmp_
     monitor itself trips in-process: tests/rasidctl/test_runtime_loop.py)."""
     config = _config(tmp_path, "runtime:\n  travel: [-0.02, 0.03]\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
-    assert code == exitcodes.USAGE and summary is None, err[-2000:]
+    assert code == ExitCode.USAGE and summary is None, err[-2000:]
     assert "beyond the travel limit +30 mm (runtime.travel" in err
     assert "emulator started" not in err
 
 
 def test_the_trajectory_100mm_is_refused_naming_the_first_tick_and_the_limit(daemon):
     code, summary, err = daemon("--trajectory", "100mm", *LOCKSTEP)
-    assert code == exitcodes.USAGE and "at tick 347 (0.347 s into the move)" in err
+    assert code == ExitCode.USAGE and "at tick 347 (0.347 s into the move)" in err
     assert "+80 mm" in err and "Traceback" not in err
 
 
 def test_a_move_faster_than_the_speed_limit_is_refused_before_anything_starts(daemon, tmp_path):
     config = _config(tmp_path, "runtime:\n  speed_limit: 0.2\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
-    assert code == exitcodes.USAGE and "exceeds runtime.speed_limit 0.2 m/s" in err
+    assert code == ExitCode.USAGE and "exceeds runtime.speed_limit 0.2 m/s" in err
 
 
 def test_the_saturation_monitor_trips_when_the_real_base_is_heavier_than_the_model(daemon, tmp_path):
@@ -258,14 +258,14 @@ def test_the_saturation_monitor_trips_when_the_real_base_is_heavier_than_the_mod
     config = _config(tmp_path, "runtime:\n  saturation_limit: 0.005\n  tip_error_limit: 0.05\n"
                                "  base_error_limit: 0.01\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config, "--true", "m1=20")
-    assert code == exitcodes.SATURATION, err[-2000:]
+    assert code == ExitCode.SATURATION, err[-2000:]
     assert "force at the 100 N limit" in summary["exit_reason"]
 
 
 def test_a_silent_camera_trips_when_the_policy_says_so(daemon, tmp_path):
     config = _config(tmp_path, "runtime:\n  camera_stale: 0.2\n  camera_stale_policy: trip\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config, "--sim-fault", "nodetect:rate=1")
-    assert code == exitcodes.CAMERA_STALE, err[-2000:]
+    assert code == ExitCode.CAMERA_STALE, err[-2000:]
 
 
 def test_the_run_survives_the_drive_tick_counter_wrapping_past_2_to_the_32(daemon, tmp_path):
@@ -290,6 +290,6 @@ def test_the_run_survives_the_drive_tick_counter_wrapping_past_2_to_the_32(daemo
 @pytest.mark.parametrize("spec", ["bogus", "stall:at=0.1", "drop:rate=2", "corrupt:rate=0.1,dir=sideways"])
 def test_a_malformed_sim_fault_is_bad_input_2_before_the_emulator_starts(daemon, spec):
     code, summary, err = daemon("--sim-fault", spec, *LOCKSTEP)
-    assert code == exitcodes.USAGE and summary is None
+    assert code == ExitCode.USAGE and summary is None
     assert len(err.strip().splitlines()) == 1 and "--sim-fault" in err
     assert "emulator started" not in err and "Traceback" not in err

@@ -10,7 +10,7 @@ import sys
 import termios
 import threading
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 
 
 def _start_daemon(*args):
@@ -90,6 +90,6 @@ def test_a_process_that_steals_frames_during_the_run_is_named_and_the_run_ends_3
         thief.join(5)
         os.close(fd)
     assert sum(stolen) > 0
-    assert code == exitcodes.DEVICE_STOLEN, (code, summary["exit_reason"])
+    assert code == ExitCode.DEVICE_STOLEN, (code, summary["exit_reason"])
     assert f"PID {os.getpid()}" in summary["exit_reason"] and "took frames" in summary["exit_reason"]
     assert "Traceback" not in err

@@ -10,9 +10,8 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.recording import read_csv
 from rasidctl.runtime.telemetry import FLUSH_INTERVAL
 
@@ -47,7 +46,7 @@ def test_an_existing_recording_is_never_overwritten_and_nothing_starts(daemon, t
     record = tmp_path / "run.csv"
     record.write_text("yesterday's run\n")
     code, summary, err = daemon("--record", str(record), *LOCKSTEP)
-    assert code == exitcodes.USAGE and "never overwritten" in err
+    assert code == ExitCode.USAGE and "never overwritten" in err
     assert record.read_text() == "yesterday's run\n"
     assert "emulator started" not in err
 
@@ -58,7 +57,7 @@ def test_a_symlinked_recording_name_is_refused_and_its_target_untouched(daemon, 
     link = tmp_path / "run.csv"
     link.symlink_to(target)
     code, summary, err = daemon("--record", str(link), *LOCKSTEP)
-    assert code == exitcodes.USAGE and "symlink" in err
+    assert code == ExitCode.USAGE and "symlink" in err
     assert target.read_text() == "keep me\n"
 
 

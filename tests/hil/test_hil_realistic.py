@@ -13,15 +13,15 @@ from __future__ import annotations
 
 import pytest
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 
 LOCKSTEP = ("--clock", "lockstep")
 
 #: What a run may end with: success, or a trip with its documented code (README "Exit codes").
 DOCUMENTED_RUN_ENDINGS = {
-    exitcodes.OK, exitcodes.LINK_LOST, exitcodes.DRIVE_FAULT, exitcodes.FOLLOWING_ERROR,
-    exitcodes.TRAVEL_LIMIT, exitcodes.SPEED_LIMIT, exitcodes.SATURATION, exitcodes.ESTIMATOR,
-    exitcodes.CAMERA_STALE, exitcodes.DRIVE_STATE, exitcodes.SENSOR_GAP,
+    ExitCode.OK, ExitCode.LINK_LOST, ExitCode.DRIVE_FAULT, ExitCode.FOLLOWING_ERROR,
+    ExitCode.TRAVEL_LIMIT, ExitCode.SPEED_LIMIT, ExitCode.SATURATION, ExitCode.ESTIMATOR,
+    ExitCode.CAMERA_STALE, ExitCode.DRIVE_STATE, ExitCode.SENSOR_GAP,
 }
 
 
@@ -35,7 +35,7 @@ def test_a_lockstep_run_on_the_realistic_drive_completes_or_trips_with_a_documen
     assert summary["sim_profile"] == "realistic"
     reason = summary["exit_reason"]
     assert isinstance(reason, str) and reason and "\n" not in reason and len(reason) < 200
-    if code == exitcodes.OK:
+    if code == ExitCode.OK:
         assert reason == "trajectory complete" and summary["peak_force_N"] <= 100.0
     else:
         assert "internal error" not in reason
@@ -44,14 +44,14 @@ def test_a_lockstep_run_on_the_realistic_drive_completes_or_trips_with_a_documen
     # the profile reached the emulator: the ideal drive ends this run differently
     ideal_code, ideal, ideal_err = daemon("--trajectory", "55mm", *LOCKSTEP, "--controller", controller,
                                           "--sim-profile", "ideal")
-    assert ideal_code == exitcodes.OK, ideal_err[-2000:]
+    assert ideal_code == ExitCode.OK, ideal_err[-2000:]
     assert ideal["sim_profile"] == "ideal"
     assert (code, summary.get("tip_mse_mm2")) != (ideal_code, ideal["tip_mse_mm2"])
 
 
 def test_sim_profile_is_refused_with_a_device(daemon):
     code, summary, err = daemon("--device", "/dev/null", "--sim-profile", "realistic")
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "--sim-profile" in lines[0] and "emulator only" in lines[0]
 
@@ -62,7 +62,7 @@ def test_sim_profile_is_refused_with_a_device(daemon):
 ])
 def test_a_bad_sim_profile_is_refused_before_anything_starts(daemon, profile, expected):
     code, summary, err = daemon(*LOCKSTEP, "--sim-profile", profile)
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rasidctl run: error: --sim-profile: ")
     assert expected in lines[0] and "Traceback" not in err

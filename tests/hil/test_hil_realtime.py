@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.recording import read_csv
 
 #: Endings a host freeze can cause: the tip or base ran away from the
 #: reference (22), the drive's watchdog fired (21), or the link went silent (20).
-FREEZE_ENDINGS = {exitcodes.FOLLOWING_ERROR, exitcodes.DRIVE_FAULT, exitcodes.LINK_LOST}
+FREEZE_ENDINGS = {ExitCode.FOLLOWING_ERROR, ExitCode.DRIVE_FAULT, ExitCode.LINK_LOST}
 
 
 def test_the_realtime_main_command_follows_within_band_or_stops_safely(daemon, tmp_path):
@@ -34,8 +34,8 @@ def test_the_realtime_main_command_follows_within_band_or_stops_safely(daemon, t
     host_rows = int(np.count_nonzero(~np.isnan(rows["cmd_tick"])))
     assert host_rows == summary["telemetry_rows"] > 100
     # the ticks without a host row: frames lost on the way, or too old to answer after a host freeze
-    assert len(rows["tick"]) - host_rows == summary["sensor_gaps"] + summary["skipped_frames"] or code != exitcodes.OK
-    if code == exitcodes.OK:
+    assert len(rows["tick"]) - host_rows == summary["sensor_gaps"] + summary["skipped_frames"] or code != ExitCode.OK
+    if code == ExitCode.OK:
         assert summary["exit_reason"] == "trajectory complete"
         assert summary["scored_on"] == "emulator ground truth"
         # lockstep gives 0.0017 mm^2 / 0.093 mm; realtime runs here 0.0017-0.0027 / 0.09-0.30

@@ -23,7 +23,7 @@ import uuid
 
 import pytest
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 
 LOCKSTEP = ("--clock", "lockstep")
 #: Watchdog period given to the daemon [µs]; pings are due every half of it.
@@ -138,7 +138,7 @@ def test_the_abstract_namespace_socket_gets_the_same_protocol(listener):
 def test_after_a_drive_fault_no_watchdog_ping_follows_and_stopping_names_the_trip(listener):
     notify = listener("path")
     proc = run_notified(notify, *LOCKSTEP, "--cycles", "2", "--sim-fault", "fault:at=0.7,code=OVERCURRENT")
-    assert proc.returncode == exitcodes.DRIVE_FAULT, proc.stderr[-2000:]
+    assert proc.returncode == ExitCode.DRIVE_FAULT, proc.stderr[-2000:]
     tags = notify.tags()
     ready = notify.index(lambda t: t == "READY")
     stopping = notify.index(lambda t: t == "STOPPING")
@@ -155,7 +155,7 @@ def test_a_monitor_trip_stops_the_pings_at_the_trip(listener, tmp_path):
     config.write_text("runtime:\n  saturation_limit: 0.005\n  tip_error_limit: 0.05\n  base_error_limit: 0.01\n")
     notify = listener("path")
     proc = run_notified(notify, *LOCKSTEP, "--cycles", "1", "--config", str(config), "--true", "m1=20")
-    assert proc.returncode == exitcodes.SATURATION, proc.stderr[-2000:]
+    assert proc.returncode == ExitCode.SATURATION, proc.stderr[-2000:]
     tags = notify.tags()
     stopping = notify.index(lambda t: t == "STOPPING")
     assert tags[stopping + 1].startswith("STATUS=phase stopping: force saturation: force at the 100 N limit")
@@ -166,7 +166,7 @@ def test_a_monitor_trip_stops_the_pings_at_the_trip(listener, tmp_path):
 def test_a_bad_start_never_reports_ready_and_says_why(listener):
     notify = listener("path")
     proc = run_notified(notify, "--device", "/dev/does-not-exist")
-    assert proc.returncode == exitcodes.DEVICE
+    assert proc.returncode == ExitCode.DEVICE
     tags = notify.tags()
     assert "READY" not in tags and "WATCHDOG" not in tags
     assert tags == ["STATUS=connecting to /dev/does-not-exist", "STOPPING",

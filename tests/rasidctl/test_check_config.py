@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.cli import main
 from rasidctl.commands.check_config import check_device
 from rasidctl.errors import InputError
@@ -35,7 +35,7 @@ def check(capsys, *args):
 
 def test_the_defaults_are_valid_and_the_built_in_emulator_would_be_used(capsys):
     code, out, err = check(capsys)
-    assert code == exitcodes.OK, err
+    assert code == ExitCode.OK, err
     assert out.startswith("OK: defaults: valid; controller vsc, trajectory 55mm (")
     assert out.endswith("device: none configured, the built-in emulator would be used")
     assert "\n" not in out
@@ -44,7 +44,7 @@ def test_the_defaults_are_valid_and_the_built_in_emulator_would_be_used(capsys):
 def test_the_example_production_config_passes_with_a_real_tty_and_nothing_is_sent(capsys, tty):
     master, slave = tty
     code, out, err = check(capsys, str(EXAMPLE), "--device", slave)
-    assert code == exitcodes.OK, err
+    assert code == ExitCode.OK, err
     assert out.startswith(f"OK: {EXAMPLE}: valid;")
     assert f"device: {slave}: tty (pts)" in out and out.endswith("read/write")
     assert select.select([master], [], [], 0.2)[0] == []  # not a byte reached the "drive"
@@ -55,7 +55,7 @@ def test_the_example_config_on_a_machine_without_the_drive_names_the_missing_dev
     missing = tmp_path / "rasid"
     config.write_text(EXAMPLE.read_text().replace("device: /dev/rasid", f"device: {missing}"))
     code, out, err = check(capsys, str(config))
-    assert code == exitcodes.USAGE and out == ""
+    assert code == ExitCode.USAGE and out == ""
     assert err == (f"rasidctl check-config: error: device {missing}: no such device "
                    "(drive unplugged, or the udev rule does not match it?)")
 
@@ -64,7 +64,7 @@ def test_a_dangling_udev_symlink_is_reported_as_such(capsys, tmp_path):
     link = tmp_path / "rasid"
     link.symlink_to(tmp_path / "ttyACM7")
     code, _, err = check(capsys, "--device", str(link))
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     assert err.endswith(f"device {link}: a dangling symlink to {tmp_path / 'ttyACM7'} (drive unplugged?)")
 
 
@@ -73,7 +73,7 @@ def test_a_symlink_to_a_tty_is_followed_and_shown(capsys, tmp_path, tty):
     link = tmp_path / "rasid"
     link.symlink_to(slave)
     code, out, err = check(capsys, "--device", str(link))
-    assert code == exitcodes.OK, err
+    assert code == ExitCode.OK, err
     assert f"device: {link} -> {slave}: tty (pts)" in out
 
 
@@ -81,13 +81,13 @@ def test_a_regular_file_is_not_a_device(capsys, tmp_path):
     path = tmp_path / "not-a-tty"
     path.write_text("x")
     code, _, err = check(capsys, "--device", str(path))
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     assert err.endswith(f"device {path}: not a character device (a tty is expected)")
 
 
 def test_a_character_device_that_is_not_a_tty_is_refused(capsys):
     code, _, err = check(capsys, "--device", "/dev/null")
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     assert err.endswith("device /dev/null: character device 1:3 (mem) is not a tty")
 
 
@@ -126,7 +126,7 @@ def test_an_invalid_config_fails_with_its_one_line_error(capsys, tmp_path):
     config = tmp_path / "bad.yaml"
     config.write_text("runtime:\n  realtime:\n    sched_priority: 120\n")
     code, out, err = check(capsys, str(config))
-    assert code == exitcodes.USAGE and out == ""
+    assert code == ExitCode.USAGE and out == ""
     assert err == (f"rasidctl check-config: error: {config}: runtime.realtime.sched_priority: expected a whole "
                    "number from 1 to 99 (SCHED_FIFO priority), got 120")
 
@@ -135,11 +135,11 @@ def test_an_impossible_design_is_a_bad_configuration_exit_2(capsys, tmp_path):
     config = tmp_path / "marginal.yaml"
     config.write_text("design:\n  q: [0.0, 0.0, 1.0]\n")
     code, _, err = check(capsys, str(config))
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     assert err.startswith(f"rasidctl check-config: error: {config}: design: ")
 
 
 def test_an_unknown_trajectory_is_refused(capsys):
     code, _, err = check(capsys, "--trajectory", "bogus")
-    assert code == exitcodes.USAGE
+    assert code == ExitCode.USAGE
     assert "unknown trajectory 'bogus'" in err

@@ -193,15 +193,14 @@ def test_feedforward_pd_is_open_loop_and_clamps_and_counts_its_force():
 
 
 def test_the_stall_bridge_plans_exactly_the_setpoints_of_a_perfect_run_of_every_law(default_config):
-    """The daemon's bridge (ControlLoop._planned_setpoints: the law's planned_setpoints) gives
+    """The daemon's bridge (TickPipeline.planned_setpoint: the law's planned_setpoints) gives
     the setpoints each law sends with the state on its reference, bit for bit, from any start
     position -- Eq. 13 at the law's own base (with the on-time lead for vsc and lqr), the tip
     reference for pd-paper -- and for the PD laws the module's planned_setpoints too."""
-    from types import SimpleNamespace
-
     from rasidctl.control import FeedForwardPD, planned_setpoints
+    from rasidctl.estimator import build_estimator
     from rasidctl.laws import LAWS, build_law
-    from rasidctl.runtime.loop import ControlLoop
+    from rasidctl.pipeline import TickPipeline
     from rasidctl.trajectory import resolve
 
     trajectory = resolve("55mm", default_config, cycles=1)
@@ -211,7 +210,9 @@ def test_the_stall_bridge_plans_exactly_the_setpoints_of_a_perfect_run_of_every_
         law.controller.reset(x0)
         sent = [law.controller.step((x1 + x0, x2 + x0, v1, v2), (x1 + x0, x2 + x0, v1, v2), force)[1]
                 for (x1, x2, v1, v2), force in rows]
-        bridge = ControlLoop._planned_setpoints(SimpleNamespace(controller=law.controller, x0=x0, reference=rows))
+        pipe = TickPipeline(law, build_estimator(default_config), delay=6, bridge_ticks=15)
+        pipe.reset((x0, x0, 0.0, 0.0))
+        bridge = [pipe.planned_setpoint(k, -1.0) for k in range(len(rows))]
         assert sent == bridge, name
         assert len(set(sent)) > 100, name  # a moving plan, not a constant
         if isinstance(law.controller, FeedForwardPD):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from firmware_protocol import DriveState, Frame, HelloAck, Sensor, SensorFlag, Setpoint
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.estimator import build_estimator
 from rasidctl.laws import build_law
 from rasidctl.runtime.loop import ControlLoop, Phase
@@ -69,7 +69,7 @@ def test_the_bridge_carries_the_planned_setpoint_of_its_tick(loop):
         feed(loop, sensor(tick))
     bridge = [m for m in loop.link.sent if isinstance(m, Setpoint)][-1]
     k = 399  # our tick of the last sample
-    expected = loop._plan_setpoint(k + loop.delay + loop.bridge_ticks)
+    expected = loop.pipeline.planned_setpoint(k + loop.delay + loop.bridge_ticks, loop.x0)
     assert bridge.position_counts == round(expected / 1e-6)
 
 
@@ -99,7 +99,7 @@ def test_a_following_error_starts_the_controlled_stop_which_sends_no_bridge(defa
         feed(loop, sensor(tick, counts=50 * (tick - 1009)))
         if loop.trip is not None:
             break
-    assert loop.trip.code == exitcodes.FOLLOWING_ERROR
+    assert loop.trip.code == ExitCode.FOLLOWING_ERROR
     assert loop.guard.counts["encoder"]["rejected"] == 0  # plausible values: none rejected
     assert loop.phase == Phase.STOPPING
     before = len(loop.link.sent)
@@ -134,7 +134,7 @@ def _push_the_base_unreported(control):
 def test_an_estimator_trip_commands_nothing_more_the_drive_stops_itself(default_config):
     loop = _paper_filter_loop(default_config)
     _push_the_base_unreported(loop)  # without a disturbance state, nothing in the model explains it
-    assert loop.trip.code == exitcodes.ESTIMATOR and "outliers" in loop.trip.detail
+    assert loop.trip.code == ExitCode.ESTIMATOR and "outliers" in loop.trip.detail
     assert loop.phase == Phase.DONE and loop.stop is None
 
 
@@ -144,7 +144,7 @@ def test_an_unreported_push_is_a_disturbance_force_and_trips_the_following_error
     stop follows."""
     assert loop.estimator.n == 5
     _push_the_base_unreported(loop)
-    assert loop.trip.code == exitcodes.FOLLOWING_ERROR
+    assert loop.trip.code == ExitCode.FOLLOWING_ERROR
     assert abs(loop.estimator.disturbance) > 1.0  # newtons the drive did not report
     assert loop.phase == Phase.STOPPING
 
@@ -167,7 +167,7 @@ def test_a_stuck_implausible_encoder_trips_26_naming_the_encoder(loop):
         feed(loop, sensor(tick, counts=0x7FFFFFFF))
         if loop.trip is not None:
             break
-    assert loop.trip.code == exitcodes.ESTIMATOR and "encoder failed" in loop.trip.detail
+    assert loop.trip.code == ExitCode.ESTIMATOR and "encoder failed" in loop.trip.detail
     assert "2147483647" in loop.trip.detail
     assert loop.phase == Phase.DONE  # the drive stops itself (DISABLE), nothing more commanded
     assert tick - 1010 == int(0.2 * 100)  # the 21st bad reading of the window trips
@@ -204,7 +204,7 @@ def test_a_sensor_frame_with_the_drive_not_enabled_trips_21_at_once_naming_it(lo
     sent = len(loop.link.sent)
     feed(loop, Sensor(tick=1001, encoder_counts=0, accel_raw=0, state=state, flags=SensorFlag.SETPOINT_VALID,
                       fault_flags=flags, sp_applied_tick=0, sp_for_tick=0, force_mn=0, force_mean_mn=0))
-    assert loop.trip.code == exitcodes.DRIVE_FAULT and named in loop.trip.detail
+    assert loop.trip.code == ExitCode.DRIVE_FAULT and named in loop.trip.detail
     assert loop.phase == Phase.DONE and len(loop.link.sent) == sent  # not answered
 
 
@@ -212,7 +212,7 @@ def test_a_sensor_frame_with_the_drive_not_enabled_trips_21_at_once_naming_it(lo
 def test_a_tick_jump_or_run_backwards_trips_29_without_filling_the_gap(loop, jump):
     feed(loop, sensor(1000))
     feed(loop, sensor((1000 + jump) & 0xFFFFFFFF))
-    assert loop.trip.code == exitcodes.SENSOR_GAP and loop.phase == Phase.DONE
+    assert loop.trip.code == ExitCode.SENSOR_GAP and loop.phase == Phase.DONE
     assert loop.estimator.stats["missing_ticks"] == 0  # nothing was predicted through
 
 
@@ -237,7 +237,7 @@ def test_sensor_frames_that_never_advance_trip_29(loop):
     feed(loop, sensor(1000))
     for _ in range(25):
         feed(loop, sensor(1000))
-    assert loop.trip.code == exitcodes.SENSOR_GAP and "did not advance" in loop.trip.detail
+    assert loop.trip.code == ExitCode.SENSOR_GAP and "did not advance" in loop.trip.detail
 
 
 def test_a_status_counting_a_fault_without_a_fault_frame_trips_21(loop):
@@ -252,7 +252,7 @@ def test_a_status_counting_a_fault_without_a_fault_frame_trips_21(loop):
     feed(loop, status(3), sensor(1001))
     assert loop.trip is None
     feed(loop, status(4))
-    assert loop.trip.code == exitcodes.DRIVE_FAULT and "faults_total 3 -> 4" in loop.trip.detail
+    assert loop.trip.code == ExitCode.DRIVE_FAULT and "faults_total 3 -> 4" in loop.trip.detail
 
 
 def test_a_camera_frame_farther_from_the_base_than_the_beam_is_rejected(loop):
@@ -267,7 +267,7 @@ def test_a_drive_fault_frame_ends_the_loop_without_commanding(loop):
     from firmware_protocol import Fault, FaultCode, FaultFlag
 
     feed(loop, Fault(tick=1000, code=FaultCode.OVERCURRENT, fault_flags=FaultFlag.OVERCURRENT, detail="test"))
-    assert loop.trip.code == exitcodes.DRIVE_FAULT and loop.phase == Phase.DONE
+    assert loop.trip.code == ExitCode.DRIVE_FAULT and loop.phase == Phase.DONE
 
 
 def test_a_scheduled_target_of_exactly_zero_is_used_not_the_held_one(loop):
@@ -316,7 +316,7 @@ def test_a_non_finite_command_trips_without_reaching_the_wire_or_raising(loop):
     sent = len(loop.link.sent)
     loop.controller.step = lambda *args: (float("nan"), float("nan"))
     feed(loop, sensor(1001))  # must not raise inside the reader callback
-    assert loop.trip is not None and loop.trip.code == exitcodes.ESTIMATOR
+    assert loop.trip is not None and loop.trip.code == ExitCode.ESTIMATOR
     assert "non-finite" in loop.trip.detail
     assert loop.phase == Phase.DONE  # nothing more is commanded; the daemon disables
     assert len(loop.link.sent) == sent
@@ -347,7 +347,7 @@ def test_an_exception_inside_the_tick_trips_internal_and_stops_the_health_signal
 
     loop.controller.step = broken
     feed(loop, sensor(1001))  # must not raise out of the reader callback
-    assert loop.trip is not None and loop.trip.code == exitcodes.INTERNAL
+    assert loop.trip is not None and loop.trip.code == ExitCode.INTERNAL
     assert "ZeroDivisionError" in loop.trip.detail and "Traceback" in loop.internal_error
     assert loop.phase == Phase.DONE
     assert loop.last_tick_done == done_before  # the daemon's watchdog pings stop
@@ -369,7 +369,7 @@ def test_a_trip_on_the_tick_the_trajectory_starts_keeps_the_stop(default_config)
     control.start(sensor(1000))
     assert control.run_start == 0
     feed(control, sensor(1000))  # tick 0 = run_start: the travel monitor trips
-    assert control.trip is not None and control.trip.code == exitcodes.TRAVEL_LIMIT
+    assert control.trip is not None and control.trip.code == ExitCode.TRAVEL_LIMIT
     assert control.phase == Phase.STOPPING
     assert Phase.RUN not in phases
 
@@ -386,7 +386,7 @@ def test_a_link_lost_during_a_signalled_stop_is_reported_not_hidden(loop):
     feed(loop, sensor(1000))
     loop.request_stop("SIGTERM")
     loop.link_lost("the device closed the connection")
-    assert loop.trip is not None and loop.trip.code == exitcodes.LINK_LOST
+    assert loop.trip is not None and loop.trip.code == ExitCode.LINK_LOST
     assert loop.phase == Phase.DONE
 
 
@@ -402,7 +402,7 @@ def test_the_speed_monitor_trips_24_on_an_estimated_base_speed_beyond_the_limit(
     x = control.estimator.x
     control.estimator.x = (x[0], x[1], 0.3, 0.3) + x[4:]  # the estimate says the base runs at 0.3 m/s
     feed(control, sensor(1005, counts=300))
-    assert control.trip.code == exitcodes.SPEED_LIMIT and "beyond ±0.2 m/s" in control.trip.detail
+    assert control.trip.code == ExitCode.SPEED_LIMIT and "beyond ±0.2 m/s" in control.trip.detail
     assert control.phase == Phase.STOPPING  # a controlled stop follows
 
 
@@ -426,7 +426,7 @@ def test_an_implausible_hand_over_frame_ends_the_loop_before_anything_is_command
                      sp_applied_tick=0, sp_for_tick=0, force_mn=0, force_mean_mn=0)
     control.start(first, checked)
     feed(control, first)
-    assert control.trip.code == exitcodes.ESTIMATOR and detail in control.trip.detail
+    assert control.trip.code == ExitCode.ESTIMATOR and detail in control.trip.detail
     assert control.phase == Phase.DONE and control.link.sent == []
 
 
@@ -435,7 +435,7 @@ def test_a_setpoint_beyond_the_drives_travel_never_reaches_the_wire(loop):
     sent = len(loop.link.sent)
     loop.controller.step = lambda *args: (0.0, 1.0)  # 1 m: far beyond the drive's 150 mm
     feed(loop, sensor(1001))
-    assert loop.trip.code == exitcodes.TRAVEL_LIMIT and "beyond the drive's travel" in loop.trip.detail
+    assert loop.trip.code == ExitCode.TRAVEL_LIMIT and "beyond the drive's travel" in loop.trip.detail
     assert loop.phase == Phase.DONE and len(loop.link.sent) == sent
 
 

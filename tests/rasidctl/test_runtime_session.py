@@ -73,7 +73,7 @@ def test_a_hello_ack_out_of_its_documented_range_is_refused_with_12_naming_the_f
 
     import pytest
 
-    from rasidctl import exitcodes
+    from rasidctl.errors import ExitCode
     from rasidctl.runtime.errors import RuntimeStop
     from rasidctl.runtime.session import check_constants
 
@@ -83,13 +83,13 @@ def test_a_hello_ack_out_of_its_documented_range_is_refused_with_12_naming_the_f
                           ({"camera_delay_us": 900_000}, "camera_delay_us")):
         with pytest.raises(RuntimeStop) as info:
             check_constants(dataclasses.replace(ACK, **change), default_config)
-        assert info.value.code == exitcodes.INCOMPATIBLE and field in info.value.detail
+        assert info.value.code == ExitCode.INCOMPATIBLE and field in info.value.detail
 
 
 def test_an_unknown_state_during_enable_times_out_28_naming_it_not_a_crash():
     import pytest
 
-    from rasidctl import exitcodes
+    from rasidctl.errors import ExitCode
     from rasidctl.runtime.errors import RuntimeStop
     from rasidctl.runtime.session import FrameQueue, enable
 
@@ -103,4 +103,4 @@ def test_an_unknown_state_during_enable_times_out_28_naming_it_not_a_crash():
 
     with pytest.raises(RuntimeStop) as info:
         asyncio.run(scenario())
-    assert info.value.code == exitcodes.DRIVE_STATE and "still DriveState(9)" in info.value.detail
+    assert info.value.code == ExitCode.DRIVE_STATE and "still DriveState(9)" in info.value.detail

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from firmware_protocol import DriveState, Frame, Sensor, SensorFlag
 
-from rasidctl import exitcodes
+from rasidctl.errors import ExitCode
 from rasidctl.estimator import build_estimator
 from rasidctl.laws import build_law
 from rasidctl.model import pendulum_state_space
@@ -114,5 +114,5 @@ def test_a_base_that_leaves_the_stop_profile_abandons_it_and_commands_nothing_mo
             break
     assert run.loop.phase is Phase.DONE and "left the controlled stop" in run.loop.stop_abandoned
     # a trip, even after a signal: exit 0 would hide that the stop failed
-    assert run.loop.trip.code == exitcodes.FOLLOWING_ERROR and run.loop.stop_reason == "SIGTERM"
+    assert run.loop.trip.code == ExitCode.FOLLOWING_ERROR and run.loop.stop_reason == "SIGTERM"
     assert len(run.loop.link.sent) - sent < 30  # it stopped commanding

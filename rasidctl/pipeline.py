@@ -1,0 +1,184 @@
+"""The tick pipeline: everything between a sample and a setpoint, one object.
+
+``shared/DESIGN.md``'s rule is one controller, the same object offline and in
+the daemon. :class:`TickPipeline` is that object: the level-3 simulation
+(:func:`rasidctl.sim.loop.simulate_estimated`), the daemon
+(:class:`rasidctl.runtime.loop.ControlLoop`) and ``rasidctl replay`` each feed
+it samples and camera frames and ask it for the command of a tick; the
+simulation keeps only its plant and sensors, the daemon only the wire, the
+phases and the safety monitors. Per tick, for the sample of tick ``k``::
+
+    fuse(k, x1, a, F, F̄)            estimator.step                (Eq. 14–17, Table 2)
+    fuse_camera(j, x2)               the camera frame captured at j (delayed, fused at j)
+    X = predict(k)                   x̂(k + D | k): through the drive's PD with the targets
+                                     scheduled for k … k+D−1, or with the forces in flight
+    u, r = command(X, X_d, F_ff)     the law (Eq. 9–12 / LQR / PD) and Eq. 13, F_ff − d̂
+    sent(k + D, r_sent, u)           what actually left: the schedule the next predictions use
+    prepare_next()                   the next prior covariance, off the sample → setpoint path
+
+``D`` is the loop delay in ticks: the setpoint computed from the sample of
+tick ``k`` acts in the interval of tick ``k + D``. The daemon schedules every
+setpoint for exactly that tick (``runtime.setpoint_lead``); the simulation's
+``D`` is its sensor delay. With ``D = 0`` there is nothing to predict over:
+the law acts on ``x̂(k|k)`` and Eq. 13 on the encoder reading itself.
+
+Nothing here does I/O, logs, or allocates beyond a few tuples per tick.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from rasidctl.schedule import TargetSchedule
+
+#: How the estimate is carried over the loop delay (see :class:`TickPipeline`).
+PREDICTIONS = ("pd", "forces")
+
+
+class TickPipeline:
+    """Estimator, delay prediction, target schedule, law, reference and bridge plan.
+
+    Parameters
+    ----------
+    law : rasidctl.laws.Law
+        Controller and reference rows ``((x1d, x2d, v1d, v2d), F_ff)`` (relative
+        to the start position; :meth:`reference_at`).
+    estimator : rasidctl.estimator.MultirateEstimator
+    delay : int
+        Loop delay ``D`` [ticks] (≥ 0).
+    predictor : rasidctl.estimator.pd_predictor.PDPredictor, optional
+        Carries ``x̂`` through the drive's PD loop with the scheduled targets
+        (the RASID drive, the daemon). Without it the estimate is carried with
+        the forces commanded meanwhile (the paper's PD model, which applies
+        ``u(j−1)`` at tick ``j``: :meth:`MultirateEstimator.predict`).
+    bridge_ticks : int
+        How far beyond ``D`` the daemon schedules the plan's own setpoint
+        (the stall bridge, ``runtime.bridge_ticks``) [ticks].
+    run_start : int
+        The tick at which the reference's first row acts (the daemon settles
+        first) [ticks].
+    """
+
+    __slots__ = ("law", "controller", "estimator", "delay", "predictor", "rejects_disturbance", "schedule",
+                 "held_target", "encoder", "run_start", "reference", "bridge_ticks", "_forces", "_plan", "_x1_drive")
+
+    def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0) -> None:
+        self.law = law
+        self.controller = law.controller
+        self.estimator = estimator
+        self.delay = int(delay)
+        self.predictor = predictor
+        # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
+        self.rejects_disturbance = law.rejects_disturbance and estimator.n == 5
+        self.bridge_ticks = bridge_ticks
+        self.schedule = TargetSchedule(self.delay + bridge_ticks)
+        self.reference = law.reference.rows()
+        self.run_start = run_start
+        self._forces: deque = deque(maxlen=max(self.delay, 1))
+        self._plan: list = []
+        self.held_target = 0.0
+        self.encoder = 0.0
+        self._x1_drive = 0.0
+
+    def reset(self, x0, tick: int = -1, force: float = 0.0, start: float | None = None) -> None:
+        """Start from the state ``x0`` [m, m, m/s, m/s] at ``tick`` with ``force`` [N] acting.
+
+        ``start`` is the base position the reference is offset to (the
+        daemon's start position; default ``x0[0]``): the plan of the stall
+        bridge is made from it.
+        """
+        start = x0[0] if start is None else start
+        self.estimator.reset(x0, tick=tick, force=force)
+        self.controller.reset(start)
+        self.held_target = start  # the drive holds its enable position until a setpoint
+        self.encoder = x0[0]
+        self.schedule.clear()
+        self._forces.clear()
+        self._forces.extend([0.0] * max(self.delay, 1))
+        # the stall bridge's plan (only the daemon schedules one)
+        self._plan = self.controller.planned_setpoints(self.reference, start) if self.bridge_ticks else []
+
+    # ---------------------------------------------------------------- inputs
+
+    def fuse(self, tick: int, encoder: float, accel: float, force: float, force_mean: float | None = None) -> None:
+        """Fuse the SENSOR sample of ``tick`` (SI units; NaN: the reading was rejected)."""
+        self.estimator.step(tick, encoder, accel, force, force_mean)
+        self.encoder = encoder
+
+    def fuse_camera(self, capture_tick: int, tip: float):
+        """Fuse a camera frame: tip position ``tip`` [m] captured at ``capture_tick``."""
+        return self.estimator.add_camera(capture_tick, tip)
+
+    # --------------------------------------------------------------- command
+
+    def predict(self, tick: int) -> tuple:
+        """``x̂(tick + D | tick)`` [m, m, m/s, m/s], from the estimate at the sample of ``tick``.
+
+        Through the drive's PD loop with the targets scheduled for the
+        intervals ``tick … tick + D − 1`` (a tick with none holds the one
+        before, as the drive does), or with the forces commanded meanwhile;
+        with ``D = 0``, ``x̂(tick|tick)`` itself.
+        """
+        D = self.delay
+        est = self.estimator
+        if not D:
+            self._x1_drive = self.encoder
+            return est.state
+        if self.predictor is not None:
+            r_prev, targets = self.schedule.upcoming(tick, D, self.held_target)
+            self.held_target = r_prev
+            state = self.predictor.predict(est.state, targets, r_prev, est.disturbance)
+        else:
+            state = est.predict(list(self._forces))
+        self._x1_drive = state[0]
+        return state
+
+    def command(self, state: tuple, ref: tuple, f_ff: float) -> tuple:
+        """The law's ``(u [N], r [m])`` for the predicted ``state`` and the reference
+        ``X_d = ref`` with feed-forward ``f_ff`` [N] (Eq. 9–13).
+
+        With the disturbance state, ``d̂`` is subtracted from the feed-forward:
+        the drive's force then makes the base's total the law's. Eq. 13 acts
+        on the predicted base position (on the encoder reading with ``D = 0``).
+        """
+        if self.rejects_disturbance:
+            f_ff -= self.estimator.disturbance
+        return self.controller.step(state, ref, f_ff, self._x1_drive)
+
+    def sent(self, tick: int, target: float, force: float = 0.0) -> None:
+        """The setpoint that left for ``tick``: PD target ``target`` [m] (as the drive
+        will hold it: on the wire's grid), commanded force ``force`` [N]."""
+        self.schedule.put(tick, target)
+        self._forces.append(force)
+
+    def bridged(self, tick: int, target: float) -> None:
+        """A provisional PD target ``target`` [m] left for ``tick`` (the stall bridge's;
+        the closed-loop setpoint for that tick replaces it in time)."""
+        self.schedule.put(tick, target)
+
+    def prepare_next(self) -> None:
+        """Work that needs no measurement, done after the write (the next prior covariance)."""
+        self.estimator.prepare_next()
+
+    # ------------------------------------------------------------- reference
+
+    def reference_at(self, tick: int) -> tuple:
+        """The reference row ``((x1d, x2d, v1d, v2d), F_ff)`` of ``tick`` (relative to
+        the start position): the first row before :attr:`run_start`, the last
+        one after the trajectory."""
+        index = tick - self.run_start
+        reference = self.reference
+        if index < 0:
+            return reference[0]
+        if index >= len(reference):
+            return reference[-1]
+        return reference[index]
+
+    def planned_setpoint(self, tick: int, start: float) -> float:
+        """The plan's setpoint for ``tick`` [m]: the law's Eq. 13 along its reference
+        (the stall bridge), ``start`` before the run."""
+        index = tick - self.run_start
+        if index < 0:
+            return start
+        plan = self._plan
+        return plan[min(index, len(plan) - 1)]
