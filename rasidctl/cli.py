@@ -17,6 +17,7 @@ from rasidctl import __version__
 from rasidctl.commands import check_config as check_config_command
 from rasidctl.commands import design as design_command
 from rasidctl.commands import plot as plot_command
+from rasidctl.commands import replay as replay_command
 from rasidctl.commands import reproduce as reproduce_command
 from rasidctl.commands import run as run_command
 from rasidctl.commands import simulate as simulate_command
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.required = True
     for command in (
         run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command,
-        reproduce_command, tune_command,
+        reproduce_command, tune_command, replay_command,
     ):
         command.add_parser(commands)
     return parser

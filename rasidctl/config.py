@@ -479,6 +479,12 @@ def load_config(
     return _build(Config, document, (), sources)
 
 
+def tuned_section(law: str) -> dict:
+    """The packaged ``tuned:`` values of ``law`` (``{}`` if it has none): what
+    ``load_config(law=law)`` applies right after the defaults."""
+    return dict(_tuned_sections(_defaults_document().get(TUNED_KEY), DEFAULTS_SOURCE).get(law, {}))
+
+
 def _tuned_sections(value: Any, source: str) -> dict:
     """``tuned:`` as a mapping of law name → mapping of overrides (checked shape only;
     the applied section is validated like everything else)."""

@@ -48,41 +48,38 @@ def create_exclusive(path: str | Path, what: str = "--record") -> int:
         raise RecordingError(f"{what} {path}: cannot create: {exc.strerror or exc}") from None
 
 
-def claim_run_files(directory: str | Path, stamp: str) -> tuple[Path, int, Path, int]:
-    """Claim ``DIR/run-<stamp>[-n].csv`` and the ``.json`` beside it, both new.
+def claim_run_files(directory: str | Path, stamp: str, suffixes=(".csv", ".json", ".frames")) -> list:
+    """Claim ``DIR/run-<stamp>[-n]`` with each of ``suffixes`` (the recording, the
+    summary, the frame log), all new.
 
     Each name is taken by an exclusive create, so two runs started in the
-    same second (or a planted file) can never share or overwrite one.
+    same second (or a planted file) can never share or overwrite one; a
+    base name of which any file exists is skipped whole.
 
     Returns
     -------
-    csv_path, csv_fd, json_path, json_fd
+    list of (Path, int)
+        Each claimed file and its open descriptor, in the order of ``suffixes``.
     """
     folder = Path(directory)
     if not folder.is_dir():
         raise RecordingError(f"--record-dir {directory}: not a directory")
     for n in range(MAX_NAME_ATTEMPTS):
         base = folder / (f"run-{stamp}" if n == 0 else f"run-{stamp}-{n}")
-        csv_path, json_path = base.with_suffix(".csv"), base.with_suffix(".json")
+        claimed: list = []
         try:
-            csv_fd = os.open(csv_path, _FLAGS, FILE_MODE)
-        except FileExistsError:
-            continue
+            for suffix in suffixes:
+                path = base.with_suffix(suffix)
+                claimed.append((path, os.open(path, _FLAGS, FILE_MODE)))
         except OSError as exc:
-            raise RecordingError(f"--record-dir {directory}: cannot create {csv_path.name}: "
+            for path, fd in claimed:
+                os.close(fd)
+                os.unlink(path)
+            if isinstance(exc, FileExistsError):
+                continue
+            raise RecordingError(f"--record-dir {directory}: cannot create {path.name}: "
                                  f"{exc.strerror or exc}") from None
-        try:
-            json_fd = os.open(json_path, _FLAGS, FILE_MODE)
-        except FileExistsError:
-            os.close(csv_fd)
-            os.unlink(csv_path)
-            continue
-        except OSError as exc:
-            os.close(csv_fd)
-            os.unlink(csv_path)
-            raise RecordingError(f"--record-dir {directory}: cannot create {json_path.name}: "
-                                 f"{exc.strerror or exc}") from None
-        return csv_path, csv_fd, json_path, json_fd
+        return claimed
     raise RecordingError(f"--record-dir {directory}: {MAX_NAME_ATTEMPTS} names for {stamp} are taken")
 
 

@@ -19,14 +19,16 @@ import sys
 import time
 import traceback
 
-from rasidctl.errors import ExitCode
+from rasidctl import __version__
 from rasidctl.commands.options import add_config_option, add_true_option, load_with_flags, true_plant
 from rasidctl.commands.simulate import add_trajectory_options
-from rasidctl.errors import InputError, RasidctlError
+from rasidctl.config import config_to_dict
+from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.laws import LAWS, build_law
 from rasidctl.logs import configure, get_logger
 from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.plain import plain
+from rasidctl.runtime.framelog import FORMAT as FRAME_LOG_FORMAT
 from rasidctl.safe_files import claim_run_files, write_and_close
 from rasidctl.trajectory import resolve
 
@@ -126,17 +128,19 @@ def _sim_faults(specs: list) -> None:
             raise InputError(str(exc)) from None
 
 
-def _open_recording(args: argparse.Namespace):
-    """The recorder (its file created exclusively, before anything connects) and
-    the claimed summary file of ``--record-dir``: ``(recorder, json_path, json_fd)``."""
+def _open_recording(args: argparse.Namespace, meta: dict):
+    """The recorder (its CSV and frame log created exclusively, before anything
+    connects) and the claimed summary file of ``--record-dir``:
+    ``(recorder, json_path, json_fd)``. ``meta`` is the frame log's metadata."""
+    from rasidctl.runtime.framelog import frames_path_for
     from rasidctl.runtime.telemetry import Recorder
 
     if args.record_dir is not None:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        csv_path, csv_fd, json_path, json_fd = claim_run_files(args.record_dir, stamp)
-        return Recorder(csv_path, csv_fd), json_path, json_fd
+        (csv_path, csv_fd), (json_path, json_fd), (frames_path, frames_fd) = claim_run_files(args.record_dir, stamp)
+        return Recorder(csv_path, csv_fd, frames=(frames_path, frames_fd, meta)), json_path, json_fd
     if args.record is not None:
-        return Recorder(args.record), None, None
+        return Recorder(args.record, frames=(frames_path_for(args.record), None, meta)), None, None
     return None, None, None
 
 
@@ -178,7 +182,9 @@ def run(args: argparse.Namespace) -> int:
     law = build_law(config, args.controller, trajectory)
     motion = model_reference(config, law.commanded, law.reference)  # a shaper: the shaped command
     check_motion(config, motion)  # relative to the start; absolute once the drive reports its position
-    recorder, json_path, json_fd = _open_recording(args)
+    meta = {"format": FRAME_LOG_FORMAT, "rasidctl": __version__, "controller": law.name,
+            "trajectory": args.trajectory, "cycles": args.cycles, "config": config_to_dict(config)}
+    recorder, json_path, json_fd = _open_recording(args, meta)
     notifier = notifier_from_environment()
     if notifier.enabled or notifier.problem:
         get_logger().info("systemd notify", **notifier.describe())
@@ -192,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_daemon(options)
         code, summary = result.code, summary_defaults(result.summary)
     except RasidctlError as exc:  # a deliberate refusal that escaped the run: its exit code
-        code = ExitCode.USAGE if isinstance(exc, InputError) else ExitCode.INTERNAL
+        code = exc.code
         summary = summary_defaults({"exit_reason": f"error: {exc}", "exit_code": code})
         sys.stderr.write(f"rasidctl run: error: {exc}\n")
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the details in the log, still a summary

@@ -164,7 +164,11 @@ async def _run(options: RunOptions) -> RunResult:
                  protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
         # everything the tick needs exists before ENABLE is sent
         estimator = build_estimator(config)
-        control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None)
+        frame_log = recorder.put_frames if recorder is not None and recorder.frames is not None else None
+        control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None,
+                              frame_log)
+        if frame_log is not None:
+            frame_log(("A", ack))  # the drive's units and limits, for a replay
         finished = loop.create_future()
 
         def notify_phase(phase: Phase) -> None:

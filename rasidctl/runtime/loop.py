@@ -86,9 +86,14 @@ class ControlLoop(SensorIntake, SafetyMonitors):
     link : SerialLink
     record : callable, optional
         Called with one tuple per tick (the telemetry queue's ``put``).
+    log_frames : callable, optional
+        Called with each of the loop's inputs as a frame-log record
+        (:mod:`rasidctl.runtime.framelog`: the reads, the setpoints offered,
+        stop requests and trips from outside the frames), for ``rasidctl replay``.
     """
 
-    def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None) -> None:
+    def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
+                 log_frames=None) -> None:
         self.config = config
         self.law = law
         self.controller = law.controller
@@ -96,6 +101,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         self.units = units
         self.link = link
         self.record = record
+        self.log_frames = log_frames
         rt = config.runtime
         rate = config.rates.control_hz
         self.rate = rate
@@ -184,6 +190,8 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         than a plausible speed allows. An implausible first frame ends the
         loop at once (26): nothing is commanded, the daemon disables the drive.
         """
+        if self.log_frames is not None:
+            self.log_frames(("S", first, checked))
         self.tick0 = first.tick
         self._raw_tick = first.tick
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
@@ -249,6 +257,8 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         """
         if self.phase is _DONE:
             return
+        if self.log_frames is not None:
+            self.log_frames(("R", t_rx, frames))
         try:
             self._on_frames(frames, t_rx)
         except Exception as exc:  # a bug: never let the reader callback swallow it tick after tick
@@ -337,6 +347,8 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         # left whole, in order (a dropped write leaves the drive on what it had)
         if frames:
             written = self.link.send_values(Setpoint, *frames)
+            if self.log_frames is not None:
+                self.log_frames(("P", written, frames))
             if written and apply_tick:
                 pipe.sent(k + D, counts * metres_per_count, u)
                 written -= 1
@@ -406,6 +418,8 @@ class ControlLoop(SensorIntake, SafetyMonitors):
 
     def request_stop(self, reason: str) -> None:
         """A signal asked for a controlled stop (exit code 0)."""
+        if self.log_frames is not None and self.started and self.phase is not _DONE:
+            self.log_frames(("Q", reason))
         if self.trip is None and self.stop_reason is None:
             self.stop_reason = reason
         if not self.started:

@@ -114,13 +114,20 @@ class SafetyMonitors:
             return
         silent = now - self.last_sensor_time
         if silent > rt.link_timeout:
-            self.trip_now(RuntimeStop("link lost", ExitCode.LINK_LOST,
-                                      f"no SENSOR frame for {1e3 * silent:.0f} ms (limit {1e3 * rt.link_timeout:g} ms)"),
-                          can_command=False)
+            self.end_from_outside(RuntimeStop("link lost", ExitCode.LINK_LOST,
+                                              f"no SENSOR frame for {1e3 * silent:.0f} ms "
+                                              f"(limit {1e3 * rt.link_timeout:g} ms)"))
             return
 
     def link_lost(self, reason: str) -> None:
-        self.trip_now(RuntimeStop("link lost", ExitCode.LINK_LOST, reason), can_command=False)
+        self.end_from_outside(RuntimeStop("link lost", ExitCode.LINK_LOST, reason))
+
+    def end_from_outside(self, stop: RuntimeStop) -> None:
+        """A trip that comes from no frame (a silent or vanished link): it ends the
+        loop at once, and the frame log records it (a replay ends there too)."""
+        if self.log_frames is not None and self.started and self.phase is not Phase.DONE:
+            self.log_frames(("X", stop.cause, stop.code, stop.detail))
+        self.trip_now(stop, can_command=False)
 
     # --------------------------------------------------------------- stats
 

@@ -32,6 +32,11 @@ reference the law was given), ``cmd_force`` (the law's force, clamped, N),
 ``cmd_setpoint`` (the PD target sent, m), ``delay_ticks``,
 ``reply_latency_us``; on the emulator, ``true_x1, true_x2, true_force`` at
 ``tick`` are joined at the end (:func:`join_truth`).
+
+With a frame log (:mod:`rasidctl.runtime.framelog`, ``<name>.frames``), the
+same queue and the same writer thread carry its records: the loop's raw
+inputs for ``rasidctl replay``. It is flushed, and fails, like the CSV (a
+failure ends its writing and is reported; the run goes on).
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ import time
 from pathlib import Path
 
 from rasidctl.recording import RecordingError
+from rasidctl.runtime.framelog import RecordEncoder, header
 from rasidctl.safe_files import create_exclusive
 
 HEADER = (
@@ -65,8 +71,55 @@ _STOP = object()
 _repr = float.__repr__
 
 
+class _FrameSink:
+    """The frame log's file: records encoded into a buffer, written in whole records."""
+
+    def __init__(self, path: Path, fd: int, meta: dict) -> None:
+        self.path = path
+        self.fd = fd
+        self.buffer = bytearray(header(meta))
+        self.encode = RecordEncoder().encode
+        self.queued = 0  # records handed to the writer (tick thread)
+        self.records = 0  # records in the file
+        self.buffered = 0
+        self.committed = 0
+        self.error: str | None = None
+
+    def flush(self) -> None:
+        data, self.buffer = bytes(self.buffer), bytearray()
+        records, self.buffered = self.buffered, 0
+        if self.error is not None or not data:
+            return
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self.fd, view):]
+            self.records += records
+            self.committed += len(data)
+        except OSError as exc:
+            self.error = f"frame log write failed after {self.records} records: {exc.strerror or exc}"
+            try:
+                os.ftruncate(self.fd, self.committed)
+            except OSError:
+                pass
+
+    def close(self) -> None:
+        self.flush()
+        try:
+            os.close(self.fd)
+        except OSError as exc:
+            if self.error is None:
+                self.error = f"frame log not closed: {exc.strerror or exc}"
+
+    def report(self) -> dict:
+        out = {"path": str(self.path), "records": self.records, "lost_records": self.queued - self.records}
+        if self.error:
+            out["error"] = self.error
+        return out
+
+
 class Recorder:
-    """Writes telemetry rows from a background thread.
+    """Writes telemetry rows (and the frame log's records) from a background thread.
 
     Parameters
     ----------
@@ -75,6 +128,10 @@ class Recorder:
     fd : int, optional
         An already created, empty file for ``path`` (a claimed
         ``--record-dir`` name); by default ``path`` is created here.
+    frames : tuple, optional
+        ``(path, fd or None, meta)``: also write the frame log ``path``
+        (:mod:`rasidctl.runtime.framelog`) with the metadata ``meta``;
+        ``fd`` as for the CSV.
 
     Raises
     ------
@@ -82,9 +139,19 @@ class Recorder:
         (exit 2) The file cannot be created; nothing has moved yet.
     """
 
-    def __init__(self, path: str | Path, fd: int | None = None) -> None:
+    def __init__(self, path: str | Path, fd: int | None = None, frames: tuple | None = None) -> None:
         self.path = Path(path)
         self._fd = create_exclusive(self.path) if fd is None else fd
+        self.frames: _FrameSink | None = None
+        if frames is not None:
+            frames_path, frames_fd, meta = frames
+            frames_path = Path(frames_path)
+            try:
+                fd2 = create_exclusive(frames_path) if frames_fd is None else frames_fd
+            except BaseException:
+                os.close(self._fd)
+                raise
+            self.frames = _FrameSink(frames_path, fd2, meta)
         # rows are formatted into memory and written in whole lines (os.write),
         # so a SIGKILL never leaves half a row behind
         self._buffer = io.StringIO()
@@ -112,27 +179,49 @@ class Recorder:
         self.queued += 1
         self._put(row)
 
+    def put_frames(self, record: tuple) -> None:
+        """Queue one frame-log record (``(kind, …)``, :class:`rasidctl.runtime.framelog.RecordEncoder`).
+
+        Never refused for backlog: a replay needs every input (the CSV rows
+        are dropped first), and the loop sends at most a few per tick.
+        """
+        self.frames.queued += 1
+        self._put(record)
+
     def _run(self) -> None:
         get, write = self._queue.get, self._writer.writerow
         next_flush = time.monotonic() + FLUSH_INTERVAL
         while True:
             try:
-                row = get(timeout=max(next_flush - time.monotonic(), 0.0) if self._buffered else None)
+                row = get(timeout=max(next_flush - time.monotonic(), 0.0) if self._pending() else None)
             except queue.Empty:
                 row = None
             if row is _STOP:
                 break
             if row is not None:
-                self.taken += 1
-                if self.error is None:
-                    write([f"{row[0]:.6f}", row[1]] + [_repr(v) if isinstance(v, float) else v for v in row[2:]])
-                    self._buffered += 1
-            if self._buffered and (time.monotonic() >= next_flush or self._buffer.tell() >= FLUSH_BYTES):
+                if type(row[0]) is str:  # a frame-log record
+                    sink = self.frames
+                    if sink.error is None:
+                        sink.buffer += sink.encode(row)
+                        sink.buffered += 1
+                else:
+                    self.taken += 1
+                    if self.error is None:
+                        write([f"{row[0]:.6f}", row[1]] + [_repr(v) if isinstance(v, float) else v for v in row[2:]])
+                        self._buffered += 1
+            if self._pending() and (time.monotonic() >= next_flush or self._buffer.tell() >= FLUSH_BYTES
+                                    or (self.frames is not None and len(self.frames.buffer) >= FLUSH_BYTES)):
                 self._flush()
                 next_flush = time.monotonic() + FLUSH_INTERVAL
 
+    def _pending(self) -> int:
+        """Rows or records formatted but not yet written."""
+        return self._buffered or (self.frames is not None and self.frames.buffered)
+
     def _flush(self) -> None:
         """Write the formatted rows, whole lines only; a failure ends the writing."""
+        if self.frames is not None:
+            self.frames.flush()
         data = self._buffer.getvalue().encode("utf-8")
         self._buffer.seek(0)
         self._buffer.truncate()
@@ -164,6 +253,8 @@ class Recorder:
                 self.error = self.error or f"telemetry writer did not finish within 30 s after {self.rows} rows"
                 return
         self._flush()
+        if self.frames is not None:
+            self.frames.close()
         try:
             os.close(self._fd)
         except OSError as exc:
@@ -182,6 +273,8 @@ class Recorder:
             out["dropped_backlog"] = self.dropped
         if self.error:
             out["error"] = self.error
+        if self.frames is not None:
+            out["frame_log"] = self.frames.report()
         return out
 
 

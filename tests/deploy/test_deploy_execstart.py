@@ -18,6 +18,7 @@ import os
 import socket
 import stat
 import subprocess
+import threading
 import sys
 import time
 from pathlib import Path
@@ -78,14 +79,29 @@ def test_the_units_exec_start_runs_the_example_config_to_completion_in_its_sandb
     if sandboxed:
         command = [sys.executable, str(HERE / "unit_exec.py"), str(UNIT), str(layout["state"]), "--", *command]
     env = {**os.environ, "NOTIFY_SOCKET": notify_path, "WATCHDOG_USEC": "2000000"}
-    proc = subprocess.run(command, env=env, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
-    received = []
+    # read the socket while the unit runs, as systemd does: a datagram socket
+    # queues only net.unix.max_dgram_qlen (10) messages, and a sender finding
+    # it full loses the message (the final BARRIER=1 first)
+    received: list = []
+    done = threading.Event()
+
+    def listen() -> None:
+        while not done.is_set():
+            try:
+                received.append(notify.recv(4096).decode())
+            except TimeoutError:
+                pass
+
+    listener = threading.Thread(target=listen, daemon=True)
+    listener.start()
     try:
-        while True:
-            received.append(notify.recv(4096).decode())
-    except TimeoutError:
-        pass
-    notify.close()
+        proc = subprocess.run(command, env=env, capture_output=True, text=True, timeout=180,
+                              stdin=subprocess.DEVNULL)
+    finally:
+        time.sleep(0.2)  # the last datagrams
+        done.set()
+        listener.join(5)
+        notify.close()
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads(proc.stdout)  # --json: one object, into the journal
     assert summary["exit_reason"] == "trajectory complete"

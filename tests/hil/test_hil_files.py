@@ -66,11 +66,25 @@ def test_record_dir_gives_two_runs_in_one_second_two_new_names(tmp_path):
 
     first = claim_run_files(tmp_path, "20261215T000000Z")
     second = claim_run_files(tmp_path, "20261215T000000Z")
-    for _, csv_fd, _, json_fd in (first, second):
-        os.close(csv_fd)
-        os.close(json_fd)
-    assert first[0].name == "run-20261215T000000Z.csv" and second[0].name == "run-20261215T000000Z-1.csv"
-    assert second[2].name == "run-20261215T000000Z-1.json"
+    for _, fd in first + second:
+        os.close(fd)
+    assert [p.name for p, _ in first] == ["run-20261215T000000Z.csv", "run-20261215T000000Z.json",
+                                         "run-20261215T000000Z.frames"]
+    assert [p.name for p, _ in second] == ["run-20261215T000000Z-1.csv", "run-20261215T000000Z-1.json",
+                                          "run-20261215T000000Z-1.frames"]
+
+
+def test_record_dir_skips_a_name_whose_frame_log_exists_and_leaves_no_partial_claim(tmp_path):
+    from rasidctl.safe_files import claim_run_files
+
+    (tmp_path / "run-20261215T000000Z.frames").write_bytes(b"planted")
+    claimed = claim_run_files(tmp_path, "20261215T000000Z")
+    for _, fd in claimed:
+        os.close(fd)
+    assert claimed[0][0].name == "run-20261215T000000Z-1.csv"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "run-20261215T000000Z-1.csv", "run-20261215T000000Z-1.frames", "run-20261215T000000Z-1.json",
+        "run-20261215T000000Z.frames"]
 
 
 _WRITER = textwrap.dedent("""
