@@ -71,6 +71,23 @@ _STOP = object()
 _repr = float.__repr__
 
 
+def write_whole(fd: int, data: bytes, committed: int) -> str | None:
+    """Write all of ``data`` at the end of ``fd`` (whose first ``committed`` bytes are
+    whole records); on a failure (ENOSPC, EIO, EFBIG: a file size limit, EPIPE) cut the
+    file back to ``committed`` and return why, else ``None``."""
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        return None
+    except OSError as exc:
+        try:  # a partial write: cut back to the end of the last complete write (a record boundary)
+            os.ftruncate(fd, committed)
+        except OSError:
+            pass
+        return exc.strerror or str(exc)
+
+
 class _FrameSink:
     """The frame log's file: records encoded into a buffer, written in whole records."""
 
@@ -90,18 +107,12 @@ class _FrameSink:
         records, self.buffered = self.buffered, 0
         if self.error is not None or not data:
             return
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(self.fd, view):]
-            self.records += records
-            self.committed += len(data)
-        except OSError as exc:
-            self.error = f"frame log write failed after {self.records} records: {exc.strerror or exc}"
-            try:
-                os.ftruncate(self.fd, self.committed)
-            except OSError:
-                pass
+        failed = write_whole(self.fd, data, self.committed)
+        if failed:
+            self.error = f"frame log write failed after {self.records} records: {failed}"
+            return
+        self.records += records
+        self.committed += len(data)
 
     def close(self) -> None:
         self.flush()
@@ -228,18 +239,12 @@ class Recorder:
         rows, self._buffered = self._buffered, 0
         if self.error is not None or not data:
             return
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(self._fd, view):]
-            self.rows += rows
-            self._committed += len(data)
-        except OSError as exc:  # ENOSPC, EIO, EFBIG (a file size limit), EPIPE
-            self.error = f"telemetry write failed after {self.rows} rows: {exc.strerror or exc}"
-            try:  # a partial write: cut back to the end of the last complete write (a row boundary)
-                os.ftruncate(self._fd, self._committed)
-            except OSError:
-                pass
+        failed = write_whole(self._fd, data, self._committed)
+        if failed:
+            self.error = f"telemetry write failed after {self.rows} rows: {failed}"
+            return
+        self.rows += rows
+        self._committed += len(data)
 
     def close(self) -> None:
         """Drain, write and close; never raises; safe to call twice."""

@@ -13,8 +13,10 @@ import time
 
 import numpy as np
 import pytest
+from replaying import assert_replays_exactly, run_replay
 
 from rasidctl.errors import ExitCode
+from rasidctl.runtime.framelog import FrameLogReader
 from rasidctl.recording import read_csv
 
 LOCKSTEP = ("--clock", "lockstep")
@@ -144,6 +146,13 @@ def test_sigterm_mid_move_stops_in_a_controlled_way_and_exits_0(tmp_path):
     assert scores["max_tip_error_mm"] == summary["max_tip_error_mm"] and scores["tip_mse_mm2"] == summary["tip_mse_mm2"]
     assert not np.any(data["scored"][stopping] == 1)  # the stop itself is not scored as tracking
     assert abs(data["v1"][~np.isnan(data["v1"])][-1]) < 0.05
+    # its frame log replays exactly, through the stop the signal asked for
+    code, result, err = run_replay(record)
+    assert code == 0, err[-2000:]
+    assert_replays_exactly(result, summary)
+    assert result["exit_reason"] == "stopped by SIGTERM"
+    with FrameLogReader(record.with_suffix(".frames")) as log:
+        assert sum(kind == "Q" for kind, _ in log.records()) == 1
 
 
 # ---------------------------------------------------------------- bad starts

@@ -7,15 +7,13 @@ setpoint with the one the run sent.
 
 from __future__ import annotations
 
-import json
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
-from rasidctl.runtime.framelog import FrameLogReader
+from replaying import assert_replays_exactly as assert_exact
+from replaying import run_replay
 
 
 def replay(*args, timeout=120):
@@ -25,19 +23,9 @@ def replay(*args, timeout=120):
 
 
 def replay_json(*args):
-    code, out, err = replay(*args, "--json")
-    assert out.strip().startswith("{"), err[-2000:]
-    return code, json.loads(out)
-
-
-def assert_exact(result: dict, summary: dict) -> None:
-    assert result["open_loop"] is False
-    assert result["setpoints_differing"] == 0 and result["max_setpoint_diff_um"] == 0.0
-    assert result["extra_writes"] == 0 and result["missing_writes"] == 0
-    assert result["ticks"] == summary["ticks"]
-    # every write of the run was compared: at least each tick's closed-loop setpoint (and
-    # the bridge's while not stopping)
-    assert result["setpoints_compared"] >= summary["ticks"] - 10
+    code, result, err = run_replay(*args)
+    assert result is not None, err[-2000:]
+    return code, result
 
 
 @pytest.mark.parametrize("extra", [(), ("--controller", "pd"), ("--sim-profile", "realistic", "--controller", "lqr")],
@@ -75,30 +63,6 @@ def test_a_realtime_run_with_bursts_replays_exactly(daemon, tmp_path):
     code_r, result = replay_json(record)
     assert code_r == 0
     assert result["setpoints_differing"] == 0 and result["missing_writes"] == 0 and result["extra_writes"] == 0
-
-
-def test_a_sigterm_stop_replays_exactly_through_the_controlled_stop(tmp_path):
-    record = tmp_path / "run.csv"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rasidctl", "run", "--json", "--clock", "lockstep", "--cycles", "3",
-         "--record", str(record)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        time.sleep(0.2)
-        if record.exists() and len(record.read_text().splitlines()) > 900:
-            break
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err[-2000:]
-    summary = json.loads(out)
-    code, result = replay_json(record)
-    assert code == 0
-    assert_exact(result, summary)
-    assert result["exit_reason"] == "stopped by SIGTERM"
-    with FrameLogReader(tmp_path / "run.frames") as log:
-        assert sum(kind == "Q" for kind, _ in log.records()) == 1
 
 
 def test_record_dir_writes_the_frame_log_beside_csv_and_summary(daemon, tmp_path):
