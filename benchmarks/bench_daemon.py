@@ -2,10 +2,11 @@
 """``rasidctl run`` (the 1 kHz controller daemon): tick cost, reply latency, missed ticks.
 
 1. **Tick compute cost** -- the pure per-tick work of
-   :class:`rasidctl.runtime.loop.ControlLoop` for one SENSOR frame,
-   ``_fuse_sensor`` + ``_control`` (estimator step, PD-loop prediction over
-   the loop delay, control law, Eq. 13, SETPOINT build + encode + "send"),
-   in-process, no I/O.  The SENSOR/CAMERA/STATUS frames are model-consistent:
+   :class:`rasidctl.runtime.loop.ControlLoop` for one read's frames, through
+   its public entry ``ControlLoop.on_frames`` (the checks of each frame, the
+   tick pipeline :class:`rasidctl.pipeline.TickPipeline`: estimator step,
+   PD-loop prediction over the loop delay, control law, Eq. 13; SETPOINT
+   build + encode + "send"; the monitors), in-process, no I/O.  The SENSOR/CAMERA/STATUS frames are model-consistent:
    they come from the emulator's own pure drive (:class:`sim_device.drive.Drive`,
    true plant, 10 kHz PD, sensor noise) in closed loop with the loop's
    setpoints (zero transport latency), framed and decoded with
@@ -88,7 +89,6 @@ from firmware_protocol import (
     FrameEncoder,
     Sensor,
     Setpoint,
-    Status,
     make_hello,
 )
 
@@ -182,7 +182,7 @@ def bench_compute(args) -> str:
     control = _control_loop(config, args.controller, cycles, units, link)
     writer = FrameWriter()
     decoder = FrameDecoder(direction=Direction.DRIVE_TO_HOST)
-    stream: list = []  # per tick: (sensor, [camera frames])
+    stream: list = []  # per tick: (sensor, the tick's frames as decoded, whether one is a CAMERA)
     sent_closed_loop: list = []  # every SETPOINT of pass 1, to check the replay does the same work
     full: list = []
     camera_cost: list = []
@@ -199,15 +199,9 @@ def bench_compute(args) -> str:
             drive.tick(out)
             data = b"".join([writer.encode(cls, values) for cls, values in out])
             out.clear()
-            sensor, cameras = None, []
-            for frame in decoder.feed(data):
-                m = frame.message
-                if type(m) is Sensor:
-                    sensor = m
-                elif type(m) is Camera:
-                    cameras.append(m)
-                elif type(m) is Status:
-                    control.last_status = m
+            frames = decoder.feed(data)
+            sensor = next((f.message for f in frames if type(f.message) is Sensor), None)
+            camera = any(type(f.message) is Camera for f in frames)
             if sensor is None:
                 continue
             if not control.started:
@@ -216,16 +210,10 @@ def bench_compute(args) -> str:
                 control.start(sensor)
             t_rx = time.monotonic()
             t0 = clock()
-            control._fuse_sensor(sensor, t_rx)
-            control._control(sensor, t_rx)
+            control.on_frames(frames, t_rx)
             t1 = clock()
-            for c in cameras:
-                control._camera(c)
-            t2 = clock()
-            full.append((t1 - t0) / 1e3)
-            if cameras:
-                camera_cost.append((t2 - t1) / 1e3)
-            stream.append((sensor, cameras))
+            (camera_cost if camera else full).append((t1 - t0) / 1e3)
+            stream.append((sensor, frames, camera))
             phases[control.phase.value] = phases.get(control.phase.value, 0) + 1
             if len(stream) % 1000 == 0:  # the daemon's once-a-second stats + gen-0 collection
                 control.take_stats()
@@ -246,20 +234,18 @@ def bench_compute(args) -> str:
     control_warm = _control_loop(config, args.controller, cycles, units, link_warm)
     control_warm.start(stream[0][0])
     warm: list = []
+    warm_camera: list = []
     sent_warm: list = []
     gc.collect()
     gc.freeze()
     gc.disable()
     try:
-        for i, (sensor, cameras) in enumerate(stream):
+        for i, (sensor, frames, camera) in enumerate(stream):
             t_rx = time.monotonic()
             t0 = clock()
-            control_warm._fuse_sensor(sensor, t_rx)
-            control_warm._control(sensor, t_rx)
+            control_warm.on_frames(frames, t_rx)
             t1 = clock()
-            warm.append((t1 - t0) / 1e3)
-            for c in cameras:
-                control_warm._camera(c)
+            (warm_camera if camera else warm).append((t1 - t0) / 1e3)
             sent_warm.extend(link_warm.take())
             if i % 1000 == 999:
                 control_warm.take_stats()
@@ -275,9 +261,10 @@ def bench_compute(args) -> str:
     control2 = _control_loop(config, args.controller, cycles, units, link2)
     rec = {"reset": None, "step": [], "camera": [], "predict": [], "law": [], "setpoint": []}
     est2 = control2.estimator
+    pipe2 = control2.pipeline
     est_reset, est_step, est_cam = est2.reset, est2.step, est2.add_camera
-    pred = control2.predictor.predict
-    law_step = control2.controller.step
+    pred = pipe2.predictor.predict
+    law_step = pipe2.controller.step
     tick_index = [0]
 
     def rec_reset(*a, **kw):
@@ -292,9 +279,9 @@ def bench_compute(args) -> str:
         rec["camera"].append((tick_index[0], a))
         return est_cam(*a)
 
-    def rec_predict(state, targets, r_prev):
-        rec["predict"].append((state, list(targets), r_prev))
-        return pred(state, targets, r_prev)
+    def rec_predict(state, targets, r_prev, disturbance=0.0):
+        rec["predict"].append((state, list(targets), r_prev, disturbance))
+        return pred(state, targets, r_prev, disturbance)
 
     def rec_law(*a):
         rec["law"].append(a)
@@ -305,16 +292,13 @@ def bench_compute(args) -> str:
         return len(values)
 
     est2.reset, est2.step, est2.add_camera = rec_reset, rec_step, rec_cam
-    control2.predictor.predict = rec_predict
-    control2.controller.step = rec_law
+    pipe2.predictor.predict = rec_predict
+    pipe2.controller.step = rec_law
     link2.send_values = rec_send
     control2.start(stream[0][0])
-    for i, (sensor, cameras) in enumerate(stream):
+    for i, (sensor, frames, camera) in enumerate(stream):
         tick_index[0] = i
-        control2._fuse_sensor(sensor, time.monotonic())
-        control2._control(sensor, time.monotonic())
-        for c in cameras:
-            control2._camera(c)
+        control2.on_frames(frames, time.monotonic())
         if i % 1000 == 999:
             control2.take_stats()
     cams_by_tick: dict = {}
@@ -332,12 +316,14 @@ def bench_compute(args) -> str:
     ctl3 = law3.controller
     encoder3 = FrameEncoder()
     model = est3.model
-    kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
+    n_states = model.phi.shape[0]  # 4, or 5 with the disturbance force (the default)
+    kf = KalmanFilter(dim_x=n_states, dim_z=2, dim_u=2)
     kf.F, kf.B, kf.Q = model.phi, np.column_stack([model.g0, model.g1]), model.q
-    kf.H = np.vstack([[1.0, 0, 0, 0], model.h_accel])
+    kf.H = np.vstack([np.eye(n_states)[0], model.h_accel])
     kf.R = np.diag([model.r_encoder, model.r_accel])
-    kf.x = np.array(rec["reset"][0][0], dtype=float)
-    kf.P = np.diag([1e-12, 1e-8, 1e-8, 1e-6])
+    x_start = list(rec["reset"][0][0])
+    kf.x = np.array(x_start + [0.0] * (n_states - len(x_start)), dtype=float)
+    kf.P = np.diag([1e-12, 1e-8, 1e-8, 1e-6, 25.0][:n_states])
     design = design_vsc(config)
     K = np.asarray(lqr_gain(design.discrete.Ad, design.discrete.Bd, np.diag(config.control.lqr_q),
                             config.control.lqr_r), dtype=float).ravel()
@@ -356,9 +342,9 @@ def bench_compute(args) -> str:
                 t0 = clock()
                 est3.add_camera(*ca)
                 cam_alone.append((clock() - t0) / 1e3)
-        for state, targets, r_prev in rec["predict"]:
+        for state, targets, r_prev, disturbance in rec["predict"]:
             t0 = clock()
-            predict_alone(state, targets, r_prev)
+            predict_alone(state, targets, r_prev, disturbance)
             pred_alone.append((clock() - t0) / 1e3)
         for la in rec["law"]:
             t0 = clock()
@@ -378,7 +364,7 @@ def bench_compute(args) -> str:
             t0 = clock()
             kf.predict(u=u_in)
             kf.update(z)
-            u = float(np.clip(f_ff - K @ (kf.x - r), -limit, limit))
+            u = float(np.clip(f_ff - K @ (kf.x[:4] - r), -limit, limit))
             t1 = clock()
             base.append((t1 - t0) / 1e3)
             base_u.append(u)
@@ -394,11 +380,12 @@ def bench_compute(args) -> str:
         rows.append([name, len(samples), fmt(pct(samples, 50)), fmt(pct(samples, 99)),
                      fmt(pct(samples, 99.9)), fmt(max(samples) if samples else None)])
 
-    row(f"**ControlLoop tick** `_fuse_sensor` + `_control` ({args.controller}, D = {D}), replayed back "
-        "to back (warm, as the baseline)", warm)
-    row("  the same ticks in the closed loop, the drive's simulation run on this core between ticks "
-        "(cold caches)", full)
-    row("  CAMERA frame: `ControlLoop._camera` (arrival ticks, extra)", camera_cost)
+    row(f"**ControlLoop tick** `ControlLoop.on_frames` of a read with one SENSOR frame ({args.controller}, "
+        f"D = {D}), replayed back to back (warm, as the baseline)", warm)
+    row("  the same, ticks whose read also holds a CAMERA frame (fused at its capture tick)", warm_camera)
+    row("  the ticks without a camera frame in the closed loop, the drive's simulation run on this core "
+        "between ticks (cold caches)", full)
+    row("  the closed loop's ticks with a camera frame", camera_cost)
     row("  estimator alone: `MultirateEstimator.step`", est_alone)
     row("  estimator alone: `add_camera` (arrival ticks, extra)", cam_alone)
     row(f"  PD-loop prediction alone: `PDPredictor.predict` over D = {D} ticks", pred_alone)
@@ -408,7 +395,7 @@ def bench_compute(args) -> str:
     parts = [pct(s, 50) for s in (est_alone, pred_alone, law_alone)] + [per_tick * pct(enc_alone, 50)]
     rest = pct(warm, 50) - sum(parts)
     rows.append(["  rest: units, targets, bridge, reference, monitors (p50 difference)", "", fmt(rest), "", "", ""])
-    row("baseline: filterpy `KalmanFilter` predict+update (4×2) + numpy dot-product law", base)
+    row(f"baseline: filterpy `KalmanFilter` predict+update ({n_states}×2) + numpy dot-product law", base)
 
     lines = [f"## 1. Tick compute cost (in-process, {len(full)} SENSOR ticks, no I/O) [µs]", ""]
     lines.append(table(["path", "samples", "p50", "p99", "p99.9", "max"], rows))

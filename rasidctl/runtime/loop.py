@@ -116,6 +116,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             self.bridge_ticks, run_start=self.settle_ticks,
         )
         self.reference = self.pipeline.reference
+        self._reference_at = self.pipeline.reference_at  # bound once: the tick and the monitors call it
         #: the PD target of every tick as scheduled with the drive (closed-loop or bridge)
         self.schedule = self.pipeline.schedule
         self._force_limit = config.actuator.force_limit
@@ -304,7 +305,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             if self.phase is _DONE:  # the stop ended (at rest, or abandoned): nothing more is sent
                 return
         else:
-            (x1d, x2d, v1d, v2d), f_ff = pipe.reference_at(k + D)
+            (x1d, x2d, v1d, v2d), f_ff = self._reference_at(k + D)
             x0 = self.x0
             ref = (x1d + x0, x2d + x0, v1d, v2d)
             u, r = pipe.command(state, ref, f_ff)
@@ -378,12 +379,6 @@ class ControlLoop(SensorIntake, SafetyMonitors):
                     self._set_phase(_HOLD)
             elif k >= self.run_start and phase is not _RUN:
                 self._set_phase(_RUN)
-
-    def _reference_at(self, tick: int) -> tuple:
-        """The reference row ``((x1d, x2d, v1d, v2d), F_ff)`` of ``tick``
-        (relative to the start position): the first row while settling, the
-        last one after the trajectory (:meth:`TickPipeline.reference_at`)."""
-        return self.pipeline.reference_at(tick)
 
     def reference_of(self, raw: int):
         """What the run's reference says of device tick ``raw`` (after the run: for
