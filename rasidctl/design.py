@@ -108,15 +108,29 @@ def discretise(ss: StateSpace, dt: float, method: str) -> DiscreteModel:
     if not dt > 0.0:
         raise DesignError(f"sample period must be > 0 s, got {dt!r}")
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), dt, method=method)
-    gamma2 = None
-    if method == "foh":
-        n, m = ss.B.shape
-        block = np.zeros((n + 2 * m, n + 2 * m))
-        block[:n, :n] = ss.A * dt
-        block[:n, n : n + m] = ss.B * dt
-        block[n : n + m, n + m :] = np.eye(m)
-        gamma2 = scipy.linalg.expm(block)[:n, n + m :]
+    gamma2 = foh_blocks(ss.A, ss.B, dt)[2] if method == "foh" else None
     return DiscreteModel(Ad=Ad, Bd=Bd, Cd=Cd, Dd=Dd, dt=dt, method=method, gamma2=gamma2)
+
+
+def foh_blocks(A: np.ndarray, B: np.ndarray, dt: float) -> tuple:
+    """``(Φ, Γ1, Γ2)`` of the first-order hold at period ``dt`` [s], from one matrix
+    exponential (Van Loan)::
+
+        expm([[A dt, B dt, 0], [0, 0, I], [0, 0, 0]]) = [[Φ, Γ1, Γ2], [0, I, I], [0, 0, I]]
+
+    ``Φ = e^{A dt}``, ``Γ1 = ∫₀^dt e^{A s} ds B`` (the ZOH input matrix) and
+    ``Γ2 = ∫₀^dt e^{A s} (dt − s)/dt ds B``: with ``F`` linear between ticks,
+    ``x(k+1) = Φ x(k) + (Γ1 − Γ2) F(k) + Γ2 F(k+1)``. The design's ``Γ2``
+    (the FOH state of :class:`DiscreteModel`) and the estimator's model
+    (:func:`rasidctl.estimator.model.filter_model`) both come from here.
+    """
+    n, m = B.shape
+    block = np.zeros((n + 2 * m, n + 2 * m))
+    block[:n, :n] = A * dt
+    block[:n, n : n + m] = B * dt
+    block[n : n + m, n + m :] = np.eye(m)
+    expm = scipy.linalg.expm(block)
+    return expm[:n, :n], expm[:n, n : n + m], expm[:n, n + m :]
 
 
 def zoh(ss: StateSpace, period: float) -> tuple[np.ndarray, np.ndarray]:

@@ -41,9 +41,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from rasidctl.config import EstimatorParams, PlantParams
+from rasidctl.design import foh_blocks
 from rasidctl.model import coefficients, pendulum_state_space
 
 
@@ -90,14 +90,8 @@ def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams) -> F
     """Build the filter model for plant parameters ``plant`` at period ``dt`` [s]."""
     ss = pendulum_state_space(plant)
     n = 4
-    block = np.zeros((n + 2, n + 2))
-    block[:n, :n] = ss.A * dt
-    block[:n, n] = ss.B[:, 0] * dt
-    block[n, n + 1] = 1.0
-    expm = scipy.linalg.expm(block)
-    phi = expm[:n, :n]
-    gamma1 = expm[:n, n]
-    gamma2 = expm[:n, n + 1]
+    phi, gamma1, gamma2 = foh_blocks(ss.A, ss.B[:, :1], dt)  # the force input alone
+    gamma1, gamma2 = gamma1[:, 0], gamma2[:, 0]
     sigma = estimator.input_noise
     r_e, r_a, r_c = estimator.measurement_variances
     e = coefficients(plant).e

@@ -10,8 +10,8 @@ loop makes of the setpoints already scheduled::
 This is linear in ``w = [x1, x2, ẋ1, ẋ2, x1_prev, r(i−1), r(i)]`` (no
 saturation), so one tick of the drive is one exact affine map
 ``z(i+1) = M w`` with ``z = [x, x1_prev]`` — computed once by feeding unit
-vectors through the sub-steps (as :class:`rasidctl.sim.plants.SetpointInterpolatingPD`
-does for the simulation).  Predicting ``D`` ticks is ``D`` 5×7 products.
+vectors through the sub-steps (:func:`rasidctl.drive_pd.lifted_tick`, the
+lift the simulation's :class:`rasidctl.sim.plants.SetpointInterpolatingPD` uses).  Predicting ``D`` ticks is ``D`` 5×7 products.
 
 Measured in simulation (level 3, the drive's PD loop, a 3 ms transport
 delay): predicting with the commanded forces instead leaves a prediction
@@ -27,6 +27,7 @@ import numpy as np
 
 from rasidctl.config import PDGains, PlantParams
 from rasidctl.design import zoh
+from rasidctl.drive_pd import lifted_tick
 from rasidctl.model import pendulum_state_space
 
 
@@ -50,19 +51,7 @@ class PDPredictor:
         self.fine_period = period / substeps
         phi, gamma = zoh(ss, self.fine_period)
         kp, kd = pd.kp, pd.kd / self.fine_period
-        columns = []
-        for i in range(7):
-            w = np.zeros(7)
-            w[i] = 1.0
-            x, x1_prev, r_prev, r = w[:4].copy(), w[4], w[5], w[6]
-            r_last = r_prev
-            for j in range(1, substeps + 1):
-                r_j = r_prev + (r - r_prev) * j / substeps
-                force = kp * (r_j - x[0]) + kd * (r_j - r_last - x[0] + x1_prev)
-                r_last, x1_prev = r_j, x[0]
-                x = phi @ x + gamma * force
-            columns.append(np.append(x, x1_prev))
-        M = np.array(columns).T  # 5 x 7
+        M, _ = lifted_tick(phi, gamma, kp, kd, substeps)  # 5 x 7
         self._rows = tuple(tuple(float(v) for v in row) for row in M)
         self._horizons: dict = {}
         # the response to a unit disturbance force on the base over one tick (all else 0)

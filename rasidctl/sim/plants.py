@@ -25,6 +25,7 @@ import numpy as np
 
 from rasidctl.config import PDGains
 from rasidctl.design import zoh
+from rasidctl.drive_pd import lifted_tick
 from rasidctl.model import StateSpace
 
 
@@ -225,16 +226,8 @@ class SetpointInterpolatingPD:
         return self.state
 
     def _lift(self) -> None:
-        # w = [x1, x2, v1, v2, x1_prev_fine, r_prev, r]: next z = M w, forces = F w.
-        columns_state, columns_force = [], []
-        for i in range(7):
-            w = np.zeros(7)
-            w[i] = 1.0
-            x, x1_prev, forces = self._substeps(w[:4].copy(), w[4], w[5], w[6], clamp=False)
-            columns_state.append(np.append(x, x1_prev))
-            columns_force.append(forces)
-        self._m = np.array(columns_state).T  # 5 x 7
-        self._f = np.array(columns_force).T  # N x 7
+        # w = [x1, x2, v1, v2, x1_prev_fine, r_prev, r]: next z = M w, forces = F w
+        self._m, self._f = lifted_tick(self.phi, self.gamma, self.kp, self.kd, self.substeps)
 
     def advance(self, u: float, r: float) -> tuple:
         """Lifted map; falls back to the sub-steps in a tick that saturates.
