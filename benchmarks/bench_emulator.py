@@ -57,9 +57,9 @@ from sim_device.truth import _FMT
 from firmware_protocol import Hello
 
 
-def pct(values: list[float], q: float) -> float:
-    s = sorted(values)
-    return s[min(len(s) - 1, int(q / 100.0 * len(s)))]
+from rasidctl.percentiles import percentile  # noqa: E402
+
+pct = percentile  # rasidctl.percentiles: nearest rank
 
 
 def stats_row(name: str, ns: list[int]) -> str:

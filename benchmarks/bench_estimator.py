@@ -24,6 +24,7 @@ from filterpy.kalman import KalmanFilter
 
 from rasidctl.config import load_config
 from rasidctl.estimator import build_estimator
+from rasidctl.percentiles import percentile  # nearest rank, as every table of rasidctl
 
 DELAY = 25
 
@@ -33,7 +34,7 @@ def is_capture(k: int) -> bool:
 
 
 def percentiles(samples):
-    return np.percentile(samples, 50), np.percentile(samples, 99)
+    return percentile(samples, 50), percentile(samples, 99)
 
 
 #: The paper's filter: Table 2's variances, four states (``tuned.vsc-paper``).
@@ -117,8 +118,8 @@ def main() -> None:
         result = bench(est, n, np.random.default_rng(0))
         (on, oc), (rn, rc), (bn, bc) = result["ours"], result["replay"], result["base"]
         ours_all, base_all = on + oc, bn + bc
-        ratio50 = np.percentile(ours_all, 50) / np.percentile(base_all, 50)
-        ratio99 = np.percentile(ours_all, 99) / np.percentile(base_all, 99)
+        ratio50 = percentile(ours_all, 50) / percentile(base_all, 50)
+        ratio99 = percentile(ours_all, 99) / percentile(base_all, 99)
         for name, normal, camera, ratio in (
             (f"{label}: MultirateEstimator (delayed camera)", on, oc, f"{ratio50:.2f}×, {ratio99:.2f}×"),
             (f"{label}: captures not predicted ({result['replays_forced']} replays)", rn, rc, ""),
@@ -126,7 +127,7 @@ def main() -> None:
         ):
             (n50, n99), (c50, c99) = percentiles(normal), percentiles(camera)
             every = normal + camera
-            print(f"| {name} | {n50:.1f} | {n99:.1f} | {c50:.1f} | {c99:.1f} | {np.percentile(every, 99):.1f} | {ratio} |")
+            print(f"| {name} | {n50:.1f} | {n99:.1f} | {c50:.1f} | {c99:.1f} | {percentile(every, 99):.1f} | {ratio} |")
         stats = result["stats"]
         notes.append(f"{label}: {n} ticks, {len(oc)} camera arrivals; replays {stats['replays']}, fused in O(1) "
                      f"{stats['camera_fused']}, 1 kHz outliers {stats['encoder_outliers'] + stats['accel_outliers']}")

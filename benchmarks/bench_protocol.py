@@ -110,9 +110,9 @@ def _latency(n: int) -> dict[str, list[float]]:
     return out
 
 
-def _pct(xs: list[float], q: float) -> float:
-    return statistics.quantiles(xs, n=1000, method="inclusive")[int(q * 10) - 1] \
-        if q < 100 else max(xs)
+from rasidctl.percentiles import percentile  # noqa: E402
+
+_pct = percentile  # rasidctl.percentiles: nearest rank
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -42,6 +42,7 @@ from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ru
 from rasidctl import trajectory
 from rasidctl.config import load_config
 from rasidctl.stopping import plan_stop, stop_distance, stop_extent
+from rasidctl.percentiles import percentile  # nearest rank, as every table of rasidctl
 
 CLOCK = time.perf_counter_ns
 
@@ -142,14 +143,14 @@ def main() -> None:
     print()
     print("| method | p50 [µs] | p99 [µs] | max [µs] | p50 / ours |")
     print("|---|---:|---:|---:|---:|")
-    base = np.percentile(rows[0][1], 50)
+    base = percentile(rows[0][1], 50)
     for name, samples in rows:
-        p50, p99 = np.percentile(samples, [50, 99])
+        p50, p99 = percentile(samples, 50), percentile(samples, 99)
         print(f"| {name} | {p50:.1f} | {p99:.1f} | {samples.max():.1f} | {p50 / base:.2f}× |")
-    ratio = np.percentile(rows[3][1], 50) / base
+    ratio = percentile(rows[3][1], 50) / base
     print()
     print(f"ruckig offline / ours (plan + {n_ticks} ticks, p50): {ratio:.1f}×; "
-          f"plan alone: {np.percentile(rows[5][1], 50) / np.percentile(rows[2][1], 50):.1f}×")
+          f"plan alone: {percentile(rows[5][1], 50) / percentile(rows[2][1], 50):.1f}×")
 
     # ------------------------------------------------------ vectorised check
     rng = np.random.default_rng(13)

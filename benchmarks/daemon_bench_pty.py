@@ -45,12 +45,9 @@ CHILDREN: list = []  # subprocesses to clean up on any exit
 # ----------------------------------------------------------------------------- helpers
 
 
-def pct(values, q: float) -> float:
-    """Percentile ``q`` (0..100) by nearest rank on a sorted copy; nan if empty."""
-    if not values:
-        return math.nan
-    s = sorted(values)
-    return s[min(len(s) - 1, max(0, math.ceil(q / 100.0 * len(s)) - 1))]
+from rasidctl.percentiles import percentile  # noqa: E402
+
+pct = percentile  # rasidctl.percentiles: nearest rank
 
 
 def fmt(v, digits: int = 1) -> str:

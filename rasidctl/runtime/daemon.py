@@ -27,13 +27,13 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-from rasidctl.errors import ExitCode
 from rasidctl.config import Config
-from rasidctl.errors import DesignError, InputError, RasidctlError
+from rasidctl.errors import DesignError, ExitCode, InputError, RasidctlError
 from rasidctl.estimator import build_estimator
 from rasidctl.laws import Law
 from rasidctl.logs import get_logger
 from rasidctl.motion_check import MotionError, check_motion
+from rasidctl.percentiles import percentile
 from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.link import SerialLink
@@ -84,13 +84,6 @@ class RunOptions:
 class RunResult:
     code: int
     summary: dict
-
-
-def _percentile(values, q):
-    if not values:
-        return float("nan")
-    ordered = sorted(values)
-    return ordered[min(int(q * len(ordered)), len(ordered) - 1)]
 
 
 async def _run(options: RunOptions) -> RunResult:
@@ -310,8 +303,8 @@ async def _run(options: RunOptions) -> RunResult:
             sensor_gaps=control.missed_ticks,
             skipped_frames=control.skipped_frames,
             delay_ticks=control.delay,
-            reply_latency_us_p50=round(_percentile(latencies, 0.5), 1),
-            reply_latency_us_p99=round(_percentile(latencies, 0.99), 1),
+            reply_latency_us_p50=round(percentile(latencies, 50), 1),
+            reply_latency_us_p99=round(percentile(latencies, 99), 1),
             peak_force_N=round(control.max_abs_force, 3),
             force_limit_ticks=control.force_limit_ticks,
             cmd_saturated_ticks=control.controller.saturated_ticks,

@@ -13,6 +13,7 @@ import math
 import time
 
 from rasidctl.errors import ExitCode
+from rasidctl.percentiles import percentile_sorted
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.phases import RUN, Phase
 
@@ -137,9 +138,6 @@ class SafetyMonitors:
         self.latency_all.extend(lat)
         self.latencies_us = []
 
-        def pct(values, q):
-            return values[min(int(q * len(values)), len(values) - 1)] if values else float("nan")
-
         x = self.estimator.state if self.started else (math.nan,) * 4
         stats = {
             "phase": self.phase.value,
@@ -150,8 +148,8 @@ class SafetyMonitors:
             "measured_delay_ticks": self.measured_delay,
             "drive_missed_setpoints": self.setpoints_missed,
             "host_freezes": self.host_freezes,
-            "reply_latency_us_p50": round(pct(lat, 0.5), 1),
-            "reply_latency_us_p99": round(pct(lat, 0.99), 1),
+            "reply_latency_us_p50": round(percentile_sorted(lat, 50), 1),
+            "reply_latency_us_p99": round(percentile_sorted(lat, 99), 1),
             "x2_mm": round(1e3 * (x[1] - self.x0), 4) if self.started else None,
         }
         link = self.link.stats()
