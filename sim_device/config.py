@@ -14,10 +14,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
-# The one module of rasidctl that sim_device imports (until issue 15 merges
-# the two configuration engines): the bounded YAML reader, which knows no
-# physics and imports nothing of rasidctl beyond rasidctl.errors.
-from rasidctl import config_yaml
+# the bounded YAML reader rasidctl uses too (no physics, no project imports):
+# both read a document the same way
+import yamlconf
 
 from .errors import ConfigError, cut, quote
 from .faults import FaultSpec, parse_fault
@@ -283,20 +282,20 @@ TRUE_PARAMS = PlantParams.names()
 
 
 def _read_yaml(path: Path, source: str) -> Any:
-    """The file as a mapping, read by :mod:`rasidctl.config_yaml` (as rasidctl
+    """The file as a mapping, read by :mod:`yamlconf` (as rasidctl
     reads its own): a regular file of at most 256 KiB, bounded depth, aliases
     and scalars, duplicate keys refused, ``1e4`` a float; one-line errors."""
     try:
-        text = config_yaml.read_text(path, config_yaml.MAX_CONFIG_BYTES, "a YAML file")
-    except config_yaml.FileRefused as exc:
+        text = yamlconf.read_text(path, yamlconf.MAX_CONFIG_BYTES, "a YAML file")
+    except yamlconf.FileRefused as exc:
         raise ConfigError(f"{source}: cannot read: {exc.problem}") from None
     try:
-        return config_yaml.parse_yaml(text, source)
-    except config_yaml.ConfigError as exc:
+        return yamlconf.parse_yaml(text, source)
+    except yamlconf.DocumentError as exc:
         raise ConfigError(f"{source}: {exc.problem}") from None
 
 
-_got = config_yaml.brief  # a value quoted in a message: at most ~80 characters
+_got = yamlconf.brief  # a value quoted in a message: at most ~80 characters
 
 
 def _merge(base: dict, data: Any, source: str) -> None:
@@ -325,14 +324,14 @@ def _merge(base: dict, data: Any, source: str) -> None:
             for sub, v in value.items():
                 check = SCHEMA[key].get(sub)
                 if check is None:
-                    raise ConfigError(f"{source}: {key}.{config_yaml.shorten(str(sub), 100)}: unknown key (known: "
+                    raise ConfigError(f"{source}: {key}.{yamlconf.shorten(str(sub), 100)}: unknown key (known: "
                                       + ", ".join(SCHEMA[key]) + ")")
                 try:
                     base[key][sub] = check(v)
                 except _Bad as bad:
                     raise ConfigError(f"{source}: {key}.{sub}: expected {bad}, got {_got(v)}") from None
         else:
-            raise ConfigError(f"{source}: {config_yaml.shorten(str(key), 100)}: unknown key (known: "
+            raise ConfigError(f"{source}: {yamlconf.shorten(str(key), 100)}: unknown key (known: "
                               + ", ".join(list(SCHEMA) + list(TOP)) + ")")
 
 
@@ -373,12 +372,12 @@ def parse_true(items: list[str] | tuple[str, ...]) -> dict[str, float]:
         if not eq:
             raise ConfigError(f"--true {shown}: expected name=value")
         if name not in TRUE_PARAMS:
-            raise ConfigError(f"--true {config_yaml.shorten(item, 100)}: unknown parameter {_got(name)} "
+            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: unknown parameter {_got(name)} "
                               f"(known: {', '.join(TRUE_PARAMS)})")
         try:
             value = float(text)
         except ValueError:
-            raise ConfigError(f"--true {config_yaml.shorten(item, 100)}: {_got(text)} is not a number") from None
+            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: {_got(text)} is not a number") from None
         try:
             out[name] = SCHEMA["plant"][name](value)
         except _Bad as bad:

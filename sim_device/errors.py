@@ -6,7 +6,7 @@ where a builtin describes the failure too, the exception also derives from it.
 
 from __future__ import annotations
 
-from rasidctl import config_yaml
+import yamlconf
 
 __all__ = ["SimDeviceError", "ConfigError", "FaultSpecError", "LinkError",
            "HostDisconnected", "quote", "cut"]
@@ -17,13 +17,13 @@ QUOTE = 80
 
 def cut(text: str, limit: int = QUOTE) -> str:
     """``text`` on one line, cut to ``limit`` characters (``...`` marks a cut)."""
-    return config_yaml.shorten(text, limit)
+    return yamlconf.shorten(text, limit)
 
 
 def quote(value) -> str:
     """``value`` quoted in at most :data:`QUOTE` characters, whatever its size
-    (:func:`rasidctl.config_yaml.brief`: bounded work, never a whole repr)."""
-    return config_yaml.brief(value, QUOTE)
+    (:func:`yamlconf.brief`: bounded work, never a whole repr)."""
+    return yamlconf.brief(value, QUOTE)
 
 
 class SimDeviceError(Exception):

@@ -96,26 +96,26 @@ def test_python_dash_m_and_the_console_script_serve_a_pty(tmp_path):
         assert p.returncode == 0, err
 
 
-#: The rule: sim_device imports exactly one module of rasidctl, the bounded
-#: YAML reader rasidctl.config_yaml (which knows no physics), and with it only
-#: what that module needs: the package's __init__ and rasidctl.errors.  Issue
-#: 15 merges the two configuration engines; until then nothing else crosses.
-RASIDCTL_MODULES_SIM_DEVICE_MAY_LOAD = {"rasidctl", "rasidctl.errors", "rasidctl.config_yaml"}
+#: The rule: the emulator is its own program and imports nothing of rasidctl
+#: (the host it stands in for); it shares only the wire protocol and the
+#: bounded YAML reader yamlconf, which know no physics.
+PROJECT_PACKAGES_SIM_DEVICE_MAY_IMPORT = {"firmware_protocol", "yamlconf"}
 
 
-def test_sim_device_imports_from_rasidctl_only_the_bounded_yaml_reader():
+def test_sim_device_imports_nothing_of_rasidctl_only_the_protocol_and_the_yaml_reader():
     code = ("import sys, sim_device, sim_device.cli, sim_device.clocks, sim_device.reference, "
             "sim_device.stop, sim_device.stopsweep, sim_device.hostqueue; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rasidctl'))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
-    assert set(ast.literal_eval(p.stdout)) == RASIDCTL_MODULES_SIM_DEVICE_MAY_LOAD
-    # and in the source: imports of exactly that module
-    imports = []
+    assert ast.literal_eval(p.stdout) == []
+    # and in the source: of the project's packages, only those two
+    project = {"rasidctl", "firmware_protocol", "yamlconf", "sim_device"}
+    seen = set()
     for path in Path(sim_device.__file__).parent.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module.split(".")[0] == "rasidctl":
-                imports.append((path.name, node.module, [a.name for a in node.names]))
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                seen.add(node.module.split(".")[0])
             elif isinstance(node, ast.Import):
-                imports += [(path.name, a.name, []) for a in node.names if a.name.split(".")[0] == "rasidctl"]
-    assert imports and {(module, tuple(names)) for _, module, names in imports} == {("rasidctl", ("config_yaml",))}
+                seen |= {a.name.split(".")[0] for a in node.names}
+    assert (seen & project) - {"sim_device"} == PROJECT_PACKAGES_SIM_DEVICE_MAY_IMPORT

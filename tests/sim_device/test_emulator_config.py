@@ -44,7 +44,7 @@ def test_file_overrides_key_by_key(tmp_path):
     ("camera:\n  delay: 0.0255\n", "camera.delay: must be a whole number of ticks"),
     ("faults:\n  - explode:at=1\n", "faults[0]: unknown fault kind 'explode'"),
     ("plant: [1, 2\n", "invalid YAML: line 2, column 1"),
-    # since the file is read by rasidctl.config_yaml (issue 13; issue 15 merges the schemas):
+    # read by yamlconf, as rasidctl reads its files: the same YAML in both programs
     ("plant:\n  m1: 8\n  m1: 9\n", "invalid YAML: line 3, column 3: duplicate key 'm1'"),
     ("? [1, 2]\n: 3\n", "a key must be a name or a number, not a list"),
     ("plant:\n  m1: " + "[" * 5000 + "]" * 5000 + "\n", "nested deeper than 20 levels"),
