@@ -20,7 +20,7 @@ rates:
 actuator:
   force_limit: 100.0    # N       current-mode amplifier limit, paper: 100 N (> 0 .. 2e6)
 
-pd:                     # RASID PD gains (the paper gives none; docs/architecture.md)
+pd:                     # RASID PD gains (the paper gives none; docs/decisions.md)
   kp: 150000.0          # N/m     proportional gain (> 0 .. 1e9)
   kd: 1200.0            # N s/m   derivative gain (0 .. 1e7)
 

@@ -197,7 +197,7 @@ def render_realtime(data: dict) -> str:
     note = (
         "A realtime run depends on the machine: a shared VM freezes its CPUs for tens of ms now and then "
         "(`docs/emulator.md`); each tick therefore also schedules the planned setpoint beyond the lead (the stall "
-        "bridge, `docs/architecture.md`, with its before/after measurement). `--clock lockstep` is deterministic "
+        "bridge, `docs/decisions.md`, with its before/after measurement). `--clock lockstep` is deterministic "
         "on a machine that is not starved of CPU (`rasidctl/reproduce/hil_section.py`) and is what the tests and the "
         "table above use.")
     return "\n\n".join(["### Realtime clock", text, note])
@@ -270,7 +270,7 @@ def render_delay(data: dict) -> str:
         text.append(
             f"Without prediction no feedback law here survives more than {g(max(tolerances))} ms of delay (second "
             "table) — the PD baseline, open loop around the drive, only lags. That is why the daemon schedules every "
-            "setpoint for an exact tick (`docs/architecture.md`, Scheduled setpoints): its delay is then a whole, "
+            "setpoint for an exact tick (`docs/decisions.md`, Scheduled setpoints): its delay is then a whole, "
             "known number of ticks, which the estimator predicts over.")
     return "\n\n".join([
         "## Beyond the paper: tracking error against the loop delay", intro,

@@ -336,7 +336,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
             # a provisional target further ahead: the planned trajectory's own
             # Eq. 13 setpoint. The closed-loop one overwrites it in time; if
             # this process stalls, the drive follows the plan instead of
-            # holding a stale target (docs/architecture.md, "bridging")
+            # holding a stale target (docs/decisions.md, "Bridging host stalls")
             ahead = k + D + self.bridge_ticks
             bridge_counts = round(pipe.planned_setpoint(ahead, self.x0) / metres_per_count)
             bridge_tick = (raw + D + self.bridge_ticks) & 0xFFFFFFFF
