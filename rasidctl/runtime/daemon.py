@@ -40,7 +40,7 @@ from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.realtime import apply_realtime
-from rasidctl.runtime.session import FrameQueue, check_constants, disable, enable, first_sensor, handshake
+from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
 from rasidctl.runtime.telemetry import Recorder, join_truth
 from rasidctl.runtime.units import DeviceUnits
 
@@ -183,7 +183,7 @@ async def _run(options: RunOptions) -> RunResult:
         control.on_phase = on_phase
 
         def on_enabled(batch, t_rx: float) -> None:
-            link.on_frame, link.on_lost = control.on_frames, control.link_lost
+            link.route(control.on_frames, control.link_lost)
             try:
                 control.start(batch[0].message, checked)
             except Exception as exc:  # a bug: the loop must still end (and the drive be disabled)
@@ -265,12 +265,8 @@ async def _run(options: RunOptions) -> RunResult:
         notifier.stopping()  # normally sent already, at the phase change
         # disable the drive (best effort if the link is gone)
         if link.is_open:
-            link.detach()
-            frames = FrameQueue()
-            link.attach(loop, frames.on_frame, frames.on_lost)
             notifier.status("disabling the drive")
-            disabled = await disable(link, frames)
-            if not disabled:
+            if not await disable_drive(link):
                 log.warning("disable not confirmed by the drive")
         trip = control.trip
         if trip is not None and trip.code in _LINK_TROUBLE:
@@ -352,10 +348,7 @@ async def _run(options: RunOptions) -> RunResult:
         if enable_sent and link is not None and link.is_open and link.lost_reason is None:
             # ENABLE went out but the run never started (e.g. enable timed
             # out): make sure the drive does not stay enabled
-            link.detach()
-            frames = FrameQueue()
-            link.attach(loop, frames.on_frame, frames.on_lost)
-            if not await disable(link, frames):
+            if not await disable_drive(link):
                 log.warning("disable not confirmed by the drive")
         summary.update(exit_reason=f"{stop.cause}: {stop.detail}", exit_code=stop.code)
         if recorder is not None:

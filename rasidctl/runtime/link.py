@@ -111,6 +111,14 @@ class SerialLink:
         self.on_frame, self.on_lost, self._loop = on_frame, on_lost, loop
         loop.add_reader(self._fd, self._readable)
 
+    def route(self, on_frame: Callable, on_lost: Callable[[str], None] | None = None) -> None:
+        """Deliver the following reads to ``on_frame`` (and a loss to ``on_lost``, if
+        given), the reader staying attached: the hand-over from the session to the
+        control loop inside one reader callback, without a gap."""
+        self.on_frame = on_frame
+        if on_lost is not None:
+            self.on_lost = on_lost
+
     def detach(self) -> None:
         if self._loop is not None and self._fd is not None:
             try:

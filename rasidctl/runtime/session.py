@@ -183,7 +183,7 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
             else:  # DISABLED or STOPPING: the ENABLE is not through yet (re-send)
                 link.send(Enable(session=ack.session))
 
-    link.on_frame = on_frame
+    link.route(on_frame)
     link.send(Enable(session=ack.session))  # a drive with a latched fault rejects it; the loop clears it
     try:
         await asyncio.wait_for(asyncio.shield(done), timeout)
@@ -195,6 +195,19 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
     if frames.lost:
         raise RuntimeStop("link lost", ExitCode.LINK_LOST, frames.lost)
     return cleared
+
+
+async def disable_drive(link: SerialLink, timeout: float = 1.0) -> bool:
+    """The one disable sequence: take the link back from whoever reads it (the
+    control loop), DISABLE and wait (best effort) for DISABLED or FAULT;
+    ``True`` if seen. Nothing is sent over a closed link."""
+    if not link.is_open:
+        return False
+    loop = asyncio.get_running_loop()
+    link.detach()
+    frames = FrameQueue()
+    link.attach(loop, frames.on_frame, frames.on_lost)
+    return await disable(link, frames, timeout)
 
 
 async def disable(link: SerialLink, frames: FrameQueue, timeout: float = 1.0) -> bool:

@@ -19,6 +19,9 @@ class RecordingLink:
         self.sent.append(message)
         return True
 
+    def route(self, on_frame, on_lost=None):  # as SerialLink.route
+        self.on_frame = on_frame
+
 
 def sensor(tick, state):
     return Sensor(tick=tick, encoder_counts=0, accel_raw=0, state=state, flags=SensorFlag(0), fault_flags=0,
