@@ -12,21 +12,17 @@ on the daemon's 50 ms link timeout (the emulator process was descheduled)
 and one of the force-limited runs (``vsc`` with ``λ = 1``, +10.5 % tip)
 completed with a different MSE.  Two runs at once (four busy processes on
 two cores) are such a load.  A run that ends with "link lost" (exit 20) is
-repeated, up to :data:`ATTEMPTS` times in all; the report counts repeats.
+repeated, up to :data:`rasidctl.studies.daemon_runs.ATTEMPTS` times in all; the report counts repeats.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-from rasidctl.errors import ExitCode
 from rasidctl.reproduce.context import Context, clean
 from rasidctl.reproduce.laws_section import LAW_ORDER, tip_masses
+from rasidctl.studies import daemon_runs
 
 #: Keys of the daemon's ``--json`` summary kept in the report.
 SUMMARY_KEYS = (
@@ -35,10 +31,6 @@ SUMMARY_KEYS = (
 )
 #: Wall-clock measurements: meaningful for realtime runs only (lockstep waits for the host).
 LATENCY_KEYS = ("reply_latency_us_p50", "reply_latency_us_p99")
-#: A run that takes longer than this [s] is stopped and reported as failed.
-RUN_TIMEOUT = 300.0
-#: Lockstep attempts per run when the link is lost (a stall of this machine, not of the law).
-ATTEMPTS = 3
 #: Our law with the paper's deadbeat reaching (λ = 1), as a ``--config`` file.
 REACHING_RATE_1_YAML = "control:\n  reaching_rate: 1.0\n"
 
@@ -53,38 +45,21 @@ def run_command(controller: str, m2: float | None, clock: str, config: str | Non
     return args + ["--json"]
 
 
-def daemon_run(args: list[str], log_dir: Path, name: str) -> dict:
-    """Run ``rasidctl run …`` as ``python -m rasidctl``; its summary, or why it failed.
+def _keys(args: list[str]) -> tuple:
+    """The summary keys the report keeps of a run (no wall-clock ones for lockstep)."""
+    return SUMMARY_KEYS if "lockstep" not in args else tuple(k for k in SUMMARY_KEYS if k not in LATENCY_KEYS)
 
-    The daemon's log (stderr) is kept in ``log_dir/name.log`` only when the
-    run did not end with exit code 0.
-    """
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-m", "rasidctl", *args[1:]], capture_output=True, text=True,
-            timeout=RUN_TIMEOUT, stdin=subprocess.DEVNULL, env=dict(os.environ),
-        )
-    except subprocess.TimeoutExpired:
-        return {"exit_code": None, "exit_reason": f"no result within {RUN_TIMEOUT:g} s"}
-    try:
-        summary = json.loads(proc.stdout)
-    except ValueError:
-        summary = {"exit_reason": (proc.stderr.strip().splitlines() or ["no summary"])[-1][:200]}
-    summary["exit_code"] = proc.returncode
-    if proc.returncode != 0:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        (log_dir / f"{name}.log").write_text(proc.stderr, encoding="utf-8")
-    keys = SUMMARY_KEYS if "lockstep" not in args else [k for k in SUMMARY_KEYS if k not in LATENCY_KEYS]
-    return clean({key: summary.get(key) for key in keys})
+
+def daemon_run(args: list[str], log_dir: Path, name: str) -> dict:
+    """One ``rasidctl run …`` as a child process (:func:`rasidctl.studies.daemon_runs.daemon_run`):
+    the report's keys of its summary, or why it failed."""
+    return clean(daemon_runs.daemon_run(args, log_dir, name, _keys(args)))
 
 
 def lockstep_run(args: list[str], log_dir: Path, name: str) -> tuple[dict, int]:
-    """A lockstep run, repeated after a lost link; (summary, attempts)."""
-    for attempt in range(1, ATTEMPTS + 1):
-        summary = daemon_run(args, log_dir, f"{name}-attempt{attempt}")
-        if summary.get("exit_code") != ExitCode.LINK_LOST:
-            break
-    return summary, attempt
+    """A lockstep run, repeated after a lost link (:func:`rasidctl.studies.daemon_runs.lockstep_run`)."""
+    summary, attempts = daemon_runs.lockstep_run(args, log_dir, name, _keys(args))
+    return clean(summary), attempts
 
 
 def run_lockstep(ctx: Context, log_dir: Path) -> dict:

@@ -407,12 +407,12 @@ def test_breaks_at_is_the_first_delay_reaching_the_threshold():
 
 
 def test_a_lockstep_run_is_repeated_only_after_a_lost_link(monkeypatch, tmp_path):
-    from rasidctl.reproduce import hil_section
+    from rasidctl.studies import daemon_runs
 
     codes = iter([20, 20, 0])
-    monkeypatch.setattr(hil_section, "daemon_run", lambda args, log_dir, name: {"exit_code": next(codes)})
-    assert hil_section.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 0}, 3)
-    monkeypatch.setattr(hil_section, "daemon_run", lambda args, log_dir, name: {"exit_code": 22})
-    assert hil_section.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 22}, 1)
-    monkeypatch.setattr(hil_section, "daemon_run", lambda args, log_dir, name: {"exit_code": 20})
-    assert hil_section.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 20}, hil_section.ATTEMPTS)
+    monkeypatch.setattr(daemon_runs, "daemon_run", lambda args, log_dir, name, keys=None: {"exit_code": next(codes)})
+    assert daemon_runs.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 0}, 3)
+    monkeypatch.setattr(daemon_runs, "daemon_run", lambda args, log_dir, name, keys=None: {"exit_code": 22})
+    assert daemon_runs.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 22}, 1)
+    monkeypatch.setattr(daemon_runs, "daemon_run", lambda args, log_dir, name, keys=None: {"exit_code": 20})
+    assert daemon_runs.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 20}, daemon_runs.ATTEMPTS)
