@@ -28,7 +28,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from rasidctl.config import Config
-from rasidctl.errors import DesignError, ExitCode, InputError, RasidctlError
+from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
 from rasidctl.laws import Law
 from rasidctl.logs import get_logger
@@ -86,67 +86,97 @@ class RunResult:
     summary: dict
 
 
-async def _run(options: RunOptions) -> RunResult:
-    log = get_logger()
-    config = options.config
-    loop = asyncio.get_running_loop()
-    notifier = options.notifier if options.notifier is not None else Notifier()
-    summary: dict = {"controller": options.law.name, "trajectory": options.trajectory_name, "faults": []}
-    emulator = None
-    link = None
-    recorder = options.recorder
-    control = None
-    stop_event = asyncio.Event()
-    signalled: list = []
-    enable_sent = False
-    switch_interval = sys.getswitchinterval()
-    if recorder is not None:
-        # the writer thread must not hold the GIL for the default 5 ms while
-        # a SENSOR frame waits
-        sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
+class Daemon:
+    """One run of ``rasidctl run``: :meth:`start`, :meth:`enable`, :meth:`supervise`,
+    :meth:`shutdown`, :meth:`summarise` (or :meth:`refuse`, when it cannot run).
 
-    def on_signal(name: str) -> None:
-        signalled.append(name)
-        if control is not None and control.started:
-            control.request_stop(name)
-        stop_event.set()
+    Everything it creates (the emulator, the link, the control loop) it ends
+    in :meth:`close`, whatever happened; the drive is disabled whenever
+    ENABLE went out.
+    """
 
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, on_signal, sig.name)
+    def __init__(self, options: RunOptions) -> None:
+        self.options = options
+        self.config = options.config
+        self.log = get_logger()
+        self.notifier = options.notifier if options.notifier is not None else Notifier()
+        self.summary: dict = {"controller": options.law.name, "trajectory": options.trajectory_name, "faults": []}
+        self.recorder = options.recorder
+        self.emulator: EmbeddedEmulator | None = None
+        self.link: SerialLink | None = None
+        self.control: ControlLoop | None = None
+        self.loop = None
+        self.stop_event: asyncio.Event | None = None
+        self.signalled: list = []
+        self.enable_sent = False
+        self.finished = None
+        self._switch_interval = sys.getswitchinterval()
 
-    async def until_stopped(coroutine):
+    # ---------------------------------------------------------------- run
+
+    async def run(self) -> RunResult:
+        self.loop = asyncio.get_running_loop()
+        self.stop_event = asyncio.Event()
+        if self.recorder is not None:
+            # the writer thread must not hold the GIL for the default 5 ms while
+            # a SENSOR frame waits
+            sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self.loop.add_signal_handler(sig, self._on_signal, sig.name)
+        try:
+            await self.start()
+            await self.enable()
+            await self.supervise()
+            await self.shutdown()
+            return await self.summarise()
+        except Exception as exc:  # noqa: BLE001 - a refusal (RuntimeStop) or a bug: the drive is disabled either way
+            return await self.refuse(exc)
+        finally:
+            self.close()
+
+    def _on_signal(self, name: str) -> None:
+        self.signalled.append(name)
+        if self.control is not None and self.control.started:
+            self.control.request_stop(name)
+        self.stop_event.set()
+
+    async def _until_stopped(self, coroutine):
         """Run a start-up step unless a signal arrives first."""
         task = asyncio.ensure_future(coroutine)
-        waiter = asyncio.ensure_future(stop_event.wait())
+        waiter = asyncio.ensure_future(self.stop_event.wait())
         done, _ = await asyncio.wait({task, waiter}, return_when=asyncio.FIRST_COMPLETED)
         waiter.cancel()
         if task in done:
             return task.result()
         task.cancel()
-        raise RuntimeStop("signal", ExitCode.OK, f"{signalled[0]} before the drive was enabled; nothing moved")
+        raise RuntimeStop("signal", ExitCode.OK, f"{self.signalled[0]} before the drive was enabled; nothing moved")
 
-    try:
+    # -------------------------------------------------------------- start
+
+    async def start(self) -> None:
+        """The drive (or the emulator) connected, checked, and the loop built — nothing sent that moves."""
+        options, config, notifier, log = self.options, self.config, self.notifier, self.log
         device = options.device or config.runtime.device
         if device is None:
             notifier.status("starting the built-in emulator")
-            emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
-                                        profile=options.sim_profile, drive_gains=(config.pd.kp, config.pd.kd))
-            device = await loop.run_in_executor(None, emulator.start)
+            self.emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
+                                             profile=options.sim_profile, drive_gains=(config.pd.kp, config.pd.kd))
+            device = await self.loop.run_in_executor(None, self.emulator.start)
             log.info("emulator started", pty=device, clock=options.clock, true=dict(options.true_params) or None)
         notifier.status(f"connecting to {device}")
-        link = SerialLink(device)
+        link = self.link = SerialLink(device)
         link.open()
-        frames = FrameQueue()
-        link.attach(loop, frames.on_frame, frames.on_lost)
+        self.frames = FrameQueue()
+        link.attach(self.loop, self.frames.on_frame, self.frames.on_lost)
         notifier.status(f"handshake with {device}")
-        ack = await until_stopped(handshake(link, frames, config.runtime.handshake_timeout))
+        ack = self.ack = await self._until_stopped(handshake(link, self.frames, config.runtime.handshake_timeout))
         check_constants(ack, config)
         units = DeviceUnits.from_hello_ack(ack)
-        checked = None  # the SENSOR frame the motion check planned from
+        self.checked = None  # the SENSOR frame the motion check planned from
         if options.motion is not None:
             # where the base is, before anything moves: the whole move and its
             # worst-case stops must fit the drive's own travel from there
-            checked = first = await until_stopped(first_sensor(frames, config.runtime.enable_timeout))
+            self.checked = first = await self._until_stopped(first_sensor(self.frames, config.runtime.enable_timeout))
             start = units.base_position(first.encoder_counts)
             try:
                 check_motion(config, options.motion, start, (units.travel_min, units.travel_max),
@@ -156,48 +186,54 @@ async def _run(options: RunOptions) -> RunResult:
         log.info("drive connected", device=device, name=ack.device_name, serial=ack.device_serial,
                  protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
         # everything the tick needs exists before ENABLE is sent
-        estimator = build_estimator(config)
+        recorder = self.recorder
         frame_log = recorder.put_frames if recorder is not None and recorder.frames is not None else None
-        control = ControlLoop(config, options.law, estimator, units, link, recorder.put if recorder else None,
-                              frame_log)
+        control = self.control = ControlLoop(config, options.law, build_estimator(config), units, link,
+                                             recorder.put if recorder else None, frame_log)
         if frame_log is not None:
             frame_log(("A", ack))  # the drive's units and limits, for a replay
-        finished = loop.create_future()
+        self.finished = self.loop.create_future()
+        control.on_phase = self._on_phase
 
-        def notify_phase(phase: Phase) -> None:
-            """Out of the tick (``call_soon``): the phase as STATUS, STOPPING=1 when stopping."""
-            if phase == Phase.SETTLE:
-                return  # READY=1 carries it
-            if phase in (Phase.STOPPING, Phase.DONE):
-                why = str(control.trip) if control.trip is not None else control.stop_reason
-                text = f"phase {phase.value}" + (f": {why}" if why else "")
-                notifier.stopping(text)
-            else:
-                notifier.status(f"phase {phase.value}: {_PHASE_TEXT[phase]}")
+    def _notify_phase(self, phase: Phase) -> None:
+        """Out of the tick (``call_soon``): the phase as STATUS, STOPPING=1 when stopping."""
+        if phase == Phase.SETTLE:
+            return  # READY=1 carries it
+        control = self.control
+        if phase in (Phase.STOPPING, Phase.DONE):
+            why = str(control.trip) if control.trip is not None else control.stop_reason
+            self.notifier.stopping(f"phase {phase.value}" + (f": {why}" if why else ""))
+        else:
+            self.notifier.status(f"phase {phase.value}: {_PHASE_TEXT[phase]}")
 
-        def on_phase(phase: Phase) -> None:
-            loop.call_soon(notify_phase, phase)
-            if phase == Phase.DONE and not finished.done():
-                finished.set_result(None)
+    def _on_phase(self, phase: Phase) -> None:
+        self.loop.call_soon(self._notify_phase, phase)
+        if phase == Phase.DONE and not self.finished.done():
+            self.finished.set_result(None)
 
-        control.on_phase = on_phase
+    # ------------------------------------------------------------- enable
 
-        def on_enabled(batch, t_rx: float) -> None:
-            link.route(control.on_frames, control.link_lost)
-            try:
-                control.start(batch[0].message, checked)
-            except Exception as exc:  # a bug: the loop must still end (and the drive be disabled)
-                control.internal_error = traceback.format_exc()
-                control.started = True
-                control.trip_now(RuntimeStop("internal error", ExitCode.INTERNAL,
-                                             f"{type(exc).__name__} at the start: {exc}"), can_command=False)
-                return
-            control.on_frames(batch, t_rx)
+    def _on_enabled(self, batch, t_rx: float) -> None:
+        """Inside the reader callback of the first ENABLED frame: the loop takes the link."""
+        control = self.control
+        self.link.route(control.on_frames, control.link_lost)
+        try:
+            control.start(batch[0].message, self.checked)
+        except Exception as exc:  # a bug: the loop must still end (and the drive be disabled)
+            control.internal_error = traceback.format_exc()
+            control.started = True
+            control.trip_now(RuntimeStop("internal error", ExitCode.INTERNAL,
+                                         f"{type(exc).__name__} at the start: {exc}"), can_command=False)
+            return
+        control.on_frames(batch, t_rx)
 
+    async def enable(self) -> None:
+        """Real-time measures, a collected and frozen heap, ENABLE; READY=1 once holding."""
+        config, notifier, log, control, ack = self.config, self.notifier, self.log, self.control, self.ack
         # real-time measures last: mlockall locks what start-up allocated,
         # SCHED_FIFO does not reach the threads started above
         realtime = apply_realtime(config.runtime.realtime)
-        summary["realtime"] = realtime.as_dict()
+        self.summary["realtime"] = realtime.as_dict()
         log.info("realtime", applied=realtime.applied or None, **realtime.state)
         for refusal in realtime.refused:
             log.warning("realtime not applied", detail=refusal)
@@ -210,64 +246,77 @@ async def _run(options: RunOptions) -> RunResult:
         # ENABLE is not interrupted by a signal (it takes at most
         # enable_timeout): the signal is honoured right after, as a
         # controlled stop from the hold, and the drive is disabled
-        enable_sent = True
-        cleared = await enable(link, frames, ack, config.runtime.enable_timeout, on_enabled)
+        self.enable_sent = True
+        cleared = await enable(self.link, self.frames, ack, config.runtime.enable_timeout, self._on_enabled)
         if cleared:
-            summary["cleared_faults"] = cleared
+            self.summary["cleared_faults"] = cleared
             log.warning("cleared a fault latched before the start", faults=cleared)
         notifier.ready(f"phase settle: {_PHASE_TEXT[Phase.SETTLE]}")
-        log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=options.law.name,
-                 trajectory=options.trajectory_name, ticks=control.end)
-        if signalled:
-            control.request_stop(signalled[0])
-        link_timeout = config.runtime.link_timeout
+        log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=self.options.law.name,
+                 trajectory=self.options.trajectory_name, ticks=control.end)
+        if self.signalled:
+            control.request_stop(self.signalled[0])
 
-        def healthy() -> bool:
-            """Alive and moving as planned: no trip, no stop, ticks completing
-            (a frame that arrives but whose tick fails does not count)."""
-            return (control.trip is None and control.stop_reason is None
-                    and control.phase in (Phase.SETTLE, Phase.RUN, Phase.HOLD)
-                    and time.monotonic() - control.last_tick_done < link_timeout)
+    # ---------------------------------------------------------- supervise
 
-        def timers() -> None:
-            if finished.done():
-                return
-            control.check_timers()
-            if healthy():
-                notifier.watchdog()
-            loop.call_later(TIMER_PERIOD, timers)
+    def _healthy(self) -> bool:
+        """Alive and moving as planned: no trip, no stop, ticks completing
+        (a frame that arrives but whose tick fails does not count)."""
+        control = self.control
+        return (control.trip is None and control.stop_reason is None
+                and control.phase in (Phase.SETTLE, Phase.RUN, Phase.HOLD)
+                and time.monotonic() - control.last_tick_done < self.config.runtime.link_timeout)
 
-        def stats() -> None:
-            if finished.done():
-                return
-            line = control.take_stats()
-            gc.collect(0)  # idle time between ticks; gen 0 only
-            if options.live_status:
-                sys.stderr.write(
-                    f"\r{line['phase']:<8} tick {line['ticks']:>7}  x2 {line['x2_mm']:+9.4f} mm  "
-                    f"delay {line['delay_ticks']}  latency p99 {line['reply_latency_us_p99']:7.1f} us  "
-                    f"missed {line['missed_ticks']}  "
-                )
-                sys.stderr.flush()
-            else:
-                log.info("stats", **line)
-            for warning in control.warnings:
-                log.warning("camera", detail=warning)
-            control.warnings.clear()
-            loop.call_later(config.runtime.stats_interval, stats)
+    def _timers(self) -> None:
+        if self.finished.done():
+            return
+        self.control.check_timers()
+        if self._healthy():
+            self.notifier.watchdog()
+        self.loop.call_later(TIMER_PERIOD, self._timers)
 
-        loop.call_later(TIMER_PERIOD, timers)
-        loop.call_later(config.runtime.stats_interval, stats)
-        await finished
+    def _stats(self) -> None:
+        if self.finished.done():
+            return
+        control = self.control
+        line = control.take_stats()
+        gc.collect(0)  # idle time between ticks; gen 0 only
+        if self.options.live_status:
+            sys.stderr.write(
+                f"\r{line['phase']:<8} tick {line['ticks']:>7}  x2 {line['x2_mm']:+9.4f} mm  "
+                f"delay {line['delay_ticks']}  latency p99 {line['reply_latency_us_p99']:7.1f} us  "
+                f"missed {line['missed_ticks']}  "
+            )
+            sys.stderr.flush()
+        else:
+            self.log.info("stats", **line)
+        for warning in control.warnings:
+            self.log.warning("camera", detail=warning)
+        control.warnings.clear()
+        self.loop.call_later(self.config.runtime.stats_interval, self._stats)
+
+    async def supervise(self) -> None:
+        """The loop runs in the reader callback; here only the timers and the stats, until DONE."""
+        self.loop.call_later(TIMER_PERIOD, self._timers)
+        self.loop.call_later(self.config.runtime.stats_interval, self._stats)
+        await self.finished
         gc.enable()
-        if options.live_status:
+        if self.options.live_status:
             sys.stderr.write("\n")
-        notifier.stopping()  # normally sent already, at the phase change
-        # disable the drive (best effort if the link is gone)
-        if link.is_open:
-            notifier.status("disabling the drive")
-            if not await disable_drive(link):
-                log.warning("disable not confirmed by the drive")
+
+    # ----------------------------------------------------------- shutdown
+
+    async def shutdown(self) -> None:
+        """STOPPING=1 and the drive disabled (best effort if the link is gone)."""
+        self.notifier.stopping()  # normally sent already, at the phase change
+        if self.link.is_open:
+            self.notifier.status("disabling the drive")
+            if not await disable_drive(self.link):
+                self.log.warning("disable not confirmed by the drive")
+
+    async def summarise(self) -> RunResult:
+        """Why the run ended (a trip named by its cause), the summary, the truth and the recording."""
+        control, link, log, summary, recorder = self.control, self.link, self.log, self.summary, self.recorder
         trip = control.trip
         if trip is not None and trip.code in _LINK_TROUBLE:
             intruders = link.intruders()
@@ -313,10 +362,10 @@ async def _run(options: RunOptions) -> RunResult:
             link=link.stats(),
         )
         truth = None
-        if emulator is not None:
+        if self.emulator is not None:
             link.close()
-            await loop.run_in_executor(None, emulator.stop)
-            truth = emulator.read_truth()
+            await self.loop.run_in_executor(None, self.emulator.stop)
+            truth = self.emulator.read_truth()
             if truth is not None:
                 scored = score_on_truth(truth, control.tick0, control.run_start, control.reference, control.x0,
                                         control.scored_end)
@@ -330,7 +379,11 @@ async def _run(options: RunOptions) -> RunResult:
             summary["telemetry"] = recorder.report()
             summary["telemetry_rows"] = recorder.rows
         return RunResult(code, summary)
-    except Exception as exc:  # noqa: BLE001 - a refusal (RuntimeStop) or a bug: the drive is disabled either way
+
+    async def refuse(self, exc: Exception) -> RunResult:
+        """The run could not start (or a bug ended it): its cause and code; the drive disabled
+        if ENABLE went out."""
+        log, link, summary, recorder = self.log, self.link, self.summary, self.recorder
         if isinstance(exc, RuntimeStop):
             stop = exc
             if stop.code == ExitCode.OK:
@@ -338,14 +391,12 @@ async def _run(options: RunOptions) -> RunResult:
             else:
                 log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
         elif isinstance(exc, RasidctlError):  # a deliberate refusal with its own exit code
-            code = ExitCode.USAGE if isinstance(exc, InputError) else (
-                ExitCode.DESIGN if isinstance(exc, DesignError) else ExitCode.INTERNAL)
-            stop = RuntimeStop("error", code, str(exc))
+            stop = RuntimeStop("error", exc.code, str(exc))
             log.error("cannot run", cause=stop.cause, detail=stop.detail, exit_code=stop.code)
         else:
             stop = RuntimeStop("internal error", ExitCode.INTERNAL, f"{type(exc).__name__}: {exc}")
             log.error("internal error", traceback=traceback.format_exc())
-        if enable_sent and link is not None and link.is_open and link.lost_reason is None:
+        if self.enable_sent and link is not None and link.is_open and link.lost_reason is None:
             # ENABLE went out but the run never started (e.g. enable timed
             # out): make sure the drive does not stay enabled
             if not await disable_drive(link):
@@ -356,19 +407,21 @@ async def _run(options: RunOptions) -> RunResult:
             summary["telemetry"] = recorder.report()
             summary["telemetry_rows"] = recorder.rows
         return RunResult(stop.code, summary)
-    finally:
-        sys.setswitchinterval(switch_interval)
+
+    def close(self) -> None:
+        """Everything the run created, ended; safe after any failure."""
+        sys.setswitchinterval(self._switch_interval)
         for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.remove_signal_handler(sig)
+            self.loop.remove_signal_handler(sig)
         if gc.isenabled() is False:
             gc.enable()
-        if recorder is not None:
-            recorder.close()
-        if link is not None:
-            link.close()
-        if emulator is not None:
-            emulator.stop()
-            emulator.cleanup()
+        if self.recorder is not None:
+            self.recorder.close()
+        if self.link is not None:
+            self.link.close()
+        if self.emulator is not None:
+            self.emulator.stop()
+            self.emulator.cleanup()
 
 
 def run(options: RunOptions) -> RunResult:
@@ -380,7 +433,7 @@ def run(options: RunOptions) -> RunResult:
     """
     notifier = options.notifier if options.notifier is not None else Notifier()
     try:
-        result = asyncio.run(_run(options))
+        result = asyncio.run(Daemon(options).run())
     except RasidctlError as exc:  # e.g. an unwritable --record file: the CLI reports it
         notifier.stopping(f"exit: error: {exc}")
         notifier.barrier()
