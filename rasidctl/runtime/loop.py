@@ -29,12 +29,12 @@ the delay off by one tick.)
 Phases (:mod:`rasidctl.runtime.phases`): ``settle``, ``run``, ``hold``,
 ``done``.  A trip or a signal switches to ``stopping``: the law follows a
 jerk-limited profile from the predicted state to rest and holds it
-(:mod:`rasidctl.runtime.stop`), then the loop is ``done`` and the daemon
+(:mod:`rasidctl.runtime.safety`), then the loop is ``done`` and the daemon
 disables the drive.  A trip that leaves nothing trustworthy to command with
 (the drive's own state, link loss, a tick gap, a failed sensor, the
 estimator, a bug) ends the loop at once: the daemon sends DISABLE and the
 drive runs its own stop.  The checks of each frame are in
-:mod:`rasidctl.runtime.intake`, the monitors in :mod:`rasidctl.runtime.monitors`.
+:mod:`rasidctl.runtime.intake`, the monitors and the stop in :mod:`rasidctl.runtime.safety`.
 """
 
 from __future__ import annotations
@@ -52,9 +52,9 @@ from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.pipeline import TickPipeline
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.intake import SensorIntake
-from rasidctl.runtime.monitors import OUTLIER_WINDOW, SafetyMonitors
+from rasidctl.runtime.safety import OUTLIER_WINDOW, ControlledStop, SafetyMonitors
+from rasidctl.runtime.stats import LoopStats
 from rasidctl.runtime.phases import DONE, HOLD, PHASE_CODE, RUN, SETTLE, STOPPING, Phase
-from rasidctl.runtime.stop import ControlledStop
 from rasidctl.runtime.sensor_guard import SensorGuard
 from rasidctl.runtime.units import DeviceUnits
 
@@ -73,7 +73,7 @@ PLAUSIBLE_SPEED = 10.0
 _SETTLE, _RUN, _HOLD, _STOPPING, _DONE = SETTLE, RUN, HOLD, STOPPING, DONE
 
 
-class ControlLoop(SensorIntake, SafetyMonitors):
+class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
     """The per-tick work of the daemon and its safety monitors.
 
     Parameters
@@ -436,7 +436,7 @@ class ControlLoop(SensorIntake, SafetyMonitors):
         self._set_phase(Phase.STOPPING)
 
     def _stop_command(self, tick: int, state: tuple) -> tuple:
-        """The law on the stop profile (:mod:`rasidctl.runtime.stop`): ``(u, r, X_d)`` for ``tick``."""
+        """The law on the stop profile (:mod:`rasidctl.runtime.safety`): ``(u, r, X_d)`` for ``tick``."""
         stop = self.stop
         x0 = self.x0
         if stop is None:

@@ -187,7 +187,6 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
         result = ReplayResult(where, controller, open_loop, comparison, 0.0)
 
         def feed(read) -> None:
-            nonlocal loop
             t_rx, frames = read
             if not loop.started:
                 if start is None:
