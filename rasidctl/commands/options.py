@@ -34,6 +34,36 @@ def complex_list(text: str) -> list[list[float]]:
     return [[v.real, v.imag] for v in values]
 
 
+#: The most worker processes a flag may ask for (far above any machine here; a bound, not a tuning).
+MAX_JOBS = 1024
+
+
+def whole_number(low: int, high: int):
+    """An argparse type: a whole number in ``[low, high]`` (a flag is hostile input:
+    every count a user sends is bounded before anything runs)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected {low} to {high}, got {text!r}")
+        return value
+
+    return parse
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a value > 0, got {text!r}")
+    return value
+
+
 def add_config_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", metavar="FILE", help="YAML file overriding the built-in defaults key by key"

@@ -6,15 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {text!r}")
-    return value
+from rasidctl.commands.options import MAX_JOBS, whole_number
 
 
 def add_parser(commands) -> None:
@@ -31,7 +23,7 @@ def add_parser(commands) -> None:
                              "(about 2 minutes on 2 cores)")
     parser.add_argument("--report", default="report.md", metavar="NAME",
                         help="file name of the report inside DIR (default report.md)")
-    parser.add_argument("--jobs", type=_jobs, metavar="N",
+    parser.add_argument("--jobs", type=whole_number(1, MAX_JOBS), metavar="N",
                         help="parallel simulation processes (default: cores); daemon runs go one at a time")
     parser.set_defaults(run=run)
 

@@ -8,26 +8,13 @@ import sys
 
 from rasidctl import paper
 from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
-from rasidctl.commands.options import float_list, load_with_flags
+from rasidctl.commands.options import MAX_JOBS, float_list, load_with_flags, positive_number, whole_number
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.plain import plain
 from rasidctl.sim.loop import PD_MODELS
 from rasidctl.studies.effort import effort_sweep, r_grid
 from rasidctl.studies.robustness import robustness_sweep
 from rasidctl.trajectory import resolve
-
-
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"expected a value > 0, got {text!r}")
-        return value
-
-    return parse
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +24,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--executor", metavar="SPEC", default="process",
         help="serial, process (all cores, default) or dask://HOST:PORT",
     )
-    parser.add_argument("--jobs", type=_positive(int), metavar="N", help="worker processes (default: cores)")
+    parser.add_argument("--jobs", type=whole_number(1, MAX_JOBS), metavar="N", help="worker processes (default: cores)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -52,8 +39,8 @@ def add_parser(commands) -> None:
     )
     _common(robust)
     robust.add_argument("--level", type=int, choices=(1, 2), default=2, help="simulation level (default 2)")
-    robust.add_argument("--step", type=_positive(float), default=1.0, metavar="PCT", help="grid step in %% (default 1)")
-    robust.add_argument("--threshold", type=_positive(float), default=1.0, metavar="MM", help="max tip error bound")
+    robust.add_argument("--step", type=positive_number, default=1.0, metavar="PCT", help="grid step in %% (default 1)")
+    robust.add_argument("--threshold", type=positive_number, default=1.0, metavar="MM", help="max tip error bound")
     robust.add_argument("--plot", metavar="FILE.png", help="draw ours vs the paper's ranges")
     robust.set_defaults(run=run_robustness)
 

@@ -9,20 +9,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from rasidctl.commands.options import MAX_JOBS, whole_number
 from rasidctl.errors import InputError
-
-
-def _bounded_int(low: int, high: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected {low} to {high}, got {text!r}")
-        return value
-
-    return parse
 
 
 def add_parser(commands) -> None:
@@ -35,14 +23,14 @@ def add_parser(commands) -> None:
         "print the tuned: section for rasidctl/defaults.yaml or a --config file (docs/tuning.md).",
     )
     parser.add_argument("--controller", required=True, choices=sorted(TABLE), help="the law to tune")
-    parser.add_argument("--generations", type=_bounded_int(1, 1000), default=8, metavar="N",
+    parser.add_argument("--generations", type=whole_number(1, 1000), default=8, metavar="N",
                         help="differential-evolution generations (default 8)")
-    parser.add_argument("--popsize", type=_bounded_int(2, 100), default=5, metavar="N",
+    parser.add_argument("--popsize", type=whole_number(2, 100), default=5, metavar="N",
                         help="candidates per generation per parameter (default 5)")
-    parser.add_argument("--seed", type=_bounded_int(0, 2**32 - 1), default=0, metavar="N", help="random seed")
+    parser.add_argument("--seed", type=whole_number(0, 2**32 - 1), default=0, metavar="N", help="random seed")
     parser.add_argument("--executor", metavar="SPEC", default="process",
                         help="serial, process (all cores, default) or dask://HOST:PORT")
-    parser.add_argument("--jobs", type=_bounded_int(1, 1024), metavar="N", help="worker processes (default: cores)")
+    parser.add_argument("--jobs", type=whole_number(1, MAX_JOBS), metavar="N", help="worker processes (default: cores)")
     parser.add_argument("--verify", action="store_true",
                         help="then run the tuned law in the loop (rasidctl run --clock lockstep) on the ideal and "
                         "the realistic drive, nominal and +15.8 %% tip; accepted only if every run completes "

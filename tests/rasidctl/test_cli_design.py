@@ -119,3 +119,20 @@ def test_surface_that_leaves_the_position_mode_marginal_exits_with_the_design_co
     assert err.startswith(("rasidctl design: error: the sliding-mode dynamics",
                            "rasidctl design: error: the Riccati equation of the surface design has no solution"))
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["reproduce", "--jobs", "0"], "expected 1 to 1024"),
+    (["reproduce", "--jobs", "99999999"], "expected 1 to 1024"),
+    (["sweep", "robustness", "--jobs", "x"], "expected a whole number"),
+    (["tune", "--controller", "pd", "--jobs", "2000"], "expected 1 to 1024"),
+    (["sweep", "robustness", "--step", "inf"], "expected a value > 0"),
+])
+def test_counts_and_sizes_on_the_command_line_are_bounded_with_one_shared_parser(argv, expected, capsys):
+    from rasidctl.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
