@@ -30,7 +30,7 @@ def add_parser(commands) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rasidctl.reproduce import reproduce
-    from rasidctl.reproduce.render_beyond import ok
+    from rasidctl.reproduce.fmt import ok
 
     data = reproduce(args.out, quick=args.quick, jobs=args.jobs, report_name=args.report)
     failed = [law["controller"] for law in data["hil"]["laws"] for r in law["runs"] if not ok(r)]

@@ -13,6 +13,7 @@ from pathlib import Path
 from rasidctl.config import load_config
 from rasidctl.reproduce.context import Context, clean
 from rasidctl.studies.bakeoff import PROFILES, bakeoff, cells
+from rasidctl.reproduce.fmt import MISSING, figure, g, table
 
 
 def run_bakeoff(ctx: Context, log_dir: Path) -> dict:
@@ -29,3 +30,112 @@ def run_bakeoff(ctx: Context, log_dir: Path) -> dict:
                   "plants": list(s.bakeoff_plants), "misset": list(s.bakeoff_misset), "misset_plant": "nominal",
                   "force_limit_N": limit,
                   "repeated_after_link_loss": sum(r["attempts"] - 1 for r in result["runs"])})
+
+
+# ------------------------------------------------------------------ render
+
+#: How each law is named in the tables (in the order of the grid).
+BAKEOFF_TEXT = {
+    "pd": "`pd` — the drive's PD, setpoint on time, force feed-forward",
+    "shaper-zv": "`shaper-zv`", "shaper-zvd": "`shaper-zvd`", "shaper-ei": "`shaper-ei`",
+    "shaper-mzv": "`shaper-mzv`",
+    "ff": "`ff` — flatness feed-forward on the drive's PD",
+    "lqr": "`lqr` — full state, same estimator and reference",
+    "vsc-paper": "`vsc-paper` — the paper's law on its filter",
+    "vsc": "**`vsc` — ours**",
+}
+
+
+PROFILE_TEXT = {"ideal": "ideal drive (the host's model but for the plant error)",
+                "realistic": "realistic drive (friction, cogging, k_f, a second mode, accelerometer bias "
+                             "and band limit, camera jitter)"}
+
+
+def _run_cell(run: dict | None, force_limit: float) -> str:
+    if run is None:
+        return MISSING
+    if run.get("exit_code") != 0 or run.get("tip_mse_mm2") is None:
+        return f"trip {run.get('exit_code')}"
+    text = g(run["tip_mse_mm2"])
+    if (run.get("peak_force_N") or 0.0) > force_limit:
+        text += f" ({g(run['peak_force_N'])} N)"
+    elif run.get("force_limit_ticks"):
+        ticks = run["force_limit_ticks"]
+        text += f" ({ticks} tick{'' if ticks == 1 else 's'} at the limit)"
+    return text
+
+
+def _grid(runs: list[dict], profile: str, misset) -> dict:
+    return {(r["cell"]["controller"], r["cell"]["plant"]): r for r in runs
+            if r["cell"]["profile"] == profile and r["cell"]["misset"] == misset}
+
+
+def _ratio_cell(column: dict | None) -> str:
+    if column is None:
+        return MISSING
+    if column["best"] is None:
+        return "no competitor completed"
+    if column["ratio"] is None:
+        return f"ours failed; best `{column['best']}`"
+    return f"{g(column['ratio'], 2)} (`{column['best']}`)"
+
+
+def ratio_summary(b: dict) -> str:
+    """One line per profile: our tip MSE ÷ the best competitor's, per plant error (the headline)."""
+    parts = []
+    for profile in b["profiles"]:
+        cols = [c for c in b["columns"] if c["profile"] == profile]
+        parts.append(f"{profile}: " + " / ".join(
+            MISSING if c["ratio"] is None else f"{g(c['ratio'], 2)} ({c['best']})" for c in cols))
+    return "; ".join(parts)
+
+
+def render_bakeoff(data: dict) -> str:
+    b = data["bakeoff"]
+    limit = b["force_limit_N"]
+    plants = b["plants"]
+    parts = ["## The bake-off: every law in the loop, on an ideal and a realistic drive"]
+    parts.append(
+        "Each cell is `rasidctl run --clock lockstep --controller C [--sim-profile realistic] "
+        "[--true m2=M | --true k=K] --json`: the daemon against the emulator over a real pty, scored on the "
+        "emulator's ground truth, each law on its own configuration (the defaults with its `tuned:` section). "
+        f"Tip MSE [mm²]; a trip shows its exit code; a peak beyond {g(limit)} N or ticks at the force limit "
+        "are shown with the value. Plant errors: the paper's two heavier tips and the beam's stiffness ±20 %, "
+        "none told to the host's model. Every law went through `rasidctl tune` (`docs/tuning.md`); "
+        + (f"tuned values the loop accepted: {', '.join(f'`{c}`' for c in b['tuned'])}; " if b["tuned"] else "")
+        + "the others run with their defaults (a tuning that trips or reaches the force limit on the realistic "
+        "drive is not accepted; `vsc-paper` keeps the paper's design). "
+        f"The goal (issue 14): our MSE ≤ {g(b['goal_ratio'])} × the best competitor's in every column.")
+    columns = {(c["profile"], c["plant"]): c for c in b["columns"]}
+    for profile in b["profiles"]:
+        grid = _grid(b["runs"], profile, None)
+        rows = [[BAKEOFF_TEXT.get(c, f"`{c}`")] + [_run_cell(grid.get((c, p)), limit) for p in plants]
+                for c in b["controllers"]]
+        rows.append(["**ours ÷ best competitor**"] + [_ratio_cell(columns.get((profile, p))) for p in plants])
+        parts.append(f"**{PROFILE_TEXT[profile].capitalize()}** (`--sim-profile {profile}`):")
+        parts.append(table(["controller"] + plants, rows))
+    met, total = b["goal_met_columns"], len(b["columns"])
+    parts.append(
+        f"**Goal met in {met} of {total} columns.** " + (
+            "Our VSC beats every competitor by the factor asked for." if b["goal_met"] else
+            "Where it is not, the table says by how much and against which law. Why: `docs/tuning.md` "
+            "(the model-based laws share the model reference, whose error with a wrong mass or stiffness their "
+            "feedback does not remove; the tuned shapers carry no model) and `docs/estimator.md` (\"A drive "
+            "with model error\": what the realistic drive does to each law)."))
+    if b["misset"]:
+        factors = b["misset"]
+        header = ["shaper"] + [f"{p}, f ×{g(f)}" for p in b["profiles"] for f in factors]
+        rows = []
+        for c in b["controllers"]:
+            cells = []
+            for profile in b["profiles"]:
+                for f in factors:
+                    grid = _grid(b["runs"], profile, f)
+                    cells.append(_run_cell(grid.get((c, b["misset_plant"])), limit))
+            if any(cell != MISSING for cell in cells):
+                rows.append([BAKEOFF_TEXT.get(c, f"`{c}`")] + cells)
+        parts.append(f"The shapers with their frequency mis-set (`--config F`, F: `control: {{shaper_hz: "
+                     f"f × its configured frequency}}`), {b['misset_plant']} tip, tip MSE [mm²]:")
+        parts.append(table(header, rows))
+    parts.append(figure(data, "bakeoff", "The bake-off: tip MSE of every law in the loop"))
+    return "\n\n".join(parts)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+from rasidctl import paper
+from rasidctl.studies.bakeoff import AT_LIMIT_N
 
 #: What a cell shows for a number that does not exist (a diverged or failed run).
 MISSING = "—"
@@ -87,3 +89,68 @@ def table(header: list[str], rows: list[list[str]], align: list[str] | None = No
 def cmd(text: str) -> str:
     """A command as inline code."""
     return f"`{text}`"
+
+
+# ------------------------------------------------ shared by the sections' renderers
+
+def figure(data: dict, key: str, caption: str) -> str:
+    """An embedded figure (its file is under ``figures/``)."""
+    name = data["figures"].get(key)
+    return f"![{caption}](figures/{name})" if name else f"({caption}: not drawn)"
+
+
+def broke(m: dict) -> bool:
+    """The run lost the trajectory: diverged, or ≥ 1 mm with the force at its limit."""
+    error = m.get("max_tip_error_mm")
+    return bool(m.get("diverged")) or error is None or (error >= 1.0 and m.get("saturated_ticks", 0) > 0)
+
+
+def err(m: dict) -> str:
+    """Max tip error with what happened, e.g. ``15.6 mm: the loop goes unstable and saturates``."""
+    text = f"{g(m.get('max_tip_error_mm'))} mm"
+    if m.get("diverged"):
+        return text + ": diverged"
+    if broke(m):
+        return text + ": the loop goes unstable and saturates"
+    if m.get("saturated_ticks"):
+        return text + f" (at the force limit for {m['saturated_ticks']} ticks)"
+    return text
+
+
+def ok(run: dict) -> bool:
+    """A daemon run that completed (exit 0) and was scored; offline runs have no exit code."""
+    return run.get("exit_code") in (0, None) and run.get("tip_mse_mm2") is not None
+
+
+def at_limit(run: dict) -> bool:
+    """The run's peak force reached the force limit."""
+    return run["peak_force_N"] >= paper.FORCE_LIMIT_N - AT_LIMIT_N
+
+
+def run_cell(run: dict, force: bool = False) -> str:
+    if "exit_code" not in run and run.get("tip_mse_mm2") is None:
+        return "diverged"
+    if not ok(run):
+        reason = run.get("exit_reason") or "no result"
+        return f"failed (exit {run.get('exit_code')}: {reason})"
+    text = f"{g(run['tip_mse_mm2'])} / {g(run['max_tip_error_mm'])}"
+    if not force:
+        return text
+    return text + f" / {g(run['peak_force_N'])}" + (" (at the limit)" if at_limit(run) else "")
+
+
+def ratios(law: dict, pd: dict) -> list:
+    """Tip MSE of ``law`` ÷ PD's, per tip mass (None where either failed)."""
+    return [r["tip_mse_mm2"] / p["tip_mse_mm2"] if ok(r) and ok(p) else None for r, p in zip(law["runs"], pd["runs"])]
+
+
+def ratio_text(values) -> str:
+    return " / ".join(g(v, 2) for v in values)
+
+
+def by_name(section: dict) -> dict:
+    return {law["controller"]: law for law in section["laws"]}
+
+
+def mass_header(masses: list[float], increases) -> list[str]:
+    return ["nominal"] + [f"+{g(p)} % tip (m2 = {g(m, 4)} kg)" for m, p in zip(masses[1:], increases)]

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 from rasidctl import paper
 from rasidctl.reproduce.fmt import MISSING, g, table
-from rasidctl.reproduce.render_bakeoff import ratio_summary, render_bakeoff
-from rasidctl.reproduce.render_beyond import ok, ratios, render_delay, render_hil, render_laws, render_realtime
-from rasidctl.reproduce.render_margin import render_margin
-from rasidctl.reproduce.render_paper import render_design, render_model, render_offline, render_table3
+from rasidctl.reproduce.bakeoff_section import ratio_summary, render_bakeoff
+from rasidctl.reproduce.delay_section import render_delay
+from rasidctl.reproduce.fmt import ok, ratios
+from rasidctl.reproduce.hil_section import render_hil, render_margin, render_realtime
+from rasidctl.reproduce.laws_section import render_laws
+from rasidctl.reproduce.model_section import render_design, render_model
+from rasidctl.reproduce.offline_section import render_offline
+from rasidctl.reproduce.robustness_section import render_table3
 
 TITLE = "# Results: paper vs rasidctl"
 #: Section headings every complete report has (the tests check them).

@@ -25,8 +25,10 @@ from rasidctl.model import pendulum_state_space
 from rasidctl.reproduce.fmt import g
 from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.render import SECTIONS, headline, render
-from rasidctl.reproduce.render_beyond import render_hil, render_laws
-from rasidctl.reproduce.render_paper import render_design, render_model, render_offline
+from rasidctl.reproduce.hil_section import render_hil
+from rasidctl.reproduce.laws_section import render_laws
+from rasidctl.reproduce.model_section import render_design, render_model
+from rasidctl.reproduce.offline_section import render_offline
 from rasidctl.sim.delay import DelayedSetpointPD
 from rasidctl.sim.loop import simulate_config
 from rasidctl.sim.plants import SetpointInterpolatingPD
