@@ -139,9 +139,9 @@ class FakeLink:
 
 def _control_loop(config, controller: str, cycles: int, units, link):
     from rasidctl.estimator import build_estimator
-    from rasidctl.laws import build_law
+    from rasidctl.method.laws import build_law
     from rasidctl.runtime.loop import ControlLoop
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     law = build_law(config, controller, resolve("55mm", config, cycles=cycles))
     return ControlLoop(config, law, build_estimator(config), units, link)
@@ -149,7 +149,7 @@ def _control_loop(config, controller: str, cycles: int, units, link):
 
 def cycles_for(config, seconds: float) -> int:
     """Cycles of the 55 mm preset that outlast ``seconds`` of trajectory."""
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     one = resolve("55mm", config, cycles=1).duration
     two = resolve("55mm", config, cycles=2).duration
@@ -161,11 +161,11 @@ def bench_compute(args) -> str:
     from filterpy.kalman import KalmanFilter
 
     from rasidctl.config import load_config
-    from rasidctl.design import design_vsc, lqr_gain
+    from rasidctl.method.design import design_vsc, lqr_gain
     from rasidctl.estimator import build_estimator
-    from rasidctl.laws import build_law
+    from rasidctl.method.laws import build_law
     from rasidctl.runtime.units import DeviceUnits
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
     from sim_device.link import FrameWriter
 
     config = load_config()

@@ -22,11 +22,11 @@ import time
 import numpy as np
 
 from rasidctl.config import load_config
-from rasidctl.design import design_vsc
-from rasidctl.laws import build_law
+from rasidctl.method.design import design_vsc
+from rasidctl.method.laws import build_law
 from rasidctl.sim.loop import build_plant, simulate
 from rasidctl.studies.robustness import robustness_sweep
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 
 def numpy_baseline(config, design, trajectory) -> None:

@@ -2,7 +2,7 @@
 """The host's controlled stop planner: trip-time cost, vectorised check, worst cases.
 
 1. **Trip-time cost** -- what the 1 kHz loop pays when a trip or a signal
-   starts the stop: :func:`rasidctl.stopping.plan_stop` from a state, then the
+   starts the stop: :func:`rasidctl.method.stopping.plan_stop` from a state, then the
    setpoints of the next ``--ticks`` ticks as plain-float tuples
    (:meth:`StopProfile.ticks`), and, the alternative, one
    :meth:`StopProfile.sample` per tick.  Baseline in the same run: ruckig (the
@@ -12,7 +12,7 @@
    The states are every tick of the daemon's 55 mm trajectory (tip reference
    x, v, a), taken in turn, so every branch of the planner is timed.
 2. **Pre-ENABLE check** -- the stop distance from every tick of a trajectory
-   of ``--states`` ticks: :func:`rasidctl.stopping.stop_distance` on the
+   of ``--states`` ticks: :func:`rasidctl.method.stopping.stop_distance` on the
    arrays at once, against a Python loop of ``plan_stop`` and a loop of
    ruckig ``calculate`` on the same states.
 3. **Worst cases for the configuration** -- ``runtime.stop_deceleration``,
@@ -39,9 +39,9 @@ import numpy as np
 import ruckig
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Trajectory
 
-from rasidctl import trajectory
+from rasidctl.method import trajectory
 from rasidctl.config import load_config
-from rasidctl.stopping import plan_stop, stop_distance, stop_extent
+from rasidctl.method.stopping import plan_stop, stop_distance, stop_extent
 from rasidctl.percentiles import percentile  # nearest rank, as every table of rasidctl
 
 CLOCK = time.perf_counter_ns

@@ -161,7 +161,7 @@ class DesignParams:
 
 @dataclass(frozen=True)
 class ControlParams:
-    """Settings of the control laws (:mod:`rasidctl.laws`)."""
+    """Settings of the control laws (:mod:`rasidctl.method.laws`)."""
 
     reaching_rate: float = _spec(number(gt=0.0, le=1.0), "VSC reaching rate lambda")
     reference: str = _spec(choice("model", "paper"), "reference of vsc and lqr")
@@ -218,7 +218,7 @@ class SensorParams:
 
 
 #: Bounds of every trajectory, whichever way it is given (preset, ``<N>mm``,
-#: CSV file); :mod:`rasidctl.trajectory` enforces them before it samples or
+#: CSV file); :mod:`rasidctl.method.trajectory` enforces them before it samples or
 #: allocates anything.  The duration bound keeps the daemon's per-tick
 #: reference (``Reference.rows()``, about 300 bytes a tick) and the planning
 #: of the model-based reference bounded: 600 s at 1 kHz are 600 000 ticks,

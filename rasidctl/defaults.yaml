@@ -32,19 +32,19 @@ design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   surface: lqr          # lqr | poles (pole placement of the sliding dynamics)
   sliding_poles: null   # z-plane poles (3) when surface = poles, e.g. [0.9, 0.8, 0.7]
 
-control:                # the control laws (rasidctl/laws.py); --controller picks one
+control:                # the control laws (rasidctl/method/laws.py); --controller picks one
   reaching_rate: 0.3    # vsc: lambda in sigma(k+1) = (1 - lambda) sigma(k); 1.0 = the paper's Eq. 12 law
   reference: model      # vsc/lqr: model (flat full-state reference + force feed-forward) | paper ([x_d x_d v_d v_d])
   on_time: true         # vsc/lqr: the feed-forward force and Eq. 13's base of the instant the drive's PD meets the
-                        # setpoint (0.9 ms ahead); false: the paper's timing, each force reached a tick late (rasidctl/pd_reference.py)
+                        # setpoint (0.9 ms ahead); false: the paper's timing, each force reached a tick late (rasidctl/method/pd_reference.py)
   lqr_q: [0.0, 1.0e8, 1.0, 0.0]  # lqr: diagonal state weight (x1, x2, v1, v2; each 0 .. 1e12)
   lqr_r: 1.0e-4         # lqr: input weight (> 0 .. 1e12)
   setpoint_resolution: 1.0e-6  # m   setpoint quantum on the wire (Eq. 13 rounds to it; 0 .. 1e-3)
   # pd and the shapers: the drive's PD (pd.kp, pd.kd) on the tip trajectory, setpoint on time, with
-  # feed-forward F = pd_accel_ff * a + pd_velocity_ff * v through the setpoint (rasidctl/pd_reference.py)
+  # feed-forward F = pd_accel_ff * a + pd_velocity_ff * v through the setpoint (rasidctl/method/pd_reference.py)
   pd_accel_ff: null     # kg      acceleration feed-forward mass (0 .. 1e4); null: the rigid moving mass plant.m1 + plant.m2
   pd_velocity_ff: 0.0   # N s/m   velocity (viscous) feed-forward (-1e5 .. 1e5); the model has no base friction
-  # shaper-zv | -zvd | -ei | -mzv: input shaping of the tip trajectory at a mode (rasidctl/shaping.py)
+  # shaper-zv | -zvd | -ei | -mzv: input shaping of the tip trajectory at a mode (rasidctl/method/shaping.py)
   shaper_hz: null       # Hz      mode frequency (1 .. 1000); null: the beam mode under the drive's PD (33.7 Hz with the defaults)
   shaper_damping: null  # -       mode damping ratio (0 .. 0.4); null: that mode's (0.078 with the defaults)
   shaper_tolerance: 0.05  # -     shaper-ei: residual vibration allowed at the mode (> 0 .. 0.2; Klipper's 1/20)

@@ -10,7 +10,7 @@ What is checked, at every tick ``j`` of the move (``T`` the tick period,
 ``D`` the setpoint lead):
 
 * the **base motion the law will ask for**: the model-based reference of
-  :func:`rasidctl.reference.plan_reference` (the base position ``x1_d``,
+  :func:`rasidctl.method.reference.plan_reference` (the base position ``x1_d``,
   velocity ``v1_d`` and force ``F_d`` for which the pendulum model's tip
   follows the trajectory exactly, Eq. 4), whatever law runs — any law that
   makes the tip follow asks the base for about this — and the tip reference
@@ -26,7 +26,7 @@ What is checked, at every tick ``j`` of the move (``T`` the tick period,
               x_d(j) + \max(0,\ ẋ_d (D+1) T) + s_{hi} + δ + e_b\,]
 
   with ``[s_lo, s_hi]`` the excursion of the time-optimal jerk-limited stop
-  (:func:`rasidctl.stopping.stop_extent`, limits ``runtime.stop_deceleration``,
+  (:func:`rasidctl.method.stopping.stop_extent`, limits ``runtime.stop_deceleration``,
   ``runtime.stop_jerk``), the ``D + 1`` ticks at speed before a stop acts,
   ``δ`` the largest base-to-tip offset of the model reference
   ``max |x1_d − x_d|`` scaled by ``max(1, stop_deceleration / max |ẍ_d|)``
@@ -45,7 +45,7 @@ What is checked, at every tick ``j`` of the move (``T`` the tick period,
   leave the amplifier room.
 
 The trajectory's length and duration are bounded before it is sampled
-(:mod:`rasidctl.trajectory`), so this check's work is bounded too.
+(:mod:`rasidctl.method.trajectory`), so this check's work is bounded too.
 """
 
 from __future__ import annotations
@@ -56,9 +56,9 @@ import numpy as np
 
 from rasidctl.config import Config
 from rasidctl.errors import InputError
-from rasidctl.reference import Reference, plan_reference
-from rasidctl.stopping import StopPlanError, stop_extent
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.reference import Reference, plan_reference
+from rasidctl.method.stopping import StopPlanError, stop_extent
+from rasidctl.method.trajectory import Trajectory
 
 #: Largest setpoint magnitude the wire carries [counts] (SETPOINT.position_counts is int32).
 INT32_MAX = 2 ** 31 - 1
@@ -103,7 +103,7 @@ def model_reference(config: Config, trajectory: Trajectory, law_reference: Refer
 
 
 def _stop_extent(v, a, deceleration: float, jerk: float, keys: str) -> tuple:
-    """:func:`rasidctl.stopping.stop_extent`, its failure a :class:`MotionError` naming the limits
+    """:func:`rasidctl.method.stopping.stop_extent`, its failure a :class:`MotionError` naming the limits
     (limits so small that a stop's duration or distance leaves the float range)."""
     try:
         return stop_extent(v, a, deceleration, jerk)

@@ -40,7 +40,7 @@ class TickPipeline:
 
     Parameters
     ----------
-    law : rasidctl.laws.Law
+    law : rasidctl.method.laws.Law
         Controller and reference rows ``((x1d, x2d, v1d, v2d), F_ff)`` (relative
         to the start position; :meth:`reference_at`).
     estimator : rasidctl.estimator.MultirateEstimator

@@ -39,12 +39,12 @@ def _stop(args) -> None:
 
     from rasidctl.config import load_config
     from rasidctl.estimator import build_estimator
-    from rasidctl.laws import build_law
-    from rasidctl.model import pendulum_state_space
+    from rasidctl.method.laws import build_law
+    from rasidctl.method.model import pendulum_state_space
     from rasidctl.runtime.loop import ControlLoop, Phase
     from rasidctl.runtime.units import DeviceUnits
     from rasidctl.sim.plants import SetpointInterpolatingPD
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     class Link:
         def send(self, message):

@@ -87,7 +87,7 @@ def offline_cases() -> dict:
 def run_offline(name: str, case: tuple) -> tuple:
     from rasidctl.config import load_config
     from rasidctl.sim import simulate_config
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     level, pd_model, law = case
     config = load_config(law=law)
@@ -106,7 +106,7 @@ def delay_cases() -> dict:
 def run_delay(case: tuple) -> dict:
     from rasidctl.config import load_config
     from rasidctl.studies.delay import delay_run
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     law, ms, compensate = case
     config = load_config(law=law)

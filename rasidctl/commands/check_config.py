@@ -26,9 +26,9 @@ import sys
 from rasidctl.errors import ExitCode
 from rasidctl.commands.options import load_with_flags
 from rasidctl.errors import DesignError, InputError
-from rasidctl.laws import LAWS, build_law
+from rasidctl.method.laws import LAWS, build_law
 from rasidctl.motion_check import check_motion, model_reference
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
 

@@ -11,8 +11,8 @@ import numpy as np
 from rasidctl import paper
 from rasidctl.commands.options import add_config_option, complex_list, float_list, load_with_flags
 from rasidctl.config import Config
-from rasidctl.design import VSCDesign, design_vsc
-from rasidctl.plain import plain
+from rasidctl.method.design import VSCDesign, design_vsc
+from rasidctl.output.plain import plain
 
 DESIGN_FLAGS = [
     ("--q", "q", lambda v: {"design": {"q": v}}),

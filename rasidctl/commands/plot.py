@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 
 from rasidctl.config_yaml import shorten
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 
 #: Longest figure title drawn [characters].
 MAX_TITLE_CHARS = 200
@@ -57,7 +57,7 @@ def score(data: dict) -> tuple[dict | None, str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rasidctl import plots
+    from rasidctl.output import plots
 
     output = plots.check_figure_path(args.output)  # before reading or drawing anything
     data = read_csv(args.recording)

@@ -11,8 +11,8 @@ from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
 from rasidctl.commands.options import load_with_flags
 from rasidctl.config import load_config, tuned_section
 from rasidctl.errors import ExitCode
-from rasidctl.laws import LAWS
-from rasidctl.plain import plain
+from rasidctl.method.laws import LAWS
+from rasidctl.output.plain import plain
 from rasidctl.runtime.framelog import SUFFIX, FrameLogError, FrameLogReader, frames_path_for
 
 

@@ -24,13 +24,13 @@ from rasidctl.commands.options import add_config_option, add_true_option, load_w
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.config import config_to_dict
 from rasidctl.errors import ExitCode, InputError, RasidctlError
-from rasidctl.laws import LAWS, build_law
+from rasidctl.method.laws import LAWS, build_law
 from rasidctl.logs import configure, get_logger
 from rasidctl.motion_check import check_motion, model_reference
-from rasidctl.plain import plain
+from rasidctl.output.plain import plain
 from rasidctl.runtime.framelog import FORMAT as FRAME_LOG_FORMAT
 from rasidctl.safe_files import claim_run_files, write_and_close
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
 #: Link-loss timeout with the embedded emulator, either clock [s] (docs/emulator.md).

@@ -8,11 +8,11 @@ import sys
 
 from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
 from rasidctl.commands.options import add_true_option, load_with_flags, true_plant
-from rasidctl.laws import LAWS
-from rasidctl.plain import plain
-from rasidctl.recording import write_csv
+from rasidctl.method.laws import LAWS
+from rasidctl.output.plain import plain
+from rasidctl.output.recording import write_csv
 from rasidctl.sim.loop import PD_MODELS, simulate_config
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 METRIC_LABELS = (
     ("max_tip_error_mm", "max tip error", "mm"),
@@ -51,7 +51,7 @@ def add_parser(commands) -> None:
     )
     parser.add_argument(
         "--controller", choices=LAWS, default="vsc-paper",
-        help="control law (default vsc-paper: exactly the paper's; vsc is ours, see rasidctl/laws.py)",
+        help="control law (default vsc-paper: exactly the paper's; vsc is ours, see rasidctl/method/laws.py)",
     )
     add_trajectory_options(parser)
     add_design_options(parser)
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles is not None and args.cycles < 1:
         sys.stderr.write("rasidctl simulate: error: --cycles must be >= 1\n")
         return 2
-    from rasidctl.plots import check_figure_path
+    from rasidctl.output.plots import check_figure_path
 
     for figure in (args.plot, args.plot_trajectory):
         if figure:
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         write_csv(args.csv, result.t, result.x_d, result.v_d, result.state, result.force, result.setpoint)
     if args.plot or args.plot_trajectory:
-        from rasidctl import plots
+        from rasidctl.output import plots
 
         if args.plot:
             m = result.metrics

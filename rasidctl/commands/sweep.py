@@ -10,11 +10,11 @@ from rasidctl import paper
 from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
 from rasidctl.commands.options import MAX_JOBS, float_list, load_with_flags, positive_number, whole_number
 from rasidctl.commands.simulate import add_trajectory_options
-from rasidctl.plain import plain
+from rasidctl.output.plain import plain
 from rasidctl.sim.loop import PD_MODELS
 from rasidctl.studies.effort import effort_sweep, r_grid
 from rasidctl.studies.robustness import robustness_sweep
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -63,7 +63,7 @@ def run_robustness(args: argparse.Namespace) -> int:
         jobs=args.jobs, threshold_mm=args.threshold,
     )
     if args.plot:
-        from rasidctl import plots
+        from rasidctl.output import plots
 
         plots.plot_robustness(result.ranges, paper.TABLE3_RANGES_PCT, args.plot, result.threshold_mm)
     if args.json:

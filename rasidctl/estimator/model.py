@@ -4,7 +4,7 @@ Between two sensor samples the force applied by the drive is taken to vary
 linearly from ``F(k)`` to ``F(k+1)`` (both reported by the drive in its
 SENSOR frames), which is exact for the paper's interpolating PD loop and a
 close approximation for the drive's 10 kHz PD.  Then (see
-:mod:`rasidctl.design` for Γ1, Γ2)::
+:mod:`rasidctl.method.design` for Γ1, Γ2)::
 
     X(k+1) = Φ X(k) + (Γ1 − Γ2) F(k) + Γ2 F(k+1) + w(k)
 
@@ -43,8 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rasidctl.config import EstimatorParams, PlantParams
-from rasidctl.design import foh_blocks
-from rasidctl.model import coefficients, pendulum_state_space
+from rasidctl.method.design import foh_blocks
+from rasidctl.method.model import coefficients, pendulum_state_space
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ loop makes of the setpoints already scheduled::
 This is linear in ``w = [x1, x2, ẋ1, ẋ2, x1_prev, r(i−1), r(i)]`` (no
 saturation), so one tick of the drive is one exact affine map
 ``z(i+1) = M w`` with ``z = [x, x1_prev]`` — computed once by feeding unit
-vectors through the sub-steps (:func:`rasidctl.drive_pd.lifted_tick`, the
+vectors through the sub-steps (:func:`rasidctl.method.drive_pd.lifted_tick`, the
 lift the simulation's :class:`rasidctl.sim.plants.SetpointInterpolatingPD` uses).  Predicting ``D`` ticks is ``D`` 5×7 products.
 
 Measured in simulation (level 3, the drive's PD loop, a 3 ms transport
@@ -26,9 +26,9 @@ from operator import mul
 import numpy as np
 
 from rasidctl.config import PDGains, PlantParams
-from rasidctl.design import zoh
-from rasidctl.drive_pd import lifted_tick
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.design import zoh
+from rasidctl.method.drive_pd import lifted_tick
+from rasidctl.method.model import pendulum_state_space
 
 
 class PDPredictor:

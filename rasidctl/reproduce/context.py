@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from rasidctl.config import Config
 from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.settings import Settings
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.trajectory import Trajectory
 
 #: Scores of a simulation kept in the report's data (see rasidctl.sim.metrics).
 METRIC_KEYS = (

@@ -1,6 +1,6 @@
 """The report's PNG figures (matplotlib, headless Agg backend).
 
-Figures 3–6 and Table 3 are drawn by :mod:`rasidctl.plots` (the same
+Figures 3–6 and Table 3 are drawn by :mod:`rasidctl.output.plots` (the same
 figures as ``simulate --plot`` and ``sweep robustness --plot``); Figure 8's
 equivalent and the delay study are drawn here.  Every function returns the
 path it wrote.
@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rasidctl import paper, plots
-from rasidctl.plots import pyplot, save_figure
+from rasidctl import paper
+from rasidctl.output import plots
+from rasidctl.output.plots import pyplot, save_figure
 
 #: File names of the figures, by key (all under ``DIR/figures/``).
 FIGURES = {
@@ -33,7 +34,7 @@ _LAW_COLOURS = {"pd-paper": "0.45", "vsc-paper": "C3", "lqr": "C2", "vsc": "C0"}
 
 
 def check_matplotlib() -> None:
-    """Raise :class:`rasidctl.plots.PlotError` now if figures cannot be drawn."""
+    """Raise :class:`rasidctl.output.plots.PlotError` now if figures cannot be drawn."""
     pyplot()
 
 

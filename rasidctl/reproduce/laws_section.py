@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from rasidctl.laws import LAWS
+from rasidctl.method.laws import LAWS
 from rasidctl import paper
 from rasidctl.reproduce.context import Context, summary
 from rasidctl.reproduce.offline_section import configured
@@ -106,7 +106,7 @@ def render_laws(data: dict) -> str:
     vp, ours, lqr = laws["vsc-paper"]["runs"][0], laws["vsc"]["runs"][0], laws["lqr"]["runs"][0]
     ref_only = s["vsc_reaching_rate_1"][0]
     text = [
-        "What `vsc` changes (`rasidctl/laws.py`, `rasidctl/reference.py`): the paper's surface and Eq. 12 gains are "
+        "What `vsc` changes (`rasidctl/method/laws.py`, `rasidctl/method/reference.py`): the paper's surface and Eq. 12 gains are "
         "kept; (1) the reference is the state and force for which the model's tip follows `x_d` exactly (flatness "
         "through the tip zeros) instead of `[x_d, x_d, ẋ_d, ẋ_d]`; (2) a reaching rate "
         f"`λ = {g(s['reaching_rate'])}` instead of the implicit deadbeat `λ = 1` of Eq. 12's `γ`."]

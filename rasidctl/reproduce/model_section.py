@@ -1,7 +1,7 @@
 """Table 1, the model facts and the experimental S, α, β (paper vs ours).
 
 Everything here is computed from the configuration by the library
-(:func:`rasidctl.model.analyse`, :func:`rasidctl.design.design_vsc`); the
+(:func:`rasidctl.method.model.analyse`, :func:`rasidctl.method.design.design_vsc`); the
 paper's side comes from :mod:`rasidctl.paper`.
 """
 
@@ -14,8 +14,8 @@ import scipy.optimize
 
 from rasidctl import paper
 from rasidctl.config import Config
-from rasidctl.design import design_vsc, lqr_surface, switching_gains
-from rasidctl.plain import plain
+from rasidctl.method.design import design_vsc, lqr_surface, switching_gains
+from rasidctl.output.plain import plain
 from rasidctl.reproduce.fmt import MISSING, fixed, g, roots, signed_pct, table, vector
 
 
@@ -34,7 +34,7 @@ def model_facts(config: Config) -> dict:
     ``k = (2π f)² (I + m2 r²)``, or the factor on the rotational inertia
     ``(f_ours / f_paper)²``; and the minimum-phase margin ``I`` against
     ``m2 r (L − r)`` (the tip zeros leave the left half plane below it,
-    :func:`rasidctl.model.analyse`).
+    :func:`rasidctl.method.model.analyse`).
     """
     p = config.plant
     a = design_vsc(config).analysis

@@ -12,7 +12,7 @@ from rasidctl.config import Config, load_config
 from rasidctl.reproduce.context import Context, clean, summary, trace
 from rasidctl.sim.loop import simulate_config
 from rasidctl.studies.effort import effort_sweep, r_grid
-from rasidctl.trajectory import SCurve, Trajectory
+from rasidctl.method.trajectory import SCurve, Trajectory
 from rasidctl.reproduce.fmt import MISSING, cmd, err, figure, fixed, g, table
 from rasidctl import paper
 

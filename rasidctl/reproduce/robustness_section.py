@@ -13,9 +13,9 @@ import numpy as np
 from rasidctl import paper
 from rasidctl.reproduce.context import Context, clean, summary
 from rasidctl.reproduce.laws_section import tip_masses, true_plant
-from rasidctl.design import zoh
-from rasidctl.laws import build_law
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.design import zoh
+from rasidctl.method.laws import build_law
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.sim.loop import simulate, simulate_config
 from rasidctl.sim.plants import DesignModelPlant
 from rasidctl.studies.robustness import robustness_sweep

@@ -32,7 +32,7 @@ from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.render import render
 from rasidctl.reproduce.robustness_section import run_table3
 from rasidctl.reproduce.settings import Settings, settings_for
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 RESULTS_JSON = "results.json"
 FIGURE_DIR = "figures"
@@ -110,7 +110,7 @@ def reproduce(
     ------
     OutputError
         ``out_dir`` cannot be written, or a bad ``report_name``.
-    rasidctl.plots.PlotError
+    rasidctl.output.plots.PlotError
         matplotlib is not installed.
     """
     out = prepare_output(out_dir, report_name)

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
-from rasidctl.laws import Law
+from rasidctl.method.laws import Law
 from rasidctl.logs import get_logger
 from rasidctl.motion_check import MotionError, check_motion
 from rasidctl.percentiles import percentile

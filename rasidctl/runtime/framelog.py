@@ -47,7 +47,7 @@ from typing import Iterator
 from firmware_protocol import ProtocolError, Setpoint, decode_frame, encode_frame
 from firmware_protocol.framing import FrameEncoder
 
-from rasidctl.recording import RecordingError
+from rasidctl.output.recording import RecordingError
 
 MAGIC = b"RASIDCTL-FRAMES 1\n"
 FORMAT = 1

@@ -79,7 +79,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
     Parameters
     ----------
     config : Config
-    law : rasidctl.laws.Law
+    law : rasidctl.method.laws.Law
         Controller and reference (planned from 0; offset to the start position).
     estimator : MultirateEstimator
     units : DeviceUnits

@@ -30,14 +30,14 @@ from firmware_protocol import HelloAck, Sensor, Setpoint
 
 from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
-from rasidctl.laws import build_law
+from rasidctl.method.laws import build_law
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.framelog import FrameLogError, FrameLogReader, parse_frames, t_rx_of
 from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.phases import Phase
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.sim.metrics import tip_scores
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 
 @dataclass

@@ -17,12 +17,12 @@ is planned once, at the first tick of the stopping phase, for the tick its
 first setpoint acts on (``k + D``), from the state of the tip reference the
 law was tracking there: position ``x_d``, velocity ``ẋ_d`` and acceleration
 ``ẍ_d``. The profile is the time-optimal jerk-limited stop of
-:func:`rasidctl.stopping.plan_stop` under ``|a| ≤ runtime.stop_deceleration``
+:func:`rasidctl.method.stopping.plan_stop` under ``|a| ≤ runtime.stop_deceleration``
 and ``|j| ≤ runtime.stop_jerk``; it becomes the tip trajectory from then on,
 and the law's reference is built from it exactly as the move's was:
 
 * the paper's reference, ``X_d = [x_s, x_s, ẋ_s, ẋ_s]``;
-* the model reference (flatness, :class:`rasidctl.reference.FlatFilter`),
+* the model reference (flatness, :class:`rasidctl.method.reference.FlatFilter`),
   continued from the filter's state at that very tick, so base reference,
   tip reference and feed-forward force all continue without a step.
 
@@ -55,10 +55,10 @@ import numpy as np
 
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode
-from rasidctl.reference import FlatFilter, Reference
+from rasidctl.method.reference import FlatFilter, Reference
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.phases import RUN, Phase
-from rasidctl.stopping import plan_stop
+from rasidctl.method.stopping import plan_stop
 
 #: Window of ticks over which the estimator's outlier rate is judged.
 OUTLIER_WINDOW = 100

@@ -49,7 +49,7 @@ import threading
 import time
 from pathlib import Path
 
-from rasidctl.recording import RecordingError
+from rasidctl.output.recording import RecordingError
 from rasidctl.runtime.framelog import RecordEncoder, header
 from rasidctl.safe_files import create_exclusive
 

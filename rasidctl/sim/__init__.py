@@ -5,7 +5,7 @@
 * Level 2 — the RASID PD loop at 10 kHz between the 1 kHz ticks, on a plant
   discretised at the fine rate (paper: "Low Level Control (PD) Simulation").
 
-The same :class:`~rasidctl.control.VSCController` the daemon runs closes the
+The same :class:`~rasidctl.method.control.VSCController` the daemon runs closes the
 loop; plants (:mod:`.plants`) and the loop (:mod:`.loop`) are separate from
 it, and :mod:`.metrics` scores a run.
 """

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from rasidctl.config import PDGains
-from rasidctl.model import StateSpace
+from rasidctl.method.model import StateSpace
 from rasidctl.sim.plants import SetpointInterpolatingPD
 
 

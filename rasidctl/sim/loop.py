@@ -7,15 +7,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rasidctl.config import Config, PlantParams
-from rasidctl.design import VSCDesign, discretise
+from rasidctl.method.design import VSCDesign, discretise
 from rasidctl.errors import InputError
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.pipeline import TickPipeline
 from rasidctl.sim.metrics import tracking_metrics
 from rasidctl.sim.plants import DesignModelPlant, ForceInterpolatingPD, SetpointInterpolatingPD
-from rasidctl.laws import build_law
-from rasidctl.reference import Reference
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.laws import build_law
+from rasidctl.method.reference import Reference
+from rasidctl.method.trajectory import Trajectory
 
 #: A run whose tip leaves ±this band [m] has diverged; the loop stops there.
 DIVERGED_M = 10.0
@@ -120,13 +120,13 @@ def simulate_estimated(
     paper's PD model applies ``u(j−1)`` at the sample instant ``j``) — and
     the law computes ``u(k)`` with Eq. 13 on the predicted base position (on
     the encoder reading when ``D = 0``); the plant advances. When the law
-    rejects disturbances (:attr:`rasidctl.laws.Law.rejects_disturbance`) and
+    rejects disturbances (:attr:`rasidctl.method.laws.Law.rejects_disturbance`) and
     the estimator has the disturbance state, the estimated disturbance force
     is carried through the prediction and subtracted from the feed-forward.
 
     Parameters
     ----------
-    law : rasidctl.laws.Law
+    law : rasidctl.method.laws.Law
         Controller and reference.
     """
     reference, controller = law.reference, law.controller
@@ -208,7 +208,7 @@ def simulate_config(
 ) -> SimResult:
     """Design from ``config`` (nominal plant) and simulate against ``true_params``.
 
-    ``controller`` is one of :data:`rasidctl.laws.LAWS`; the default is the
+    ``controller`` is one of :data:`rasidctl.method.laws.LAWS`; the default is the
     paper's law, which is what the levels reproduce.
     """
     law = build_law(config, controller, trajectory, design)

@@ -24,15 +24,15 @@ import math
 import numpy as np
 
 from rasidctl.config import PDGains
-from rasidctl.design import zoh
-from rasidctl.drive_pd import lifted_tick
-from rasidctl.model import StateSpace
+from rasidctl.method.design import zoh
+from rasidctl.method.drive_pd import lifted_tick
+from rasidctl.method.model import StateSpace
 
 
 class DesignModelPlant:
     """Level 1: ``X(k+1) = Ad X(k) + Bd u(k)`` — the discretised design model.
 
-    ``Ad``, ``Bd`` come from :func:`rasidctl.design.discretise` of the *true*
+    ``Ad``, ``Bd`` come from :func:`rasidctl.method.design.discretise` of the *true*
     parameters (equal to the design's for the nominal plant).  The setpoint
     is ignored: the force acts directly.
     """

@@ -17,7 +17,7 @@ from collections import deque
 import numpy as np
 
 from rasidctl.config import PlantParams, SensorParams
-from rasidctl.model import coefficients, pendulum_state_space
+from rasidctl.method.model import coefficients, pendulum_state_space
 
 
 class SensorModel:

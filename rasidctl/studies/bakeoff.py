@@ -28,7 +28,7 @@ from pathlib import Path
 import yaml
 
 from rasidctl.config import Config, load_config
-from rasidctl.laws import shaper_mode
+from rasidctl.method.laws import shaper_mode
 from rasidctl.studies.daemon_runs import lockstep_run
 from rasidctl.studies.executors import open_executor, run_all
 

@@ -30,13 +30,13 @@ import numpy as np
 from rasidctl.config import Config
 from rasidctl.estimator import build_estimator
 from rasidctl.estimator.pd_predictor import PDPredictor
-from rasidctl.laws import build_law
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.laws import build_law
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.sim.delay import DelayedSetpointPD
 from rasidctl.sim.loop import simulate_estimated
 from rasidctl.sim.sensors import SensorModel
 from rasidctl.studies.executors import open_executor, run_all
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.trajectory import Trajectory
 
 #: A run "breaks" when its max tip error reaches this [mm] (the paper's Table 3 bound).
 BREAK_MM = 1.0

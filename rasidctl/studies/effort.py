@@ -15,11 +15,11 @@ import dataclasses
 import numpy as np
 
 from rasidctl.config import Config
-from rasidctl.design import design_vsc
+from rasidctl.method.design import design_vsc
 from rasidctl.errors import DesignError
 from rasidctl.sim.loop import simulate_config
 from rasidctl.studies.executors import open_executor, run_all
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.trajectory import Trajectory
 
 
 def r_grid(r_max: float = 1.0, r_min: float = 1e-8, per_decade: int = 2) -> np.ndarray:

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rasidctl.config import Config
-from rasidctl.design import design_vsc
+from rasidctl.method.design import design_vsc
 from rasidctl.sim.loop import simulate_config
 from rasidctl.studies.executors import open_executor, run_all
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.trajectory import Trajectory
 
 PARAMETERS = ("m1", "m2", "k", "b", "r", "L", "I")
 THRESHOLD_MM = 1.0

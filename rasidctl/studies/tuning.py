@@ -47,7 +47,7 @@ from rasidctl.config import Config, config_to_dict, load_config
 from rasidctl.errors import InputError
 from rasidctl.studies.bakeoff import AT_LIMIT_N, completed
 from rasidctl.studies.executors import open_executor
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 #: Cost of a rejected candidate (diverged, at the force limit, chattering): above any log10(MSE) seen.
 REJECTED = 10.0
@@ -125,12 +125,12 @@ def current_value(config: Config, parameter: Parameter) -> float:
     section, name, index = _split(parameter.key)
     value = getattr(getattr(config, section), name)
     if value is None and section == "control" and name.startswith("shaper_"):
-        from rasidctl.laws import shaper_mode
+        from rasidctl.method.laws import shaper_mode
 
         frequency, damping = shaper_mode(config)
         value = frequency if name == "shaper_hz" else damping
     elif value is None and section == "control" and name == "pd_accel_ff":
-        from rasidctl.laws import feedforward_mass
+        from rasidctl.method.laws import feedforward_mass
 
         value = feedforward_mass(config)
     if index is None:
@@ -167,7 +167,7 @@ def _clip(parameter: Parameter, value: float) -> float:
 def drive_damping(config: Config) -> float:
     """The smallest damping ratio of the oscillatory modes of the drive's PD loop on the model:
     eigenvalues of ``A − B [kp 0 kd 0]`` (Eq. 4, continuous)."""
-    from rasidctl.shaping import pd_closed_loop
+    from rasidctl.method.shaping import pd_closed_loop
 
     poles = np.linalg.eigvals(pd_closed_loop(config.plant, config.pd))
     ratios = [-p.real / abs(p) for p in poles if p.imag > 0.0]

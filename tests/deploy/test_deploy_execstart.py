@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 from unitfile import EXAMPLE_CONFIG, INSTALLED_BINARY, INSTALLED_CONFIG, UNIT, exec_start, load_unit
 
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 
 HERE = Path(__file__).resolve().parent
 

@@ -10,7 +10,7 @@ WATCHDOG of its own: this shared 2-core machine now and then stalls the host
 longer than 5 ticks, and no scenario here is about a late host.
 
 Plant: the controller's own linear model (paper Eq. 4–5,
-:func:`rasidctl.model.pendulum_state_space`), discretised by zero-order hold at
+:func:`rasidctl.method.model.pendulum_state_space`), discretised by zero-order hold at
 the PD rate ``T_pd`` = 100 µs, under the drive's PD (docs/protocol.md §9)::
 
     r_j = r_prev + (r_new − r_prev) j / N,   j = 1 … N = 10
@@ -56,7 +56,7 @@ from firmware_protocol import (ClearFault, Direction, Disable, DriveState, Enabl
                                FaultCode, FrameDecoder, FrameEncoder, Hello, HelloAck, Sensor,
                                SensorFlag, Setpoint, Status, tick_delta)
 from rasidctl.config import load_config
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 
 INT32_MIN, INT32_MAX, U32 = -(2**31), 2**31 - 1, 0xFFFFFFFF
 CAMPAIGN_CONFIG = Path(__file__).with_name("campaign_config.yaml")

@@ -8,9 +8,9 @@ import pytest
 
 from rasidctl.errors import ExitCode
 from rasidctl.config import load_config
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 from rasidctl.sim import simulate_config
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 LOCKSTEP = ("--clock", "lockstep")
 COMPETITORS = ("pd", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
@@ -74,7 +74,7 @@ def test_a_shaped_move_without_rests_plays_its_extended_reference(daemon, tmp_pa
     extra = offline["ticks"] - int(round(trajectory.duration * 1000)) - 1
     import math
 
-    from rasidctl.laws import build_law
+    from rasidctl.method.laws import build_law
 
     shaper = build_law(cfg, "shaper-zvd", trajectory).shaper  # its tuned frequency, not the beam mode's
     added = math.ceil(shaper.delay * 1000 - 1e-9) + math.ceil((shaper.duration - shaper.delay) * 1000 - 1e-9)

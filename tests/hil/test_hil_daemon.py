@@ -17,7 +17,7 @@ from replaying import assert_replays_exactly, run_replay
 
 from rasidctl.errors import ExitCode
 from rasidctl.runtime.framelog import FrameLogReader
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 
 LOCKSTEP = ("--clock", "lockstep")
 

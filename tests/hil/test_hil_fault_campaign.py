@@ -35,8 +35,8 @@ from firmware_protocol import ClearFault, Disable, Enable, Fault, FaultCode, Fau
 from hostile_drive import (CAMPAIGN_CONFIG, INT32_MAX, INT32_MIN, U32, HostileDrive, run_daemon,
                            trickle)
 from rasidctl.config import load_config
-from rasidctl.recording import read_csv
-from rasidctl.trajectory import resolve
+from rasidctl.output.recording import read_csv
+from rasidctl.method.trajectory import resolve
 
 #: Generous bound on one run [s]: detects a hang, not slowness.
 HANG_TIMEOUT = 20.0

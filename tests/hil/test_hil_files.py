@@ -12,7 +12,7 @@ import sys
 import textwrap
 
 from rasidctl.errors import ExitCode
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 from rasidctl.runtime.telemetry import FLUSH_INTERVAL
 
 LOCKSTEP = ("--clock", "lockstep")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from rasidctl.errors import ExitCode
-from rasidctl.recording import read_csv
+from rasidctl.output.recording import read_csv
 
 #: Endings a host freeze can cause: the tip or base ran away from the
 #: reference (22), the drive's watchdog fired (21), or the link went silent (20).

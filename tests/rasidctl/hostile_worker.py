@@ -209,7 +209,7 @@ def serve(memory_limit: int) -> None:  # pragma: no cover - runs in the worker p
     os.dup2(devnull, 1)
     os.dup2(devnull, 2)
     import rasidctl.cli
-    from rasidctl import plots
+    from rasidctl.output import plots
 
     plt = plots.pyplot()
     warnings.simplefilter("always")

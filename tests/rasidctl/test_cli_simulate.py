@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from rasidctl.cli import main
-from rasidctl.recording import COLUMNS, read_csv
+from rasidctl.output.recording import COLUMNS, read_csv
 
 SIM_KEYS = {"max_tip_error_mm", "rms_tip_error_mm", "tip_mse_mm2", "peak_force_N", "saturated_ticks", "overshoot_pct", "switches"}
 

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rasidctl.control import SetpointConverter, VSCController
-from rasidctl.design import design_vsc
+from rasidctl.method.control import SetpointConverter, VSCController
+from rasidctl.method.design import design_vsc
 
 def paper_ref(x_d, v_d):
     """The paper's reference [x_d, x_d, ẋ_d, ẋ_d]."""
@@ -130,7 +130,7 @@ def test_setpoint_resolution_rounds_and_remembers_the_rounded_value():
 
 
 def test_lqr_controller_is_minus_k_times_the_error_plus_feedforward():
-    from rasidctl.control import LQRController
+    from rasidctl.method.control import LQRController
 
     controller = LQRController([1.0, 2.0, 3.0, 4.0], 100.0, SetpointConverter(1e5, 1e3, 1e-3))
     u = controller.force([0.1, 0.2, 0.3, 0.4], (0.0, 0.1, 0.0, 0.0), f_ff=1.0)
@@ -138,7 +138,7 @@ def test_lqr_controller_is_minus_k_times_the_error_plus_feedforward():
 
 
 def test_pd_baseline_sends_the_tip_reference_as_the_setpoint():
-    from rasidctl.control import PDPassThrough
+    from rasidctl.method.control import PDPassThrough
 
     pd = PDPassThrough(1.5e5, 100.0)
     u, r = pd.step([0.0, 0.0, 0.0, 0.0], (0.0001, 0.0002, 0.0, 0.0))
@@ -150,7 +150,7 @@ def test_pd_baseline_sends_the_tip_reference_as_the_setpoint():
 
 def test_feedforward_pd_setpoint_is_eq13_of_the_rows_force_at_its_base_position():
     """r = (F + Kd r(k−1) + (kp + Kd) b − Kd b(k−1)) / (kp + Kd), Kd = kd / T."""
-    from rasidctl.control import FeedForwardPD
+    from rasidctl.method.control import FeedForwardPD
 
     kp, kd, T = 1.5e5, 1200.0, 1e-3
     controller = FeedForwardPD(SetpointConverter(kp, kd, T), 100.0)
@@ -165,7 +165,7 @@ def test_feedforward_pd_setpoint_is_eq13_of_the_rows_force_at_its_base_position(
 
 def test_feedforward_pd_force_is_the_rows_less_the_pds_answer_to_the_base_offset():
     """u = F − kp δ − Kd (δ − δ_prev) with δ = x1 − b(k−1)."""
-    from rasidctl.control import FeedForwardPD
+    from rasidctl.method.control import FeedForwardPD
 
     kp, Kd = 1.5e5, 1.2e6
     controller = FeedForwardPD(SetpointConverter(kp, 1200.0, 1e-3), 1e9)
@@ -178,7 +178,7 @@ def test_feedforward_pd_force_is_the_rows_less_the_pds_answer_to_the_base_offset
 
 
 def test_feedforward_pd_is_open_loop_and_clamps_and_counts_its_force():
-    from rasidctl.control import FeedForwardPD
+    from rasidctl.method.control import FeedForwardPD
 
     rows = [((0.001 * k, 0.0, 0.0, 0.0), 30.0 * math.sin(k)) for k in range(50)]
     setpoints = []
@@ -197,11 +197,11 @@ def test_the_stall_bridge_plans_exactly_the_setpoints_of_a_perfect_run_of_every_
     the setpoints each law sends with the state on its reference, bit for bit, from any start
     position -- Eq. 13 at the law's own base (with the on-time lead for vsc and lqr), the tip
     reference for pd-paper -- and for the PD laws the module's planned_setpoints too."""
-    from rasidctl.control import FeedForwardPD, planned_setpoints
+    from rasidctl.method.control import FeedForwardPD, planned_setpoints
     from rasidctl.estimator import build_estimator
-    from rasidctl.laws import LAWS, build_law
+    from rasidctl.method.laws import LAWS, build_law
     from rasidctl.pipeline import TickPipeline
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.trajectory import resolve
 
     trajectory = resolve("55mm", default_config, cycles=1)
     for name in LAWS:
@@ -228,8 +228,8 @@ def test_vsc_on_time_sends_the_ff_setpoints_on_its_reference_and_the_paper_timin
     control.on_time false they trail by the one-tick lag, ~0.37 mm at the move's speed."""
     import dataclasses
 
-    from rasidctl.laws import build_law
-    from rasidctl.trajectory import resolve
+    from rasidctl.method.laws import build_law
+    from rasidctl.method.trajectory import resolve
 
     trajectory = resolve("55mm", default_config, cycles=1)
     exact = dataclasses.replace(default_config, control=dataclasses.replace(default_config.control,
@@ -249,7 +249,7 @@ def test_vsc_on_time_sends_the_ff_setpoints_on_its_reference_and_the_paper_timin
 
 def test_a_lead_needs_a_period_and_stays_below_a_second():
     """The lead is checked where the law is built: no period, a negative or absurd lead is refused."""
-    from rasidctl.control import VSCController
+    from rasidctl.method.control import VSCController
 
     design = type("D", (), {"S": (1.0, 1.0, 1.0, 1.0), "alpha": (0.0,) * 4, "beta": (0.0,) * 4, "SB": 1.0})()
     converter = SetpointConverter(1.5e5, 1200.0, 1e-3)

@@ -11,7 +11,7 @@ import scipy.linalg
 
 from rasidctl import paper
 from rasidctl.config import load_config
-from rasidctl.design import (
+from rasidctl.method.design import (
     design_vsc,
     discretise,
     lqr_surface,
@@ -20,7 +20,7 @@ from rasidctl.design import (
     switching_gains,
 )
 from rasidctl.errors import DesignError
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 
 DT = 1e-3
 
@@ -186,7 +186,7 @@ def test_multi_input_design_gives_one_surface_row_and_gain_set_per_input():
         [[0, 0, 1, 0], [0, 0, 0, 1], [-k / m1, k / m1, -c / m1, c / m1], [k / m2, -k / m2, c / m2, -c / m2]]
     )
     B = np.array([[0, 0], [0, 0], [1 / m1, 0], [0, 1 / m2]])
-    from rasidctl.model import StateSpace
+    from rasidctl.method.model import StateSpace
 
     d = discretise(StateSpace(A, B, np.eye(4), np.zeros((4, 2))), 0.01, "zoh")
     T = regular_form_transform(d.Bd)

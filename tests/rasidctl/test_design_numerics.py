@@ -14,10 +14,10 @@ import warnings
 import numpy as np
 import pytest
 
-from rasidctl.design import design_vsc
+from rasidctl.method.design import design_vsc
 from rasidctl.errors import DesignError
-from rasidctl.laws import build_law
-from rasidctl.trajectory import resolve
+from rasidctl.method.laws import build_law
+from rasidctl.method.trajectory import resolve
 
 EXTREMES = [1e-300, 1e-12, 1e12, 1e300]
 LAWS = ("vsc", "vsc-paper", "lqr")

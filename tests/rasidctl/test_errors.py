@@ -33,7 +33,7 @@ def test_every_error_class_of_the_package_carries_an_exit_code_of_the_enum():
 
 def test_bad_input_exits_2_an_impossible_design_3_and_any_other_deliberate_error_1(monkeypatch, capsys):
     from rasidctl.errors import DesignError, InputError
-    from rasidctl.trajectory import TrajectoryError
+    from rasidctl.method.trajectory import TrajectoryError
 
     for error, code in ((TrajectoryError("no such move"), 2), (InputError("x"), 2), (DesignError("y"), 3),
                         (RasidctlError("z"), 1)):

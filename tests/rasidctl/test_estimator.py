@@ -387,7 +387,7 @@ def test_built_estimator_uses_the_configured_variances_force_noise_and_disturban
 
 def test_filter_model_input_columns_integrate_a_linear_force_ramp_exactly(config, model):
     """g0 F(k) + g1 F(k+1) equals the exact response to a force ramping linearly."""
-    from rasidctl.model import pendulum_state_space
+    from rasidctl.method.model import pendulum_state_space
 
     ss = pendulum_state_space(config.plant)
     f0, f1, dt = 12.0, -30.0, config.rates.control_period

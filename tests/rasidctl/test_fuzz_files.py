@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 from hostile_worker import Worker
 from rasidctl.config_yaml import parse_yaml
-from rasidctl.recording import COLUMNS
+from rasidctl.output.recording import COLUMNS
 
 #: Peak RSS any example may reach [kB] (the longest trajectory allowed peaks
 #: near 1 GB while it is planned; RLIMIT_AS of the worker is 3 GiB).

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rasidctl.config import PlantParams
-from rasidctl.model import X1, X2, analyse, coefficients, pendulum_state_space, transmission_zeros
+from rasidctl.method.model import X1, X2, analyse, coefficients, pendulum_state_space, transmission_zeros
 
 TABLE_1 = PlantParams(m1=8.0, m2=2.55, L=0.526, r=0.377, I=0.4367, k=32199.0, b=9.8863)
 

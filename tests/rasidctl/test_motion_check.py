@@ -10,9 +10,9 @@ import pytest
 
 from rasidctl.cli import main
 from rasidctl.motion_check import MotionError, check_motion, model_reference
-from rasidctl.reference import Reference
-from rasidctl.stopping import plan_stop
-from rasidctl.trajectory import resolve
+from rasidctl.method.reference import Reference
+from rasidctl.method.stopping import plan_stop
+from rasidctl.method.trajectory import resolve
 
 
 def runtime(config, **changes):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rasidctl.estimator.pd_predictor import PDPredictor
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.sim.plants import SetpointInterpolatingPD
 
 
@@ -31,7 +31,7 @@ def test_prediction_equals_the_explicit_pd_substeps(default_config, ticks):
 def test_a_held_disturbance_force_adds_the_pd_loops_response_to_it(default_config, ticks):
     """``predict(…, disturbance=d)``: the drive's sub-steps with ``d`` [N] added to the
     PD's force on the base at every sub-step (written out here, independently)."""
-    from rasidctl.design import zoh
+    from rasidctl.method.design import zoh
 
     cfg = default_config
     substeps = cfg.rates.pd_substeps

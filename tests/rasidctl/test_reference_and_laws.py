@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from rasidctl.control import SetpointConverter
+from rasidctl.method.control import SetpointConverter
 from rasidctl.errors import InputError
-from rasidctl.laws import LAWS, build_law
-from rasidctl.model import pendulum_state_space
-from rasidctl.reference import plan_reference
+from rasidctl.method.laws import LAWS, build_law
+from rasidctl.method.model import pendulum_state_space
+from rasidctl.method.reference import plan_reference
 from rasidctl.sim import simulate_config
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,7 @@ def test_on_time_lead_is_the_tick_less_one_pd_substep(default_config):
     import dataclasses
 
     from rasidctl.config import Rates
-    from rasidctl.pd_reference import on_time_lead
+    from rasidctl.method.pd_reference import on_time_lead
 
     assert on_time_lead(default_config.rates) == pytest.approx(0.9e-3, abs=1e-15)
     assert on_time_lead(Rates(control_hz=1000.0, pd_hz=1000.0)) == 0.0
@@ -103,7 +103,7 @@ def test_on_time_lead_is_the_tick_less_one_pd_substep(default_config):
 
 
 def test_rigid_rows_hold_the_tip_of_the_tick_and_base_and_force_of_the_lead(default_config, trajectory):
-    from rasidctl.pd_reference import plan_on_time
+    from rasidctl.method.pd_reference import plan_on_time
 
     lead, mass, damping = 0.9e-3, 10.0, 3.0
     ref = plan_on_time(trajectory, 1000.0, default_config.plant, lead, "rigid", mass=mass, damping=damping)
@@ -115,7 +115,7 @@ def test_rigid_rows_hold_the_tip_of_the_tick_and_base_and_force_of_the_lead(defa
 
 
 def rigid_mass(mass):
-    from rasidctl.model import StateSpace
+    from rasidctl.method.model import StateSpace
 
     A = np.zeros((4, 4))
     A[0, 2] = A[1, 3] = 1.0
@@ -128,8 +128,8 @@ def test_setpoint_on_time_with_feedforward_puts_a_rigid_mass_on_its_reference(de
     """The derivation of pd_reference on the drive's own PD law (10 kHz, setpoint
     interpolation): a rigid 10.55 kg mass whose base is to follow x_d stays on it within
     2 µm; one tick late (no lead) or without the force feed-forward it is off by ~0.37 mm."""
-    from rasidctl.control import FeedForwardPD
-    from rasidctl.pd_reference import plan_on_time
+    from rasidctl.method.control import FeedForwardPD
+    from rasidctl.method.pd_reference import plan_on_time
     from rasidctl.sim.plants import SetpointInterpolatingPD
 
     cfg = default_config
@@ -150,8 +150,8 @@ def test_setpoint_on_time_with_feedforward_puts_a_rigid_mass_on_its_reference(de
 
 
 def test_model_rows_are_the_model_reference_of_the_trajectory_advanced_by_the_lead(default_config, trajectory):
-    from rasidctl.pd_reference import plan_on_time
-    from rasidctl.trajectory import Segments, Trajectory
+    from rasidctl.method.pd_reference import plan_on_time
+    from rasidctl.method.trajectory import Segments, Trajectory
 
     lead = 0.9e-3
     ref = plan_on_time(trajectory, 1000.0, default_config.plant, lead, "model")
@@ -170,7 +170,7 @@ def test_closed_loop_rows_hold_the_model_state_of_the_tick_and_the_force_of_the_
     """vsc and lqr on time: the state the estimate is compared with is the model reference's
     own (same tick), only the force is that of t + L -- the ff rows' force; lead 0 gives the
     model reference itself."""
-    from rasidctl.pd_reference import plan_closed_loop, plan_on_time
+    from rasidctl.method.pd_reference import plan_closed_loop, plan_on_time
 
     lead = 0.9e-3
     ref = plan_closed_loop(trajectory, 1000.0, default_config.plant, lead)
@@ -185,7 +185,7 @@ def test_closed_loop_rows_hold_the_model_state_of_the_tick_and_the_force_of_the_
 
 
 def _on_time_reference(kind, trajectory, plant):
-    from rasidctl.pd_reference import plan_closed_loop, plan_on_time
+    from rasidctl.method.pd_reference import plan_closed_loop, plan_on_time
 
     if kind == "closed-loop":
         return plan_closed_loop(trajectory, 1000.0, plant, 0.9e-3)
@@ -218,7 +218,7 @@ def test_continuing_along_another_profile_starts_on_the_move_and_blends_onto_its
     """At the switch the stop's base reference and force start where the move's are (no
     setpoint jump, e.g. from a shaped command to the tip reference) and are the stop's own
     after OnTimeContinuation.BLEND."""
-    from rasidctl.pd_reference import OnTimeContinuation, plan_on_time
+    from rasidctl.method.pd_reference import OnTimeContinuation, plan_on_time
 
     ref = plan_on_time(trajectory, 1000.0, default_config.plant, 0.9e-3, "rigid", mass=10.55)
     shifted = ref.state[:, 0] + 3e-4  # as if the move's base reference were a shaped command 0.3 mm ahead
@@ -240,9 +240,9 @@ def test_continuing_along_another_profile_starts_on_the_move_and_blends_onto_its
 def test_the_competitors_are_laws_of_the_drives_pd_with_their_parameters(default_config, trajectory):
     import dataclasses
 
-    from rasidctl.control import FeedForwardPD, PDPassThrough
-    from rasidctl.laws import feedforward_mass, shaper_mode
-    from rasidctl.shaping import pd_beam_mode
+    from rasidctl.method.control import FeedForwardPD, PDPassThrough
+    from rasidctl.method.laws import feedforward_mass, shaper_mode
+    from rasidctl.method.shaping import pd_beam_mode
 
     assert set(LAWS) >= {"pd", "pd-paper", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv"}
     assert isinstance(build_law(default_config, "pd-paper", trajectory).controller, PDPassThrough)

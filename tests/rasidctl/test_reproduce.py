@@ -21,7 +21,7 @@ import pytest
 from PIL import Image
 
 from rasidctl.cli import main
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.reproduce.fmt import g
 from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.render import SECTIONS, headline, render
@@ -33,7 +33,7 @@ from rasidctl.sim.delay import DelayedSetpointPD
 from rasidctl.sim.loop import simulate_config
 from rasidctl.sim.plants import SetpointInterpolatingPD
 from rasidctl.studies.delay import breaks_at, delay_config, delay_run, split_delay
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"

@@ -7,10 +7,10 @@ from firmware_protocol import DriveState, Frame, HelloAck, Sensor, SensorFlag, S
 
 from rasidctl.errors import ExitCode
 from rasidctl.estimator import build_estimator
-from rasidctl.laws import build_law
+from rasidctl.method.laws import build_law
 from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.units import DeviceUnits
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 ACK = HelloAck(
     version_major=1, version_minor=0, accepted=1, session=7, device_serial=1, device_name="TEST",

@@ -12,12 +12,12 @@ from firmware_protocol import DriveState, Frame, Sensor, SensorFlag
 
 from rasidctl.errors import ExitCode
 from rasidctl.estimator import build_estimator
-from rasidctl.laws import build_law
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.laws import build_law
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.sim.plants import SetpointInterpolatingPD
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 from tests.rasidctl.test_runtime_loop import ACK, FakeLink
 
 LSB = 122070e-9 * 9.80665  # accelerometer scale of ACK [m/s² per LSB]

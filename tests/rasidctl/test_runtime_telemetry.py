@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from rasidctl.recording import RecordingError, read_csv
+from rasidctl.output.recording import RecordingError, read_csv
 from rasidctl.runtime import telemetry
 from rasidctl.runtime.telemetry import HEADER, Recorder, join_truth
 

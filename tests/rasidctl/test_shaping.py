@@ -9,10 +9,10 @@ import pytest
 
 from rasidctl.config import PDGains
 from rasidctl.errors import DesignError
-from rasidctl.model import analyse, pendulum_state_space
-from rasidctl.shaping import (SHAPERS, ei, mzv, pd_beam_mode, residual_vibration, shape_trajectory, shaper, zv,
+from rasidctl.method.model import analyse, pendulum_state_space
+from rasidctl.method.shaping import (SHAPERS, ei, mzv, pd_beam_mode, residual_vibration, shape_trajectory, shaper, zv,
                               zvd)
-from rasidctl.trajectory import TrajectoryError, repetitive, resolve
+from rasidctl.method.trajectory import TrajectoryError, repetitive, resolve
 
 MODES = [(33.7, 0.078), (10.0, 0.0), (40.0, 0.1), (60.0, 0.2), (25.0, 0.4)]
 

@@ -8,11 +8,11 @@ import pytest
 
 from rasidctl import paper
 from rasidctl.config import load_config
-from rasidctl.model import pendulum_state_space
+from rasidctl.method.model import pendulum_state_space
 from rasidctl.sim import simulate_config
 from rasidctl.sim.metrics import base_oscillation, move_windows, overshoot_pct
 from rasidctl.sim.plants import ForceInterpolatingPD, SetpointInterpolatingPD, zoh
-from rasidctl.trajectory import repetitive, resolve
+from rasidctl.method.trajectory import repetitive, resolve
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The time-optimal jerk-limited stop (rasidctl.stopping) against closed forms and ruckig.
+"""The time-optimal jerk-limited stop (rasidctl.method.stopping) against closed forms and ruckig.
 
 ruckig (the reference for time-optimal jerk-limited motion from an arbitrary
 state) is run in its velocity control interface with target velocity and
@@ -36,7 +36,7 @@ from hypothesis import strategies as st
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
 from rasidctl.errors import RasidctlError
-from rasidctl.stopping import MAX_TICKS, StopPlanError, plan_stop, stop_distance, stop_extent
+from rasidctl.method.stopping import MAX_TICKS, StopPlanError, plan_stop, stop_distance, stop_extent
 
 EPS = float(np.finfo(float).eps)
 
@@ -77,9 +77,14 @@ def ruckig_corner(v0, a0, amax, jmax) -> bool:
     jmax = 0.3359375``): its profile checks reject both candidate profiles
     there.  The ruckig comparisons leave these states out; the corner is
     tested by hand in ``test_corner_of_both_boundaries_is_a_single_ramp_to_zero``.
+    It also raises for states that are not zero but below ~1e-150 (found by
+    hypothesis: ``v0 = -1.55e-316, a0 = 2.8e-158``, where squares underflow);
+    those are left out too (our planner treats them as the rest they are).
     """
     vb, ab = after_brake(v0, a0, amax, jmax)
     vz = vb + ab * abs(ab) / (2 * jmax)
+    if 0.0 < abs(v0) < 1e-150 or 0.0 < abs(a0) < 1e-150:
+        return True
     return abs(a0) >= amax and abs(vz) <= 1e-9 * (abs(vb) + amax * amax / jmax)
 
 

@@ -8,7 +8,7 @@ import pytest
 from rasidctl.studies.effort import effort_sweep
 from rasidctl.studies.executors import ExecutorError, SerialExecutor, open_executor, run_all
 from rasidctl.studies.robustness import contiguous_range, factor_grid, robustness_sweep
-from rasidctl.trajectory import resolve
+from rasidctl.method.trajectory import resolve
 
 
 def _square(x):

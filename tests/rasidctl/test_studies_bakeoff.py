@@ -38,7 +38,7 @@ def test_each_column_is_the_command_a_user_types(default_config):
 
 def test_a_misset_shaper_is_told_a_frequency_off_by_the_factor():
     config = load_config(law="shaper-zv")
-    from rasidctl.laws import shaper_mode
+    from rasidctl.method.laws import shaper_mode
 
     frequency, damping = shaper_mode(config)
     layer = misset_layer(config, 1.1)

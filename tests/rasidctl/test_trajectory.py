@@ -11,7 +11,7 @@ import scipy.optimize
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rasidctl.trajectory import SCurve, TrajectoryError, from_csv, repetitive, resolve
+from rasidctl.method.trajectory import SCurve, TrajectoryError, from_csv, repetitive, resolve
 
 limits = st.tuples(
     st.floats(1e-3, 0.5),  # distance [m]
@@ -74,7 +74,7 @@ def test_s_curve_ends_exactly_at_rest_on_target(case):
 
 
 def curve_trajectory(curve):
-    from rasidctl.trajectory import Trajectory
+    from rasidctl.method.trajectory import Trajectory
 
     return Trajectory(curve.segments())
 
@@ -223,7 +223,7 @@ def test_an_oversized_trajectory_is_refused_naming_the_bound(default_config, spe
 
 
 def test_the_duration_is_checked_from_the_phases_before_any_segment_is_built(default_config, monkeypatch):
-    import rasidctl.trajectory as trajectory
+    import rasidctl.method.trajectory as trajectory
 
     def must_not_build(self):
         raise AssertionError("segments built before the duration was checked")
@@ -278,7 +278,7 @@ def test_hostile_csv_references_are_refused_at_their_line(tmp_path, text, phrase
 
 
 def test_csv_size_and_row_bounds_are_enforced(tmp_path, monkeypatch):
-    import rasidctl.trajectory as trajectory
+    import rasidctl.method.trajectory as trajectory
 
     rows = "t,x_d,v_d,a_d\n" + "".join(f"{k / 1000},0,0,0\n" for k in range(20))
     path = write_csv_text(tmp_path, rows)

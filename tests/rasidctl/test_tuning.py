@@ -10,7 +10,7 @@ import yaml
 
 from rasidctl.cli import main
 from rasidctl.config import load_config
-from rasidctl.laws import feedforward_mass, shaper_mode
+from rasidctl.method.laws import feedforward_mass, shaper_mode
 from rasidctl.studies.tuning import REJECTED, TABLE, TUNING_PLANTS, cost, current_value, layer_for, tune
 
 

@@ -13,14 +13,14 @@ Closed loop, on the estimate (each force becomes a setpoint by Eq. 13):
 ``vsc`` and ``lqr`` act on time (``control.on_time``, the default): the
 feed-forward force is the one for the instant the drive's PD meets the
 setpoint, and Eq. 13 puts the setpoint at the base position of that instant
-(:func:`rasidctl.pd_reference.plan_closed_loop`); without it (and always for
+(:func:`rasidctl.method.pd_reference.plan_closed_loop`); without it (and always for
 ``vsc-paper``) the drive reaches each force one tick late, as in the paper.
 
-The drive's PD alone (no feedback from the host; :mod:`rasidctl.pd_reference`):
+The drive's PD alone (no feedback from the host; :mod:`rasidctl.method.pd_reference`):
 
 * ``pd-paper`` — the paper's baseline: the tip trajectory sent straight to
   the drive's PD loop, ``x_d(k)`` for the interval of tick ``k``, reached one
-  tick late, no feed-forward (:class:`~rasidctl.control.PDPassThrough`);
+  tick late, no feed-forward (:class:`~rasidctl.method.control.PDPassThrough`);
 * ``pd`` — the fair PD, what a user of a rigid-axis servo would run: the
   setpoint on time (the target of the end of the interval) with
   acceleration and velocity feed-forward through the setpoint
@@ -29,7 +29,7 @@ The drive's PD alone (no feedback from the host; :mod:`rasidctl.pd_reference`):
 * ``ff`` — model inversion (flatness): Eq. 13 of the model reference's force
   ``F_d`` along its base trajectory ``x1_d``, on time, open loop;
 * ``shaper-zv``, ``shaper-zvd``, ``shaper-ei``, ``shaper-mzv`` — the tip
-  trajectory input-shaped at a mode (:mod:`rasidctl.shaping`;
+  trajectory input-shaped at a mode (:mod:`rasidctl.method.shaping`;
   ``control.shaper_hz``, ``control.shaper_damping``, default the beam mode
   under the drive's PD; ``control.shaper_tolerance`` for EI), advanced by the
   shaper's centroid, run on the fair ``pd``.
@@ -42,13 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from rasidctl.config import Config
-from rasidctl.control import FeedForwardPD, LQRController, PDPassThrough, SetpointConverter, VSCController
-from rasidctl.design import VSCDesign, design_vsc, lqr_gain
+from rasidctl.method.control import FeedForwardPD, LQRController, PDPassThrough, SetpointConverter, VSCController
+from rasidctl.method.design import VSCDesign, design_vsc, lqr_gain
 from rasidctl.errors import InputError
-from rasidctl.pd_reference import on_time_lead, plan_closed_loop, plan_on_time
-from rasidctl.reference import Reference, plan_reference
-from rasidctl.shaping import SHAPERS, Shaper, pd_beam_mode, shape_trajectory, shaper
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.pd_reference import on_time_lead, plan_closed_loop, plan_on_time
+from rasidctl.method.reference import Reference, plan_reference
+from rasidctl.method.shaping import SHAPERS, Shaper, pd_beam_mode, shape_trajectory, shaper
+from rasidctl.method.trajectory import Trajectory
 
 #: The laws, closed loop first, then the drive's PD alone.
 LAWS = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff") + tuple(f"shaper-{name}" for name in SHAPERS)
@@ -95,7 +95,7 @@ def feedforward_mass(config: Config) -> float:
 def shaper_mode(config: Config) -> tuple[float, float]:
     """The shapers' mode ``(frequency [Hz], damping ratio)``: ``control.shaper_hz`` and
     ``control.shaper_damping``, each defaulting to the beam mode under the drive's PD
-    (:func:`rasidctl.shaping.pd_beam_mode`)."""
+    (:func:`rasidctl.method.shaping.pd_beam_mode`)."""
     ctl = config.control
     if ctl.shaper_hz is not None and ctl.shaper_damping is not None:
         return ctl.shaper_hz, ctl.shaper_damping

@@ -32,8 +32,8 @@ import scipy.linalg
 
 from rasidctl.config import PlantParams
 from rasidctl.errors import DesignError
-from rasidctl.model import coefficients
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.model import coefficients
+from rasidctl.method.trajectory import Trajectory
 
 MODES = ("paper", "model")
 
@@ -48,14 +48,14 @@ class Reference:
     can be continued along another tip trajectory from any tick (the
     controlled stop, :mod:`rasidctl.runtime.safety`): the model reference's
     :class:`FlatFilter`, or for the references of the laws that act through
-    the drive's PD alone :class:`rasidctl.pd_reference.OnTimeContinuation`
+    the drive's PD alone :class:`rasidctl.method.pd_reference.OnTimeContinuation`
     (the same ``continued`` / ``row`` / ``advance`` interface); ``None`` for
     the paper's reference.
 
     ``lead`` [s]: the base reference (``x1_d``, ``ẋ1_d``) and the force of
     row ``k`` are those of ``t_k + lead`` while the tip reference
     (``x2_d``, ``ẋ2_d``, ``tip_accel``: what the tip is scored against) is
-    that of ``t_k`` (:mod:`rasidctl.pd_reference`); 0 for the paper's and the
+    that of ``t_k`` (:mod:`rasidctl.method.pd_reference`); 0 for the paper's and the
     model reference.
     """
 

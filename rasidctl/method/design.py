@@ -42,7 +42,7 @@ import scipy.signal
 from rasidctl.config import Config
 from rasidctl.config_yaml import shorten
 from rasidctl.errors import DesignError
-from rasidctl.model import ModelAnalysis, StateSpace, analyse, pendulum_state_space
+from rasidctl.method.model import ModelAnalysis, StateSpace, analyse, pendulum_state_space
 
 
 #: Sliding eigenvalues closer than this to the unit circle count as marginal.

@@ -3,7 +3,7 @@ r"""References for the laws that act through the drive's PD alone: ``pd``, ``ff`
 These laws send no feedback of their own: each tick's setpoint is planned
 from the reference, so that the drive's PD, with the base on its reference,
 produces a chosen force. This module says which setpoint that is, and
-builds the per-tick rows the law (:class:`rasidctl.control.FeedForwardPD`)
+builds the per-tick rows the law (:class:`rasidctl.method.control.FeedForwardPD`)
 turns into it.
 
 The drive's PD law
@@ -46,18 +46,18 @@ The rows
 --------
 Row ``j`` is ``((b_j, x_d(t_j), ḃ_j, ẋ_d(t_j)), F_j)``: base reference and
 force of ``t_j + L``, tip reference of ``t_j`` (what the tip is scored
-against; :attr:`rasidctl.reference.Reference.lead`). Two kinds:
+against; :attr:`rasidctl.method.reference.Reference.lead`). Two kinds:
 
 * ``rigid`` (``pd`` and the shapers): the reference of a rigid-axis servo —
   the base on the commanded tip trajectory ``x_c`` (``x_d`` itself, or the
-  shaped command of :mod:`rasidctl.shaping`), ``b = x_c``, and
+  shaped command of :mod:`rasidctl.method.shaping`), ``b = x_c``, and
   ``F_ff = m_ff ẍ_c + b_ff ẋ_c``: acceleration feed-forward through the
   moving mass ``m_ff`` [kg] (``control.pd_accel_ff``, default the rigid
   ``m1 + m2``) and velocity feed-forward ``b_ff`` [N s/m]
   (``control.pd_velocity_ff``, for viscous friction; the nominal model has
   none: 0). The velocity feed-forward a cascaded drive adds to its speed
   loop is built into this PD already: its D term acts on ``r − x1``;
-* ``model`` (``ff``): the flat model reference of :mod:`rasidctl.reference`,
+* ``model`` (``ff``): the flat model reference of :mod:`rasidctl.method.reference`,
   ``b = x1_d``, ``F_ff = F_d`` — the force and base motion for which the
   model's tip follows ``x_d`` exactly (model inversion), open loop.
 
@@ -71,7 +71,7 @@ time, so their rows (:func:`plan_closed_loop`) keep the flat model reference's
 state of ``t_j`` and take only the force of ``t_j + L``,
 ``((x1_d(t_j), x_d(t_j), ẋ1_d(t_j), ẋ_d(t_j)), F_d(t_j + L))``; the law
 itself puts Eq. 13 at the base position of ``t_j + L``
-(:class:`rasidctl.control.VSCController`, ``lead``). On the reference both
+(:class:`rasidctl.method.control.VSCController`, ``lead``). On the reference both
 give exactly the setpoints ``ff`` sends, and the feedback acts on top.
 """
 
@@ -81,8 +81,8 @@ import numpy as np
 
 from rasidctl.config import PlantParams, Rates
 from rasidctl.errors import DesignError
-from rasidctl.reference import FlatFilter, Reference, plan_reference
-from rasidctl.trajectory import Trajectory
+from rasidctl.method.reference import FlatFilter, Reference, plan_reference
+from rasidctl.method.trajectory import Trajectory
 
 #: Kinds of on-time reference (module docstring).
 KINDS = ("rigid", "model")
@@ -224,12 +224,12 @@ def plan_on_time(tip: Trajectory, rate_hz: float, plant: PlantParams, lead: floa
     Returns
     -------
     Reference
-        Mode ``rigid`` or ``model``, :attr:`~rasidctl.reference.Reference.lead` ``= L``.
+        Mode ``rigid`` or ``model``, :attr:`~rasidctl.method.reference.Reference.lead` ``= L``.
 
     Raises
     ------
     DesignError
-        For the model kind, as :func:`rasidctl.reference.plan_reference`.
+        For the model kind, as :func:`rasidctl.method.reference.plan_reference`.
     """
     if kind not in KINDS:
         raise ValueError(f"unknown on-time reference {kind!r}; expected one of {', '.join(KINDS)}")
@@ -286,14 +286,14 @@ def plan_closed_loop(tip: Trajectory, rate_hz: float, plant: PlantParams, lead: 
     Returns
     -------
     Reference
-        Mode ``model``; :attr:`~rasidctl.reference.Reference.lead` 0 (its base
+        Mode ``model``; :attr:`~rasidctl.method.reference.Reference.lead` 0 (its base
         reference is of ``t_j``), its continuation an :class:`OnTimeContinuation`
         with ``state_now``.
 
     Raises
     ------
     DesignError
-        As :func:`rasidctl.reference.plan_reference`.
+        As :func:`rasidctl.method.reference.plan_reference`.
     """
     t = tip.sampled(rate_hz)[0]
     xc, vc, ac, _ = tip.sample(t + lead)

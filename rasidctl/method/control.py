@@ -7,7 +7,7 @@ scalar arithmetic is several times faster at this size, see
 ``benchmarks/bench_sim.py``) and returns ``(force [N], setpoint [m])``.
 
 :class:`VSCController`, per tick ``k`` with state (estimate)
-``X = [x1, x2, ẋ1, ẋ2]`` and reference ``X_d`` (:mod:`rasidctl.reference`;
+``X = [x1, x2, ẋ1, ẋ2]`` and reference ``X_d`` (:mod:`rasidctl.method.reference`;
 the paper's is ``[x_d, x_d, ẋ_d, ẋ_d]``):
 
 * error ``E = X − X_d``, surface ``σ = S E``;
@@ -97,12 +97,12 @@ class VSCController:
     lead : float
         ``L`` [s]: Eq. 13 is applied at the base position where the drive's PD
         meets the target, ``L`` after the state's time
-        (:mod:`rasidctl.pd_reference`, 0.9 ms for the RASID drive), extrapolated
+        (:mod:`rasidctl.method.pd_reference`, 0.9 ms for the RASID drive), extrapolated
         along the reference::
 
             x1(t + L) ≈ x1 + L ẋ1_d + (L² / 2) ẍ1_d,   ẍ1_d ≈ (ẋ1_d(k) − ẋ1_d(k−1)) / T
 
-        With the reference's force of ``t + L`` (:func:`rasidctl.pd_reference.plan_closed_loop`)
+        With the reference's force of ``t + L`` (:func:`rasidctl.method.pd_reference.plan_closed_loop`)
         the force is then on time; 0 (the paper's timing) puts Eq. 13 at the
         state's own base position, and the drive reaches each force one tick
         late: ``kp ẋ1 L`` ≈ 55 N against the motion at the 55 mm move's speed.
@@ -270,7 +270,7 @@ class PDPassThrough:
 
     The setpoint for the interval of tick ``k`` is the reference tip position
     ``x_d(k)`` of that tick, which the drive's interpolating PD reaches at the
-    end of the interval: one tick late (:mod:`rasidctl.pd_reference`). The
+    end of the interval: one tick late (:mod:`rasidctl.method.pd_reference`). The
     returned force is what the PD law will roughly produce (for logs and the
     estimator's prediction), ``kp (r − x1)``.
     """
@@ -308,8 +308,8 @@ class PDPassThrough:
 class FeedForwardPD:
     """The drive's PD alone on planned setpoints: Eq. 13 applied open loop along the reference.
 
-    ``pd``, ``ff`` and the shapers (:mod:`rasidctl.laws`). Their references
-    (:mod:`rasidctl.pd_reference`) hold in row ``k`` the base reference
+    ``pd``, ``ff`` and the shapers (:mod:`rasidctl.method.laws`). Their references
+    (:mod:`rasidctl.method.pd_reference`) hold in row ``k`` the base reference
     ``b_k`` and the force ``F_k`` of the end of the interval the setpoint acts
     on; the setpoint is Eq. 13 of that force at that base position::
 

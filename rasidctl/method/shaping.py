@@ -51,7 +51,7 @@ second moment ``ẍ_d Σ A_i (t_i − τ)² / 2``; advanced by the last impulse
 time it would finish on time but lead ``x_d`` by ``v (t_n − τ)`` throughout
 the cruise (3 mm for ZV at 33.7 Hz and 0.41 m/s). Each piece of ``x_d``
 is a cubic, so ``x_s`` is again piecewise constant-jerk and is built
-exactly as :class:`rasidctl.trajectory.Trajectory` segments: velocity and
+exactly as :class:`rasidctl.method.trajectory.Trajectory` segments: velocity and
 acceleration are those of the position, at every tick.
 
 References: N. C. Singer, W. P. Seering, "Preshaping command inputs to
@@ -73,7 +73,7 @@ import numpy as np
 import scipy.optimize
 
 from rasidctl.errors import DesignError
-from rasidctl.trajectory import Segments, Trajectory, check_duration
+from rasidctl.method.trajectory import Segments, Trajectory, check_duration
 
 #: The shapers by name (``--controller shaper-NAME``).
 SHAPERS = ("zv", "zvd", "ei", "mzv")
@@ -252,7 +252,7 @@ def residual_vibration(s: Shaper, frequency, damping: float | None = None) -> np
 
 def pd_closed_loop(plant, pd) -> np.ndarray:
     """``A_cl = A − B [kp, 0, kd, 0]``: Eq. 4 under the drive's PD with ``r = 0`` (continuous)."""
-    from rasidctl.model import pendulum_state_space
+    from rasidctl.method.model import pendulum_state_space
 
     ss = pendulum_state_space(plant)
     return ss.A - ss.B @ np.array([[pd.kp, 0.0, pd.kd, 0.0]])
@@ -362,7 +362,7 @@ def shape_trajectory(trajectory: Trajectory, s: Shaper, rate_hz: float) -> Shape
     ``τ`` (or its rest at the end shorter than ``t_n − τ``), whole ticks of
     rest are added to both the tip trajectory and the command, so the shaped
     command starts and ends at rest inside the reference; the total duration
-    is checked against the trajectory bounds (:func:`rasidctl.trajectory.check_duration`).
+    is checked against the trajectory bounds (:func:`rasidctl.method.trajectory.check_duration`).
     """
     rest_start, rest_end = _rests(trajectory)
     tau, tail = s.delay, s.duration - s.delay
