@@ -23,7 +23,7 @@ from rasidctl.commands import run as run_command
 from rasidctl.commands import simulate as simulate_command
 from rasidctl.commands import sweep as sweep_command
 from rasidctl.commands import tune as tune_command
-from rasidctl.config_yaml import shorten
+from rasidctl.config.files import shorten
 from rasidctl.errors import ExitCode, RasidctlError
 
 

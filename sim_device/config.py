@@ -209,7 +209,7 @@ NONNEG = dict(lo=0.0)
 
 SCHEMA: dict[str, dict[str, Callable]] = {
     "plant": {
-        # the upper bounds are rasidctl's (rasidctl/config.py, PlantParams)
+        # the upper bounds are rasidctl's (rasidctl/config/schema.py, PlantParams)
         "m1": _num(**POS, hi=1e4, unit="kg"), "m2": _num(**POS, hi=1e4, unit="kg"),
         "L": _num(**POS, hi=10.0, unit="m"), "r": _num(**POS, hi=10.0, unit="m"),
         "I": _num(**POS, hi=1e5, unit="kg m^2"), "k": _num(**POS, hi=1e9, unit="N m/rad"),

@@ -2,7 +2,7 @@
 
 Every refusal is a :class:`YamlConfError` (a ``ValueError``) whose message is
 one line. Each user of the package turns it into its own error at its
-boundary (``rasidctl.config_yaml``: a ``ConfigError``, exit 2;
+boundary (``rasidctl.config.files``: a ``ConfigError``, exit 2;
 ``sim_device.config``: its ``ConfigError``), so each package keeps one root.
 """
 

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from rasidctl.config_yaml import shorten
+from rasidctl.config.files import shorten
 from rasidctl.output.recording import read_csv
 
 #: Longest figure title drawn [characters].

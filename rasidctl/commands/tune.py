@@ -20,7 +20,7 @@ def add_parser(commands) -> None:
         "tune", help="tune a law's own parameters (differential evolution on the level-3 simulation)",
         description="Minimise the mean log10 tip MSE over the nominal plant, the +15.8 %% tip and the beam's "
         "stiffness +-20 %% (level 3, the drive's PD), with no tick at the force limit and no chattering; "
-        "print the tuned: section for rasidctl/defaults.yaml or a --config file (docs/tuning.md).",
+        "print the tuned: section for rasidctl/config/defaults.yaml or a --config file (docs/tuning.md).",
     )
     parser.add_argument("--controller", required=True, choices=sorted(TABLE), help="the law to tune")
     parser.add_argument("--generations", type=whole_number(1, 1000), default=8, metavar="N",
@@ -50,7 +50,7 @@ def check_writable(path: str) -> Path:
     """``path`` as a file ``--write`` may replace: a new name in a writable directory, or a regular
     YAML file whose ``tuned:`` (if any) is a mapping — checked before the tuning runs, so a bad
     name costs nothing."""
-    from rasidctl.config_yaml import read_yaml_file
+    from rasidctl.config.files import read_yaml_file
 
     target = Path(path)
     if target.is_symlink() or (target.exists() and not target.is_file()):
@@ -79,7 +79,7 @@ def write_tuned(path: str, law: str, layer: dict) -> None:
 
     import yaml
 
-    from rasidctl.config_yaml import read_yaml_file
+    from rasidctl.config.files import read_yaml_file
 
     target = check_writable(path)
     document = read_yaml_file(target) if target.exists() else {}

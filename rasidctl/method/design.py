@@ -40,7 +40,7 @@ import scipy.linalg
 import scipy.signal
 
 from rasidctl.config import Config
-from rasidctl.config_yaml import shorten
+from rasidctl.config.files import shorten
 from rasidctl.errors import DesignError
 from rasidctl.method.model import ModelAnalysis, StateSpace, analyse, pendulum_state_space
 

@@ -49,7 +49,7 @@ from rasidctl.config import (
     MAX_TRAJECTORY_TICKS,
     Config,
 )
-from rasidctl.config_yaml import FileRefused, brief, lines, read_text, shorten
+from rasidctl.config.files import FileRefused, brief, lines, read_text, shorten
 from rasidctl.errors import InputError
 
 #: Largest CSV reference file read [bytes] and most data rows in it.

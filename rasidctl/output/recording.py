@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rasidctl.config_yaml import FileRefused, brief, lines, read_text, shorten
+from rasidctl.config.files import FileRefused, brief, lines, read_text, shorten
 from rasidctl.errors import InputError
 
 #: Columns every recording has (simulations and daemon alike).

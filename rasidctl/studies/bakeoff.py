@@ -4,7 +4,7 @@ Each cell is the real daemon against the emulator in lockstep,
 ``rasidctl run --clock lockstep --controller C --sim-profile P --true … --json``
 (a child process per run, :mod:`rasidctl.studies.daemon_runs`), scored on
 the emulator's ground truth. The laws run with their tuned parameters
-(``tuned:`` in ``rasidctl/defaults.yaml``, written by ``rasidctl tune``);
+(``tuned:`` in ``rasidctl/config/defaults.yaml``, written by ``rasidctl tune``);
 the emulated drive is configured with the PD gains each law's configuration
 names, as a user would set up the drive for the law.
 

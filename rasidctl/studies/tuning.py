@@ -1,7 +1,7 @@
 """Tuning a law's own parameters: seeded differential evolution on the level-3 simulation.
 
 The procedure behind ``rasidctl tune --controller NAME`` and the ``tuned:``
-section of ``rasidctl/defaults.yaml`` — the same for every law, ours and the
+section of ``rasidctl/config/defaults.yaml`` — the same for every law, ours and the
 competitors, so that the bake-off compares laws tuned with equal care:
 
 * **the plants** — the nominal plant and the bake-off's plant errors that a

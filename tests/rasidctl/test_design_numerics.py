@@ -1,6 +1,6 @@
 """A design that cannot be computed is one DesignError, never a numpy/float exception.
 
-The schema bounds the plant (``rasidctl/config.py``), but the design must be
+The schema bounds the plant (``rasidctl/config/schema.py``), but the design must be
 safe against anything: these tests bypass the schema (``dataclasses.replace``)
 with values far beyond it, and the corners of what the schema lets through.
 """

@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hostile_worker import Worker
-from rasidctl.config_yaml import parse_yaml
+from rasidctl.config.files import parse_yaml
 from rasidctl.output.recording import COLUMNS
 
 #: Peak RSS any example may reach [kB] (the longest trajectory allowed peaks
@@ -141,7 +141,7 @@ def dump(document) -> str:
     return text
 
 
-DEFAULTS_TEXT = resources.files("rasidctl").joinpath("defaults.yaml").read_text(encoding="utf-8")
+DEFAULTS_TEXT = resources.files("rasidctl.config").joinpath("defaults.yaml").read_text(encoding="utf-8")
 DEFAULTS = parse_yaml(DEFAULTS_TEXT, "defaults")
 
 

@@ -37,7 +37,7 @@ def test_a_duplicate_key_is_refused_with_line_and_column_under_the_package_root(
 
 
 def test_both_programs_read_the_same_document_the_same_way(tmp_path):
-    from rasidctl.config_yaml import read_yaml_file
+    from rasidctl.config.files import read_yaml_file
     from sim_device.config import _read_yaml
 
     path = tmp_path / "c.yaml"

@@ -1,8 +1,8 @@
 # rasidctl built-in defaults.  A user file given with --config overrides these
-# key by key; every key is validated once at load (rasidctl/config.py).
+# key by key; every key is validated once at load (rasidctl/config/schema.py).
 # SI units throughout.  Bounds are given as (lo..hi) where a key has them; a
 # file is read only if it is a regular file of at most 256 KiB, nested at
-# most 20 levels, with at most 100 aliases (rasidctl/config_yaml.py).
+# most 20 levels, with at most 100 aliases (rasidctl/config/files.py).
 
 plant:                  # pendulum model, paper Table 1; a design these values make impossible exits 3
   m1: 8.0               # kg      base (motor carriage) mass (> 0 .. 1e4)
@@ -116,7 +116,7 @@ runtime:                # the daemon, rasidctl run (docs/operations.md)
     cpu_affinity: null         # list of CPUs for the control thread, e.g. [1]; null: leave it as it is
     lock_memory: false         # true: mlockall(MCL_CURRENT | MCL_FUTURE); needs LimitMEMLOCK=infinity or CAP_IPC_LOCK
 
-tuned:                  # per law, applied over the defaults when that law runs (rasidctl/config.py load_config:
+tuned:                  # per law, applied over the defaults when that law runs (rasidctl/config/schema.py load_config:
                         # defaults <- tuned[law] <- --config file <- flags); the file may override them.
                         # Written by `rasidctl tune --controller LAW` (seed 0, 8 generations, popsize 5;
                         # docs/tuning.md has the procedure and the results)

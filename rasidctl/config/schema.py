@@ -24,7 +24,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from rasidctl.config_values import (
+from rasidctl.config.values import (
     Invalid,
     Parser,
     boolean,
@@ -41,7 +41,7 @@ from rasidctl.config_values import (
     weight_matrix,
     z_poles,
 )
-from rasidctl.config_yaml import MAX_KEY_CHARS, parse_yaml, read_yaml_file, shorten
+from rasidctl.config.files import MAX_KEY_CHARS, parse_yaml, read_yaml_file, shorten
 from rasidctl.errors import ConfigError
 
 DEFAULTS_SOURCE = "defaults"
@@ -328,7 +328,7 @@ class Config:
 
 
 def _defaults_document() -> dict:
-    text = resources.files("rasidctl").joinpath("defaults.yaml").read_text(encoding="utf-8")
+    text = resources.files("rasidctl.config").joinpath("defaults.yaml").read_text(encoding="utf-8")
     return parse_yaml(text, DEFAULTS_SOURCE)
 
 

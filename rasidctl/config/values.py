@@ -13,7 +13,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rasidctl.config_yaml import brief
+from rasidctl.config.files import brief
 
 # --------------------------------------------------------------------------
 # Value parsers.  Each takes the raw YAML value and returns the converted one
@@ -30,7 +30,7 @@ Parser = Callable[[Any], Any]
 
 def describe(value: Any) -> str:
     """The value quoted for an error message: one line, at most ~80 characters,
-    in work bounded whatever the value (:func:`rasidctl.config_yaml.brief`)."""
+    in work bounded whatever the value (:func:`rasidctl.config.files.brief`)."""
     return brief(value)
 
 
