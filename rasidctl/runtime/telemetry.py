@@ -66,6 +66,8 @@ FLUSH_INTERVAL = 0.1
 FLUSH_BYTES = 1 << 16
 #: Rows queued but not yet written beyond which new rows are dropped (10 s at 1 kHz).
 MAX_BACKLOG = 10_000
+#: Frame-log records queued but not yet written beyond which the frame log ends (≈ 10 s at 1 kHz).
+MAX_FRAME_BACKLOG = 20_000
 _STOP = object()
 #: the shortest round-trip text of a float, also for numpy's float64 (a float subclass)
 _repr = float.__repr__
@@ -97,6 +99,8 @@ class _FrameSink:
         self.buffer = bytearray(header(meta))
         self.encode = RecordEncoder().encode
         self.queued = 0  # records handed to the writer (tick thread)
+        self.taken = 0  # records the writer has taken off the queue (writer thread)
+        self.stopped: str | None = None  # why no more records are taken (tick thread), if so
         self.records = 0  # records in the file
         self.buffered = 0
         self.committed = 0
@@ -124,8 +128,8 @@ class _FrameSink:
 
     def report(self) -> dict:
         out = {"path": str(self.path), "records": self.records, "lost_records": self.queued - self.records}
-        if self.error:
-            out["error"] = self.error
+        if self.error or self.stopped:
+            out["error"] = self.error or self.stopped
         return out
 
 
@@ -193,10 +197,19 @@ class Recorder:
     def put_frames(self, record: tuple) -> None:
         """Queue one frame-log record (``(kind, …)``, :class:`rasidctl.runtime.framelog.RecordEncoder`).
 
-        Never refused for backlog: a replay needs every input (the CSV rows
-        are dropped first), and the loop sends at most a few per tick.
+        A writer :data:`MAX_FRAME_BACKLOG` records behind ends the frame log
+        there (a log with a hole would replay wrongly; what is in the file
+        still replays exactly up to its end), and the summary says so: a
+        slow disk never grows memory without bound.
         """
-        self.frames.queued += 1
+        sink = self.frames
+        if sink.stopped:
+            return
+        if sink.queued - sink.taken >= MAX_FRAME_BACKLOG:
+            sink.stopped = (f"frame log ended after {sink.queued} records: the writer fell "
+                            f"{MAX_FRAME_BACKLOG} records behind")
+            return
+        sink.queued += 1
         self._put(record)
 
     def _run(self) -> None:
@@ -212,6 +225,7 @@ class Recorder:
             if row is not None:
                 if type(row[0]) is str:  # a frame-log record
                     sink = self.frames
+                    sink.taken += 1
                     if sink.error is None:
                         sink.buffer += sink.encode(row)
                         sink.buffered += 1

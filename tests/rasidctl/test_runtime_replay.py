@@ -159,3 +159,17 @@ def test_a_full_disk_costs_the_frame_log_not_the_run_and_is_reported(tmp_path):
 def test_the_header_refuses_metadata_beyond_its_bound():
     with pytest.raises(ValueError):
         header({"x": "y" * (1 << 20)})
+
+
+def test_a_writer_that_falls_behind_ends_the_frame_log_and_says_so_memory_stays_bounded(tmp_path, monkeypatch):
+    from rasidctl.runtime import telemetry
+
+    monkeypatch.setattr(telemetry, "MAX_FRAME_BACKLOG", 5)
+    recorder = Recorder(tmp_path / "run.csv", frames=(tmp_path / "run.frames", None, {"format": 1}))
+    stalled = recorder.frames
+    stalled.taken = -5  # as if the writer were five records behind: the next put finds the bound reached
+    for _ in range(100):
+        recorder.put_frames(("Q", "SIGTERM"))
+    assert stalled.queued == 0 and "fell 5 records behind" in stalled.stopped  # none queued: bounded
+    recorder.close()
+    assert "fell 5 records behind" in recorder.report()["frame_log"]["error"]
