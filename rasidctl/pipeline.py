@@ -149,7 +149,8 @@ class TickPipeline:
         """The setpoint that left for ``tick``: PD target ``target`` [m] (as the drive
         will hold it: on the wire's grid), commanded force ``force`` [N]."""
         self.schedule.put(tick, target)
-        self._forces.append(force)
+        if self.predictor is None:  # only the prediction with the forces in flight reads them
+            self._forces.append(force)
 
     def bridged(self, tick: int, target: float) -> None:
         """A provisional PD target ``target`` [m] left for ``tick`` (the stall bridge's;

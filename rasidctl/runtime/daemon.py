@@ -110,6 +110,9 @@ class Daemon:
         self.signalled: list = []
         self.enable_sent = False
         self.finished = None
+        self.frames: FrameQueue | None = None  # the session's frames, until the loop takes the link
+        self.ack = None  # the drive's HELLO_ACK
+        self.checked = None  # the SENSOR frame the motion check planned from
         self._switch_interval = sys.getswitchinterval()
 
     # ---------------------------------------------------------------- run
@@ -172,7 +175,6 @@ class Daemon:
         ack = self.ack = await self._until_stopped(handshake(link, self.frames, config.runtime.handshake_timeout))
         check_constants(ack, config)
         units = DeviceUnits.from_hello_ack(ack)
-        self.checked = None  # the SENSOR frame the motion check planned from
         if options.motion is not None:
             # where the base is, before anything moves: the whole move and its
             # worst-case stops must fit the drive's own travel from there

@@ -172,12 +172,10 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
         comparison = SetpointComparison()
         link = ReplayLink(comparison)
         errors = array("d")
-        scored = [0]
 
         def row(values: tuple) -> None:
             if values[3]:  # a scored tick: the estimated tip against the reference
                 errors.append(values[7] - values[4])
-            scored[0] += 1
 
         loop = None
         units = None
