@@ -1,338 +1,51 @@
 """Configuration: packaged defaults, ``--config`` YAML overrides, validation.
 
 The defaults live in ``sim_device/defaults.yaml`` (loaded relative to this
-file). A user file overrides them key by key. Every value is validated once
-here; errors are one line naming the source and the key path::
+file). A user file, then the command-line flags, override them key by key.
+The schema below is declared with :mod:`yamlconf`'s engine — the one
+``rasidctl`` declares its own with — so the two programs read a document the
+same way: the same YAML, the same layering, the same one-line errors naming
+the source and the key path::
 
     bad.yaml: plant.m2: expected a number > 0 [kg], got -1
+
+Every value is validated once, when the layers are built.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-# the bounded YAML reader rasidctl uses too (no physics, no project imports):
-# both read a document the same way
+# the bounded YAML reader and the schema engine rasidctl uses too (no physics,
+# no project imports): both read a document the same way
 import yamlconf
+from yamlconf import leaf, located, section
+from yamlconf.values import Invalid, boolean, choice, integer, number
 
 from .errors import ConfigError, cut, quote
 from .faults import FaultSpec, parse_fault
 from .plant import PlantParams
-from .profile import PROFILES, Profile, RealisticParams, parse_profile
+from .profile import Profile, RealisticParams, parse_profile
 
 __all__ = ["DEFAULTS_PATH", "SimConfig", "PlantConfig", "DriveConfig", "AccelConfig",
            "CameraConfig", "UsbConfig", "ClockConfig", "load_config", "parse_true",
            "TRUE_PARAMS", "with_changes"]
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.yaml")
-
-
-@dataclass(frozen=True)
-class PlantConfig:
-    """``plant:`` section (see defaults.yaml for meanings and units)."""
-
-    params: PlantParams
-    small_angle: bool
-    substeps: int
-    x1_0: float
-    theta_0: float
-
-
-@dataclass(frozen=True)
-class DriveConfig:
-    """``drive:`` section."""
-
-    tick_rate: int
-    pd_substeps: int
-    kp: float
-    kd: float
-    force_limit: float
-    encoder_resolution: float
-    watchdog_ticks: int
-    travel_min: float
-    travel_max: float
-    stop_decel: float
-    estop_decel: float
-    stop_jerk: float
-    estop_jerk: float
-    stop_hold: float
-    stop_hold_max: float
-    rest_speed: float
-    rest_force: float
-    rest_ticks: int
-    stop_margin: float
-    status_every: int
-    start_tick: int
-    device_serial: int
-    device_name: str
-
-
-@dataclass(frozen=True)
-class AccelConfig:
-    """``accelerometer:`` section."""
-
-    noise_std: float
-    range_g: float
-    bits: int
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """``camera:`` section."""
-
-    rate: float
-    delay: float
-    noise_std: float
-
-
-@dataclass(frozen=True)
-class UsbConfig:
-    """``usb:`` section."""
-
-    latency: float
-    jitter: float
-    jitter_dist: str
-    rx_latency: float
-
-
-@dataclass(frozen=True)
-class ClockConfig:
-    """``clock:`` section."""
-
-    mode: str
-    lockstep_timeout: float
-    linger: float
-    spin: float
-    freeze_threshold: float
-    rt_priority: int
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """The whole validated configuration."""
-
-    seed: int
-    plant: PlantConfig
-    drive: DriveConfig
-    accelerometer: AccelConfig
-    camera: CameraConfig
-    usb: UsbConfig
-    clock: ClockConfig
-    faults: tuple[FaultSpec, ...] = field(default=())
-    profile: Profile = field(default=Profile("ideal", PROFILES["ideal"]))
-    realistic: RealisticParams | None = None
-
-    @property
-    def tick_period(self) -> float:
-        """Device tick [s]."""
-        return 1.0 / self.drive.tick_rate
-
-    @property
-    def latency_ticks(self) -> int:
-        """Drive -> host latency in whole ticks (lockstep)."""
-        return int(round(self.usb.latency * self.drive.tick_rate))
-
-    @property
-    def camera_delay_ticks(self) -> int:
-        """Camera capture -> emission delay in ticks."""
-        return int(round(self.camera.delay * self.drive.tick_rate))
-
-
-# ---------------------------------------------------------------------------
-# validators: value -> cleaned value, or raise _Bad(expectation)
-# ---------------------------------------------------------------------------
-
-class _Bad(Exception):
-    pass
-
-
-def _num(lo: float | None = None, lo_open: bool = False, hi: float | None = None,
-         unit: str = "") -> Callable[[Any], float]:
-    parts = []
-    if lo is not None:
-        parts.append(f"{'>' if lo_open else '>='} {lo:g}")
-    if hi is not None:
-        parts.append(f"<= {hi:g}")
-    text = "a number" + (" " + " and ".join(parts) if parts else "") + (f" [{unit}]" if unit else "")
-
-    suffix = f" [{unit}]" if unit else ""
-
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _Bad(text)
-        v = float(v)
-        # a number out of range is told the bound it crossed
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise _Bad(f"a number {'>' if lo_open else '>='} {lo:g}{suffix}")
-        if hi is not None and v > hi:
-            raise _Bad(f"a number <= {hi:g}{suffix}")
-        return v
-    check.text = text
-    return check
-
-
-def _int(lo: int, hi: int, unit: str = "") -> Callable[[Any], int]:
-    text = f"an integer in [{lo}, {hi}]" + (f" [{unit}]" if unit else "")
-
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise _Bad(text)
-        return int(v)
-    return check
-
-
-def _bool(v):
-    if not isinstance(v, bool):
-        raise _Bad("true or false")
-    return v
-
-
-def _choice(*options: str):
-    def check(v):
-        if v not in options:
-            raise _Bad("one of " + ", ".join(options))
-        return v
-    return check
-
-
-def _name(v):
-    if not isinstance(v, str) or not v or len(v) > 8 or not v.isascii() or "\0" in v:
-        raise _Bad("1 to 8 ASCII characters")
-    return v
-
-
-POS = dict(lo=0.0, lo_open=True)
-NONNEG = dict(lo=0.0)
-
-SCHEMA: dict[str, dict[str, Callable]] = {
-    "plant": {
-        # the upper bounds are rasidctl's (rasidctl/config/schema.py, PlantParams)
-        "m1": _num(**POS, hi=1e4, unit="kg"), "m2": _num(**POS, hi=1e4, unit="kg"),
-        "L": _num(**POS, hi=10.0, unit="m"), "r": _num(**POS, hi=10.0, unit="m"),
-        "I": _num(**POS, hi=1e5, unit="kg m^2"), "k": _num(**POS, hi=1e9, unit="N m/rad"),
-        "b": _num(**NONNEG, hi=1e6, unit="N m s/rad"),
-        "small_angle": _bool, "substeps": _int(1, 100),
-        "x1_0": _num(unit="m"), "theta_0": _num(lo=-1.5, hi=1.5, unit="rad"),
-    },
-    "drive": {
-        "tick_rate": _int(1, 6553, "Hz"), "pd_substeps": _int(1, 100),
-        "kp": _num(**NONNEG, unit="N/m"), "kd": _num(**NONNEG, unit="N s/m"),
-        "force_limit": _num(**POS, hi=2.0e6, unit="N"),
-        "encoder_resolution": _num(lo=1e-9, hi=1e-3, unit="m"),
-        "watchdog_ticks": _int(1, 65535, "tick"),
-        "travel_min": _num(unit="m"), "travel_max": _num(unit="m"),
-        "stop_decel": _num(**POS, hi=1000.0, unit="m/s^2"),
-        "estop_decel": _num(**POS, hi=1000.0, unit="m/s^2"),
-        "stop_jerk": _num(**POS, hi=1.0e6, unit="m/s^3"),
-        "estop_jerk": _num(**POS, hi=1.0e6, unit="m/s^3"),
-        "stop_hold": _num(**NONNEG, hi=10.0, unit="s"),
-        "stop_hold_max": _num(**NONNEG, hi=10.0, unit="s"),
-        "rest_speed": _num(**POS, hi=1.0, unit="m/s"), "rest_force": _num(**POS, unit="N"),
-        "rest_ticks": _int(1, 10000, "tick"), "stop_margin": _num(**NONNEG, unit="m"),
-        "status_every": _int(1, 1000000, "tick"), "start_tick": _int(0, 2 ** 32 - 1, "tick"),
-        "device_serial": _int(0, 2 ** 32 - 1), "device_name": _name,
-    },
-    "accelerometer": {
-        "noise_std": _num(**NONNEG, unit="m/s^2"), "range_g": _num(**POS, hi=60.0, unit="g"),
-        "bits": _int(8, 24),
-    },
-    "camera": {
-        "rate": _num(**NONNEG, unit="Hz"), "delay": _num(**NONNEG, hi=10.0, unit="s"),
-        "noise_std": _num(**NONNEG, unit="m"),
-    },
-    "usb": {
-        "latency": _num(**NONNEG, hi=1.0, unit="s"), "jitter": _num(**NONNEG, hi=1.0, unit="s"),
-        "jitter_dist": _choice("uniform", "normal"),
-        "rx_latency": _num(**NONNEG, hi=1.0, unit="s"),
-    },
-    "clock": {
-        "mode": _choice("realtime", "lockstep"),
-        "lockstep_timeout": _num(lo=0.0001, hi=60.0, unit="s"),
-        "linger": _num(**NONNEG, hi=10.0, unit="s"),
-        "spin": _num(**NONNEG, hi=0.01, unit="s"),
-        "freeze_threshold": _num(lo=0.0001, hi=10.0, unit="s"),
-        "rt_priority": _int(0, 99),
-    },
-    # values of the model errors of the non-ideal profiles (sim_device/profile.py);
-    # they act only on the effects the profile turns on
-    "realistic": {
-        "friction_coulomb": _num(**NONNEG, hi=1e4, unit="N"),
-        "friction_static": _num(**NONNEG, hi=1e4, unit="N"),
-        "friction_viscous": _num(**NONNEG, hi=1e5, unit="N s/m"),
-        "cogging_amplitude": _num(**NONNEG, hi=1e4, unit="N"),
-        "cogging_pitch": _num(lo=1e-4, hi=10.0, unit="m"),
-        "cogging_phase": _num(lo=-10.0, hi=10.0, unit="rad"),
-        "force_constant": _num(**POS, hi=2.0),
-        "mode2_frequency": _num(lo=1.0, hi=5000.0, unit="Hz"),
-        "mode2_damping": _num(**NONNEG, hi=0.99),
-        "mode2_participation": _num(lo=-2.0, hi=2.0),
-        "mode2_effective_mass": _num(**POS, hi=1e4, unit="kg"),
-        "accel_bias": _num(lo=-100.0, hi=100.0, unit="m/s^2"),
-        "accel_bandwidth": _num(lo=1.0, hi=1e5, unit="Hz"),
-        "accel_filter_order": _int(1, 2),
-        "accel_damping": _num(lo=0.1, hi=10.0),
-        "camera_jitter": _num(**NONNEG, hi=10.0, unit="s"),
-    },
-}
-TOP = ("seed", "faults", "profile")
+#: The defaults' name in messages.
+DEFAULTS_SOURCE = "defaults.yaml"
 TRUE_PARAMS = PlantParams.names()
 
-
-def _read_yaml(path: Path, source: str) -> Any:
-    """The file as a mapping, read by :mod:`yamlconf` (as rasidctl
-    reads its own): a regular file of at most 256 KiB, bounded depth, aliases
-    and scalars, duplicate keys refused, ``1e4`` a float; one-line errors."""
-    try:
-        text = yamlconf.read_text(path, yamlconf.MAX_CONFIG_BYTES, "a YAML file")
-    except yamlconf.FileRefused as exc:
-        raise ConfigError(f"{source}: cannot read: {exc.problem}") from None
-    try:
-        return yamlconf.parse_yaml(text, source)
-    except yamlconf.DocumentError as exc:
-        raise ConfigError(f"{source}: {exc.problem}") from None
+Fail = Callable[[str, str], None]
 
 
-_got = yamlconf.brief  # a value quoted in a message: at most ~80 characters
-
-
-def _merge(base: dict, data: Any, source: str) -> None:
-    if data is None:
-        return
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping of sections at the top level")
-    for key, value in data.items():
-        if key == "seed":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"{source}: seed: expected an integer >= 0, got {_got(value)}")
-            base["seed"] = value
-        elif key == "profile":
-            base["profile"] = parse_profile(value, f"{source}: profile")
-        elif key == "faults":
-            if value is None:
-                value = []
-            if not isinstance(value, list):
-                raise ConfigError(f"{source}: faults: expected a list, got {_got(value)}")
-            base["faults"] = list(value)
-        elif key in SCHEMA:
-            if value is None:
-                continue
-            if not isinstance(value, dict):
-                raise ConfigError(f"{source}: {key}: expected a mapping, got {_got(value)}")
-            for sub, v in value.items():
-                check = SCHEMA[key].get(sub)
-                if check is None:
-                    raise ConfigError(f"{source}: {key}.{yamlconf.shorten(str(sub), 100)}: unknown key (known: "
-                                      + ", ".join(SCHEMA[key]) + ")")
-                try:
-                    base[key][sub] = check(v)
-                except _Bad as bad:
-                    raise ConfigError(f"{source}: {key}.{sub}: expected {bad}, got {_got(v)}") from None
-        else:
-            raise ConfigError(f"{source}: {yamlconf.shorten(str(key), 100)}: unknown key (known: "
-                              + ", ".join(list(SCHEMA) + list(TOP)) + ")")
+def _device_name(value: Any) -> str:
+    if not isinstance(value, str) or not value or len(value) > 8 or not value.isascii() or "\0" in value:
+        raise Invalid("1 to 8 ASCII characters")
+    return value
 
 
 #: Longest fault spec string, or text value of a fault mapping [characters].
@@ -352,7 +65,202 @@ def _check_fault_item(item: Any, where: str) -> None:
                                       for k, v in item.items()):
         return
     raise ConfigError(f"{where}: expected a spec string or a mapping of values, each at most "
-                      f"{MAX_FAULT_TEXT} characters, got {_got(item)}")
+                      f"{MAX_FAULT_TEXT} characters, got {quote(item)}")
+
+
+def _parse_faults(value: Any, where: str) -> tuple[FaultSpec, ...]:
+    """``faults:``: ``null`` or a list of spec strings or mappings (:func:`parse_fault`)."""
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: expected a list, got {quote(value)}")
+    specs = []
+    for index, item in enumerate(value):
+        _check_fault_item(item, f"{where}[{index}]")
+        specs.append(parse_fault(item, f"{where}[{index}]"))
+    return tuple(specs)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """``plant:`` section: the true machine (defaults.yaml gives meanings and units).
+
+    The upper bounds of the parameters are rasidctl's (``rasidctl/config/schema.py``,
+    ``PlantParams``); ``params`` holds the seven of them as the plant takes them.
+    """
+
+    m1: float = leaf(number(gt=0.0, le=1e4, unit="kg"), "base mass")
+    m2: float = leaf(number(gt=0.0, le=1e4, unit="kg"), "beam + tip mass")
+    L: float = leaf(number(gt=0.0, le=10.0, unit="m"), "pivot to tip")
+    r: float = leaf(number(gt=0.0, le=10.0, unit="m"), "pivot to the beam's centre of mass")
+    I: float = leaf(number(gt=0.0, le=1e5, unit="kg m^2"), "beam inertia about its centre of mass")  # noqa: E741
+    k: float = leaf(number(gt=0.0, le=1e9, unit="N m/rad"), "torsional stiffness")
+    b: float = leaf(number(ge=0.0, le=1e6, unit="N m s/rad"), "torsional damping")
+    small_angle: bool = leaf(boolean, "linearised pendulum")
+    substeps: int = leaf(integer(ge=1, le=100), "plant steps per PD sub-step")
+    x1_0: float = leaf(number(unit="m"), "initial base position")
+    theta_0: float = leaf(number(ge=-1.5, le=1.5, unit="rad"), "initial beam angle")
+    params: PlantParams = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", PlantParams(**{n: getattr(self, n) for n in TRUE_PARAMS}))
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """``drive:`` section."""
+
+    tick_rate: int = leaf(integer(ge=1, le=6553, unit="Hz"), "SENSOR rate")
+    pd_substeps: int = leaf(integer(ge=1, le=100), "PD sub-steps per tick")
+    kp: float = leaf(number(ge=0.0, unit="N/m"), "PD proportional gain")
+    kd: float = leaf(number(ge=0.0, unit="N s/m"), "PD derivative gain")
+    force_limit: float = leaf(number(gt=0.0, le=2.0e6, unit="N"), "amplifier clamp")
+    encoder_resolution: float = leaf(number(ge=1e-9, le=1e-3, unit="m"), "encoder count")
+    watchdog_ticks: int = leaf(integer(ge=1, le=65535, unit="tick"), "ticks without a setpoint")
+    travel_min: float = leaf(number(unit="m"), "lower travel limit")
+    travel_max: float = leaf(number(unit="m"), "upper travel limit")
+    stop_decel: float = leaf(number(gt=0.0, le=1000.0, unit="m/s^2"), "safe stop deceleration")
+    estop_decel: float = leaf(number(gt=0.0, le=1000.0, unit="m/s^2"), "ESTOP deceleration")
+    stop_jerk: float = leaf(number(gt=0.0, le=1.0e6, unit="m/s^3"), "safe stop jerk")
+    estop_jerk: float = leaf(number(gt=0.0, le=1.0e6, unit="m/s^3"), "ESTOP jerk")
+    stop_hold: float = leaf(number(ge=0.0, le=10.0, unit="s"), "least hold at rest")
+    stop_hold_max: float = leaf(number(ge=0.0, le=10.0, unit="s"), "longest hold")
+    rest_speed: float = leaf(number(gt=0.0, le=1.0, unit="m/s"), "at rest: speed below")
+    rest_force: float = leaf(number(gt=0.0, unit="N"), "at rest: force below")
+    rest_ticks: int = leaf(integer(ge=1, le=10000, unit="tick"), "at rest: for this many ticks")
+    stop_margin: float = leaf(number(ge=0.0, unit="m"), "a stop's distance to a travel limit")
+    status_every: int = leaf(integer(ge=1, le=1000000, unit="tick"), "STATUS period")
+    start_tick: int = leaf(integer(ge=0, le=2 ** 32 - 1, unit="tick"), "first tick counter value")
+    device_serial: int = leaf(integer(ge=0, le=2 ** 32 - 1), "serial number")
+    device_name: str = leaf(_device_name, "name")
+
+    def _check(self, fail: Fail) -> None:
+        if self.travel_min >= self.travel_max:
+            fail("travel_min", f"must be below drive.travel_max ({self.travel_min} >= {self.travel_max})")
+        if self.stop_hold_max < self.stop_hold:
+            fail("stop_hold_max", f"must be >= drive.stop_hold ({self.stop_hold_max} < {self.stop_hold})")
+        if self.tick_rate * self.pd_substeps > 65535:
+            fail("pd_substeps", "tick_rate x pd_substeps must fit uint16 (pd_rate_hz)")
+        for key in ("travel_min", "travel_max"):
+            if abs(getattr(self, key) / self.encoder_resolution) >= 2 ** 31:
+                fail(key, "does not fit int32 encoder counts")
+        if self.force_limit * 1000 >= 2 ** 31:
+            fail("force_limit", "does not fit int32 mN")
+
+
+@dataclass(frozen=True)
+class AccelConfig:
+    """``accelerometer:`` section."""
+
+    noise_std: float = leaf(number(ge=0.0, unit="m/s^2"), "noise")
+    range_g: float = leaf(number(gt=0.0, le=60.0, unit="g"), "full scale")
+    bits: int = leaf(integer(ge=8, le=24), "ADC bits")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """``camera:`` section."""
+
+    rate: float = leaf(number(ge=0.0, unit="Hz"), "frame rate (0: no camera)")
+    delay: float = leaf(number(ge=0.0, le=10.0, unit="s"), "capture to frame")
+    noise_std: float = leaf(number(ge=0.0, unit="m"), "noise")
+
+
+@dataclass(frozen=True)
+class UsbConfig:
+    """``usb:`` section."""
+
+    latency: float = leaf(number(ge=0.0, le=1.0, unit="s"), "drive -> host delay")
+    jitter: float = leaf(number(ge=0.0, le=1.0, unit="s"), "its jitter half-width")
+    jitter_dist: str = leaf(choice("uniform", "normal"), "its distribution")
+    rx_latency: float = leaf(number(ge=0.0, le=1.0, unit="s"), "host -> drive delay")
+
+    def _check(self, fail: Fail) -> None:
+        if self.jitter > self.latency:
+            fail("jitter", "cannot exceed usb.latency")
+
+
+@dataclass(frozen=True)
+class ClockConfig:
+    """``clock:`` section."""
+
+    mode: str = leaf(choice("realtime", "lockstep"), "clock")
+    lockstep_timeout: float = leaf(number(ge=0.0001, le=60.0, unit="s"), "lockstep: advance anyway after")
+    linger: float = leaf(number(ge=0.0, le=10.0, unit="s"), "ticking on after power-off")
+    spin: float = leaf(number(ge=0.0, le=0.01, unit="s"), "realtime: spin before a deadline")
+    freeze_threshold: float = leaf(number(ge=0.0001, le=10.0, unit="s"), "realtime: a freeze")
+    rt_priority: int = leaf(integer(ge=0, le=99), "SCHED_FIFO priority (0: normal)")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The whole validated configuration."""
+
+    seed: int = leaf(integer(ge=0, le=2 ** 64 - 1), "master seed")
+    profile: Profile = located(parse_profile, "model errors of the true machine")
+    plant: PlantConfig = section(PlantConfig, "the true machine")
+    drive: DriveConfig = section(DriveConfig, "the drive")
+    accelerometer: AccelConfig = section(AccelConfig, "the tip accelerometer")
+    camera: CameraConfig = section(CameraConfig, "the camera")
+    usb: UsbConfig = section(UsbConfig, "the link")
+    clock: ClockConfig = section(ClockConfig, "the emulator's clock")
+    realistic: RealisticParams = section(RealisticParams, "values of the profiles' model errors")
+    faults: tuple[FaultSpec, ...] = located(_parse_faults, "fault injection")
+
+    @property
+    def tick_period(self) -> float:
+        """Device tick [s]."""
+        return 1.0 / self.drive.tick_rate
+
+    @property
+    def latency_ticks(self) -> int:
+        """Drive -> host latency in whole ticks (lockstep)."""
+        return int(round(self.usb.latency * self.drive.tick_rate))
+
+    @property
+    def camera_delay_ticks(self) -> int:
+        """Camera capture -> emission delay in ticks."""
+        return int(round(self.camera.delay * self.drive.tick_rate))
+
+    def _check(self, fail: Fail) -> None:
+        """The rules across sections."""
+        d, cam, r = self.drive, self.camera, self.realistic
+        if not d.travel_min <= self.plant.x1_0 <= d.travel_max:
+            fail("plant.x1_0", "must lie within the travel limits")
+        delay_ticks = cam.delay * d.tick_rate
+        if abs(delay_ticks - round(delay_ticks)) > 1e-6:
+            fail("camera.delay", f"must be a whole number of ticks (1/{d.tick_rate} s), got {quote(cam.delay)}")
+        if cam.rate > d.tick_rate:
+            fail("camera.rate", "cannot exceed drive.tick_rate")
+        # the mass matrix of (x1, theta, q) must stay positive definite
+        p = self.plant.params
+        free = p.m1 + p.m2 - (p.m2 * p.r) ** 2 / (p.I + p.m2 * p.r ** 2)
+        if r.mode2_effective_mass >= free:
+            fail("realistic.mode2_effective_mass", f"must be below {free:.4g} kg (the mass not yet taken by "
+                                                   f"the first mode), got {r.mode2_effective_mass:g}")
+        jitter_ticks = r.camera_jitter * d.tick_rate
+        if abs(jitter_ticks - round(jitter_ticks)) > 1e-6:
+            fail("realistic.camera_jitter", f"must be a whole number of ticks (1/{d.tick_rate} s), "
+                                            f"got {quote(r.camera_jitter)}")
+        if r.camera_jitter > cam.delay + 1e-12:
+            fail("realistic.camera_jitter", f"cannot exceed camera.delay ({r.camera_jitter:g} > {cam.delay:g})")
+
+
+def _read_yaml(path: Path, source: str) -> Any:
+    """The file as a mapping, read by :mod:`yamlconf` (as rasidctl
+    reads its own): a regular file of at most 256 KiB, bounded depth, aliases
+    and scalars, duplicate keys refused, ``1e4`` a float; one-line errors."""
+    try:
+        text = yamlconf.read_text(path, yamlconf.MAX_CONFIG_BYTES, "a YAML file")
+    except yamlconf.FileRefused as exc:
+        raise ConfigError(f"{source}: cannot read: {exc.problem}") from None
+    try:
+        return yamlconf.parse_yaml(text, source)
+    except yamlconf.DocumentError as exc:
+        raise ConfigError(f"{source}: {exc.problem}") from None
+
+
+_PLANT_PARSERS = {f.name: f.metadata["parse"] for f in dataclasses.fields(PlantConfig) if f.init}
 
 
 def parse_true(items: list[str] | tuple[str, ...]) -> dict[str, float]:
@@ -372,15 +280,15 @@ def parse_true(items: list[str] | tuple[str, ...]) -> dict[str, float]:
         if not eq:
             raise ConfigError(f"--true {shown}: expected name=value")
         if name not in TRUE_PARAMS:
-            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: unknown parameter {_got(name)} "
+            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: unknown parameter {quote(name)} "
                               f"(known: {', '.join(TRUE_PARAMS)})")
         try:
             value = float(text)
         except ValueError:
-            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: {_got(text)} is not a number") from None
+            raise ConfigError(f"--true {yamlconf.shorten(item, 100)}: {quote(text)} is not a number") from None
         try:
-            out[name] = SCHEMA["plant"][name](value)
-        except _Bad as bad:
+            out[name] = _PLANT_PARSERS[name](value)
+        except Invalid as bad:
             raise ConfigError(f"--true {shown}: {name}: expected {bad}") from None
     return out
 
@@ -388,7 +296,7 @@ def parse_true(items: list[str] | tuple[str, ...]) -> dict[str, float]:
 def load_config(path: str | Path | None = None, *, clock: str | None = None,
                 true: list[str] | tuple[str, ...] = (), faults: list[str] | tuple[str, ...] = (),
                 seed: int | None = None, profile: str | None = None) -> SimConfig:
-    """Defaults, then ``path``, then command-line overrides; validated.
+    """Defaults, then ``path``, then command-line overrides; validated once.
 
     Parameters
     ----------
@@ -411,123 +319,38 @@ def load_config(path: str | Path | None = None, *, clock: str | None = None,
     ConfigError
         One line naming the source and key path.
     """
-    base: dict[str, Any] = {s: {} for s in SCHEMA}
-    base["seed"] = 1
-    base["faults"] = []
-    base["profile"] = Profile("ideal", PROFILES["ideal"])
-    _merge(base, _read_yaml(DEFAULTS_PATH, str(DEFAULTS_PATH)), "defaults.yaml")
-    missing = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s] if k not in base[s]]
-    if missing:  # pragma: no cover - packaging error
-        raise ConfigError(f"defaults.yaml: missing keys {', '.join(missing)}")
-    source = "defaults"
+    layers = yamlconf.Layers(_read_yaml(DEFAULTS_PATH, DEFAULTS_SOURCE), DEFAULTS_SOURCE)
     if path is not None:
-        source = str(path)
-        _merge(base, _read_yaml(Path(path), source), source)
-    file_faults = []
-    for i, item in enumerate(base["faults"]):
-        _check_fault_item(item, f"{source}: faults[{i}]")
-        file_faults.append(parse_fault(item, f"{source}: faults[{i}]"))
-    cli_faults = [parse_fault(item, f"--fault {cut(item)}") for item in faults]
+        layers.apply(_read_yaml(Path(path), str(path)), str(path))
+    # each flag is checked with its own message first, then layered like a file
     if clock is not None:
-        base["clock"]["mode"] = _choice("realtime", "lockstep")(clock)
-    base["plant"].update(parse_true(list(true)))
+        layers.apply({"clock": {"mode": clock}}, "--clock")
+    if true:
+        layers.apply({"plant": parse_true(list(true))}, "--true")
     if seed is not None:
-        base["seed"] = seed
+        layers.apply({"seed": seed}, "--seed")
     if profile is not None:
-        base["profile"] = parse_profile(profile, "--profile")
-    return _build(base, source, tuple(file_faults + cli_faults))
-
-
-def _build(base: dict, source: str, faults: tuple) -> SimConfig:
-    p = dict(base["plant"])
-    params = PlantParams(**{n: p.pop(n) for n in TRUE_PARAMS})
-    d = base["drive"]
-    if d["travel_min"] >= d["travel_max"]:
-        raise ConfigError(f"{source}: drive.travel_min: must be below drive.travel_max "
-                          f"({d['travel_min']} >= {d['travel_max']})")
-    if d["stop_hold_max"] < d["stop_hold"]:
-        raise ConfigError(f"{source}: drive.stop_hold_max: must be >= drive.stop_hold "
-                          f"({d['stop_hold_max']} < {d['stop_hold']})")
-    if d["tick_rate"] * d["pd_substeps"] > 65535:
-        raise ConfigError(f"{source}: drive.pd_substeps: tick_rate x pd_substeps must fit "
-                          "uint16 (pd_rate_hz)")
-    res = d["encoder_resolution"]
-    for key in ("travel_min", "travel_max"):
-        if abs(d[key] / res) >= 2 ** 31:
-            raise ConfigError(f"{source}: drive.{key}: does not fit int32 encoder counts")
-    if d["force_limit"] * 1000 >= 2 ** 31:
-        raise ConfigError(f"{source}: drive.force_limit: does not fit int32 mN")
-    if not d["travel_min"] <= p["x1_0"] <= d["travel_max"]:
-        raise ConfigError(f"{source}: plant.x1_0: must lie within the travel limits")
-    cam = base["camera"]
-    delay_ticks = cam["delay"] * d["tick_rate"]
-    if abs(delay_ticks - round(delay_ticks)) > 1e-6:
-        raise ConfigError(f"{source}: camera.delay: must be a whole number of ticks "
-                          f"(1/{d['tick_rate']} s), got {quote(cam['delay'])}")
-    if cam["rate"] > d["tick_rate"]:
-        raise ConfigError(f"{source}: camera.rate: cannot exceed drive.tick_rate")
-    usb = base["usb"]
-    if usb["jitter"] > usb["latency"]:
-        raise ConfigError(f"{source}: usb.jitter: cannot exceed usb.latency")
-    realistic = _check_realistic(base, params, source)
-    return SimConfig(
-        seed=base["seed"],
-        plant=PlantConfig(params=params, **p),
-        drive=DriveConfig(**d),
-        accelerometer=AccelConfig(**base["accelerometer"]),
-        camera=CameraConfig(**cam),
-        usb=UsbConfig(**usb),
-        clock=ClockConfig(**base["clock"]),
-        faults=faults,
-        profile=base["profile"],
-        realistic=realistic,
-    )
-
-
-def _check_realistic(base: dict, params: PlantParams, source: str) -> RealisticParams:
-    """The ``realistic:`` values, with the checks that need other sections."""
-    r = RealisticParams(**base["realistic"])
-    where = f"{source}: realistic"
-    if r.friction_static < r.friction_coulomb:
-        raise ConfigError(f"{where}.friction_static: must be >= realistic.friction_coulomb "
-                          f"({r.friction_static:g} < {r.friction_coulomb:g})")
-    if abs(r.mode2_participation) < 1e-3:
-        raise ConfigError(f"{where}.mode2_participation: must be at least 1e-3 in magnitude "
-                          "(a mode the base does not excite; turn mode2 off instead)")
-    # the mass matrix of (x1, theta, q) must stay positive definite
-    free = params.m1 + params.m2 - (params.m2 * params.r) ** 2 / (params.I + params.m2 * params.r ** 2)
-    if r.mode2_effective_mass >= free:
-        raise ConfigError(f"{where}.mode2_effective_mass: must be below {free:.4g} kg "
-                          f"(the mass not yet taken by the first mode), got {r.mode2_effective_mass:g}")
-    rate = base["drive"]["tick_rate"]
-    ticks = r.camera_jitter * rate
-    if abs(ticks - round(ticks)) > 1e-6:
-        raise ConfigError(f"{where}.camera_jitter: must be a whole number of ticks "
-                          f"(1/{rate} s), got {quote(r.camera_jitter)}")
-    if r.camera_jitter > base["camera"]["delay"] + 1e-12:
-        raise ConfigError(f"{where}.camera_jitter: cannot exceed camera.delay "
-                          f"({r.camera_jitter:g} > {base['camera']['delay']:g})")
-    return r
+        parse_profile(profile, "--profile")
+        layers.apply({"profile": profile}, "--profile")
+    cli_faults = tuple(parse_fault(item, f"--fault {cut(item)}") for item in faults)
+    try:
+        cfg = layers.build(SimConfig)
+    except yamlconf.DocumentError as exc:
+        raise ConfigError(str(exc)) from None
+    return dataclasses.replace(cfg, faults=cfg.faults + cli_faults) if cli_faults else cfg
 
 
 def with_changes(cfg: SimConfig, **sections: dict) -> SimConfig:
     """Copy of ``cfg`` with some section fields replaced (tests, benchmark).
 
-    ``with_changes(cfg, drive={"watchdog_ticks": 10})``; ``plant`` may carry
-    parameter names too; ``profile="friction+mode2"`` sets the profile
-    (the ``realistic`` section's values are not re-validated).
+    ``with_changes(cfg, drive={"watchdog_ticks": 10})``; ``plant={"m2": 3.0}``
+    changes ``plant.params`` too; ``profile="friction+mode2"`` sets the
+    profile. The values are not re-validated.
     """
     out = cfg
     for name, changes in sections.items():
         if name == "profile":
-            out = replace(out, profile=parse_profile(changes, "profile"))
+            out = dataclasses.replace(out, profile=parse_profile(changes, "profile"))
             continue
-        sec = getattr(out, name)
-        if name == "plant":
-            pnames = {k: v for k, v in changes.items() if k in TRUE_PARAMS}
-            rest = {k: v for k, v in changes.items() if k not in TRUE_PARAMS}
-            sec = replace(sec, params=replace(sec.params, **pnames), **rest)
-        else:
-            sec = replace(sec, **changes)
-        out = replace(out, **{name: sec})
+        out = dataclasses.replace(out, **{name: dataclasses.replace(getattr(out, name), **changes)})
     return out

@@ -33,6 +33,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from yamlconf import leaf
+from yamlconf.values import integer, number
+
 from .errors import ConfigError, quote
 
 __all__ = ["EFFECTS", "PROFILES", "EFFECT_KEYS", "Profile", "RealisticParams",
@@ -101,22 +104,32 @@ class RealisticParams:
         Half-width of the camera delay's uniform jitter [s] (whole ticks).
     """
 
-    friction_coulomb: float
-    friction_static: float
-    friction_viscous: float
-    cogging_amplitude: float
-    cogging_pitch: float
-    cogging_phase: float
-    force_constant: float
-    mode2_frequency: float
-    mode2_damping: float
-    mode2_participation: float
-    mode2_effective_mass: float
-    accel_bias: float
-    accel_bandwidth: float
-    accel_filter_order: int
-    accel_damping: float
-    camera_jitter: float
+    friction_coulomb: float = leaf(number(ge=0.0, le=1e4, unit="N"), "sliding friction")
+    friction_static: float = leaf(number(ge=0.0, le=1e4, unit="N"), "breakaway friction")
+    friction_viscous: float = leaf(number(ge=0.0, le=1e5, unit="N s/m"), "viscous friction")
+    cogging_amplitude: float = leaf(number(ge=0.0, le=1e4, unit="N"), "cogging peak")
+    cogging_pitch: float = leaf(number(ge=1e-4, le=10.0, unit="m"), "cogging period")
+    cogging_phase: float = leaf(number(ge=-10.0, le=10.0, unit="rad"), "cogging phase at x1 = 0")
+    force_constant: float = leaf(number(gt=0.0, le=2.0), "applied / commanded force")
+    mode2_frequency: float = leaf(number(ge=1.0, le=5000.0, unit="Hz"), "second mode, base held")
+    mode2_damping: float = leaf(number(ge=0.0, le=0.99), "its damping ratio")
+    mode2_participation: float = leaf(number(ge=-2.0, le=2.0), "its tip participation")
+    mode2_effective_mass: float = leaf(number(gt=0.0, le=1e4, unit="kg"), "its effective mass")
+    accel_bias: float = leaf(number(ge=-100.0, le=100.0, unit="m/s^2"), "accelerometer bias")
+    accel_bandwidth: float = leaf(number(ge=1.0, le=1e5, unit="Hz"), "accelerometer low-pass corner")
+    accel_filter_order: int = leaf(integer(ge=1, le=2), "its order")
+    accel_damping: float = leaf(number(ge=0.1, le=10.0), "damping ratio of an order-2 low-pass")
+    camera_jitter: float = leaf(number(ge=0.0, le=10.0, unit="s"), "camera delay jitter half-width")
+
+    def _check(self, fail) -> None:
+        """The rules within the section (the others, which need the plant and the
+        camera, are :meth:`sim_device.config.SimConfig._check`'s)."""
+        if self.friction_static < self.friction_coulomb:
+            fail("friction_static", "must be >= realistic.friction_coulomb "
+                                    f"({self.friction_static:g} < {self.friction_coulomb:g})")
+        if abs(self.mode2_participation) < 1e-3:
+            fail("mode2_participation", "must be at least 1e-3 in magnitude "
+                                        "(a mode the base does not excite; turn mode2 off instead)")
 
 
 @dataclass(frozen=True)

@@ -16,60 +16,33 @@ Units are SI throughout (see the comments in ``defaults.yaml``).
 from __future__ import annotations
 
 import dataclasses
-import difflib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from rasidctl.config.values import (
-    Invalid,
-    Parser,
-    boolean,
-    choice,
-    cpu_list,
-    describe,
-    integer,
-    nonempty_string,
-    number,
-    optional,
-    priority,
-    travel,
-    vector,
-    weight_matrix,
-    z_poles,
-)
-from rasidctl.config.files import MAX_KEY_CHARS, parse_yaml, read_yaml_file, shorten
+import yamlconf
+from yamlconf.values import boolean, choice, integer, number, optional, path_text, vector
+
+from rasidctl.config.files import parse_yaml, read_yaml_file
+from rasidctl.config.values import cpu_list, priority, travel, weight_matrix, z_poles
 from rasidctl.errors import ConfigError
 
 DEFAULTS_SOURCE = "defaults"
 
-_REQUIRED = object()
-
-
-def _spec(parser: Parser, doc: str, missing: Any = _REQUIRED) -> Any:
-    """Declare a leaf field: its parser, a one-line description and, if the
-    key may be left out, the value it then takes."""
-    return field(metadata={"parse": parser, "doc": doc, "missing": missing})
-
-
-def _section(cls: type, doc: str) -> Any:
-    """Declare a nested section held by dataclass ``cls``."""
-    return field(metadata={"section": cls, "doc": doc})
-
-
-def _mapping_of(cls: type, doc: str) -> Any:
-    """Declare a mapping of user-chosen names to sections of class ``cls``."""
-    return field(metadata={"mapping_of": cls, "doc": doc})
+# the field declarations of the schema engine (yamlconf.schema), which the
+# emulator's configuration uses too
+_spec = yamlconf.leaf
+_section = yamlconf.section
+_mapping_of = yamlconf.mapping_of
 
 
 # --------------------------------------------------------------------------
 # The schema.  Field order follows defaults.yaml.
 # --------------------------------------------------------------------------
 
-_positive = number(gt=0.0)
 
 
 @dataclass(frozen=True)
@@ -268,7 +241,7 @@ class RealtimeParams:
 class RuntimeParams:
     """The daemon's timeouts, phases and safety limits (SI units)."""
 
-    device: str | None = _spec(optional(nonempty_string), "tty path of the drive")
+    device: str | None = _spec(optional(path_text), "tty path of the drive")
     handshake_timeout: float = _spec(number(gt=0.0, le=60.0, unit="s"), "handshake timeout")
     enable_timeout: float = _spec(number(gt=0.0, le=60.0, unit="s"), "enable timeout")
     link_timeout: float = _spec(number(gt=0.0, le=10.0, unit="s"), "link-loss timeout")
@@ -332,100 +305,6 @@ def _defaults_document() -> dict:
     return parse_yaml(text, DEFAULTS_SOURCE)
 
 
-def _merge(base: dict, override: Mapping, source: str, sources: dict, prefix: tuple = ()) -> dict:
-    """Deep-merge ``override`` into a copy of ``base``; record each leaf's source."""
-    merged = dict(base)
-    for key, value in override.items():
-        path = prefix + (key,)
-        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merge(merged[key], value, source, sources, path)
-        else:
-            merged[key] = value
-            sources[path] = source
-    return merged
-
-
-def _source_of(path: tuple, sources: dict) -> str:
-    for cut in range(len(path), 0, -1):
-        if path[:cut] in sources:
-            return sources[path[:cut]]
-    return DEFAULTS_SOURCE
-
-
-def _dotted(path: Iterable) -> str:
-    """The dotted key path for a message; odd keys (long, unprintable) are shortened."""
-    return ".".join(shorten(str(p), MAX_KEY_CHARS) for p in path)
-
-
-def _build(cls: type, raw: Any, path: tuple, sources: dict) -> Any:
-    """Validate ``raw`` against dataclass ``cls`` and construct it."""
-    dotted = _dotted(path)
-    if not isinstance(raw, Mapping):
-        raise ConfigError(
-            _source_of(path, sources), dotted, f"expected a mapping (section), got {describe(raw)}"
-        )
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for key in raw:
-        if key not in fields:
-            key_path = path + (key,)
-            hint = difflib.get_close_matches(str(key), list(fields), n=1)
-            suggestion = f"; did you mean '{hint[0]}'?" if hint else f"; known keys: {', '.join(fields)}"
-            raise ConfigError(
-                _source_of(key_path, sources),
-                _dotted(key_path),
-                f"unknown key{suggestion}",
-            )
-    values = {}
-    for name, spec in fields.items():
-        key_path = path + (name,)
-        key_dotted = _dotted(key_path)
-        if name not in raw:
-            if "mapping_of" in spec.metadata:
-                values[name] = {}
-                continue
-            if spec.metadata.get("missing", _REQUIRED) is not _REQUIRED:
-                values[name] = spec.metadata["missing"]
-                continue
-            raise ConfigError(_source_of(path, sources), key_dotted, "missing required key")
-        value = raw[name]
-        meta = spec.metadata
-        if "section" in meta:
-            values[name] = _build(meta["section"], value, key_path, sources)
-        elif "mapping_of" in meta:
-            if not isinstance(value, Mapping):
-                raise ConfigError(
-                    _source_of(key_path, sources), key_dotted, f"expected a mapping of names, got {describe(value)}"
-                )
-            values[name] = {
-                str(item): _build(meta["mapping_of"], sub, key_path + (str(item),), sources)
-                for item, sub in value.items()
-            }
-        else:
-            try:
-                values[name] = meta["parse"](value)
-            except Invalid as exc:
-                raise ConfigError(
-                    _source_of(key_path, sources), key_dotted, f"expected {exc}, got {describe(value)}"
-                ) from None
-    instance = cls(**values)
-    check = getattr(instance, "_check", None)
-    if check is not None:
-
-        def fail(key: str, problem: str) -> None:
-            # A cross-field rule: blame the key's own source, or else whichever
-            # source set a value in this section (the default alone is fine).
-            key_path = path + (key,)
-            source = _source_of(key_path, sources)
-            if source == DEFAULTS_SOURCE:
-                source = next(
-                    (src for p, src in sources.items() if p[: len(path)] == path), DEFAULTS_SOURCE
-                )
-            raise ConfigError(source, _dotted(key_path), problem)
-
-        check(fail)
-    return instance
-
-
 #: The top-level key of a document holding each law's tuned parameters.
 TUNED_KEY = "tuned"
 
@@ -462,21 +341,24 @@ def load_config(
     ConfigError
         On any problem, naming the source, the key path and what is expected.
     """
-    sources: dict = {}
     document = _defaults_document()
     tuned = _tuned_sections(document.pop(TUNED_KEY, None), DEFAULTS_SOURCE)
     user = read_yaml_file(path) if path is not None else {}
     user_tuned = _tuned_sections(user.pop(TUNED_KEY, None), str(path))
+    layers = yamlconf.Layers(document, DEFAULTS_SOURCE)
     if law is not None:
         for source, sections in ((f"{DEFAULTS_SOURCE} ({TUNED_KEY}.{law})", tuned),
                                  (f"{path} ({TUNED_KEY}.{law})", user_tuned)):
             if law in sections:
-                document = _merge(document, sections[law], source, sources)
+                layers.apply(sections[law], source)
     if path is not None:
-        document = _merge(document, user, str(path), sources)
+        layers.apply(user, str(path))
     for source, mapping in overrides:
-        document = _merge(document, mapping, source, sources)
-    return _build(Config, document, (), sources)
+        layers.apply(mapping, source)
+    try:
+        return layers.build(Config)
+    except yamlconf.DocumentError as exc:
+        raise ConfigError(exc.source, exc.path, exc.problem) from None
 
 
 def tuned_section(law: str) -> dict:
@@ -491,21 +373,13 @@ def _tuned_sections(value: Any, source: str) -> dict:
     if value is None:
         return {}
     if not isinstance(value, Mapping):
-        raise ConfigError(source, TUNED_KEY, f"expected a mapping of law names to sections, got {describe(value)}")
+        raise ConfigError(source, TUNED_KEY, f"expected a mapping of law names to sections, got {yamlconf.brief(value)}")
     for name, section in value.items():
         if not isinstance(name, str) or not isinstance(section, Mapping):
-            raise ConfigError(source, f"{TUNED_KEY}.{name}", f"expected a mapping of sections, got {describe(section)}")
+            raise ConfigError(source, f"{TUNED_KEY}.{name}", f"expected a mapping of sections, got {yamlconf.brief(section)}")
     return dict(value)
 
 
 def config_to_dict(config: Any) -> Any:
-    """Plain-data (JSON/YAML-ready) view of a config object."""
-    if dataclasses.is_dataclass(config):
-        return {f.name: config_to_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
-    if isinstance(config, Mapping):
-        return {k: config_to_dict(v) for k, v in config.items()}
-    if isinstance(config, tuple):
-        return [config_to_dict(v) for v in config]
-    if isinstance(config, complex):
-        return [config.real, config.imag]
-    return config
+    """Plain-data (JSON/YAML-ready) view of a config object (:func:`yamlconf.to_plain`)."""
+    return yamlconf.to_plain(config)

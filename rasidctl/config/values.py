@@ -1,135 +1,19 @@
-"""Value parsers of the configuration schema (used by :mod:`rasidctl.config`).
+"""rasidctl's own value parsers, beside the generic ones of :mod:`yamlconf.values`.
 
 Each parser takes a raw YAML value and returns the converted value or raises
-:class:`Invalid` with a phrase saying what was expected; the schema turns
-that into a :class:`~rasidctl.errors.ConfigError` naming source and key.
+:class:`~yamlconf.values.Invalid` with a phrase saying what was expected; the
+schema engine (:mod:`yamlconf.schema`) turns that into an error naming source
+and key. These know the controller's domain: weight matrices of the surface
+design, z-plane poles, travel limits, SCHED_FIFO priorities, CPU lists.
 """
 
 from __future__ import annotations
 
-import math
-import os
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from rasidctl.config.files import brief
-
-# --------------------------------------------------------------------------
-# Value parsers.  Each takes the raw YAML value and returns the converted one
-# or raises Invalid with a phrase describing what was expected.
-# --------------------------------------------------------------------------
-
-
-class Invalid(Exception):
-    """A value does not match its field; the message is the expectation."""
-
-
-Parser = Callable[[Any], Any]
-
-
-def describe(value: Any) -> str:
-    """The value quoted for an error message: one line, at most ~80 characters,
-    in work bounded whatever the value (:func:`rasidctl.config.files.brief`)."""
-    return brief(value)
-
-
-def real(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise Invalid("a number")
-    number = float(value)
-    if not math.isfinite(number):
-        raise Invalid("a finite number")
-    return number
-
-
-def number(
-    *, gt: float | None = None, ge: float | None = None, le: float | None = None, unit: str = ""
-) -> Parser:
-    """A finite real number with optional bounds (``gt``, ``ge``, ``le``)."""
-    bounds = []
-    if gt is not None:
-        bounds.append(f"> {gt:g}")
-    if ge is not None:
-        bounds.append(f">= {ge:g}")
-    if le is not None:
-        bounds.append(f"<= {le:g}")
-    suffix = f" [{unit}]" if unit else ""
-    expected = "a number" + (" " + " and ".join(bounds) if bounds else "") + suffix
-
-    def parse(value: Any) -> float:
-        try:
-            number_ = real(value)
-        except Invalid as exc:
-            raise Invalid(expected if str(exc) == "a number" else str(exc)) from None
-        # a number out of range is told the bound it crossed
-        if gt is not None and not number_ > gt:
-            raise Invalid(f"a number > {gt:g}{suffix}")
-        if ge is not None and not number_ >= ge:
-            raise Invalid(f"a number >= {ge:g}{suffix}")
-        if le is not None and not number_ <= le:
-            raise Invalid(f"a number <= {le:g}{suffix}")
-        return number_
-
-    return parse
-
-
-def integer(*, ge: int | None = None, le: int | None = None, unit: str = "") -> Parser:
-    """A whole number (YAML int, not bool) with optional bounds ``ge``, ``le``."""
-    bounds = [f">= {ge}"] if ge is not None else []
-    bounds += [f"<= {le}"] if le is not None else []
-    expected = "a whole number" + (" " + " and ".join(bounds) if bounds else "")
-    expected += f" [{unit}]" if unit else ""
-
-    def parse(value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise Invalid(expected)
-        if ge is not None and value < ge:
-            raise Invalid(f"a whole number >= {ge}" + (f" [{unit}]" if unit else ""))
-        if le is not None and value > le:
-            raise Invalid(f"a whole number <= {le}" + (f" [{unit}]" if unit else ""))
-        return int(value)
-
-    return parse
-
-
-def choice(*options: str) -> Parser:
-    """One of a fixed set of strings."""
-    expected = "one of " + ", ".join(options)
-
-    def parse(value: Any) -> str:
-        if not isinstance(value, str) or value not in options:
-            raise Invalid(expected)
-        return value
-
-    return parse
-
-
-def vector(length: int, element: Parser, what: str) -> Parser:
-    """A list of exactly ``length`` elements, each parsed by ``element``."""
-
-    def parse(value: Any) -> tuple:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise Invalid(f"a list of {length} {what}")
-        out = []
-        for index, item in enumerate(value):
-            try:
-                out.append(element(item))
-            except Invalid as exc:
-                raise Invalid(f"element {index}: expected {exc}") from None
-        return tuple(out)
-
-    return parse
-
-
-def optional(inner: Parser) -> Parser:
-    """``null`` or a value accepted by ``inner``."""
-
-    def parse(value: Any) -> Any:
-        return None if value is None else inner(value)
-
-    return parse
-
+from yamlconf.values import Invalid, Parser, number, real, vector
 
 #: Largest magnitude of a weight-matrix element (Q of the surface design).
 MAX_WEIGHT = 1e12
@@ -207,13 +91,6 @@ def travel(value: Any) -> tuple:
     return (lo, hi)
 
 
-def boolean(value: Any) -> bool:
-    """``true`` or ``false`` (a YAML boolean, not 0/1 or a string)."""
-    if not isinstance(value, bool):
-        raise Invalid("true or false")
-    return value
-
-
 def priority(value: Any) -> int:
     """A SCHED_FIFO priority: a whole number from 1 to 99."""
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 99:
@@ -229,28 +106,3 @@ def cpu_list(value: Any) -> tuple:
     if any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in value) or len(set(value)) != len(value):
         raise Invalid(expected)
     return tuple(int(c) for c in value)
-
-
-#: Longest path the kernel accepts [bytes, without the final NUL] and longest
-#: path component (Linux PATH_MAX - 1 and NAME_MAX).
-PATH_MAX_BYTES = 4095
-NAME_MAX_BYTES = 255
-
-
-def nonempty_string(value: Any) -> str:
-    """A file-system path: non-empty text, no NUL, no control characters, at
-    most :data:`PATH_MAX_BYTES` bytes in UTF-8 and :data:`NAME_MAX_BYTES` per
-    component — a path the operating system can be asked about."""
-    expected = (f"a non-empty path without NUL or control characters, at most {PATH_MAX_BYTES} bytes "
-                f"({NAME_MAX_BYTES} per component)")
-    if not isinstance(value, str) or not value.strip():
-        raise Invalid(expected)
-    if any(ord(c) < 0x20 or ord(c) == 0x7F for c in value):
-        raise Invalid(expected)
-    try:
-        encoded = os.fsencode(value)
-    except UnicodeError:
-        raise Invalid(expected) from None
-    if len(encoded) > PATH_MAX_BYTES or any(len(part) > NAME_MAX_BYTES for part in encoded.split(b"/")):
-        raise Invalid(expected)
-    return value

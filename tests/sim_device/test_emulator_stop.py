@@ -262,7 +262,7 @@ def test_the_analytic_bounds_are_finite_and_ordered():
 @pytest.mark.parametrize("changes, expected", [
     ({"stop_hold": 0.5, "stop_hold_max": 0.1}, "stop_hold_max: must be >= drive.stop_hold"),
     ({"stop_jerk": 0}, "stop_jerk: expected a number > 0"),
-    ({"rest_ticks": 0}, "rest_ticks: expected an integer in [1, 10000]"),
+    ({"rest_ticks": 0}, "rest_ticks: expected a whole number >= 1 [tick], got 0"),
     ({"stop_hold_max": 11}, "stop_hold_max: expected a number <= 10 [s], got 11"),
 ])
 def test_stop_settings_are_validated(tmp_path, changes, expected):
