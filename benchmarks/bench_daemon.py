@@ -76,23 +76,8 @@ import tempfile
 import time
 from pathlib import Path
 
-try:
-    import firmware_protocol  # noqa: F401  (installed?)
-except ImportError:  # run from a checkout without `pip install -e .`
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from firmware_protocol import (
-    Camera,
-    Direction,
-    Enable,
-    FrameDecoder,
-    FrameEncoder,
-    Sensor,
-    Setpoint,
-    make_hello,
-)
-
-
+# the helpers beside this script; daemon_bench_pty also puts a checkout without
+# `pip install -e .` on the path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from daemon_bench_report import report_link, report_rounds  # noqa: E402
 from daemon_bench_pty import (  # noqa: E402
@@ -108,6 +93,10 @@ from daemon_bench_pty import (  # noqa: E402
     echo_main,
     pin_drive_and_hosts,
 )
+from firmware_protocol import (  # noqa: E402
+    Camera, Direction, Enable, FrameDecoder, FrameEncoder, Sensor, Setpoint, make_hello,
+)
+
 
 class FakeLink:
     """Stands in for SerialLink: encodes the frame and throws the bytes away."""

@@ -13,7 +13,6 @@ acceleration; the sensor reads its output.)
 
 from __future__ import annotations
 
-import math
 import random
 
 from .sensors import Accelerometer, Camera
@@ -73,17 +72,9 @@ class JitterCamera(Camera):
         self.last_emit = -1
         self.delays: list[int] = []
 
-    def maybe_capture(self, n: int, k: int, x2: float) -> None:
-        """Capture at tick ``k`` (run index ``n``) if the rule says so; emission
-        ``delay + j`` ticks later, in capture order."""
-        rm = self.rate_mhz
-        if not rm:
-            return
-        den = self.den
-        idx = (k * rm) // den
-        if idx <= ((k - 1) * rm) // den:
-            return
-        meas = x2 + self.gauss(0.0, self.noise_std) if self.noise_std else x2
+    def emission_tick(self, n: int) -> int:
+        """``n + delay + j``, ``j`` uniform in ``[-J, J]`` (drawn after the frame's
+        noise), never before the previous frame's: frames leave in capture order."""
         j = self.jitter
         emit = n + self.delay_ticks + (self.jitter_randint(-j, j) if j else 0)
         if emit < self.last_emit:
@@ -92,5 +83,4 @@ class JitterCamera(Camera):
         if len(self.delays) >= 4096:
             del self.delays[:2048]
         self.delays.append(emit - n)
-        self.queue.append((emit, k, math.floor(meas * 1e6 + 0.5), idx & 0xFFFF))
-        self.frames += 1
+        return emit

@@ -155,9 +155,14 @@ class Camera:
         if idx <= ((k - 1) * rm) // den:
             return
         meas = x2 + self.gauss(0.0, self.noise_std) if self.noise_std else x2
-        self.queue.append((n + self.delay_ticks, k, math.floor(meas * 1e6 + 0.5),
-                           idx & 0xFFFF))
+        self.queue.append((self.emission_tick(n), k, math.floor(meas * 1e6 + 0.5), idx & 0xFFFF))
         self.frames += 1
+
+    def emission_tick(self, n: int) -> int:
+        """Run index at which the frame captured at run index ``n`` is emitted:
+        ``n + delay_ticks`` (:class:`~sim_device.sensor_errors.JitterCamera`
+        varies it)."""
+        return n + self.delay_ticks
 
     def due(self, n: int) -> list:
         """Frames to emit at run tick ``n``: list of ``(capture_tick, tip_um, index)``."""

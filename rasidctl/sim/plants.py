@@ -65,6 +65,19 @@ class DesignModelPlant:
         return self.state
 
 
+def _discretise_pd(model, plant: StateSpace, pd: PDGains, period: float, substeps: int, force_limit: float) -> None:
+    """The attributes both level-2 PD models share: ``substeps`` ``N``, the fine
+    period ``T_f = T / N`` [s], the plant's ZOH ``phi, gamma`` at ``T_f``, the
+    PD gains as the drive applies them per fine step (``kp`` [N/m],
+    ``kd / T_f`` [N/m]) and the force limit [N]."""
+    model.substeps = int(substeps)
+    model.fine_period = period / model.substeps
+    model.phi, model.gamma = zoh(plant, model.fine_period)
+    model.kp = pd.kp
+    model.kd = pd.kd / model.fine_period
+    model.force_limit = float(force_limit)
+
+
 class ForceInterpolatingPD:
     """Level 2 as the paper describes it.
 
@@ -82,12 +95,7 @@ class ForceInterpolatingPD:
     """
 
     def __init__(self, plant: StateSpace, pd: PDGains, period: float, substeps: int, force_limit: float) -> None:
-        self.substeps = int(substeps)
-        self.fine_period = period / self.substeps
-        self.phi, self.gamma = zoh(plant, self.fine_period)
-        self.kp = pd.kp
-        self.kd = pd.kd / self.fine_period
-        self.force_limit = float(force_limit)
+        _discretise_pd(self, plant, pd, period, substeps, force_limit)
         self._lift()
         self.reset((0.0, 0.0, 0.0, 0.0))
 
@@ -175,12 +183,7 @@ class SetpointInterpolatingPD:
         self, plant: StateSpace, pd: PDGains, period: float, substeps: int, force_limit: float,
         encoder_resolution: float = 0.0,
     ) -> None:
-        self.substeps = int(substeps)
-        self.fine_period = period / self.substeps
-        self.phi, self.gamma = zoh(plant, self.fine_period)
-        self.kp = pd.kp
-        self.kd = pd.kd / self.fine_period
-        self.force_limit = float(force_limit)
+        _discretise_pd(self, plant, pd, period, substeps, force_limit)
         self.encoder_resolution = float(encoder_resolution)
         self.reset((0.0, 0.0, 0.0, 0.0))
         self._lift()
