@@ -16,11 +16,11 @@ def default_config() -> Config:
 #: Tests that run the daemon, the emulator or the CLI as processes, or search
 #: (fuzzing, tuning, the report): marked ``slow``, so that ``pytest -m "not slow"``
 #: is the fast tier of day-to-day work. CI runs everything.
-SLOW_FOLDERS = ("hil", "deploy")
+SLOW_FOLDERS = ("hil", "deploy", "service")
 SLOW_MODULES = {
     "test_reproduce.py", "test_fuzz_files.py", "test_tuning.py", "test_studies.py", "test_hostile_files.py",
     "test_runtime_replay.py", "test_emulator_pty.py", "test_emulator_cli.py", "test_emulator_stop.py",
-    "test_emulator_lockstep_faults.py", "test_cli_simulate.py",
+    "test_emulator_lockstep_faults.py", "test_cli_simulate.py", "test_logs.py",
 }
 
 

@@ -64,6 +64,11 @@ def positive_number(text: str) -> float:
     return value
 
 
+def add_log_level_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"), default="info",
+                        help="least severe log line written to stderr (default info)")
+
+
 def add_config_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", metavar="FILE", help="YAML file overriding the built-in defaults key by key"

@@ -27,6 +27,8 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
+from firmware_protocol import Disable
+
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
@@ -78,6 +80,16 @@ class RunOptions:
     #: sd_notify-like: ``.ready(status)``, ``.status(text)``, ``.watchdog()``, ``.stopping(status)``;
     #: ``None``: no notifications (:class:`rasidctl.runtime.notify.Notifier`)
     notifier: object | None = None
+    #: a drive connected and handshaken by someone else (``rasidctl serve``:
+    #: :class:`rasidctl.service.drive.DriveConnection`, with ``link``, ``ack``,
+    #: ``device``): the run neither opens nor closes it, and starts no emulator
+    connection: object | None = None
+    #: SIGTERM / SIGINT stop the run (standalone); ``False``: the owner calls
+    #: :meth:`Daemon.request_stop` (the service)
+    handle_signals: bool = True
+    #: ``tap(put) -> record``: wraps the per-tick row callback (``put``: the
+    #: recorder's, or ``None``) so the service sees the rows too; ``None``: none
+    tap: object | None = None
 
 
 @dataclass
@@ -114,6 +126,7 @@ class Daemon:
         self.ack = None  # the drive's HELLO_ACK
         self.checked = None  # the SENSOR frame the motion check planned from
         self._switch_interval = sys.getswitchinterval()
+        self.last_stats: dict | None = None  # the latest once-a-second statistics (the service's status)
 
     # ---------------------------------------------------------------- run
 
@@ -124,8 +137,9 @@ class Daemon:
             # the writer thread must not hold the GIL for the default 5 ms while
             # a SENSOR frame waits
             sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            self.loop.add_signal_handler(sig, self._on_signal, sig.name)
+        if self.options.handle_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self.loop.add_signal_handler(sig, self._on_signal, sig.name)
         try:
             await self.start()
             await self.enable()
@@ -136,6 +150,11 @@ class Daemon:
             return await self.refuse(exc)
         finally:
             self.close()
+
+    def request_stop(self, reason: str) -> None:
+        """A controlled stop (exit 0) for ``reason`` (a signal's name, or the
+        service's ``stop``): before ENABLE nothing moves and the run ends."""
+        self._on_signal(reason)
 
     def _on_signal(self, name: str) -> None:
         self.signalled.append(name)
@@ -159,20 +178,35 @@ class Daemon:
     async def start(self) -> None:
         """The drive (or the emulator) connected, checked, and the loop built — nothing sent that moves."""
         options, config, notifier, log = self.options, self.config, self.notifier, self.log
-        device = options.device or config.runtime.device
-        if device is None:
-            notifier.status("starting the built-in emulator")
-            self.emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
-                                             profile=options.sim_profile, drive_gains=(config.pd.kp, config.pd.kd))
-            device = await self.loop.run_in_executor(None, self.emulator.start)
-            log.info("emulator started", pty=device, clock=options.clock, true=dict(options.true_params) or None)
-        notifier.status(f"connecting to {device}")
-        link = self.link = SerialLink(device)
-        link.open()
-        self.frames = FrameQueue()
-        link.attach(self.loop, self.frames.on_frame, self.frames.on_lost)
-        notifier.status(f"handshake with {device}")
-        ack = self.ack = await self._until_stopped(handshake(link, self.frames, config.runtime.handshake_timeout))
+        if options.connection is not None:
+            # the service's drive: connected and handshaken already, disabled
+            connection = options.connection
+            device, link, ack = connection.device, connection.link, connection.ack
+            self.link, self.ack = link, ack
+            self.frames = FrameQueue()
+            link.route(self.frames.on_frame, self.frames.on_lost)
+            if connection.lockstep:
+                # an idle lockstep emulator waits (up to its timeout) for an answer
+                # to its last frame: a DISABLE (idempotent) lets it tick again
+                link.send(Disable())
+        else:
+            device = options.device or config.runtime.device
+            if device is None:
+                notifier.status("starting the built-in emulator")
+                self.emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
+                                                 profile=options.sim_profile,
+                                                 drive_gains=(config.pd.kp, config.pd.kd))
+                device = await self.loop.run_in_executor(None, self.emulator.start)
+                log.info("emulator started", pty=device, clock=options.clock,
+                         true=dict(options.true_params) or None)
+            notifier.status(f"connecting to {device}")
+            link = self.link = SerialLink(device)
+            link.open()
+            self.frames = FrameQueue()
+            link.attach(self.loop, self.frames.on_frame, self.frames.on_lost)
+            notifier.status(f"handshake with {device}")
+            ack = self.ack = await self._until_stopped(handshake(link, self.frames,
+                                                                 config.runtime.handshake_timeout))
         check_constants(ack, config)
         units = DeviceUnits.from_hello_ack(ack)
         if options.motion is not None:
@@ -190,8 +224,11 @@ class Daemon:
         # everything the tick needs exists before ENABLE is sent
         recorder = self.recorder
         frame_log = recorder.put_frames if recorder is not None and recorder.frames is not None else None
+        record = recorder.put if recorder else None
+        if options.tap is not None:
+            record = options.tap(record)
         control = self.control = ControlLoop(config, options.law, build_estimator(config), units, link,
-                                             recorder.put if recorder else None, frame_log)
+                                             record, frame_log)
         if frame_log is not None:
             frame_log(("A", ack))  # the drive's units and limits, for a replay
         self.finished = self.loop.create_future()
@@ -281,7 +318,7 @@ class Daemon:
         if self.finished.done():
             return
         control = self.control
-        line = control.take_stats()
+        line = self.last_stats = control.take_stats()
         gc.collect(0)  # idle time between ticks; gen 0 only
         if self.options.live_status:
             sys.stderr.write(
@@ -413,13 +450,15 @@ class Daemon:
     def close(self) -> None:
         """Everything the run created, ended; safe after any failure."""
         sys.setswitchinterval(self._switch_interval)
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            self.loop.remove_signal_handler(sig)
+        if self.options.handle_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self.loop.remove_signal_handler(sig)
         if gc.isenabled() is False:
             gc.enable()
+        gc.unfreeze()  # a service runs many jobs: what this one froze is collectable again
         if self.recorder is not None:
             self.recorder.close()
-        if self.link is not None:
+        if self.link is not None and self.options.connection is None:
             self.link.close()
         if self.emulator is not None:
             self.emulator.stop()

@@ -41,12 +41,15 @@ class EmbeddedEmulator:
     ``(kp, kd)`` are the PD gains the emulated drive is set up with: those of
     the host's configuration, as a user sets up the drive for the law that
     runs (the handshake checks them like a real drive's); ``None``: the
-    emulator's own defaults.
+    emulator's own defaults. ``truth=False`` writes no ground-truth file (a
+    long-running service: the file would grow by a row every tick, forever).
     """
 
     def __init__(self, clock: str = "realtime", true_params=(), faults=(), extra_args=(),
-                 profile: str = "ideal", drive_gains: tuple[float, float] | None = None) -> None:
+                 profile: str = "ideal", drive_gains: tuple[float, float] | None = None,
+                 truth: bool = True) -> None:
         self.clock = clock
+        self.truth = truth
         self.profile = profile
         self.drive_gains = drive_gains
         self.true_params = list(true_params)
@@ -60,8 +63,9 @@ class EmbeddedEmulator:
 
     def start(self, timeout: float = 20.0) -> str:
         """Start the emulator; return the pty path it serves."""
-        args = [sys.executable, "-m", "sim_device", "--clock", self.clock, "--truth", str(self.truth_path),
-                "--profile", self.profile]
+        args = [sys.executable, "-m", "sim_device", "--clock", self.clock, "--profile", self.profile]
+        if self.truth:
+            args += ["--truth", str(self.truth_path)]
         config = Path(self._dir.name) / "emulator.yaml"
         settings: dict = {}
         if self.clock == "lockstep":
@@ -107,6 +111,10 @@ class EmbeddedEmulator:
             )
         self.pty = line
         return line
+
+    def running(self) -> bool:
+        """The child process is alive."""
+        return self.process is not None and self.process.poll() is None
 
     def stderr_text(self) -> str:
         try:

@@ -72,6 +72,14 @@ def frames_path_for(csv_path: str | Path) -> Path:
     return path.with_suffix(SUFFIX) if path.suffix else Path(str(path) + SUFFIX)
 
 
+def metadata(version: str, law: str, trajectory: str, cycles: int | None, config_dict: dict) -> dict:
+    """The metadata line of a run's frame log: what a replay rebuilds the run from
+    (the format, the program's version, the law, the trajectory as given, the
+    cycles and the effective configuration as plain data)."""
+    return {"format": FORMAT, "rasidctl": version, "controller": law, "trajectory": trajectory,
+            "cycles": cycles, "config": config_dict}
+
+
 def header(meta: dict) -> bytes:
     """The file's first bytes: the magic line and the metadata line."""
     text = json.dumps(meta, separators=(",", ":"), allow_nan=False).encode()
