@@ -20,6 +20,8 @@ from rasidctl.commands import plot as plot_command
 from rasidctl.commands import replay as replay_command
 from rasidctl.commands import reproduce as reproduce_command
 from rasidctl.commands import run as run_command
+from rasidctl.commands import serve as serve_command
+from rasidctl.commands import service_client as service_client_commands
 from rasidctl.commands import simulate as simulate_command
 from rasidctl.commands import sweep as sweep_command
 from rasidctl.commands import tune as tune_command
@@ -48,9 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     commands.required = True
     for command in (
         run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command,
-        reproduce_command, tune_command, replay_command,
+        reproduce_command, tune_command, replay_command, serve_command,
     ):
         command.add_parser(commands)
+    service_client_commands.add_parsers(commands)  # status, history, stop, estop, clear-fault, watch
     return parser
 
 

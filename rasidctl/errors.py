@@ -39,6 +39,8 @@ class ExitCode(IntEnum):
     INCOMPATIBLE = 12
     #: The emulator could not be started (embedded default).
     EMULATOR = 13
+    #: No ``rasidctl serve`` answers on the socket, or it went away (its clients).
+    NO_SERVICE = 14
     #: No SENSOR frame within the link-loss timeout, or the device vanished.
     LINK_LOST = 20
     #: The drive reported a FAULT (watchdog, limit, estop, ...).

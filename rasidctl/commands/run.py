@@ -20,15 +20,16 @@ import time
 import traceback
 
 from rasidctl import __version__
-from rasidctl.commands.options import add_config_option, add_true_option, load_with_flags, true_plant
+from rasidctl.commands.options import (add_config_option, add_log_level_option, add_true_option, load_with_flags,
+                                       true_plant)
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.config import config_to_dict
 from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.method.laws import LAWS, build_law
-from rasidctl.logs import configure, get_logger
+from rasidctl.logs import configure, get_logger, log_run_end
 from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.output.plain import plain
-from rasidctl.runtime.framelog import FORMAT as FRAME_LOG_FORMAT
+from rasidctl.runtime.framelog import metadata as frame_log_metadata
 from rasidctl.safe_files import claim_run_files, write_and_close
 from rasidctl.method.trajectory import resolve
 
@@ -53,6 +54,10 @@ def add_parser(commands) -> None:
     record.add_argument("--record-dir", metavar="DIR",
                         help="record every tick to DIR/run-<UTC start>.csv and the summary to the .json beside it")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    add_log_level_option(parser)
+    parser.add_argument("--socket", metavar="PATH",
+                        help="submit the job to a running 'rasidctl serve' on this socket and wait for it "
+                             "(default: standalone, unless a service answers on the default socket)")
     emulator = parser.add_argument_group("embedded emulator (no --device)")
     emulator.add_argument("--emulator", action="store_true",
                           help="use the built-in emulator even if the configuration names a device (a dry run)")
@@ -68,7 +73,7 @@ def add_parser(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def _summary_text(summary: dict) -> str:
+def summary_text(summary: dict) -> str:
     lines = [f"exit: {summary.get('exit_reason')} (code {summary.get('exit_code')})"]
     for key, label, unit in (
         ("max_tip_error_mm", "max tip error", "mm"), ("rms_tip_error_mm", "RMS tip error", "mm"),
@@ -149,7 +154,12 @@ def run(args: argparse.Namespace) -> int:
     from rasidctl.runtime.daemon import run as run_daemon
     from rasidctl.runtime.notify import notifier_from_environment
 
-    configure()
+    configure(level=args.log_level)
+    from rasidctl.commands.service_client import submit_to_service
+
+    submitted = submit_to_service(args)
+    if submitted is not None:
+        return submitted
     if args.emulator and args.device:
         sys.stderr.write("rasidctl run: error: --emulator and --device exclude each other\n")
         return ExitCode.USAGE
@@ -182,8 +192,7 @@ def run(args: argparse.Namespace) -> int:
     law = build_law(config, args.controller, trajectory)
     motion = model_reference(config, law.commanded, law.reference)  # a shaper: the shaped command
     check_motion(config, motion)  # relative to the start; absolute once the drive reports its position
-    meta = {"format": FRAME_LOG_FORMAT, "rasidctl": __version__, "controller": law.name,
-            "trajectory": args.trajectory, "cycles": args.cycles, "config": config_to_dict(config)}
+    meta = frame_log_metadata(__version__, law.name, args.trajectory, args.cycles, config_to_dict(config))
     recorder, json_path, json_fd = _open_recording(args, meta)
     notifier = notifier_from_environment()
     if notifier.enabled or notifier.problem:
@@ -218,9 +227,10 @@ def run(args: argparse.Namespace) -> int:
         failed = write_and_close(json_fd, (json.dumps(plain(summary)) + "\n").encode())
         if failed:
             get_logger().warning("summary not written", path=str(json_path), detail=failed)
+    log_run_end(get_logger(), summary)
     if args.json:
         json.dump(plain(summary), sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(_summary_text(summary))
+        print(summary_text(summary))
     return code

@@ -1,0 +1,91 @@
+"""``rasidctl serve``: the long-running motion service (``docs/api.md``, ``docs/operations.md``).
+
+It opens the drive (``--device``) or starts the built-in emulator
+(``--emulator``, the default with no device configured), handshakes, keeps the
+drive disabled between jobs and answers the local API on ``--socket``. A
+``Type=notify`` service: READY=1 once the API listens, the watchdog from its
+supervision, STATUS= with the job or the fault. Nothing moves until a client
+asks (``run`` / ``queue``); a restart replays nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import sys
+
+from rasidctl.commands.options import add_config_option, add_log_level_option, add_true_option, true_plant
+from rasidctl.commands.run import _sim_faults, _sim_profile
+from rasidctl.config import load_config
+from rasidctl.errors import ExitCode, InputError
+from rasidctl.logs import configure, get_logger
+from rasidctl.service.server import DEFAULT_SOCKET
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser(
+        "serve",
+        help="the long-running motion service: owns the drive, runs jobs from its local API",
+        description="Connect to the drive (or the built-in emulator), keep it disabled between jobs, and "
+        "serve newline-delimited JSON-RPC 2.0 on a Unix socket (docs/api.md): run, queue, stop, estop, status, "
+        "history, clear_fault, subscribe, reload. Nothing moves without a run request.",
+    )
+    add_config_option(parser)
+    parser.add_argument("--device", metavar="PATH", help="tty of the drive (default: runtime.device, else the emulator)")
+    parser.add_argument("--socket", metavar="PATH", default=DEFAULT_SOCKET,
+                        help=f"the API's Unix socket (default {DEFAULT_SOCKET}, mode 0660)")
+    parser.add_argument("--record-dir", metavar="DIR",
+                        help="record every job to DIR/run-job<N>-<UTC start>.csv, .frames and .json")
+    add_log_level_option(parser)
+    emulator = parser.add_argument_group("embedded emulator")
+    emulator.add_argument("--emulator", action="store_true",
+                          help="use the built-in emulator even if the configuration names a device")
+    emulator.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                          help="emulator clock (default realtime)")
+    add_true_option(emulator)
+    emulator.add_argument("--sim-fault", action="append", metavar="SPEC", default=[],
+                          help="inject an emulator fault (docs/emulator.md)")
+    emulator.add_argument("--sim-profile", metavar="NAME", default=None,
+                          help="the emulated drive's model error (ideal, realistic, effect+effect)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rasidctl.runtime.notify import notifier_from_environment
+    from rasidctl.service.server import ApiServer, prepare_socket_path
+    from rasidctl.service.service import MotionService
+
+    configure(level=args.log_level)
+    if args.emulator and args.device:
+        sys.stderr.write("rasidctl serve: error: --emulator and --device exclude each other\n")
+        return ExitCode.USAGE
+    config = load_config(args.config)  # a bad file exits 2 here, before anything opens
+    device = None if args.emulator else (args.device or config.runtime.device)
+    if device is not None and (args.true or args.sim_fault or args.clock != "realtime"
+                               or args.sim_profile is not None):
+        sys.stderr.write("rasidctl serve: error: --clock, --true, --sim-fault and --sim-profile apply to the "
+                         "emulator only, not with a device\n")
+        return ExitCode.USAGE
+    true_params = []
+    if args.true:
+        plant = true_plant(args, config)
+        true_params = [(name, getattr(plant, name)) for name, _ in args.true]
+    _sim_faults(args.sim_fault)
+    emulator = {"clock": args.clock, "true_params": true_params, "sim_faults": args.sim_fault,
+                "sim_profile": _sim_profile(args.sim_profile)}
+    if args.record_dir is not None and not os.path.isdir(args.record_dir):
+        raise InputError(f"--record-dir {args.record_dir}: not a directory")
+    prepare_socket_path(args.socket)  # refused before the drive is touched
+    notifier = notifier_from_environment()
+    if notifier.enabled or notifier.problem:
+        get_logger().info("systemd notify", **notifier.describe())
+    service = MotionService(args.config, device, emulator if device is None else None, args.record_dir, notifier)
+
+    async def serve_api(owner):
+        return await ApiServer(owner, args.socket).start()
+
+    code = asyncio.run(service.run(serve_api))
+    notifier.stopping("exit: service stopped")
+    notifier.barrier()
+    return int(code)

@@ -1,0 +1,158 @@
+"""Live telemetry and events for the service's subscribers, never in the tick's way.
+
+The tick's only cost is one ``deque.append`` of the row it builds anyway
+(the recording's row, :data:`rasidctl.runtime.telemetry.HEADER`) into a
+ring of :data:`RING_ROWS`, and on a scored tick one ``array.append`` of the
+estimated tip error (the job is scored on the estimate, as ``replay`` scores); a 10 ms timer of the event loop takes the rows
+out, decimates them per subscriber (``telemetry_hz``, default 100 Hz),
+encodes them and writes them. A subscriber whose socket buffer holds more
+than :data:`MAX_BUFFERED_BYTES` loses the message, counted (``dropped``),
+and a closed one is forgotten: a slow or dead viewer never delays a tick or
+another viewer.
+"""
+
+from __future__ import annotations
+
+import collections
+from array import array
+
+from rasidctl.runtime.phases import Phase
+from rasidctl.service import rpc
+
+#: Rows kept between two flushes (2 s at 1 kHz; older rows are overwritten).
+RING_ROWS = 2000
+#: Flush period [s].
+FLUSH_PERIOD = 0.01
+#: A subscriber's socket buffer beyond which its messages are dropped [bytes].
+MAX_BUFFERED_BYTES = 256 * 1024
+#: Most subscribers at once.
+MAX_SUBSCRIBERS = 16
+#: Telemetry rates a subscriber may ask for [Hz] (divisors of the 1 kHz tick).
+RATES = (1, 2, 5, 10, 20, 25, 50, 100, 125, 200, 250, 500, 1000)
+
+_PHASES = [phase.value for phase in Phase]
+
+
+def tick_message(row: tuple) -> dict:
+    """A recording row as the telemetry notification's params (SI units, tip error in mm)."""
+    (t, tick, phase, _scored, x_d, _v_d, x1, x2, _v1, _v2, force, _force_mean, _encoder, _accel, _flags,
+     _cmd_tick, _cmd_x_d, cmd_force, cmd_setpoint, delay, latency) = row
+    return {"t": t, "tick": tick, "phase": _PHASES[phase], "x_d": x_d, "x1": x1, "x2": x2,
+            "tip_error_mm": (x2 - x_d) * 1e3, "force": force, "cmd_force": cmd_force,
+            "cmd_setpoint": cmd_setpoint, "delay_ticks": delay, "reply_latency_us": latency}
+
+
+class Subscriber:
+    """One subscribed connection: its writer, its decimation, its counts."""
+
+    def __init__(self, writer, every: int, events: bool, telemetry: bool) -> None:
+        self.writer, self.every, self.events, self.telemetry = writer, every, events, telemetry
+        self.sent = 0
+        self.dropped = 0
+
+    def send(self, data: bytes) -> bool:
+        transport = self.writer.transport
+        if transport is None or transport.is_closing():
+            return False
+        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:
+            self.dropped += 1
+            return True
+        transport.write(data)
+        self.sent += 1
+        return True
+
+
+class TelemetryHub:
+    """The ring the tick appends to, and the subscribers it is sent to."""
+
+    def __init__(self) -> None:
+        self.ring: collections.deque = collections.deque(maxlen=RING_ROWS)
+        self.subscribers: dict[int, Subscriber] = {}
+        self.last_row: tuple | None = None
+        self.job: int | None = None
+        self.tip_errors = array("d")  # the running job's estimated tip errors [m]
+        self._phase: int | None = None
+        self._timer = None
+        self._loop = None
+
+    def tap(self, job_id: int):
+        """``tap(put) -> record`` for :class:`rasidctl.runtime.daemon.RunOptions`:
+        the recorder's ``put`` (or none) plus one append to the ring."""
+        self.job = job_id
+        self._phase = None
+        append = self.ring.append
+        errors = self.tip_errors = array("d")  # bounded by the trajectory's ticks (600 000 at most)
+        add_error = errors.append
+
+        def wrap(put):
+            def record(row: tuple) -> None:
+                if put is not None:
+                    put(row)
+                append(row)
+                if row[3]:  # a scored tick: the estimated tip against the reference (as replay scores)
+                    add_error(row[7] - row[4])
+            return record
+        return wrap
+
+    def start(self, loop) -> None:
+        self._loop = loop
+        self._timer = loop.call_later(FLUSH_PERIOD, self._flush)
+
+    def close(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+
+    def subscribe(self, key: int, writer, hz: int, events: bool, telemetry: bool) -> Subscriber:
+        if key not in self.subscribers and len(self.subscribers) >= MAX_SUBSCRIBERS:
+            raise rpc.RpcError(rpc.REFUSED, f"refused: {MAX_SUBSCRIBERS} subscribers already")
+        sub = self.subscribers[key] = Subscriber(writer, 1000 // hz, events, telemetry)
+        return sub
+
+    def unsubscribe(self, key: int) -> None:
+        self.subscribers.pop(key, None)
+
+    def event(self, kind: str, data: dict) -> None:
+        """An event to every subscriber that asked for events (outside the tick)."""
+        if not self.subscribers:
+            return
+        message = rpc.notification("event", {"kind": kind, **data})
+        for key, sub in list(self.subscribers.items()):
+            if sub.events and not sub.send(message):
+                self.subscribers.pop(key, None)
+
+    def _flush(self) -> None:
+        self._timer = self._loop.call_later(FLUSH_PERIOD, self._flush)
+        ring = self.ring
+        if not ring:
+            return
+        rows = list(ring)
+        ring.clear()
+        self.last_row = rows[-1]
+        for row in rows:
+            if row[2] != self._phase:
+                self._phase = row[2]
+                self.event("phase", {"job": self.job, "phase": _PHASES[row[2]], "tick": row[1]})
+        if not self.subscribers:
+            return
+        encoded: dict[int, bytes] = {}  # each row encoded once, whoever wants it
+        for key, sub in list(self.subscribers.items()):
+            if not sub.telemetry:
+                continue
+            every = sub.every
+            for index, row in enumerate(rows):
+                if row[1] % every:
+                    continue
+                data = encoded.get(index)
+                if data is None:
+                    data = encoded[index] = rpc.notification("telemetry", {"job": self.job, **tick_message(row)})
+                if not sub.send(data):
+                    self.subscribers.pop(key, None)
+                    break
+
+    def latest(self) -> dict | None:
+        row = self.ring[-1] if self.ring else self.last_row
+        return tick_message(row) if row is not None else None
+
+    def describe(self) -> list:
+        return [{"telemetry_hz": 1000 // sub.every if sub.telemetry else None, "events": sub.events,
+                 "sent": sub.sent, "dropped": sub.dropped} for sub in self.subscribers.values()]

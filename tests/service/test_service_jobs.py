@@ -1,0 +1,208 @@
+"""The service's jobs and its safety invariants, on a real ``rasidctl serve`` with the lockstep emulator."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rasidctl.service.client import Client, ServiceRefused
+from rasidctl.service.rpc import FAULT_LATCHED, REFUSED
+
+RASIDCTL = [sys.executable, "-m", "rasidctl"]
+
+
+def _client_run(service, *flags, timeout=120):
+    return subprocess.run(RASIDCTL + ["run", "--socket", service.socket, "--json", *flags],
+                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def test_a_job_through_the_service_prints_the_summary_and_exit_code_of_a_standalone_run_and_replays_exactly(service):
+    s = service()
+    done = _client_run(s, "--cycles", "1")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["exit_reason"] == "trajectory complete" and summary["exit_code"] == 0
+    assert summary["ticks"] > 1500 and summary["missed_ticks"] == 0 and summary["peak_force_N"] < 100
+    # the same recording, frame log and summary file as run --record-dir
+    record = summary["record"]
+    assert record.startswith(str(s.records)) and os.path.exists(record.replace(".csv", ".frames"))
+    assert json.loads(open(record.replace(".csv", ".json")).read())["ticks"] == summary["ticks"]
+    replay = subprocess.run(RASIDCTL + ["replay", record, "--json"], capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    replayed = json.loads(replay.stdout)
+    assert replayed["max_setpoint_diff_um"] == 0.0
+    # no ground truth on a drive: the job is scored on the estimate, exactly as replay scores its frames
+    assert summary["scored_on"] == "estimate" and summary["scored_ticks"] == replayed["scored_ticks"]
+    assert summary["tip_mse_mm2"] == replayed["tip_mse_mm2"] and 0 < summary["max_tip_error_mm"] < 1.0
+    # one canonical final line per job, with its cause and code
+    ends = s.events("run end")
+    assert len(ends) == 1 and ends[0]["exit_code"] == 0 and ends[0]["cause"] == "trajectory complete"
+
+
+def test_nothing_moves_without_a_run_request(service):
+    s = service()
+    deadline = time.monotonic() + 10  # an idle lockstep drive ticks every 2 s (it waits for answers)
+    while s.call("status")["drive"]["state"] is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    status = s.call("status")
+    assert status["state"] == "idle" and status["job"] is None and status["queue"] == []
+    assert status["drive"]["state"] == "DISABLED" and status["tick"] is None
+    assert s.call("history")["jobs"] == []
+    assert s.events("enabled") == []
+
+
+def test_one_job_moves_at_a_time_queued_jobs_wait_and_run_is_refused_while_busy(service):
+    s = service()
+    first = s.call("queue", cycles=1)["job"]
+    second = s.call("queue", cycles=1)["job"]
+    with pytest.raises(ServiceRefused) as refused:
+        s.call("run", cycles=1)
+    assert refused.value.rpc_code == REFUSED and "use queue" in str(refused.value)
+    a, b = s.wait_job(first), s.wait_job(second)
+    assert a["state"] == b["state"] == "done"
+    assert b["started"] >= a["ended"]
+    assert [e["job"] for e in s.events("run end")] == [first, second]
+
+
+def test_a_client_that_disconnects_mid_job_does_not_stop_it(service):
+    s = service()
+    with s.client() as client:
+        job = client.call("queue", cycles=1)["job"]
+    # the connection is gone; the job goes on to its end
+    record = s.wait_job(job)
+    assert record["state"] == "done" and record["exit_reason"] == "trajectory complete"
+
+
+def test_stop_is_the_controlled_stop_with_exit_0_and_latches_nothing(service):
+    s = service()
+    job = s.call("queue", cycles=3)["job"]
+    s.wait_phase("run")
+    assert s.call("stop")["state"] == "stopping"
+    record = s.wait_job(job)
+    assert record["state"] == "done" and record["exit_code"] == 0
+    assert record["exit_reason"] == "stopped by stop request"
+    assert s.call("status")["latched_fault"] is None
+
+
+def test_an_estop_latches_until_clear_fault_cancels_the_queue_and_nothing_starts_before(service):
+    s = service()
+    job = s.call("queue", cycles=3)["job"]
+    waiting = s.call("queue", cycles=1)["job"]
+    s.wait_phase("run")
+    assert s.call("estop")["sent"] is True
+    assert s.wait_job(job)["state"] == "failed"
+    assert s.call("history", job=waiting)["jobs"][0]["state"] == "cancelled"
+    status = s.call("status")
+    assert status["state"] == "fault" and "estop" in status["latched_fault"]
+    with pytest.raises(ServiceRefused) as refused:
+        s.call("queue", cycles=1)
+    assert refused.value.rpc_code == FAULT_LATCHED
+    time.sleep(0.5)
+    assert s.call("status")["job"] is None  # still nothing running: a latch is never cleared by itself
+    cleared = s.call("clear_fault")
+    assert "estop" in cleared["cleared"] and cleared["drive_state"] == "DISABLED"
+    again = s.call("queue", cycles=1)["job"]
+    assert s.wait_job(again)["state"] == "done"
+
+
+def test_a_trip_in_a_job_latches_a_fault(service):
+    # the emulator's drive faults mid-move: the job fails with the daemon's code, the service latches
+    s = service(["--sim-fault", "fault:at=1.2,code=OVERCURRENT"])
+    job = s.call("queue", cycles=3)["job"]
+    record = s.wait_job(job)
+    assert record["state"] == "failed" and record["exit_code"] == 21
+    assert s.call("status")["state"] == "fault"
+    assert [e["exit_code"] for e in s.events("run end")] == [21]
+    assert any(e["level"] == "error" for e in s.events("run end"))
+
+
+def test_a_bad_job_is_refused_up_front_naming_the_cause_and_nothing_is_queued(service):
+    s = service()
+    cases = [
+        ({"trajectory": "999mm"}, "travel"),
+        ({"controller": "magic"}, "controller must be one of"),
+        ({"cycles": 0}, "cycles must be 1 to"),
+        ({"cycles": "3"}, "cycles must be int"),
+        ({"config": {"plant": {"m1": -8}}}, "plant.m1: expected a number > 0"),
+        ({"colour": "red"}, "unknown parameter 'colour'"),
+        ({"trajectory": "/nonexistent.csv"}, "nonexistent"),
+    ]
+    for params, phrase in cases:
+        with pytest.raises(ServiceRefused) as refused:
+            s.call("queue", **params)
+        assert phrase in str(refused.value), (params, str(refused.value))
+    assert s.call("history")["jobs"] == [] and s.call("status")["state"] == "idle"
+
+
+def test_reload_is_validated_and_refused_during_a_job(service, tmp_path):
+    s = service()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant:\n  m1: -1\n")
+    with pytest.raises(ServiceRefused, match="plant.m1"):
+        s.call("reload", config=str(bad))
+    good = tmp_path / "good.yaml"
+    good.write_text("runtime:\n  settle: 0.2\n")
+    assert s.call("reload", config=str(good))["reloaded"] == str(good)
+    job = s.call("queue", cycles=1)["job"]
+    with pytest.raises(ServiceRefused, match="between jobs"):
+        s.call("reload")
+    assert s.wait_job(job)["state"] == "done"
+
+
+def test_the_socket_is_0660_and_a_second_service_on_it_is_refused(service):
+    s = service()
+    assert stat.S_IMODE(os.stat(s.socket).st_mode) == 0o660
+    second = subprocess.run(RASIDCTL + ["serve", "--emulator", "--socket", s.socket], capture_output=True,
+                            text=True, timeout=60)
+    assert second.returncode == 2 and "another service answers on it" in second.stderr
+    assert s.call("status")["state"] == "idle"
+
+
+def test_sigterm_mid_job_stops_the_job_and_the_service_exits_0(service):
+    s = service()
+    job = s.call("queue", cycles=3)["job"]
+    s.wait_phase("run")
+    assert s.stop() == 0
+    ends = s.events("run end")
+    assert [e["job"] for e in ends] == [job] and ends[0]["exit_code"] == 0
+    assert "SIGTERM" in ends[0]["cause"]
+    assert not os.path.exists(s.socket)
+
+
+def test_clients_without_a_service_exit_14_with_one_line(tmp_path):
+    for command in (["status"], ["history"], ["stop"], ["estop"], ["clear-fault"], ["watch", "--for", "1"],
+                    ["run", "--cycles", "1"]):
+        done = subprocess.run(RASIDCTL + command + ["--socket", str(tmp_path / "none.sock")],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 14, (command, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "no service on" in lines[0] and "Traceback" not in done.stderr
+
+
+def test_run_with_socket_refuses_the_standalone_only_flags(service):
+    s = service()
+    done = _client_run(s, "--device", "/dev/null")
+    assert done.returncode == 2 and "--device applies to a standalone run" in done.stderr
+    assert s.call("history")["jobs"] == []
+
+
+def test_status_and_history_cli_print_and_json(service):
+    s = service()
+    job = s.call("queue", cycles=1)["job"]
+    s.wait_job(job)
+    text = subprocess.run(RASIDCTL + ["history", "--socket", s.socket], capture_output=True, text=True, timeout=60)
+    assert text.returncode == 0 and f"job    {job}  done" in text.stdout
+    data = subprocess.run(RASIDCTL + ["status", "--socket", s.socket, "--json"], capture_output=True, text=True,
+                          timeout=60)
+    status = json.loads(data.stdout)
+    assert status["api"] == "1.0" and status["state"] == "idle" and status["tick"]["phase"] in ("hold", "done")
+    with Client(s.socket) as client:
+        one = client.call("history", job=job)["jobs"][0]
+    assert one["summary"]["ticks"] > 1500
