@@ -20,22 +20,21 @@ import time
 import traceback
 
 from rasidctl import __version__
-from rasidctl.commands.options import (add_config_option, add_log_level_option, add_true_option, load_with_flags,
-                                       true_plant)
+from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
+from rasidctl.commands.options import add_config_option, add_log_level_option, load_with_flags
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.config import config_to_dict
-from rasidctl.errors import ExitCode, InputError, RasidctlError
+from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.method.laws import LAWS, build_law
 from rasidctl.logs import configure, get_logger, log_run_end
 from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.output.plain import plain
+from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
 from rasidctl.safe_files import claim_run_files, write_and_close
 from rasidctl.method.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
-#: Link-loss timeout with the embedded emulator, either clock [s] (docs/emulator.md).
-EMBEDDED_LINK_TIMEOUT = 0.25
 
 
 def add_parser(commands) -> None:
@@ -58,18 +57,7 @@ def add_parser(commands) -> None:
     parser.add_argument("--socket", metavar="PATH",
                         help="submit the job to a running 'rasidctl serve' on this socket and wait for it "
                              "(default: standalone, unless a service answers on the default socket)")
-    emulator = parser.add_argument_group("embedded emulator (no --device)")
-    emulator.add_argument("--emulator", action="store_true",
-                          help="use the built-in emulator even if the configuration names a device (a dry run)")
-    emulator.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                          help="emulator clock: realtime (default) or lockstep (deterministic)")
-    add_true_option(emulator)
-    emulator.add_argument("--sim-fault", action="append", metavar="SPEC", default=[],
-                          help="inject an emulator fault, e.g. corrupt:rate=0.001 (see docs/emulator.md)")
-    emulator.add_argument("--sim-profile", metavar="NAME", default=None,
-                          help="the emulated drive's model error: ideal (default, the paper's model), realistic "
-                          "(friction, cogging, k_f, a second beam mode, accelerometer bias and low-pass, camera "
-                          "delay jitter), or effect+effect; the controller is not told (docs/emulator.md)")
+    add_emulator_options(parser, "embedded emulator (no --device)")
     parser.set_defaults(run=run)
 
 
@@ -106,33 +94,6 @@ def summary_text(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _sim_profile(text: str | None) -> str:
-    """Validate ``--sim-profile`` with the emulator's own parser, before anything starts."""
-    if text is None:
-        return "ideal"
-    from sim_device.errors import SimDeviceError
-    from sim_device.profile import parse_profile
-
-    try:
-        return parse_profile(text, "--sim-profile").name
-    except SimDeviceError as exc:
-        raise InputError(str(exc)) from None
-
-
-def _sim_faults(specs: list) -> None:
-    """Validate ``--sim-fault`` specs with the emulator's own parser, before anything starts."""
-    if not specs:
-        return
-    from sim_device.errors import SimDeviceError
-    from sim_device.faults import parse_fault
-
-    for spec in specs:
-        try:
-            parse_fault(spec, f"--sim-fault {spec[:80]}")
-        except SimDeviceError as exc:
-            raise InputError(str(exc)) from None
-
-
 def _open_recording(args: argparse.Namespace, meta: dict):
     """The recorder (its CSV and frame log created exclusively, before anything
     connects) and the claimed summary file of ``--record-dir``:
@@ -160,34 +121,18 @@ def run(args: argparse.Namespace) -> int:
     submitted = submit_to_service(args)
     if submitted is not None:
         return submitted
-    if args.emulator and args.device:
-        sys.stderr.write("rasidctl run: error: --emulator and --device exclude each other\n")
-        return ExitCode.USAGE
+    check_device_choice(args)
     config = load_with_flags(args, RUN_FLAGS)
     if args.emulator:
         config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, device=None))
     device = config.runtime.device
-    if device is not None and (args.true or args.sim_fault or args.clock != "realtime"
-                               or args.sim_profile is not None):
-        sys.stderr.write("rasidctl run: error: --clock, --true, --sim-fault and --sim-profile apply to the "
-                         "emulator only, not with --device\n")
-        return ExitCode.USAGE
+    emulator = emulator_settings(args, config, device)
     if args.cycles is not None and args.cycles < 1:
         sys.stderr.write("rasidctl run: error: --cycles must be >= 1\n")
         return ExitCode.USAGE
-    true_params = []
-    if args.true:
-        plant = true_plant(args, config)  # validates names and values
-        true_params = [(name, getattr(plant, name)) for name, _ in args.true]
-    _sim_faults(args.sim_fault)
-    sim_profile = _sim_profile(args.sim_profile)
-    if device is None and config.runtime.link_timeout < EMBEDDED_LINK_TIMEOUT:
-        # the emulator is another process on this (possibly shared, freezing)
-        # machine: its own stalls of tens of ms are not a lost link (in
-        # lockstep too: a starved emulator is slow, not gone)
-        config = dataclasses.replace(
-            config, runtime=dataclasses.replace(config.runtime, link_timeout=EMBEDDED_LINK_TIMEOUT)
-        )
+    sim_profile = emulator["sim_profile"]
+    if device is None:
+        config = with_embedded_link_timeout(config)
     trajectory = resolve(args.trajectory, config, cycles=args.cycles)
     law = build_law(config, args.controller, trajectory)
     motion = model_reference(config, law.commanded, law.reference)  # a shaper: the shaped command
@@ -198,8 +143,9 @@ def run(args: argparse.Namespace) -> int:
     if notifier.enabled or notifier.problem:
         get_logger().info("systemd notify", **notifier.describe())
     options = RunOptions(
-        config=config, law=law, trajectory_name=trajectory.name, device=device, clock=args.clock,
-        true_params=true_params, sim_faults=args.sim_fault, sim_profile=sim_profile, recorder=recorder,
+        config=config, law=law, trajectory_name=trajectory.name, device=device, clock=emulator["clock"],
+        true_params=emulator["true_params"], sim_faults=emulator["sim_faults"], sim_profile=sim_profile,
+        recorder=recorder,
         motion=motion,
         live_status=sys.stderr.isatty() and not args.json, notifier=notifier,
     )

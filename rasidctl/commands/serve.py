@@ -13,12 +13,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
-import sys
 
-from rasidctl.commands.options import add_config_option, add_log_level_option, add_true_option, true_plant
-from rasidctl.commands.run import _sim_faults, _sim_profile
+from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
+from rasidctl.commands.options import add_config_option, add_log_level_option
 from rasidctl.config import load_config
-from rasidctl.errors import ExitCode, InputError
+from rasidctl.errors import InputError
 from rasidctl.logs import configure, get_logger
 from rasidctl.service.server import DEFAULT_SOCKET
 
@@ -38,16 +37,7 @@ def add_parser(commands) -> None:
     parser.add_argument("--record-dir", metavar="DIR",
                         help="record every job to DIR/run-job<N>-<UTC start>.csv, .frames and .json")
     add_log_level_option(parser)
-    emulator = parser.add_argument_group("embedded emulator")
-    emulator.add_argument("--emulator", action="store_true",
-                          help="use the built-in emulator even if the configuration names a device")
-    emulator.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                          help="emulator clock (default realtime)")
-    add_true_option(emulator)
-    emulator.add_argument("--sim-fault", action="append", metavar="SPEC", default=[],
-                          help="inject an emulator fault (docs/emulator.md)")
-    emulator.add_argument("--sim-profile", metavar="NAME", default=None,
-                          help="the emulated drive's model error (ideal, realistic, effect+effect)")
+    add_emulator_options(parser, "embedded emulator")
     parser.set_defaults(run=run)
 
 
@@ -57,23 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from rasidctl.service.service import MotionService
 
     configure(level=args.log_level)
-    if args.emulator and args.device:
-        sys.stderr.write("rasidctl serve: error: --emulator and --device exclude each other\n")
-        return ExitCode.USAGE
+    check_device_choice(args)
     config = load_config(args.config)  # a bad file exits 2 here, before anything opens
     device = None if args.emulator else (args.device or config.runtime.device)
-    if device is not None and (args.true or args.sim_fault or args.clock != "realtime"
-                               or args.sim_profile is not None):
-        sys.stderr.write("rasidctl serve: error: --clock, --true, --sim-fault and --sim-profile apply to the "
-                         "emulator only, not with a device\n")
-        return ExitCode.USAGE
-    true_params = []
-    if args.true:
-        plant = true_plant(args, config)
-        true_params = [(name, getattr(plant, name)) for name, _ in args.true]
-    _sim_faults(args.sim_fault)
-    emulator = {"clock": args.clock, "true_params": true_params, "sim_faults": args.sim_fault,
-                "sim_profile": _sim_profile(args.sim_profile)}
+    emulator = emulator_settings(args, config, device)
     if args.record_dir is not None and not os.path.isdir(args.record_dir):
         raise InputError(f"--record-dir {args.record_dir}: not a directory")
     prepare_socket_path(args.socket)  # refused before the drive is touched

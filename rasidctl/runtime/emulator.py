@@ -16,6 +16,7 @@ is the same under every profile. ``rasidctl run --sim-profile`` sets it
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import signal
 import subprocess
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.sim.metrics import tip_scores
@@ -33,6 +35,20 @@ from rasidctl.sim.metrics import tip_scores
 
 #: Watchdog of the embedded emulator in realtime mode [ticks].
 REALTIME_WATCHDOG_TICKS = 20
+
+#: Link-loss timeout with the embedded emulator, either clock [s] (docs/emulator.md).
+EMBEDDED_LINK_TIMEOUT = 0.25
+
+
+def with_embedded_link_timeout(config: Config) -> Config:
+    """``config`` with ``runtime.link_timeout`` at least :data:`EMBEDDED_LINK_TIMEOUT`:
+    the emulator is another process on this (possibly shared, freezing) machine,
+    and its own stalls of tens of ms are not a lost link (in lockstep too: a
+    starved emulator is slow, not gone)."""
+    if config.runtime.link_timeout >= EMBEDDED_LINK_TIMEOUT:
+        return config
+    return dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, link_timeout=EMBEDDED_LINK_TIMEOUT))
+
 
 class EmbeddedEmulator:
     """A ``rasid-sim`` child process serving a pty.

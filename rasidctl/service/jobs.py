@@ -14,7 +14,6 @@ with a JSON-RPC error naming the cause; nothing is queued.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,12 +24,11 @@ from rasidctl.errors import RasidctlError
 from rasidctl.method.laws import LAWS, build_law
 from rasidctl.method.trajectory import resolve
 from rasidctl.motion_check import check_motion, model_reference
+from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
 
 #: Longest trajectory text (a preset, ``<N>mm`` or a path) [characters].
 MAX_TRAJECTORY_TEXT = 4096
-#: Link-loss timeout with the embedded emulator [s] (as ``rasidctl run``).
-EMBEDDED_LINK_TIMEOUT = 0.25
 
 JOB_PARAMS = {
     "trajectory": ((str,), "55mm"),
@@ -85,9 +83,8 @@ def prepare_job(job_id: int, params: dict, config_path: str | None, embedded: bo
     overrides = [("request (config)", request["config"])] if request["config"] else []
     try:
         config = load_config(config_path, overrides, law=law_name)
-        if embedded and config.runtime.link_timeout < EMBEDDED_LINK_TIMEOUT:
-            config = dataclasses.replace(
-                config, runtime=dataclasses.replace(config.runtime, link_timeout=EMBEDDED_LINK_TIMEOUT))
+        if embedded:
+            config = with_embedded_link_timeout(config)
         plan = resolve(trajectory, config, cycles=cycles)
         law = build_law(config, law_name, plan)
         motion = model_reference(config, law.commanded, law.reference)

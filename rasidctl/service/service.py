@@ -65,7 +65,8 @@ class JobNotifier:
     """A job's notifications inside the service: its status as ``STATUS=``, nothing else.
 
     A job's READY=1 and STOPPING=1 would tell systemd the *service* is ready
-    or stopping; the service sends those itself, and its own watchdog.
+    or stopping; the service sends those itself, and its own watchdog (from a
+    timer of the event loop, in a job too).
     """
 
     def __init__(self, notifier: Notifier, job_id: int) -> None:
@@ -124,6 +125,7 @@ class MotionService:
             loop.add_signal_handler(sig, self._on_signal, sig.name)
         server = await serve_api(self)
         self.hub.start(loop)
+        self._ping(loop)
         await self._try_connect()
         self.notifier.ready(self._status_line())
         self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"])
@@ -159,9 +161,17 @@ class MotionService:
             self.daemon.request_stop(name)
         self.wakeup.set()
 
-    async def _supervise(self) -> None:
-        """Idle: the watchdog, the drive's state, and reconnection while it is away."""
+    def _ping(self, loop) -> None:
+        """WATCHDOG=1 while the event loop runs (rate-limited by the notifier to half
+        the period), idle or in a job alike: a hung loop stops it and systemd
+        restarts the service (the drive's own watchdog has stopped the beam)."""
+        if self.stopping:
+            return
         self.notifier.watchdog()
+        loop.call_later(SUPERVISE_PERIOD, self._ping, loop)
+
+    async def _supervise(self) -> None:
+        """Idle: the drive's state, and reconnection while it is away."""
         drive = self.drive
         if drive.connected:
             if drive.state == DriveState.FAULT and self.latched is None:
