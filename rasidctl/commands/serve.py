@@ -37,6 +37,8 @@ def add_parser(commands) -> None:
     parser.add_argument("--record-dir", metavar="DIR",
                         help="record every job to DIR/run-job<N>-<UTC start>.csv, .frames and .json")
     add_log_level_option(parser)
+    # tests: the API's idle-connection timeout [s] (default 300)
+    parser.add_argument("--api-idle-timeout", type=float, default=300.0, help=argparse.SUPPRESS)
     add_emulator_options(parser, "embedded emulator")
     parser.set_defaults(run=run)
 
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     service = MotionService(args.config, device, emulator if device is None else None, args.record_dir, notifier)
 
     async def serve_api(owner):
-        return await ApiServer(owner, args.socket).start()
+        return await ApiServer(owner, args.socket, idle_timeout=args.api_idle_timeout).start()
 
     code = asyncio.run(service.run(serve_api))
     notifier.stopping("exit: service stopped")

@@ -24,6 +24,8 @@ from rasidctl.errors import ExitCode
 from rasidctl.service.client import Client, ServiceUnavailable
 from rasidctl.service.server import DEFAULT_SOCKET
 
+#: How long ``run --socket`` waits for the service to check its job [s] (a long move takes seconds).
+SUBMIT_TIMEOUT = 120.0
 #: How often ``run --socket`` asks for its job's state [s].
 POLL_PERIOD = 0.2
 #: ``watch``'s redraw period [s] (10 Hz).
@@ -132,6 +134,8 @@ def submit_to_service(args) -> int | None:
     """``run`` through the service: the exit code, or ``None`` to run standalone."""
     path = args.socket
     standalone_flags = [name for name in _STANDALONE_ONLY if getattr(args, name, None) not in (None, False, [])]
+    if getattr(args, "clock", "realtime") != "realtime":
+        standalone_flags.append("clock")
     if path is None:
         if standalone_flags or not os.path.exists(DEFAULT_SOCKET):
             return None
@@ -149,19 +153,24 @@ def submit_to_service(args) -> int | None:
     from rasidctl.config.files import read_yaml_file
     from rasidctl.logs import get_logger
 
-    params = {"trajectory": args.trajectory, "controller": args.controller}
+    trajectory = args.trajectory
+    if os.path.isfile(trajectory):  # a CSV file named here: the service resolves it from its own directory
+        trajectory = os.path.abspath(trajectory)
+    params = {"trajectory": trajectory, "controller": args.controller}
     if args.cycles is not None:
         params["cycles"] = args.cycles
     if args.config is not None:
         params["config"] = read_yaml_file(args.config)  # the file's layer, over the service's configuration
     log = get_logger()
-    with Client(path, timeout=10.0) as client:
-        submitted = client.call("queue", **params)
-        job_id = submitted["job"]
-        log.info("job submitted", socket=path, job=job_id, position=submitted.get("position"))
-        interrupts = []
-        previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(time.monotonic()))
-        try:
+    interrupts: list = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupts.append(time.monotonic()))
+    try:
+        with Client(path, timeout=SUBMIT_TIMEOUT) as client:
+            # checking a long move takes the service a while; a Ctrl-C meanwhile stops the job once it is known
+            submitted = client.call("queue", **params)
+            job_id = submitted["job"]
+            client.sock.settimeout(10.0)
+            log.info("job submitted", socket=path, job=job_id, position=submitted.get("position"))
             asked_stop = False
             while True:
                 if interrupts and not asked_stop:
@@ -169,14 +178,15 @@ def submit_to_service(args) -> int | None:
                     asked_stop = True
                     log.info("stop requested", job=job_id)
                 if len(interrupts) > 1:
-                    sys.stderr.write(f"rasidctl run: not waiting for job {job_id} any longer (it is stopping)\n")
-                    return ExitCode.OK
+                    sys.stderr.write(f"rasidctl run: not waiting for job {job_id} any longer (it was asked to "
+                                     f"stop; rasidctl history --job {job_id} tells how it ended)\n")
+                    return 130
                 job = client.call("history", job=job_id)["jobs"][0]
                 if job["state"] in ("done", "failed", "cancelled"):
                     break
                 time.sleep(POLL_PERIOD)
-        finally:
-            signal.signal(signal.SIGINT, previous)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     summary = job.get("summary") or {"exit_reason": job["exit_reason"], "exit_code": None, "job": job_id}
     if job["state"] == "cancelled":
         code = ExitCode.USAGE

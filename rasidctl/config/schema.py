@@ -313,6 +313,7 @@ def load_config(
     path: str | Path | None = None,
     overrides: Iterable[tuple[str, Mapping]] = (),
     law: str | None = None,
+    document: Mapping | None = None,
 ) -> Config:
     """Load the defaults, apply a user file and overrides, validate once.
 
@@ -330,6 +331,9 @@ def load_config(
         ``rasidctl tune`` writes them) are applied right after the defaults,
         below the file and the flags. Layers: defaults ← tuned[law] ← file ←
         flags. The other laws' tuned sections are not applied.
+    document : mapping, optional
+        The file's contents, read before (the service keeps the document it
+        validated at start or ``reload``); ``path`` then only names it.
 
     Returns
     -------
@@ -341,9 +345,9 @@ def load_config(
     ConfigError
         On any problem, naming the source, the key path and what is expected.
     """
+    user = dict(document) if document is not None else read_yaml_file(path) if path is not None else {}
     document = _defaults_document()
     tuned = _tuned_sections(document.pop(TUNED_KEY, None), DEFAULTS_SOURCE)
-    user = read_yaml_file(path) if path is not None else {}
     user_tuned = _tuned_sections(user.pop(TUNED_KEY, None), str(path))
     layers = yamlconf.Layers(document, DEFAULTS_SOURCE)
     if law is not None:

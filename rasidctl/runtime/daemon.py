@@ -27,7 +27,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-from firmware_protocol import Disable
+from firmware_protocol import Disable, DriveState, FaultFlag, describe_code
 
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode, RasidctlError
@@ -87,6 +87,10 @@ class RunOptions:
     #: SIGTERM / SIGINT stop the run (standalone); ``False``: the owner calls
     #: :meth:`Daemon.request_stop` (the service)
     handle_signals: bool = True
+    #: clear a fault the drive has latched before the start (and report it), as a
+    #: person's ``rasidctl run`` does; ``False`` (the service): a latched fault ends
+    #: the start (exit 21), only an explicit ``clear_fault`` clears it
+    clear_faults: bool = True
     #: ``tap(put) -> record``: wraps the per-tick row callback (``put``: the
     #: recorder's, or ``None``) so the service sees the rows too; ``None``: none
     tap: object | None = None
@@ -127,6 +131,7 @@ class Daemon:
         self.checked = None  # the SENSOR frame the motion check planned from
         self._switch_interval = sys.getswitchinterval()
         self.last_stats: dict | None = None  # the latest once-a-second statistics (the service's status)
+        self.aborted: RuntimeStop | None = None  # a trip from outside (the service's estop)
 
     # ---------------------------------------------------------------- run
 
@@ -156,6 +161,18 @@ class Daemon:
         service's ``stop``): before ENABLE nothing moves and the run ends."""
         self._on_signal(reason)
 
+    def abort(self, stop: RuntimeStop) -> None:
+        """End the run with the trip ``stop`` at whatever stage it is (the service's
+        estop): a running loop trips without a stop of its own (the drive's ESTOP
+        stops the beam); before, the start ends with ``stop``'s code."""
+        if self.aborted is None:
+            self.aborted = stop
+        control = self.control
+        if control is not None and control.started:
+            control.trip_now(stop, can_command=False)
+        elif self.stop_event is not None:
+            self.stop_event.set()
+
     def _on_signal(self, name: str) -> None:
         self.signalled.append(name)
         if self.control is not None and self.control.started:
@@ -171,6 +188,8 @@ class Daemon:
         if task in done:
             return task.result()
         task.cancel()
+        if self.aborted is not None:
+            raise self.aborted
         raise RuntimeStop("signal", ExitCode.OK, f"{self.signalled[0]} before the drive was enabled; nothing moved")
 
     # -------------------------------------------------------------- start
@@ -178,6 +197,8 @@ class Daemon:
     async def start(self) -> None:
         """The drive (or the emulator) connected, checked, and the loop built — nothing sent that moves."""
         options, config, notifier, log = self.options, self.config, self.notifier, self.log
+        if self.aborted is not None:
+            raise self.aborted
         if options.connection is not None:
             # the service's drive: connected and handshaken already, disabled
             connection = options.connection
@@ -213,6 +234,12 @@ class Daemon:
             # where the base is, before anything moves: the whole move and its
             # worst-case stops must fit the drive's own travel from there
             self.checked = first = await self._until_stopped(first_sensor(self.frames, config.runtime.enable_timeout))
+            if not options.clear_faults and first.state != DriveState.DISABLED:
+                state = describe_code(DriveState, first.state)
+                flags = describe_code(FaultFlag, first.fault_flags) if first.fault_flags else "none"
+                raise RuntimeStop("drive fault" if first.state == DriveState.FAULT else "drive state",
+                                  ExitCode.DRIVE_FAULT if first.state == DriveState.FAULT else ExitCode.DRIVE_STATE,
+                                  f"the drive is {state} (faults: {flags}) before the start; nothing was sent")
             start = units.base_position(first.encoder_counts)
             try:
                 check_motion(config, options.motion, start, (units.travel_min, units.travel_max),
@@ -264,6 +291,8 @@ class Daemon:
             control.trip_now(RuntimeStop("internal error", ExitCode.INTERNAL,
                                          f"{type(exc).__name__} at the start: {exc}"), can_command=False)
             return
+        if self.aborted is not None:
+            control.trip_now(self.aborted, can_command=False)
         control.on_frames(batch, t_rx)
 
     async def enable(self) -> None:
@@ -286,7 +315,10 @@ class Daemon:
         # enable_timeout): the signal is honoured right after, as a
         # controlled stop from the hold, and the drive is disabled
         self.enable_sent = True
-        cleared = await enable(self.link, self.frames, ack, config.runtime.enable_timeout, self._on_enabled)
+        cleared = await enable(self.link, self.frames, ack, config.runtime.enable_timeout, self._on_enabled,
+                               clear_faults=self.options.clear_faults)
+        if self.aborted is not None and not control.started:
+            raise self.aborted
         if cleared:
             self.summary["cleared_faults"] = cleared
             log.warning("cleared a fault latched before the start", faults=cleared)

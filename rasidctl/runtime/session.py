@@ -141,12 +141,15 @@ async def first_sensor(frames: FrameQueue, timeout: float) -> Sensor:
             return message
 
 
-async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: float, on_enabled) -> list[str]:
+async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: float, on_enabled,
+                 clear_faults: bool = True) -> list[str]:
     """Clear any latched fault, ENABLE, and hand over at the first ENABLED frame.
 
     Returns the faults that were latched before the start and cleared
     (their FaultFlag names, e.g. ``["LIMIT"]``), so the caller reports them:
     a start clears a latched fault, and that must never pass without a trace.
+    With ``clear_faults=False`` (the service: only ``clear_fault`` clears) a
+    FAULT frame ends the start instead: ``RuntimeStop`` "drive fault" (21).
 
     ``on_enabled(frames, t_rx)`` is called *synchronously inside the reader
     callback* with the frames of the read that first reports ENABLED (from
@@ -177,6 +180,11 @@ async def enable(link: SerialLink, frames: FrameQueue, ack: HelloAck, timeout: f
                 return
             if message.state == DriveState.FAULT:
                 flags = describe_code(FaultFlag, message.fault_flags)
+                if not clear_faults:
+                    done.set_exception(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
+                                                   f"the drive has a fault latched ({flags}) at the start; "
+                                                   "it is cleared only by clear_fault"))
+                    return
                 if flags not in cleared:
                     cleared.append(flags)
                 link.send(ClearFault(session=ack.session))

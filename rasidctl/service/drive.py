@@ -60,11 +60,23 @@ class DriveConnection:
     def connected(self) -> bool:
         return self.link is not None and self.link.is_open and self.lost is None and self.ack is not None
 
+    def emulator_gains_differ(self, gains: tuple) -> bool:
+        """The built-in emulator was set up with other PD gains than ``gains`` ``(kp, kd)``
+        (a user sets the drive up for the law that runs: the emulator is started again)."""
+        return self.configured_device is None and self.emulator is not None and self.emulator.drive_gains != gains
+
     async def connect(self, config: Config, handshake_timeout: float) -> None:
-        """Open, handshake, check constants, watch. Raises ``RuntimeStop`` / ``RasidctlError``."""
+        """Open, handshake, check constants, watch. Raises ``RuntimeStop`` / ``RasidctlError``.
+
+        The built-in emulator is (re)started with ``config``'s PD gains if it is
+        not running or runs with others."""
         loop = asyncio.get_running_loop()
         self.close_link()
         if self.configured_device is None:
+            if self.emulator_gains_differ((config.pd.kp, config.pd.kd)):
+                self.emulator.stop()
+                self.emulator.cleanup()
+                self.emulator = None
             if self.emulator is None or not self.emulator.running():
                 if self.emulator is not None:
                     self.emulator.stop()
@@ -86,6 +98,7 @@ class DriveConnection:
             self.close_link()
             raise
         self.lost = None
+        self.state = None  # known from the first SENSOR frame on
         self.connects += 1
         self.watch()
 

@@ -1,24 +1,30 @@
-"""Jobs of the service: a request checked up front, then queued, run and kept in the history.
+"""Jobs of the service: a request checked up front, then queued, built, run and kept in the history.
 
 A job request (``run`` / ``queue`` params, ``docs/api.md``) names a
 trajectory (a preset, ``<N>mm`` or a CSV file the service can read), the
 number of cycles, the control law and configuration overrides (a mapping
 layered over the service's configuration, validated by the same schema).
-:func:`prepare_job` applies every check ``rasidctl run`` applies before it
+:func:`check_job` applies every check ``rasidctl run`` applies before it
 connects: the configuration, the trajectory's bounds, the design, and the
 motion check of the whole move and its worst-case stops against the travel
 relative to the start. The absolute check (from where the base is) runs when
 the job starts, as in ``run``. A request that fails any check is refused
 with a JSON-RPC error naming the cause; nothing is queued.
+
+Checking and building a job plans the whole move (0.1 s per cycle of the
+55 mm move, more for a long one), so both run in a worker process
+(:func:`check_job` at submission, :func:`build_job` at the start): the
+service's event loop, where the 1 kHz tick, ``estop`` and the watchdog run,
+never waits for them. Both functions take and return only plain data.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
-from rasidctl.config import Config, load_config
+from rasidctl.config import load_config
 from rasidctl.config.schema import MAX_CYCLES
 from rasidctl.errors import RasidctlError
 from rasidctl.method.laws import LAWS, build_law
@@ -29,6 +35,9 @@ from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
 
 #: Longest trajectory text (a preset, ``<N>mm`` or a path) [characters].
 MAX_TRAJECTORY_TEXT = 4096
+#: Longest move of one job [s]: its plan is built and handed over at the start,
+#: between jobs, in well under the watchdog period. Longer work is several jobs.
+MAX_JOB_DURATION = 120.0
 
 JOB_PARAMS = {
     "trajectory": ((str,), "55mm"),
@@ -39,16 +48,26 @@ JOB_PARAMS = {
 }
 
 
+@dataclass(frozen=True)
+class ConfigBase:
+    """The service's configuration file as it was validated (at start or ``reload``):
+    its name and its document, so that jobs layer over what was checked, not over
+    whatever the file says later."""
+
+    source: str | None
+    document: dict | None
+
+
 @dataclass
 class Job:
-    """One job: its request, its state, and at the end its summary."""
+    """One job: its checked request, its state, and at the end its summary."""
 
     id: int
     request: dict
-    config: Config
-    law: Any
+    controller: str
     trajectory_name: str
-    motion: Any
+    duration: float
+    gains: tuple
     state: str = "queued"  # queued → running → done | failed | cancelled
     submitted: float = field(default_factory=time.time)
     started: float | None = None
@@ -57,10 +76,12 @@ class Job:
     exit_reason: str | None = None
     summary: dict | None = None
     record: str | None = None
+    stop_requested: bool = False  # a stop while the job was being built
 
     def describe(self, with_summary: bool = False) -> dict:
-        out = {"job": self.id, "state": self.state, "controller": self.law.name,
+        out = {"job": self.id, "state": self.state, "controller": self.controller,
                "trajectory": self.trajectory_name, "cycles": self.request.get("cycles"),
+               "duration_s": round(self.duration, 3),
                "submitted": self.submitted, "started": self.started, "ended": self.ended,
                "exit_code": self.exit_code, "exit_reason": self.exit_reason, "record": self.record}
         if with_summary:
@@ -68,8 +89,7 @@ class Job:
         return out
 
 
-def prepare_job(job_id: int, params: dict, config_path: str | None, embedded: bool) -> Job:
-    """Check a request as ``rasidctl run`` checks its flags; the :class:`Job` or a -32602 error."""
+def _build(params: dict, base: ConfigBase, embedded: bool):
     request = take(params, JOB_PARAMS)
     trajectory = request["trajectory"]
     if not trajectory or len(trajectory) > MAX_TRAJECTORY_TEXT:
@@ -80,15 +100,52 @@ def prepare_job(job_id: int, params: dict, config_path: str | None, embedded: bo
     law_name = request["controller"]
     if law_name not in LAWS:
         raise RpcError(INVALID_PARAMS, f"invalid params: controller must be one of {', '.join(LAWS)}")
-    overrides = [("request (config)", request["config"])] if request["config"] else []
+    overrides = request["config"] or {}
+    runtime = overrides.get("runtime")
+    if isinstance(runtime, dict) and "realtime" in runtime:
+        raise RpcError(INVALID_PARAMS, "invalid params: config.runtime.realtime is the service's own "
+                                       "(set it in the service's configuration file)")
     try:
-        config = load_config(config_path, overrides, law=law_name)
+        config = load_config(base.source, [("request (config)", overrides)] if overrides else [], law=law_name,
+                             document=base.document)
         if embedded:
             config = with_embedded_link_timeout(config)
         plan = resolve(trajectory, config, cycles=cycles)
+        if plan.duration > MAX_JOB_DURATION:
+            raise RpcError(INVALID_PARAMS, f"invalid params: the move takes {plan.duration:.1f} s, a job at most "
+                                           f"{MAX_JOB_DURATION:g} s: queue it as several jobs")
         law = build_law(config, law_name, plan)
         motion = model_reference(config, law.commanded, law.reference)
         check_motion(config, motion)
     except RasidctlError as exc:
         raise RpcError(INVALID_PARAMS, f"invalid params: {exc}", {"exit_code": int(exc.code)}) from None
-    return Job(job_id, request, config, law, plan.name, motion)
+    return request, config, law, plan, motion
+
+
+def check_job(params: dict, base: ConfigBase, embedded: bool) -> tuple:
+    """(In the worker process.) ``("ok", request, law, trajectory name, duration [s], (kp, kd))``
+    or ``("error", code, message, data)``."""
+    try:
+        request, config, law, plan, _ = _build(params, base, embedded)
+    except RpcError as exc:
+        return ("error", exc.code, exc.message, exc.data)
+    return ("ok", request, law.name, plan.name, plan.duration, (config.pd.kp, config.pd.kd))
+
+
+def build_job(request: dict, base: ConfigBase, embedded: bool) -> tuple:
+    """(In the worker process, at the job's start.) ``("ok", config, law, motion, trajectory name)``
+    or ``("error", code, message, data)`` (e.g. its CSV file changed since)."""
+    try:
+        _, config, law, plan, motion = _build(request, base, embedded)
+    except RpcError as exc:
+        return ("error", exc.code, exc.message, exc.data)
+    return ("ok", config, law, motion, plan.name)
+
+
+def lower_priority() -> None:
+    """The worker's initializer: below the service (which may run SCHED_FIFO; the
+    worker never does, ``CPUSchedulingResetOnFork=yes``), and nice."""
+    try:
+        os.nice(10)
+    except OSError:
+        pass

@@ -29,8 +29,12 @@ from rasidctl.service.telemetry import RATES
 DEFAULT_SOCKET = "/run/rasidctl/rasidctl.sock"
 #: Most connections at once.
 MAX_CLIENTS = 32
-#: A connection that neither sends nor subscribes for this long is closed [s].
-IDLE_TIMEOUT = 300.0
+#: Connections beyond the bound read at once (for their estop / stop / status).
+MAX_OVERFLOW = 64
+#: How long such a connection may take to send its one line [s].
+OVERFLOW_READ_TIMEOUT = 2.0
+#: The methods answered even beyond the connection bound.
+CONTROL_METHODS = ("estop", "stop", "status")
 #: The group that may use the socket, if it exists.
 SOCKET_GROUP = "rasidctl"
 
@@ -66,11 +70,13 @@ def prepare_socket_path(path: str) -> None:
 class ApiServer:
     """Accepts connections and answers their requests through the service."""
 
-    def __init__(self, service, path: str) -> None:
+    def __init__(self, service, path: str, idle_timeout: float = 300.0) -> None:
         self.service, self.path = service, path
+        self.idle_timeout = idle_timeout
         self.log = get_logger()
         self.clients = 0
         self.refused_connections = 0
+        self.overflowing = 0
         self.errors = 0
         self._server = None
         self._next_key = 0
@@ -107,10 +113,7 @@ class ApiServer:
 
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         if self.clients >= MAX_CLIENTS:
-            self.refused_connections += 1
-            writer.write(rpc.error_response(None, rpc.RpcError(rpc.REFUSED, f"refused: {MAX_CLIENTS} "
-                                                                              "connections already")))
-            await self._close(writer)
+            await self._overflow(reader, writer)
             return
         self.clients += 1
         self._next_key += 1
@@ -119,7 +122,7 @@ class ApiServer:
             while True:
                 try:
                     subscribed = key in self.service.hub.subscribers
-                    line = await asyncio.wait_for(reader.readuntil(b"\n"), None if subscribed else IDLE_TIMEOUT)
+                    line = await asyncio.wait_for(reader.readuntil(b"\n"), None if subscribed else self.idle_timeout)
                 except asyncio.TimeoutError:
                     return  # a silent connection gives its place back
                 except asyncio.IncompleteReadError as exc:
@@ -143,6 +146,37 @@ class ApiServer:
             self.service.hub.unsubscribe(key)
             await self._close(writer)
 
+    async def _overflow(self, reader, writer) -> None:
+        """A connection beyond :data:`MAX_CLIENTS`: its first line is still answered if it
+        is ``estop``, ``stop`` or ``status`` (a full house must never block an emergency
+        stop), anything else gets -32000; then it is closed. At most
+        :data:`MAX_OVERFLOW` such connections are read at once; beyond, each gets the
+        error at once."""
+        self.refused_connections += 1
+        full = rpc.error_response(None, rpc.RpcError(rpc.REFUSED, f"refused: {MAX_CLIENTS} connections already"))
+        if self.overflowing >= MAX_OVERFLOW:
+            writer.write(full)
+            await self._close(writer)
+            return
+        self.overflowing += 1
+        try:
+            try:
+                line = await asyncio.wait_for(reader.readuntil(b"\n"), OVERFLOW_READ_TIMEOUT)
+                rid, method, params, answer = rpc.parse_request(line)
+            except (asyncio.TimeoutError, asyncio.IncompleteReadError, asyncio.LimitOverrunError, rpc.RpcError,
+                    ConnectionError):
+                writer.write(full)
+                return
+            if method in CONTROL_METHODS:
+                await self._answer(line, -1, writer)
+            elif answer:
+                writer.write(rpc.error_response(rid, rpc.RpcError(
+                    rpc.REFUSED, f"refused: {MAX_CLIENTS} connections already (only "
+                                 f"{', '.join(CONTROL_METHODS)} are answered beyond them)")))
+        finally:
+            self.overflowing -= 1
+            await self._close(writer)
+
     async def _answer(self, line: bytes, key: int, writer) -> None:
         rid, answer = None, True  # a line that is not even a request is answered (id null)
         try:
@@ -164,9 +198,9 @@ class ApiServer:
     async def _call(self, method: str, params: dict, key: int, writer):
         service = self.service
         if method == "run":
-            return service.submit(params, now=True)
+            return await service.submit(params, now=True)
         if method == "queue":
-            return service.submit(params, now=False)
+            return await service.submit(params, now=False)
         if method == "stop":
             return service.stop(params)
         if method == "estop":
@@ -188,6 +222,8 @@ class ApiServer:
             if args["telemetry_hz"] not in RATES:
                 raise rpc.RpcError(rpc.INVALID_PARAMS, "invalid params: telemetry_hz must be one of "
                                                        + ", ".join(map(str, RATES)))
+            if key < 0:
+                raise rpc.RpcError(rpc.REFUSED, "refused: no subscriptions beyond the connection bound")
             service.hub.subscribe(key, writer, args["telemetry_hz"], args["events"], args["telemetry"])
             return {"subscribed": True, **args}
         if method == "unsubscribe":
@@ -198,7 +234,11 @@ class ApiServer:
 
     @staticmethod
     async def _close(writer) -> None:
+        """Send what is buffered, then close: a write-side shutdown first, so the
+        client reads our last line instead of a reset."""
         try:
+            if writer.can_write_eof():
+                writer.write_eof()
             writer.close()
             await asyncio.wait_for(writer.wait_closed(), 1.0)
         except (ConnectionError, asyncio.TimeoutError, OSError):

@@ -3,19 +3,24 @@
 The service connects to the drive (or starts the emulator) and handshakes
 once, keeps the link with the drive disabled between jobs, and reconnects
 when the drive comes back. Jobs arrive on the local API
-(:mod:`rasidctl.service.server`, ``docs/api.md``), are checked up front
-(:func:`rasidctl.service.jobs.prepare_job`) and run one at a time, each as a
-:class:`rasidctl.runtime.daemon.Daemon` run on the service's connection: the
-same tick, the same monitors, the same summary and exit code as
-``rasidctl run``.
+(:mod:`rasidctl.service.server`, ``docs/api.md``), are checked up front and
+built at their start in a worker process (:mod:`rasidctl.service.jobs`: the
+event loop, where the tick runs, never plans a move), and run one at a
+time, each as a :class:`rasidctl.runtime.daemon.Daemon` run on the service's
+connection: the same tick, the same monitors, the same summary and exit code
+as ``rasidctl run``.
 
 Safety invariants (each tested, ``tests/service/``):
 
 * nothing moves without an explicit ``run`` or ``queue``; a restart of the
   service replays nothing (jobs live in memory only);
-* a trip (any job that ends with a non-zero code after ENABLE went out), an
-  ``estop`` or a drive fault latches: no job starts until ``clear_fault``,
-  which is never automatic; a latch cancels the queued jobs;
+* a trip (any job that ends with a non-zero code after ENABLE went out, or
+  whose drive is not seen DISABLED after it), an ``estop`` or a drive fault
+  latches: no job starts until ``clear_fault``, which is never automatic (a
+  job's start never clears a drive fault either: it ends with exit 21), and
+  the latch survives a restart (``<record-dir>/latched-fault``); a latch
+  cancels the queued jobs;
+* a job starts only on a drive seen DISABLED since the last job;
 * one job moves at a time; queued jobs wait;
 * a client that disconnects does not stop its job; ``stop`` does;
 * a slow or dead subscriber never delays a tick: the tick appends rows to a
@@ -27,38 +32,45 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import concurrent.futures
+import multiprocessing
 import os
 import signal
 import time
 from pathlib import Path
 
 import numpy as np
-from firmware_protocol import ClearFault, DriveState, Estop, Sensor
+from firmware_protocol import ClearFault, Disable, DriveState, Estop, Sensor
 
 from rasidctl import __version__
 from rasidctl.config import config_to_dict, load_config
+from rasidctl.config.files import read_yaml_file
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.logs import get_logger, log_run_end
 from rasidctl.runtime.daemon import Daemon, RunOptions, summary_defaults
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
 from rasidctl.runtime.notify import Notifier
-from rasidctl.runtime.session import FrameQueue
+from rasidctl.runtime.session import FrameQueue, disable_drive
 from rasidctl.safe_files import claim_run_files, write_and_close
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
-from rasidctl.service.jobs import Job, prepare_job
+from rasidctl.service.jobs import ConfigBase, Job, build_job, check_job, lower_priority
 from rasidctl.service.telemetry import TelemetryHub
 from rasidctl.sim.metrics import tip_scores
 
-#: Most jobs waiting in the queue.
+#: Most jobs waiting in the queue (and most submissions being checked at once).
 MAX_QUEUED = 16
-#: Jobs kept in the history (the oldest are forgotten first).
+#: Jobs kept in the history (the oldest finished ones are forgotten first).
 MAX_HISTORY = 200
 #: Between reconnection attempts while the drive is away [s].
 RECONNECT_PERIOD = 1.0
 #: How often the supervisor looks at the drive and pings the watchdog [s].
 SUPERVISE_PERIOD = 0.1
+#: An idle lockstep emulator is nudged (one DISABLE) this often while its state is unknown [s].
+NUDGE_PERIOD = 0.5
+#: The file, in ``--record-dir``, that keeps a latched fault across restarts.
+LATCH_FILE = "latched-fault"
 
 
 class JobNotifier:
@@ -90,15 +102,25 @@ class JobNotifier:
         return True
 
 
+def _read_base(path: str | None) -> ConfigBase:
+    """The configuration file, read and validated now (a ``ConfigError`` if bad)."""
+    if path is None:
+        return ConfigBase(None, None)
+    document = read_yaml_file(path)
+    load_config(path, document=document)
+    return ConfigBase(str(path), document)
+
+
 class MotionService:
     """The service: the drive, the queue, the history, the latch, the subscribers."""
 
     def __init__(self, config_path: str | None, device: str | None, emulator: dict | None,
                  record_dir: str | None, notifier: Notifier | None = None) -> None:
-        self.config_path = config_path
-        self.config = load_config(config_path)  # checked by the caller first: errors exit 2
+        self.base = _read_base(config_path)  # checked by the caller first: errors exit 2
+        self.config = load_config(self.base.source, document=self.base.document)
         self.drive = DriveConnection(device, emulator)
         self.record_dir = Path(record_dir) if record_dir else None
+        self.latch_path = self.record_dir / LATCH_FILE if self.record_dir else None
         self.notifier = notifier if notifier is not None else Notifier()
         self.log = get_logger()
         self.jobs: collections.OrderedDict[int, Job] = collections.OrderedDict()
@@ -106,6 +128,9 @@ class MotionService:
         self.current: Job | None = None
         self.daemon: Daemon | None = None
         self.latched: str | None = None
+        self.latches = 0  # how many latches so far (a clear_fault clears only the one it saw)
+        self.estops = 0
+        self.checking = 0  # submissions being checked in the worker
         self.next_id = 1
         self.started = time.monotonic()
         self.stopping = False
@@ -113,6 +138,9 @@ class MotionService:
         self.wakeup: asyncio.Event | None = None
         self.last_connect_error: str | None = None
         self._next_connect = 0.0
+        self._next_nudge = 0.0
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = None
+        self._restore_latch()
 
     # ----------------------------------------------------------- lifecycle
 
@@ -128,7 +156,8 @@ class MotionService:
         self._ping(loop)
         await self._try_connect()
         self.notifier.ready(self._status_line())
-        self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"])
+        self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"],
+                      latched_fault=self.latched)
         try:
             while not self.stopping:
                 job = self._next_job()
@@ -149,6 +178,8 @@ class MotionService:
             await server.wait_closed()
             self.hub.close()
             self.drive.close()
+            if self._pool is not None:
+                self._pool.shutdown(wait=False, cancel_futures=True)
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.remove_signal_handler(sig)
         self.log.info("service stopped", jobs=len(self.jobs))
@@ -176,6 +207,10 @@ class MotionService:
         if drive.connected:
             if drive.state == DriveState.FAULT and self.latched is None:
                 self._latch(f"drive fault: {drive.describe()['fault_flags']}")
+            elif drive.state is None and drive.lockstep and time.monotonic() >= self._next_nudge:
+                # an idle lockstep drive ticks only on an answer: one DISABLE (idempotent) shows its state
+                self._next_nudge = time.monotonic() + NUDGE_PERIOD
+                drive.link.send(Disable())
             return
         if drive.lost is not None and drive.link is not None:
             self.log.warning("drive lost", detail=drive.lost)
@@ -184,29 +219,46 @@ class MotionService:
         if time.monotonic() >= self._next_connect:
             await self._try_connect()
 
-    async def _try_connect(self) -> None:
+    async def _try_connect(self, config=None) -> bool:
         self._next_connect = time.monotonic() + RECONNECT_PERIOD
         try:
-            await self.drive.connect(self.config, self.config.runtime.handshake_timeout)
+            await self.drive.connect(config or self.config, self.config.runtime.handshake_timeout)
         except (RasidctlError, OSError) as exc:
             text = str(exc)
             if text != self.last_connect_error:  # once per change, not once a second
                 self.log.warning("drive not connected", detail=text)
             self.last_connect_error = text
             self.drive.lost = text
-            return
+            return False
         self.last_connect_error = None
         describe = self.drive.describe()
         self.log.info("drive connected", device=describe["device"], name=describe["name"],
                       serial=describe["serial"], protocol=describe["protocol"])
         self.hub.event("drive", {"connected": True, "device": describe["device"]})
         self.notifier.status(self._status_line())
+        return True
 
     # ---------------------------------------------------------------- jobs
 
+    def _worker(self) -> concurrent.futures.ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context("spawn"), initializer=lower_priority)
+        return self._pool
+
+    async def _in_worker(self, function, *args) -> tuple:
+        """``function(*args)`` in the worker process; a dead worker is replaced (-32603)."""
+        loop = asyncio.get_running_loop()
+        try:
+            return await loop.run_in_executor(self._worker(), function, *args)
+        except concurrent.futures.process.BrokenProcessPool:
+            self._pool = None
+            return ("error", rpc.INTERNAL_ERROR, "internal error: the job checker died (it is restarted)", None)
+
     def _next_job(self) -> Job | None:
-        if (self.current is not None or not self.queue or self.latched is not None or not self.drive.connected
-                or self.drive.state == DriveState.FAULT):
+        drive = self.drive
+        if (self.current is not None or not self.queue or self.latched is not None or not drive.connected
+                or drive.state != DriveState.DISABLED):
             return None  # (a drive fault latches at the next supervision, never cleared by a start)
         return self.queue.popleft()
 
@@ -214,29 +266,66 @@ class MotionService:
         self.current = job
         job.state, job.started = "running", time.time()
         self.hub.event("job", {"job": job.id, "state": "running"})
-        recorder, json_fd, json_path = self._recording(job)
-        tap = self.hub.tap(job.id)
-        options = RunOptions(config=job.config, law=job.law, trajectory_name=job.trajectory_name,
-                             recorder=recorder, motion=job.motion, notifier=JobNotifier(self.notifier, job.id),
-                             connection=self.drive, handle_signals=False, tap=tap)
-        daemon = self.daemon = Daemon(options)
+        daemon = None
+        code, summary = ExitCode.INTERNAL, None
+        recorder = json_fd = json_path = None
+        estops = self.estops
         try:
-            result = await daemon.run()
-            code, summary = result.code, summary_defaults(result.summary)
-        except Exception as exc:  # noqa: BLE001 - a bug: the job fails, the service stays
+            built = await self._in_worker(build_job, job.request, self.base, self.drive.configured_device is None)
+            if self.estops != estops:  # while it was being built: it never starts
+                code = ExitCode.DRIVE_FAULT
+                summary = summary_defaults({"exit_reason": "estop: estop request before the start; nothing moved",
+                                            "exit_code": code})
+            elif job.stop_requested:
+                code = ExitCode.OK
+                summary = summary_defaults({"exit_reason": "stopped by stop request before the start; nothing moved",
+                                            "exit_code": code})
+            elif built[0] != "ok":
+                data = built[3] if isinstance(built[3], dict) else {}
+                code = data.get("exit_code", ExitCode.USAGE)
+                summary = summary_defaults({"exit_reason": f"refused at the start: {built[2]}", "exit_code": code})
+            else:
+                _, config, law, motion, trajectory_name = built
+                if self.drive.emulator_gains_differ((config.pd.kp, config.pd.kd)):
+                    # the emulated drive set up for this law's gains, as a standalone run does
+                    await self._try_connect(config)
+                    await self._await_disabled()
+                recorder, json_fd, json_path = self._recording(job, config, law)
+                options = RunOptions(config=config, law=law, trajectory_name=trajectory_name, recorder=recorder,
+                                     motion=motion, notifier=JobNotifier(self.notifier, job.id),
+                                     connection=self.drive, handle_signals=False, tap=self.hub.tap(job.id),
+                                     clear_faults=False)
+                daemon = self.daemon = Daemon(options)
+                result = await daemon.run()
+                code, summary = result.code, summary_defaults(result.summary)
+        except Exception as exc:  # noqa: BLE001 - a bug: the job fails, the drive is disabled, the service stays
             code = ExitCode.INTERNAL
             summary = summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}",
                                         "exit_code": code})
             self.log.error("internal error in a job", job=job.id, detail=summary["exit_reason"])
+            link = self.drive.link
+            if daemon is not None and daemon.enable_sent and link is not None and link.is_open:
+                await disable_drive(link)
         finally:
             self.daemon = None
             self.current = None
+            self.hub.flush()  # the job's last rows go out under its id
+        self._finish(job, code, summary, recorder, json_fd, json_path,
+                     enabled=daemon is not None and daemon.enable_sent)
+
+    async def _await_disabled(self, timeout: float = 3.0) -> None:
+        deadline = time.monotonic() + timeout
+        while self.drive.connected and self.drive.state != DriveState.DISABLED and time.monotonic() < deadline:
+            await self._supervise()
+            await asyncio.sleep(0.02)
+
+    def _finish(self, job: Job, code: int, summary: dict, recorder, json_fd, json_path, enabled: bool) -> None:
         if recorder is not None:
             recorder.close()
             summary["record"] = str(recorder.path)
             job.record = str(recorder.path)
         summary["job"] = job.id
-        if summary.get("tip_mse_mm2") is None and len(self.hub.tip_errors):
+        if summary.get("tip_mse_mm2") is None and len(self.hub.tip_errors) and enabled:
             # no ground truth on a drive: scored on the estimate, exactly as replay scores the frame log
             errors = np.frombuffer(self.hub.tip_errors, dtype=float)
             summary.update(tip_scores(errors), scored_on="estimate", scored_ticks=len(errors))
@@ -250,19 +339,20 @@ class MotionService:
         log_run_end(self.log, summary, job=job.id)
         self.hub.event("job", {"job": job.id, "state": job.state, "exit_code": job.exit_code,
                                "exit_reason": job.exit_reason})
-        if code != ExitCode.OK and daemon.enable_sent:
-            self._latch(f"job {job.id}: {job.exit_reason}")
-        link = self.drive.link
+        drive = self.drive
+        link = drive.link
         if link is not None and link.lost_reason is not None:
-            self.drive.lost = link.lost_reason
+            drive.lost = link.lost_reason
         elif link is not None and link.is_open:
-            self.drive.watch()
+            drive.state = None  # until a SENSOR frame after the job says what the drive is now
+            drive.watch()
+        if code != ExitCode.OK and enabled:
+            self._latch(f"job {job.id}: {job.exit_reason}")
         self.notifier.status(self._status_line())
 
-    def _recording(self, job: Job):
+    def _recording(self, job: Job, config, law):
         """The job's recorder and summary file in ``--record-dir`` (or nothing)."""
-        want = job.request.get("record")
-        if self.record_dir is None or want is False:
+        if self.record_dir is None or job.request.get("record") is False:
             return None, None, None
         from rasidctl.runtime.telemetry import Recorder
 
@@ -273,14 +363,36 @@ class MotionService:
         except RasidctlError as exc:
             self.log.warning("job not recorded", job=job.id, detail=str(exc))
             return None, None, None
-        meta = frame_log_metadata(__version__, job.law.name, job.request["trajectory"], job.request["cycles"],
-                                  config_to_dict(job.config))
+        meta = frame_log_metadata(__version__, law.name, job.request["trajectory"], job.request["cycles"],
+                                  config_to_dict(config))
         return Recorder(csv_path, csv_fd, frames=(frames_path, frames_fd, meta)), json_fd, json_path
+
+    # --------------------------------------------------------------- latch
+
+    def _restore_latch(self) -> None:
+        if self.latch_path is None:
+            return
+        try:
+            text = self.latch_path.read_text(encoding="utf-8", errors="replace")[:500].strip()
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            text = f"the latch file cannot be read ({exc.strerror or exc})"
+        self.latched = f"{text or 'a fault'} (latched before a restart)"
+        self.latches += 1
 
     def _latch(self, reason: str) -> None:
         self.latched = reason
+        self.latches += 1
         self.log.error("fault latched", detail=reason)
         self.hub.event("fault", {"latched": reason})
+        if self.latch_path is not None:
+            tmp = self.latch_path.with_suffix(".tmp")
+            try:
+                tmp.write_text(reason + "\n", encoding="utf-8")
+                os.replace(tmp, self.latch_path)
+            except OSError as exc:
+                self.log.warning("latch not kept on disk", path=str(self.latch_path), detail=exc.strerror or str(exc))
         for job in list(self.queue):
             self._cancel(job, f"cancelled: {reason}")
 
@@ -301,32 +413,62 @@ class MotionService:
 
     # ------------------------------------------------------------- methods
 
-    def submit(self, params: dict, now: bool) -> dict:
-        """``run`` (``now``: refused unless the service could start it at once) and ``queue``."""
+    def _refusal(self, now: bool) -> rpc.RpcError | None:
         if self.stopping:
-            raise rpc.RpcError(rpc.REFUSED, "refused: the service is stopping")
+            return rpc.RpcError(rpc.REFUSED, "refused: the service is stopping")
         if self.latched is not None:
-            raise rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latched}); clear_fault first")
+            return rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latched}); clear_fault first")
         if now and (self.current is not None or self.queue):
             busy = self.current.id if self.current is not None else self.queue[0].id
-            raise rpc.RpcError(rpc.REFUSED, f"refused: job {busy} is running or waiting; use queue to wait")
+            return rpc.RpcError(rpc.REFUSED, f"refused: job {busy} is running or waiting; use queue to wait")
         if now and not self.drive.connected:
-            raise rpc.RpcError(rpc.NO_DRIVE, f"refused: the drive is not connected ({self.drive.lost})")
-        if len(self.queue) >= MAX_QUEUED:
-            raise rpc.RpcError(rpc.REFUSED, f"refused: {MAX_QUEUED} jobs are waiting already")
-        job = prepare_job(self.next_id, params, self.config_path, self.drive.configured_device is None)
+            return rpc.RpcError(rpc.NO_DRIVE, f"refused: the drive is not connected ({self.drive.lost})")
+        if len(self.queue) + self.checking >= MAX_QUEUED:
+            return rpc.RpcError(rpc.REFUSED, f"refused: {MAX_QUEUED} jobs are waiting already")
+        return None
+
+    async def submit(self, params: dict, now: bool) -> dict:
+        """``run`` (``now``: refused unless the service could start it at once) and ``queue``."""
+        refusal = self._refusal(now)
+        if refusal is not None:
+            raise refusal
+        self.checking += 1
+        latches = self.latches
+        try:
+            checked = await self._in_worker(check_job, params, self.base, self.drive.configured_device is None)
+        finally:
+            self.checking -= 1
+        if checked[0] != "ok":
+            raise rpc.RpcError(checked[1], checked[2], checked[3])
+        _, request, controller, trajectory_name, duration, gains = checked
+        refusal = self._refusal(now)  # what changed while the worker checked
+        if refusal is None and self.latches != latches:
+            refusal = rpc.RpcError(rpc.FAULT_LATCHED, "refused: a fault latched while the job was checked")
+        if refusal is not None:
+            raise refusal
+        ack = self.drive.ack
+        if self.drive.configured_device is not None and ack is not None and (
+                abs(ack.kp_n_per_m - gains[0]) > 1e-6 * max(1.0, gains[0])
+                or abs(ack.kd_ns_per_m - gains[1]) > 1e-6 * max(1.0, gains[1])):
+            raise rpc.RpcError(rpc.INVALID_PARAMS, f"invalid params: the {controller} law needs the drive's PD at "
+                               f"kp {gains[0]:g} N/m, kd {gains[1]:g} N s/m; the drive runs kp "
+                               f"{ack.kp_n_per_m:g}, kd {ack.kd_ns_per_m:g}", {"exit_code": int(ExitCode.INCOMPATIBLE)})
+        job = Job(self.next_id, request, controller, trajectory_name, duration, gains)
         self.next_id += 1
         self.jobs[job.id] = job
-        while len(self.jobs) > MAX_HISTORY:
-            oldest = next(iter(self.jobs.values()))
-            if oldest.state in ("queued", "running"):
-                break
-            self.jobs.popitem(last=False)
+        self._forget_old_jobs()
         self.queue.append(job)
-        self.log.info("job queued", job=job.id, controller=job.law.name, trajectory=job.trajectory_name)
+        self.log.info("job queued", job=job.id, controller=controller, trajectory=trajectory_name)
         self.hub.event("job", {"job": job.id, "state": "queued"})
         self.wakeup.set()
         return {"job": job.id, "state": job.state, "position": len(self.queue)}
+
+    def _forget_old_jobs(self) -> None:
+        excess = len(self.jobs) - MAX_HISTORY
+        if excess <= 0:
+            return
+        for job_id in [j.id for j in self.jobs.values() if j.state not in ("queued", "running")][:excess]:
+            del self.jobs[job_id]
 
     def stop(self, params: dict) -> dict:
         """The controlled stop of the running job, or a queued job taken off the queue."""
@@ -339,20 +481,22 @@ class MotionService:
             return {"job": wanted, "state": "cancelled"}
         if self.current is None or (wanted is not None and wanted != self.current.id):
             return {"job": None, "state": "nothing running"}
-        self.daemon.request_stop("stop request")
+        if self.daemon is not None:
+            self.daemon.request_stop("stop request")
+        else:  # still being built: it ends before it enables anything
+            self.current.stop_requested = True
         return {"job": self.current.id, "state": "stopping"}
 
     def estop(self) -> dict:
-        """ESTOP to the drive at once (always honoured; the drive latches a fault), the job ended."""
+        """ESTOP to the drive at once (always honoured; the drive latches a fault), the job
+        ended at whatever stage it is (exit 21), the service's fault latched."""
+        self.estops += 1
         sent = False
         if self.drive.link is not None and self.drive.link.is_open:
             sent = self.drive.link.send(Estop())
         job = self.current.id if self.current is not None else None
-        if self.daemon is not None and self.daemon.control is not None and self.daemon.control.started:
-            self.daemon.control.trip_now(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"),
-                                         can_command=False)
-        elif self.daemon is not None:
-            self.daemon.request_stop("estop request")
+        if self.daemon is not None:
+            self.daemon.abort(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"))
         self._latch("estop request")
         return {"sent": bool(sent), "job": job}
 
@@ -360,27 +504,35 @@ class MotionService:
         """Clear the latch and the drive's latched fault (refused while a job runs)."""
         if self.current is not None:
             raise rpc.RpcError(rpc.REFUSED, f"refused: job {self.current.id} is running")
+        latches, estops = self.latches, self.estops
         drive = self.drive
         cleared_drive = None
         if drive.connected and drive.state == DriveState.FAULT:
-            cleared_drive = await self._clear_drive_fault()
+            cleared_drive = await self._clear_drive_fault(estops)
+        if self.latches != latches or self.estops != estops:
+            raise rpc.RpcError(rpc.REFUSED, f"refused: a new fault latched while clearing ({self.latched})")
         was, self.latched = self.latched, None
+        if self.latch_path is not None:
+            try:
+                self.latch_path.unlink()
+            except FileNotFoundError:
+                pass
         self.log.info("fault cleared", was=was, drive_cleared=cleared_drive)
         self.hub.event("fault", {"latched": None, "cleared": was})
         self.wakeup.set()
         self.notifier.status(self._status_line())
         return {"cleared": was, "drive_state": drive.describe()["state"]}
 
-    async def _clear_drive_fault(self, timeout: float = 1.0) -> bool:
+    async def _clear_drive_fault(self, estops: int, timeout: float = 1.0) -> bool:
         """CLEAR_FAULT until a SENSOR frame says the drive left FAULT (``True``), or
-        ``timeout``; the drive stays disabled either way."""
+        ``timeout``, or an estop; the drive stays disabled either way."""
         drive, loop = self.drive, asyncio.get_running_loop()
         frames = FrameQueue()
         drive.link.route(frames.on_frame, frames.on_lost)
         deadline = loop.time() + timeout
         try:
             drive.link.send(ClearFault(session=drive.ack.session))
-            while loop.time() < deadline:
+            while loop.time() < deadline and self.estops == estops:
                 try:
                     message = await frames.next(max(deadline - loop.time(), 0.0))
                 except (asyncio.TimeoutError, RuntimeStop):
@@ -389,7 +541,8 @@ class MotionService:
                     drive.state, drive.fault_flags = message.state, message.fault_flags
                     if message.state != DriveState.FAULT:
                         return True
-                    drive.link.send(ClearFault(session=drive.ack.session))  # a lockstep drive ticks on answers
+                    if self.estops == estops:
+                        drive.link.send(ClearFault(session=drive.ack.session))  # a lockstep drive ticks on answers
             return False
         finally:
             if drive.link is not None and drive.link.is_open:
@@ -398,20 +551,25 @@ class MotionService:
     def reload(self, params: dict) -> dict:
         """A new configuration file (default: the same path), validated, between jobs only."""
         args = rpc.take(params, {"config": ((str,), None)})
-        if self.current is not None or self.queue:
+        if self.current is not None or self.queue or self.checking:
             raise rpc.RpcError(rpc.REFUSED, "refused: a job is running or waiting; reload between jobs")
-        path = args["config"] if args["config"] is not None else self.config_path
+        path = args["config"] if args["config"] is not None else self.base.source
         try:
-            config = load_config(path)
+            base = _read_base(path)
+            config = load_config(base.source, document=base.document)
         except RasidctlError as exc:
             raise rpc.RpcError(rpc.INVALID_PARAMS, f"invalid configuration: {exc}") from None
-        self.config, self.config_path = config, path
+        self.base, self.config = base, config
         self.log.info("configuration reloaded", path=path)
         return {"reloaded": path}
 
     def status(self) -> dict:
         current = self.current
         control = self.daemon.control if self.daemon is not None else None
+        drive = self.drive.describe()
+        if control is not None and control.started and control.phase.value != "done":
+            drive["state"] = "ENABLED"  # the loop trips on any other state: the job's frames say so
+            drive["in_job"] = True
         return {
             "api": rpc.API_VERSION,
             "version": __version__,
@@ -423,7 +581,8 @@ class MotionService:
             "job": current.describe() if current is not None else None,
             "phase": control.phase.value if control is not None else None,
             "queue": [job.id for job in self.queue],
-            "drive": self.drive.describe(),
+            "checking": self.checking,
+            "drive": drive,
             "tick": self.hub.latest(),
             "timing": self.daemon.last_stats if self.daemon is not None else None,
             "subscribers": self.hub.describe(),

@@ -122,6 +122,11 @@ class TelemetryHub:
 
     def _flush(self) -> None:
         self._timer = self._loop.call_later(FLUSH_PERIOD, self._flush)
+        self.flush()
+
+    def flush(self) -> None:
+        """Send what the ring holds now (the timer's work; and at a job's end, so
+        that its last rows go out under its id)."""
         ring = self.ring
         if not ring:
             return

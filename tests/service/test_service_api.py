@@ -9,6 +9,7 @@ import time
 import pytest
 
 from rasidctl.service import rpc
+from rasidctl.service.server import MAX_CLIENTS, OVERFLOW_READ_TIMEOUT
 
 
 BAD_LINES = [
@@ -64,7 +65,7 @@ def test_connections_beyond_the_bound_are_refused_and_a_job_still_runs(service):
             sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
             sock.connect(s.socket)
             held.append(sock)
-        time.sleep(0.5)
+        time.sleep(OVERFLOW_READ_TIMEOUT + 1.0)  # the first 64 beyond the bound may still send estop / status
         refused = 0
         for sock in held:
             sock.settimeout(0.01)
@@ -74,7 +75,7 @@ def test_connections_beyond_the_bound_are_refused_and_a_job_still_runs(service):
                 continue
             if data and json.loads(data.splitlines()[0])["error"]["code"] == rpc.REFUSED:
                 refused += 1
-        assert refused >= 300 - 32 - 1
+        assert refused == 300 - MAX_CLIENTS
         # the bound holds with 300 sockets open, and the slots come back when they close
     finally:
         for sock in held:

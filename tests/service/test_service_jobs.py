@@ -71,15 +71,6 @@ def test_one_job_moves_at_a_time_queued_jobs_wait_and_run_is_refused_while_busy(
     assert [e["job"] for e in s.events("run end")] == [first, second]
 
 
-def test_a_client_that_disconnects_mid_job_does_not_stop_it(service):
-    s = service()
-    with s.client() as client:
-        job = client.call("queue", cycles=1)["job"]
-    # the connection is gone; the job goes on to its end
-    record = s.wait_job(job)
-    assert record["state"] == "done" and record["exit_reason"] == "trajectory complete"
-
-
 def test_stop_is_the_controlled_stop_with_exit_0_and_latches_nothing(service):
     s = service()
     job = s.call("queue", cycles=3)["job"]

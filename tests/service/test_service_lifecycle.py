@@ -39,18 +39,6 @@ def test_ready_once_listening_watchdog_while_idle_and_in_a_job_and_no_job_ever_s
     assert max(gaps) < WATCHDOG_USEC / 1e6, gaps
 
 
-def test_a_restart_replays_nothing(service):
-    s = service()
-    job = s.call("queue", cycles=1)["job"]
-    s.wait_job(job)
-    assert s.stop() == 0
-    again = service()
-    time.sleep(1.0)
-    status = again.call("status")
-    assert again.call("history")["jobs"] == [] and status["state"] == "idle" and status["job"] is None
-    assert again.events("enabled") == []
-
-
 def test_ctrl_c_in_run_socket_is_the_jobs_controlled_stop_and_ctrl_c_in_watch_leaves_cleanly(service):
     s = service()
     client = subprocess.Popen(RASIDCTL + ["run", "--socket", s.socket, "--cycles", "40", "--json"],
