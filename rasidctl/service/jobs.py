@@ -143,8 +143,13 @@ def build_job(request: dict, base: ConfigBase, embedded: bool) -> tuple:
 
 
 def lower_priority() -> None:
-    """The worker's initializer: below the service (which may run SCHED_FIFO; the
-    worker never does, ``CPUSchedulingResetOnFork=yes``), and nice."""
+    """The worker's initializer: below the service, whose control thread may run
+    SCHED_FIFO (``runtime.realtime``): the worker plans moves under the normal
+    policy (a process may always lower its own), and nice."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
     try:
         os.nice(10)
     except OSError:

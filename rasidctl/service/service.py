@@ -207,6 +207,11 @@ class MotionService:
         if drive.connected:
             if drive.state == DriveState.FAULT and self.latched is None:
                 self._latch(f"drive fault: {drive.describe()['fault_flags']}")
+            elif drive.state == DriveState.ENABLED and self.current is None:
+                # enabled with no job (a DISABLE that never got through): disable it, and a person looks
+                drive.link.send(Disable())
+                if self.latched is None:
+                    self._latch("the drive was ENABLED between jobs (DISABLE sent)")
             elif drive.state is None and drive.lockstep and time.monotonic() >= self._next_nudge:
                 # an idle lockstep drive ticks only on an answer: one DISABLE (idempotent) shows its state
                 self._next_nudge = time.monotonic() + NUDGE_PERIOD

@@ -11,7 +11,7 @@ import pytest
 
 from rasidctl.service.client import ServiceRefused
 from rasidctl.service.rpc import NO_DRIVE
-from conftest import RASIDCTL, Service
+from service_host import RASIDCTL, Service
 
 
 def _drive(link, tmp_path, name):

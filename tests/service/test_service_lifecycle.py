@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
-import sys
 import time
 
-from conftest import RASIDCTL
+from service_host import RASIDCTL
 from notify_listener import Listener
 
 WATCHDOG_USEC = 600_000

@@ -1,0 +1,111 @@
+"""A real ``rasidctl serve`` (a child process, the lockstep emulator) and a real socket: the tests' handle."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from rasidctl.service.client import Client, ServiceUnavailable
+
+RASIDCTL = [sys.executable, "-m", "rasidctl"]
+
+
+class Service:
+    def __init__(self, tmp: Path, extra=(), env=None) -> None:
+        self.dir = tmp
+        self.socket = str(tmp / "s.sock")
+        self.records = tmp / "rec"
+        self.records.mkdir(exist_ok=True)
+        self.stderr_path = tmp / "serve.stderr"
+        self._stderr = self.stderr_path.open("wb")
+        self.proc = subprocess.Popen(
+            RASIDCTL + ["serve", "--emulator", "--clock", "lockstep", "--socket", self.socket,
+                        "--record-dir", str(self.records), *extra],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._stderr,
+            env={**os.environ, **(env or {})})
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                with self.client() as client:
+                    if client.call("status")["drive"]["connected"]:
+                        return
+            except ServiceUnavailable:
+                pass
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"the service did not come up: {self.stderr()[-2000:]}")
+            time.sleep(0.1)
+
+    def client(self, timeout: float = 10.0) -> Client:
+        return Client(self.socket, timeout)
+
+    def call(self, method: str, **params):
+        with self.client() as client:
+            return client.call(method, **params)
+
+    def wait_job(self, job: int, timeout: float = 60.0) -> dict:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            record = self.call("history", job=job)["jobs"][0]
+            if record["state"] in ("done", "failed", "cancelled"):
+                return record
+            time.sleep(0.05)
+        raise AssertionError(f"job {job} did not end within {timeout} s")
+
+    def wait_phase(self, phase: str, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.call("status").get("phase") == phase:
+                return
+            time.sleep(0.02)
+        raise AssertionError(f"phase {phase} not reached")
+
+    def raw(self, data: bytes, timeout: float = 5.0) -> list[dict]:
+        """Send raw bytes on a new connection; every answer line until the service closes or goes quiet."""
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        sock.settimeout(timeout)
+        sock.connect(self.socket)
+        sock.sendall(data)
+        sock.shutdown(socket.SHUT_WR)
+        received = b""
+        try:
+            while True:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    break
+                received += chunk
+        except (socket.timeout, ConnectionResetError):
+            pass
+        sock.close()
+        return [json.loads(line) for line in received.splitlines() if line.strip()]
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors="replace")
+
+    def events(self, name: str) -> list[dict]:
+        out = []
+        for line in self.stderr().splitlines():
+            try:
+                record = json.loads(line)
+            except ValueError:
+                continue
+            if record.get("event") == name:
+                out.append(record)
+        return out
+
+    def stop(self, timeout: float = 30.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.proc.stdout.close()
+        self._stderr.close()
+        return self.proc.returncode
