@@ -305,8 +305,9 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
     """Add the emulator's ground truth (``true_x1, true_x2, true_force``) to a recording.
 
     Each row gets the truth of its own ``tick``. A tick the host never saw
-    (its SENSOR frame was lost), between two rows or after the last one
-    while still scored, gets a row of its own: the truth, and from
+    (its SENSOR frame was lost, or came in a burst too old to answer), between
+    two rows, before the first one since the run's start, or after the last
+    one while still scored, gets a row of its own: the truth, and from
     ``reference_of(tick) -> (t, x_d, v_d, phase, scored) or None`` what the
     run's reference says of that tick (without it: ``t`` interpolated, the
     neighbours' phase and ``scored``, NaN reference); everything the host
@@ -334,6 +335,13 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
             previous = None
             for row in reader:
                 tick = int(row[col["tick"]])
+                if previous is None and reference_of is not None:
+                    # ticks of the run before the first row (a burst at the start the loop did not answer)
+                    before = sorted((t for t in ticks if 0 < (tick - t) & 0xFFFFFFFF <= MAX_FILLED_GAP),
+                                    key=lambda t: (t - tick) & 0xFFFFFFFF)
+                    for early in before:
+                        if reference_of(early) is not None:
+                            _filler(writer, early, 0.0, row, row, col, by_tick, reference_of, len(header))
                 if previous is not None:
                     first = int(previous[col["tick"]])
                     gap = (tick - first) & 0xFFFFFFFF  # the drive's counter wraps

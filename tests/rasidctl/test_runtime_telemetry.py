@@ -143,3 +143,22 @@ def test_filled_ticks_take_the_runs_reference_and_scored_ticks_after_the_last_ro
     scores, source, ticks = score(data)
     # every scored truth tick counts, as the summary counts them: max |x2 - x_d| is tick 16's 6 mm
     assert ticks == 7 and scores["max_tip_error_mm"] == pytest.approx(6.0) and source == "true tip"
+
+
+def test_ticks_of_the_run_before_the_first_row_get_truth_only_rows_too(tmp_path):
+    # a burst at the start: the loop answered only the newest of the first frames (8 and 9 skipped);
+    # ticks before the run's start (7) are not the run's
+    path = tmp_path / "run.csv"
+    recorder = Recorder(path)
+    for k in (10, 11):
+        recorder.put(row(k))
+    recorder.close()
+    truth = {"tick": list(range(7, 12)), "x1": [0.0] * 5, "x2": [0.001 * k for k in range(5)], "force": [0.0] * 5}
+
+    def reference_of(tick):  # the run started at tick 8
+        return ((tick - 8) / 1000, 0.0, 0.0, 0, 0) if tick >= 8 else None
+
+    assert join_truth(path, truth, reference_of) is None
+    data = read_csv(path)
+    assert list(data["tick"]) == [8, 9, 10, 11]
+    assert np.isnan(data["cmd_tick"][0]) and np.isnan(data["cmd_tick"][1]) and data["cmd_tick"][2] == 16
