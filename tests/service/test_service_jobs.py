@@ -167,14 +167,16 @@ def test_sigterm_mid_job_stops_the_job_and_the_service_exits_0(service):
     assert not os.path.exists(s.socket)
 
 
-def test_clients_without_a_service_exit_14_with_one_line(tmp_path):
+def test_clients_without_a_service_exit_14_with_one_line(tmp_path, capsys):
+    from rasidctl.cli import main
+
     for command in (["status"], ["history"], ["stop"], ["estop"], ["clear-fault"], ["watch", "--for", "1"],
                     ["run", "--cycles", "1"]):
-        done = subprocess.run(RASIDCTL + command + ["--socket", str(tmp_path / "none.sock")],
-                              capture_output=True, text=True, timeout=60)
-        assert done.returncode == 14, (command, done.stderr)
-        lines = done.stderr.strip().splitlines()
-        assert len(lines) == 1 and "no service on" in lines[0] and "Traceback" not in done.stderr
+        code = main(command + ["--socket", str(tmp_path / "none.sock")])
+        err = capsys.readouterr().err
+        assert code == 14, (command, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "no service on" in lines[0] and "Traceback" not in err
 
 
 def test_run_with_socket_refuses_the_standalone_only_flags(service):
