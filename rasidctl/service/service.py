@@ -69,6 +69,9 @@ RECONNECT_PERIOD = 1.0
 SUPERVISE_PERIOD = 0.1
 #: An idle lockstep emulator is nudged (one DISABLE) this often while its state is unknown [s].
 NUDGE_PERIOD = 0.5
+#: Ticks of DISABLED without a fault that ``clear_fault`` waits for (longer than
+#: the frames in flight: the link's latency is 2 ticks).
+SETTLED_TICKS = 5
 #: The file, in ``--record-dir``, that keeps a latched fault across restarts.
 LATCH_FILE = "latched-fault"
 
@@ -512,7 +515,8 @@ class MotionService:
         latches, estops = self.latches, self.estops
         drive = self.drive
         cleared_drive = None
-        if drive.connected and drive.state == DriveState.FAULT:
+        if drive.connected:
+            # always: the state known here may be older than an estop still on its way
             cleared_drive = await self._clear_drive_fault(estops)
         if self.latches != latches or self.estops != estops:
             raise rpc.RpcError(rpc.REFUSED, f"refused: a new fault latched while clearing ({self.latched})")
@@ -528,13 +532,18 @@ class MotionService:
         self.notifier.status(self._status_line())
         return {"cleared": was, "drive_state": drive.describe()["state"]}
 
-    async def _clear_drive_fault(self, estops: int, timeout: float = 1.0) -> bool:
-        """CLEAR_FAULT until a SENSOR frame says the drive left FAULT (``True``), or
-        ``timeout``, or an estop; the drive stays disabled either way."""
+    async def _clear_drive_fault(self, estops: int, timeout: float = 3.0) -> bool:
+        """CLEAR_FAULT until the drive's SENSOR frames say DISABLED with no fault for
+        :data:`SETTLED_TICKS` ticks after the first answer (``True``), or ``timeout``
+        (an ESTOP's stop may still be running: up to ``stop_hold_max``), or an estop.
+        Frames already on their way when CLEAR_FAULT (or an ESTOP just before) went
+        out show the old state: only a run of ticks after it counts. The drive stays
+        disabled either way."""
         drive, loop = self.drive, asyncio.get_running_loop()
         frames = FrameQueue()
         drive.link.route(frames.on_frame, frames.on_lost)
         deadline = loop.time() + timeout
+        since = None  # the first tick of the current run of clean frames
         try:
             drive.link.send(ClearFault(session=drive.ack.session))
             while loop.time() < deadline and self.estops == estops:
@@ -542,12 +551,17 @@ class MotionService:
                     message = await frames.next(max(deadline - loop.time(), 0.0))
                 except (asyncio.TimeoutError, RuntimeStop):
                     return False
-                if type(message) is Sensor:
-                    drive.state, drive.fault_flags = message.state, message.fault_flags
-                    if message.state != DriveState.FAULT:
+                if type(message) is not Sensor:
+                    continue
+                drive.state, drive.fault_flags = message.state, message.fault_flags
+                if message.state == DriveState.DISABLED and not message.fault_flags:
+                    since = message.tick if since is None else since
+                    if (message.tick - since) & 0xFFFFFFFF >= SETTLED_TICKS:
                         return True
-                    if self.estops == estops:
-                        drive.link.send(ClearFault(session=drive.ack.session))  # a lockstep drive ticks on answers
+                else:
+                    since = None
+                if self.estops == estops:  # again; and an answer a lockstep drive ticks on
+                    drive.link.send(ClearFault(session=drive.ack.session))
             return False
         finally:
             if drive.link is not None and drive.link.is_open:

@@ -216,3 +216,13 @@ def test_the_history_forgets_finished_jobs_first_and_keeps_the_waiting_ones(tmp_
     service._forget_old_jobs()
     assert len(service.jobs) == MAX_HISTORY and 1 in service.jobs and 2 not in service.jobs
     assert load_config() is not None
+
+
+def test_clear_fault_after_an_idle_estop_clears_the_drives_estop_and_a_job_then_runs(service):
+    s = service()
+    s.call("estop")  # the idle drive latches ESTOP (its state is then unknown to the service until it ticks)
+    cleared = s.call("clear_fault")
+    assert cleared["cleared"] == "estop request" and cleared["drive_state"] == "DISABLED"
+    job = s.call("queue", cycles=1)["job"]
+    record = s.wait_job(job)
+    assert record["state"] == "done", record
