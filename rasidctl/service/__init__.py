@@ -7,6 +7,8 @@
 * :mod:`~rasidctl.service.server` — the Unix socket, JSON-RPC 2.0 per line;
 * :mod:`~rasidctl.service.rpc` — the wire format and its bounds;
 * :mod:`~rasidctl.service.telemetry` — decimated live rows and events, drop and count;
+* :mod:`~rasidctl.service.latch` — the fault latch, kept across restarts;
+* :mod:`~rasidctl.service.notify` — a job's notifications inside the service;
 * :mod:`~rasidctl.service.client` — the blocking client of the CLI.
 
 The API is ``docs/api.md``.

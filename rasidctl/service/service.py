@@ -56,6 +56,8 @@ from rasidctl.safe_files import claim_run_files, write_and_close
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, build_job, check_job, lower_priority
+from rasidctl.service.latch import LATCH_FILE, FaultLatch
+from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
 from rasidctl.sim.metrics import tip_scores
 
@@ -72,37 +74,6 @@ NUDGE_PERIOD = 0.5
 #: Ticks of DISABLED without a fault that ``clear_fault`` waits for (longer than
 #: the frames in flight: the link's latency is 2 ticks).
 SETTLED_TICKS = 5
-#: The file, in ``--record-dir``, that keeps a latched fault across restarts.
-LATCH_FILE = "latched-fault"
-
-
-class JobNotifier:
-    """A job's notifications inside the service: its status as ``STATUS=``, nothing else.
-
-    A job's READY=1 and STOPPING=1 would tell systemd the *service* is ready
-    or stopping; the service sends those itself, and its own watchdog (from a
-    timer of the event loop, in a job too).
-    """
-
-    def __init__(self, notifier: Notifier, job_id: int) -> None:
-        self.notifier, self.prefix = notifier, f"job {job_id}: "
-
-    def status(self, text: str) -> None:
-        self.notifier.status(self.prefix + text)
-
-    def ready(self, status: str | None = None) -> None:
-        if status:
-            self.status(status)
-
-    def stopping(self, status: str | None = None) -> None:
-        if status:
-            self.status(status)
-
-    def watchdog(self) -> None:
-        pass
-
-    def barrier(self, timeout: float = 1.0) -> bool:
-        return True
 
 
 def _read_base(path: str | None) -> ConfigBase:
@@ -123,15 +94,13 @@ class MotionService:
         self.config = load_config(self.base.source, document=self.base.document)
         self.drive = DriveConnection(device, emulator)
         self.record_dir = Path(record_dir) if record_dir else None
-        self.latch_path = self.record_dir / LATCH_FILE if self.record_dir else None
+        self.latch = FaultLatch(self.record_dir / LATCH_FILE if self.record_dir else None)
         self.notifier = notifier if notifier is not None else Notifier()
         self.log = get_logger()
         self.jobs: collections.OrderedDict[int, Job] = collections.OrderedDict()
         self.queue: collections.deque[Job] = collections.deque()
         self.current: Job | None = None
         self.daemon: Daemon | None = None
-        self.latched: str | None = None
-        self.latches = 0  # how many latches so far (a clear_fault clears only the one it saw)
         self.estops = 0
         self.checking = 0  # submissions being checked in the worker
         self.next_id = 1
@@ -143,7 +112,6 @@ class MotionService:
         self._next_connect = 0.0
         self._next_nudge = 0.0
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
-        self._restore_latch()
 
     # ----------------------------------------------------------- lifecycle
 
@@ -160,7 +128,7 @@ class MotionService:
         await self._try_connect()
         self.notifier.ready(self._status_line())
         self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"],
-                      latched_fault=self.latched)
+                      latched_fault=self.latch.reason)
         try:
             while not self.stopping:
                 job = self._next_job()
@@ -208,12 +176,12 @@ class MotionService:
         """Idle: the drive's state, and reconnection while it is away."""
         drive = self.drive
         if drive.connected:
-            if drive.state == DriveState.FAULT and self.latched is None:
+            if drive.state == DriveState.FAULT and self.latch.reason is None:
                 self._latch(f"drive fault: {drive.describe()['fault_flags']}")
             elif drive.state == DriveState.ENABLED and self.current is None:
                 # enabled with no job (a DISABLE that never got through): disable it, and a person looks
                 drive.link.send(Disable())
-                if self.latched is None:
+                if self.latch.reason is None:
                     self._latch("the drive was ENABLED between jobs (DISABLE sent)")
             elif drive.state is None and drive.lockstep and time.monotonic() >= self._next_nudge:
                 # an idle lockstep drive ticks only on an answer: one DISABLE (idempotent) shows its state
@@ -265,7 +233,7 @@ class MotionService:
 
     def _next_job(self) -> Job | None:
         drive = self.drive
-        if (self.current is not None or not self.queue or self.latched is not None or not drive.connected
+        if (self.current is not None or not self.queue or self.latch.reason is not None or not drive.connected
                 or drive.state != DriveState.DISABLED):
             return None  # (a drive fault latches at the next supervision, never cleared by a start)
         return self.queue.popleft()
@@ -377,30 +345,12 @@ class MotionService:
 
     # --------------------------------------------------------------- latch
 
-    def _restore_latch(self) -> None:
-        if self.latch_path is None:
-            return
-        try:
-            text = self.latch_path.read_text(encoding="utf-8", errors="replace")[:500].strip()
-        except FileNotFoundError:
-            return
-        except OSError as exc:
-            text = f"the latch file cannot be read ({exc.strerror or exc})"
-        self.latched = f"{text or 'a fault'} (latched before a restart)"
-        self.latches += 1
-
     def _latch(self, reason: str) -> None:
-        self.latched = reason
-        self.latches += 1
+        problem = self.latch.set(reason)
         self.log.error("fault latched", detail=reason)
         self.hub.event("fault", {"latched": reason})
-        if self.latch_path is not None:
-            tmp = self.latch_path.with_suffix(".tmp")
-            try:
-                tmp.write_text(reason + "\n", encoding="utf-8")
-                os.replace(tmp, self.latch_path)
-            except OSError as exc:
-                self.log.warning("latch not kept on disk", path=str(self.latch_path), detail=exc.strerror or str(exc))
+        if problem is not None:
+            self.log.warning("latch not kept on disk", path=str(self.latch.path), detail=problem)
         for job in list(self.queue):
             self._cancel(job, f"cancelled: {reason}")
 
@@ -413,8 +363,8 @@ class MotionService:
     def _status_line(self) -> str:
         if self.current is not None:
             return f"job {self.current.id} running"
-        if self.latched:
-            return f"fault latched: {self.latched} (clear_fault to go on)"
+        if self.latch.reason:
+            return f"fault latched: {self.latch.reason} (clear_fault to go on)"
         if not self.drive.connected:
             return f"waiting for the drive: {self.drive.lost}"
         return f"idle, drive {self.drive.describe()['name']} connected, disabled"
@@ -424,8 +374,8 @@ class MotionService:
     def _refusal(self, now: bool) -> rpc.RpcError | None:
         if self.stopping:
             return rpc.RpcError(rpc.REFUSED, "refused: the service is stopping")
-        if self.latched is not None:
-            return rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latched}); clear_fault first")
+        if self.latch.reason is not None:
+            return rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latch.reason}); clear_fault first")
         if now and (self.current is not None or self.queue):
             busy = self.current.id if self.current is not None else self.queue[0].id
             return rpc.RpcError(rpc.REFUSED, f"refused: job {busy} is running or waiting; use queue to wait")
@@ -441,7 +391,7 @@ class MotionService:
         if refusal is not None:
             raise refusal
         self.checking += 1
-        latches = self.latches
+        latches = self.latch.count
         try:
             checked = await self._in_worker(check_job, params, self.base, self.drive.configured_device is None)
         finally:
@@ -450,7 +400,7 @@ class MotionService:
             raise rpc.RpcError(checked[1], checked[2], checked[3])
         _, request, controller, trajectory_name, duration, gains = checked
         refusal = self._refusal(now)  # what changed while the worker checked
-        if refusal is None and self.latches != latches:
+        if refusal is None and self.latch.count != latches:
             refusal = rpc.RpcError(rpc.FAULT_LATCHED, "refused: a fault latched while the job was checked")
         if refusal is not None:
             raise refusal
@@ -512,20 +462,15 @@ class MotionService:
         """Clear the latch and the drive's latched fault (refused while a job runs)."""
         if self.current is not None:
             raise rpc.RpcError(rpc.REFUSED, f"refused: job {self.current.id} is running")
-        latches, estops = self.latches, self.estops
+        latches, estops = self.latch.count, self.estops
         drive = self.drive
         cleared_drive = None
         if drive.connected:
             # always: the state known here may be older than an estop still on its way
             cleared_drive = await self._clear_drive_fault(estops)
-        if self.latches != latches or self.estops != estops:
-            raise rpc.RpcError(rpc.REFUSED, f"refused: a new fault latched while clearing ({self.latched})")
-        was, self.latched = self.latched, None
-        if self.latch_path is not None:
-            try:
-                self.latch_path.unlink()
-            except FileNotFoundError:
-                pass
+        if self.latch.count != latches or self.estops != estops:
+            raise rpc.RpcError(rpc.REFUSED, f"refused: a new fault latched while clearing ({self.latch.reason})")
+        was = self.latch.clear()
         self.log.info("fault cleared", was=was, drive_cleared=cleared_drive)
         self.hub.event("fault", {"latched": None, "cleared": was})
         self.wakeup.set()
@@ -594,9 +539,9 @@ class MotionService:
             "version": __version__,
             "pid": os.getpid(),
             "uptime_s": round(time.monotonic() - self.started, 3),
-            "state": ("running" if current is not None else "fault" if self.latched
+            "state": ("running" if current is not None else "fault" if self.latch.reason
                       else "disconnected" if not self.drive.connected else "idle"),
-            "latched_fault": self.latched,
+            "latched_fault": self.latch.reason,
             "job": current.describe() if current is not None else None,
             "phase": control.phase.value if control is not None else None,
             "queue": [job.id for job in self.queue],

@@ -109,3 +109,14 @@ class Service:
         self.proc.stdout.close()
         self._stderr.close()
         return self.proc.returncode
+
+
+def until(predicate, timeout: float = 30.0):
+    """``predicate()``'s first true value, polled every 20 ms; an AssertionError after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError("timed out")

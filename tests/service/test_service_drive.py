@@ -11,7 +11,7 @@ import pytest
 
 from rasidctl.service.client import ServiceRefused
 from rasidctl.service.rpc import NO_DRIVE
-from service_host import RASIDCTL, Service
+from service_host import RASIDCTL, Service, until
 
 
 def _drive(link, tmp_path, name):
@@ -19,16 +19,6 @@ def _drive(link, tmp_path, name):
     return subprocess.Popen([sys.executable, "-m", "sim_device", "--clock", "realtime", "--pty-link", str(link)],
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=(tmp_path / f"{name}.stderr").open("wb"))
-
-
-def _until(predicate, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("timed out")
 
 
 def test_the_service_waits_for_the_drive_reconnects_when_it_comes_back_and_never_moves_by_itself(tmp_path):
@@ -41,21 +31,21 @@ def test_the_service_waits_for_the_drive_reconnects_when_it_comes_back_and_never
         service = Service.__new__(Service)  # attach the helpers to this service
         service.socket, service.stderr_path = str(tmp_path / "s.sock"), tmp_path / "serve.stderr"
         # no drive yet: up, serving, waiting
-        status = _until(lambda: _status(service))
+        status = until(lambda: _status(service))
         assert status["state"] == "disconnected" and not status["drive"]["connected"]
         with pytest.raises(ServiceRefused) as refused:
             service.call("run", cycles=1)
         assert refused.value.rpc_code == NO_DRIVE
         drives.append(_drive(link, tmp_path, "drive1"))
-        _until(lambda: (_status(service) or {}).get("state") == "idle")
+        until(lambda: (_status(service) or {}).get("state") == "idle")
         job = service.call("queue", cycles=1)["job"]
         assert service.wait_job(job)["state"] == "done"
         # the drive goes away between jobs, and comes back
         drives[0].terminate()
         drives[0].wait(10)
-        _until(lambda: (_status(service) or {}).get("state") == "disconnected")
+        until(lambda: (_status(service) or {}).get("state") == "disconnected")
         drives.append(_drive(link, tmp_path, "drive2"))
-        status = _until(lambda: (s := _status(service)) and s["state"] == "idle" and s)
+        status = until(lambda: (s := _status(service)) and s["state"] == "idle" and s)
         assert status["drive"]["connects"] == 2
         time.sleep(0.5)
         assert service.events("enabled") and len(service.events("enabled")) == 1  # only the job enabled it

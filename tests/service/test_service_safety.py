@@ -9,24 +9,14 @@ import threading
 import time
 
 import pytest
+from service_host import until
 
-from rasidctl.config import load_config
 from rasidctl.service.client import ServiceRefused
 from rasidctl.service.jobs import Job
 from rasidctl.service.rpc import FAULT_LATCHED, INVALID_REQUEST, REFUSED
 from rasidctl.service.service import MAX_HISTORY, MAX_QUEUED, MotionService
 
 REALTIME = ["--clock", "realtime"]
-
-
-def _until(predicate, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError("timed out")
 
 
 def test_an_estop_while_a_job_is_being_built_ends_it_with_21_before_anything_moves(service):
@@ -57,7 +47,7 @@ def test_an_estop_in_the_settle_phase_ends_the_job_with_21_and_latches(service, 
 def test_a_drive_fault_is_latched_and_never_cleared_by_a_jobs_start(service):
     # the drive latches OVERCURRENT by itself, 0.3 s after it starts ticking, while idle
     s = service(REALTIME + ["--sim-fault", "fault:at=0.3,code=OVERCURRENT"])
-    _until(lambda: s.call("status")["state"] == "fault")
+    until(lambda: s.call("status")["state"] == "fault")
     with pytest.raises(ServiceRefused) as refused:
         s.call("queue", cycles=1)
     assert refused.value.rpc_code == FAULT_LATCHED and "OVERCURRENT" in str(refused.value)
@@ -79,7 +69,7 @@ def test_checking_a_long_job_never_blocks_the_event_loop(service):
 
     worker = threading.Thread(target=submit)
     worker.start()
-    seen_checking = _until(lambda: s.call("status")["checking"] == 1 or "job" in answer)
+    seen_checking = until(lambda: s.call("status")["checking"] == 1 or "job" in answer)
     # status (and so estop) is answered while the worker plans the 60 cycles
     assert seen_checking is True and "job" not in answer
     worker.join(120)
@@ -215,7 +205,6 @@ def test_the_history_forgets_finished_jobs_first_and_keeps_the_waiting_ones(tmp_
         service.jobs[job_id] = Job(job_id, {}, "vsc", "55mm", 1.0, (0.0, 0.0), state="done")
     service._forget_old_jobs()
     assert len(service.jobs) == MAX_HISTORY and 1 in service.jobs and 2 not in service.jobs
-    assert load_config() is not None
 
 
 def test_clear_fault_after_an_idle_estop_clears_the_drives_estop_and_a_job_then_runs(service):
