@@ -111,14 +111,20 @@ class Host:
             out.append(m)
         return out
 
-    def handshake(self) -> HelloAck:
+    def handshake(self, retry: float = 0.1) -> HelloAck:
+        """HELLO every ``retry`` seconds (the protocol's 100 ms) until HELLO_ACK.
+
+        A test that compares two faulted runs byte for byte passes a long
+        ``retry``: a HELLO repeated because a loaded machine answered late
+        arrives after the session opened, and shifts every later host byte
+        under the seeded ``dir=rx`` corruption."""
         hello = make_hello(self.session)
         t_end = time.monotonic() + self.timeout
         while self.ack is None:
             if time.monotonic() > t_end:
                 raise AssertionError("no HELLO_ACK")
             self.send(hello)
-            t_retry = time.monotonic() + 0.1
+            t_retry = time.monotonic() + retry
             while self.ack is None and time.monotonic() < t_retry:
                 self._pump()
         return self.ack

@@ -75,7 +75,7 @@ def _run(sim, host, tmp_path, fault, ticks=1500, seed=4):
     truth = tmp_path / f"t{len(list(tmp_path.glob('t*.csv')))}.csv"
     s = sim(["--fault", fault, "--seed", str(seed), "--truth", str(truth)], config=lockstep(**TIMEOUT))
     h = host(s.pty)
-    h.handshake()
+    h.handshake(retry=5.0)  # one HELLO: a repeated one would shift the corrupted bytes (emulator_host.py)
     seen = h.run(ticks, setpoint=lambda i, _s: 0 if i < 100 else 200)
     h.close()
     assert s.wait() == 0
