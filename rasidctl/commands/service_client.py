@@ -210,23 +210,24 @@ def _watch(args) -> int:
         sys.stderr.write(f"rasidctl watch: error: --hz must be one of {', '.join(map(str, RATES))}\n")
         return ExitCode.USAGE
     tty = sys.stdout.isatty()
-    with Client(args.socket, timeout=WATCH_PERIOD) as client:
-        client.sock.settimeout(5.0)
-        status = client.call("status")
-        client.call("subscribe", telemetry_hz=args.hz, events=True)
-        client.sock.settimeout(WATCH_PERIOD)
-        view = WatchView(status)
-        start = time.monotonic()
-        next_draw = 0.0
-        try:
-            while args.duration is None or time.monotonic() - start < args.duration:
+    leave: list = []  # Ctrl-C: leave at the next redraw (the socket's timeout bounds the wait)
+    previous = signal.signal(signal.SIGINT, lambda *_: leave.append(True))
+    try:
+        with Client(args.socket, timeout=5.0) as client:
+            status = client.call("status")
+            client.call("subscribe", telemetry_hz=args.hz, events=True)
+            client.sock.settimeout(WATCH_PERIOD)
+            view = WatchView(status)
+            start = time.monotonic()
+            next_draw = 0.0
+            while not leave and (args.duration is None or time.monotonic() - start < args.duration):
                 try:
                     view.take(client.notification())
                 except ServiceUnavailable as exc:
                     if "no answer" not in str(exc):
                         raise
                 now = time.monotonic()
-                if now >= next_draw:
+                if now >= next_draw and not leave:
                     next_draw = now + WATCH_PERIOD
                     text = view.render()
                     if tty:
@@ -234,8 +235,8 @@ def _watch(args) -> int:
                     else:
                         sys.stdout.write(text.replace("\n", " | ") + "\n")
                     sys.stdout.flush()
-        except KeyboardInterrupt:
-            pass
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return ExitCode.OK
 
 

@@ -127,6 +127,7 @@ class MotionService:
         self._ping(loop)
         await self._try_connect()
         self.notifier.ready(self._status_line())
+        self._worker().submit(lower_priority)  # the worker starts (imports) now, not at the first job
         self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"],
                       latched_fault=self.latch.reason)
         try:
@@ -266,6 +267,9 @@ class MotionService:
                     # the emulated drive set up for this law's gains, as a standalone run does
                     await self._try_connect(config)
                     await self._await_disabled()
+                if not self.drive.connected:
+                    raise RuntimeStop("emulator", ExitCode.EMULATOR,
+                                      f"the drive is not connected ({self.drive.lost}); nothing moved")
                 recorder, json_fd, json_path = self._recording(job, config, law)
                 options = RunOptions(config=config, law=law, trajectory_name=trajectory_name, recorder=recorder,
                                      motion=motion, notifier=JobNotifier(self.notifier, job.id),
@@ -274,6 +278,9 @@ class MotionService:
                 daemon = self.daemon = Daemon(options)
                 result = await daemon.run()
                 code, summary = result.code, summary_defaults(result.summary)
+        except RuntimeStop as stop:  # the job could not start; nothing was enabled
+            code = stop.code
+            summary = summary_defaults({"exit_reason": f"{stop.cause}: {stop.detail}", "exit_code": code})
         except Exception as exc:  # noqa: BLE001 - a bug: the job fails, the drive is disabled, the service stays
             code = ExitCode.INTERNAL
             summary = summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}",

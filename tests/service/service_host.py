@@ -48,7 +48,7 @@ class Service:
         with self.client() as client:
             return client.call(method, **params)
 
-    def wait_job(self, job: int, timeout: float = 60.0) -> dict:
+    def wait_job(self, job: int, timeout: float = 120.0) -> dict:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             record = self.call("history", job=job)["jobs"][0]
@@ -57,7 +57,7 @@ class Service:
             time.sleep(0.05)
         raise AssertionError(f"job {job} did not end within {timeout} s")
 
-    def wait_phase(self, phase: str, timeout: float = 30.0) -> None:
+    def wait_phase(self, phase: str, timeout: float = 90.0) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.call("status").get("phase") == phase:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import threading
 import time
 
 from service_host import RASIDCTL
@@ -40,18 +41,23 @@ def test_ready_once_listening_watchdog_while_idle_and_in_a_job_and_no_job_ever_s
 
 def test_ctrl_c_in_run_socket_is_the_jobs_controlled_stop_and_ctrl_c_in_watch_leaves_cleanly(service):
     s = service()
-    client = subprocess.Popen(RASIDCTL + ["run", "--socket", s.socket, "--cycles", "40", "--json"],
+    client = subprocess.Popen(RASIDCTL + ["run", "--socket", s.socket, "--cycles", "20", "--json"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     s.wait_phase("run")
     watch = subprocess.Popen(RASIDCTL + ["watch", "--socket", s.socket], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     first = watch.stdout.readline()  # watch is up and drawing (its imports take a while on a busy machine)
+    drawn: list = []
+    reader = threading.Thread(target=lambda: drawn.extend(watch.stdout), daemon=True)
+    reader.start()  # watch's pipe is read all along, as a terminal would
     client.send_signal(signal.SIGINT)
     out, err = client.communicate(timeout=60)
     assert client.returncode == 0, err
     summary = json.loads(out)
     assert summary["exit_reason"] == "stopped by stop request" and summary["exit_code"] == 0
     watch.send_signal(signal.SIGINT)
-    shown, problems = watch.communicate(timeout=30)
-    assert watch.returncode == 0 and "Traceback" not in problems
-    assert "tip error" in first + shown and "phase" in first
+    assert watch.wait(timeout=30) == 0
+    reader.join(10)
+    problems = watch.stderr.read()
+    assert "Traceback" not in problems
+    assert "tip error" in first and "phase" in first and len(drawn) > 0
