@@ -11,8 +11,8 @@ relative to the start. The absolute check (from where the base is) runs when
 the job starts, as in ``run``. A request that fails any check is refused
 with a JSON-RPC error naming the cause; nothing is queued.
 
-Checking and building a job plans the whole move (0.1 s per cycle of the
-55 mm move, more for a long one), so both run in a worker process
+Checking and building a job plans the whole move (10 cycles of the 55 mm
+move: 0.5 to 0.7 s measured here), so both run in a worker process
 (:func:`check_job` at submission, :func:`build_job` at the start): the
 service's event loop, where the 1 kHz tick, ``estop`` and the watchdog run,
 never waits for them. Both functions take and return only plain data.
@@ -31,6 +31,7 @@ from rasidctl.method.laws import LAWS, build_law
 from rasidctl.method.trajectory import resolve
 from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.runtime.emulator import with_embedded_link_timeout
+from rasidctl.runtime.session import check_constants
 from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
 
 #: Longest trajectory text (a preset, ``<N>mm`` or a path) [characters].
@@ -67,7 +68,6 @@ class Job:
     controller: str
     trajectory_name: str
     duration: float
-    gains: tuple
     state: str = "queued"  # queued → running → done | failed | cancelled
     submitted: float = field(default_factory=time.time)
     started: float | None = None
@@ -89,7 +89,7 @@ class Job:
         return out
 
 
-def _build(params: dict, base: ConfigBase, embedded: bool):
+def _build(params: dict, base: ConfigBase, embedded: bool, ack=None):
     request = take(params, JOB_PARAMS)
     trajectory = request["trajectory"]
     if not trajectory or len(trajectory) > MAX_TRAJECTORY_TEXT:
@@ -114,6 +114,8 @@ def _build(params: dict, base: ConfigBase, embedded: bool):
         if plan.duration > MAX_JOB_DURATION:
             raise RpcError(INVALID_PARAMS, f"invalid params: the move takes {plan.duration:.1f} s, a job at most "
                                            f"{MAX_JOB_DURATION:g} s: queue it as several jobs")
+        if ack is not None:  # a device: its constants (PD gains, rates, limits) must be this job's
+            check_constants(ack, config)
         law = build_law(config, law_name, plan)
         motion = model_reference(config, law.commanded, law.reference)
         check_motion(config, motion)
@@ -122,14 +124,16 @@ def _build(params: dict, base: ConfigBase, embedded: bool):
     return request, config, law, plan, motion
 
 
-def check_job(params: dict, base: ConfigBase, embedded: bool) -> tuple:
-    """(In the worker process.) ``("ok", request, law, trajectory name, duration [s], (kp, kd))``
-    or ``("error", code, message, data)``."""
+def check_job(params: dict, base: ConfigBase, embedded: bool, ack=None) -> tuple:
+    """(In the worker process.) ``("ok", request, law, trajectory name, duration [s])``
+    or ``("error", code, message, data)``. With ``ack`` (a device's HELLO_ACK) the
+    job's configuration is checked against the drive's constants as the start
+    will check it (``data.exit_code`` 12)."""
     try:
-        request, config, law, plan, _ = _build(params, base, embedded)
+        request, _, law, plan, _ = _build(params, base, embedded, ack)
     except RpcError as exc:
         return ("error", exc.code, exc.message, exc.data)
-    return ("ok", request, law.name, plan.name, plan.duration, (config.pd.kp, config.pd.kd))
+    return ("ok", request, law.name, plan.name, plan.duration)
 
 
 def build_job(request: dict, base: ConfigBase, embedded: bool) -> tuple:

@@ -44,8 +44,9 @@ class RpcError(Exception):
         self.data = data
 
 
-def _finite(value: float) -> float:
-    raise ValueError(f"not a finite number: {value}")
+def _refuse_constant(name: str) -> float:
+    """JSON has no NaN or Infinity (Python's decoder would take them)."""
+    raise ValueError(f"not a finite number: {name}")
 
 
 def parse_request(line: bytes) -> tuple[Any, str, dict, bool]:
@@ -62,7 +63,7 @@ def parse_request(line: bytes) -> tuple[Any, str, dict, bool]:
     except UnicodeDecodeError as exc:
         raise RpcError(PARSE_ERROR, f"parse error: not UTF-8 (byte {exc.start})") from None
     try:
-        request = json.loads(text, parse_constant=_finite)
+        request = json.loads(text, parse_constant=_refuse_constant)
     except (ValueError, RecursionError) as exc:
         raise RpcError(PARSE_ERROR, f"parse error: {str(exc)[:120]}") from None
     if isinstance(request, list):

@@ -259,7 +259,7 @@ class MotionService:
                                             "exit_code": code})
             elif built[0] != "ok":
                 data = built[3] if isinstance(built[3], dict) else {}
-                code = data.get("exit_code", ExitCode.USAGE)
+                code = data.get("exit_code", ExitCode.INTERNAL if built[1] == rpc.INTERNAL_ERROR else ExitCode.USAGE)
                 summary = summary_defaults({"exit_reason": f"refused at the start: {built[2]}", "exit_code": code})
             else:
                 _, config, law, motion, trajectory_name = built
@@ -400,25 +400,20 @@ class MotionService:
         self.checking += 1
         latches = self.latch.count
         try:
-            checked = await self._in_worker(check_job, params, self.base, self.drive.configured_device is None)
+            device_ack = self.drive.ack if self.drive.configured_device is not None else None
+            checked = await self._in_worker(check_job, params, self.base, self.drive.configured_device is None,
+                                            device_ack)
         finally:
             self.checking -= 1
         if checked[0] != "ok":
             raise rpc.RpcError(checked[1], checked[2], checked[3])
-        _, request, controller, trajectory_name, duration, gains = checked
+        _, request, controller, trajectory_name, duration = checked
         refusal = self._refusal(now)  # what changed while the worker checked
         if refusal is None and self.latch.count != latches:
             refusal = rpc.RpcError(rpc.FAULT_LATCHED, "refused: a fault latched while the job was checked")
         if refusal is not None:
             raise refusal
-        ack = self.drive.ack
-        if self.drive.configured_device is not None and ack is not None and (
-                abs(ack.kp_n_per_m - gains[0]) > 1e-6 * max(1.0, gains[0])
-                or abs(ack.kd_ns_per_m - gains[1]) > 1e-6 * max(1.0, gains[1])):
-            raise rpc.RpcError(rpc.INVALID_PARAMS, f"invalid params: the {controller} law needs the drive's PD at "
-                               f"kp {gains[0]:g} N/m, kd {gains[1]:g} N s/m; the drive runs kp "
-                               f"{ack.kp_n_per_m:g}, kd {ack.kd_ns_per_m:g}", {"exit_code": int(ExitCode.INCOMPATIBLE)})
-        job = Job(self.next_id, request, controller, trajectory_name, duration, gains)
+        job = Job(self.next_id, request, controller, trajectory_name, duration)
         self.next_id += 1
         self.jobs[job.id] = job
         self._forget_old_jobs()

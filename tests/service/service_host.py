@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -120,3 +121,18 @@ def until(predicate, timeout: float = 30.0):
             return value
         time.sleep(0.02)
     raise AssertionError("timed out")
+
+
+@contextlib.contextmanager
+def held_connections(path: str, count: int):
+    """``count`` connections opened to the service's socket and kept silent; closed after."""
+    held = []
+    try:
+        for _ in range(count):
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            sock.connect(path)
+            held.append(sock)
+        yield held
+    finally:
+        for sock in held:
+            sock.close()

@@ -7,6 +7,7 @@ import socket
 import time
 
 import pytest
+from service_host import held_connections
 
 from rasidctl.service import rpc
 from rasidctl.service.server import MAX_CLIENTS, OVERFLOW_READ_TIMEOUT
@@ -59,12 +60,7 @@ def test_an_oversized_line_is_refused_and_its_connection_closed(service):
 
 def test_connections_beyond_the_bound_are_refused_and_a_job_still_runs(service):
     s = service()
-    held = []
-    try:
-        for _ in range(300):
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            sock.connect(s.socket)
-            held.append(sock)
+    with held_connections(s.socket, 300) as held:
         time.sleep(OVERFLOW_READ_TIMEOUT + 1.0)  # the first 64 beyond the bound may still send estop / status
         refused = 0
         for sock in held:
@@ -76,10 +72,7 @@ def test_connections_beyond_the_bound_are_refused_and_a_job_still_runs(service):
             if data and json.loads(data.splitlines()[0])["error"]["code"] == rpc.REFUSED:
                 refused += 1
         assert refused == 300 - MAX_CLIENTS
-        # the bound holds with 300 sockets open, and the slots come back when they close
-    finally:
-        for sock in held:
-            sock.close()
+    # the bound held with 300 sockets open, and the slots come back when they close
     time.sleep(0.3)
     job = s.call("queue", cycles=1)["job"]
     assert s.wait_job(job)["state"] == "done"

@@ -40,6 +40,10 @@ def test_the_service_waits_for_the_drive_reconnects_when_it_comes_back_and_never
         until(lambda: (_status(service) or {}).get("state") == "idle")
         job = service.call("queue", cycles=1)["job"]
         assert service.wait_job(job)["state"] == "done"
+        # a job whose configuration the drive's constants do not match is refused up front (pd has its own gains)
+        with pytest.raises(ServiceRefused) as refused:
+            service.call("queue", cycles=1, controller="pd")
+        assert refused.value.code == 12 and "kp: drive announces" in str(refused.value)
         # the drive goes away between jobs, and comes back
         drives[0].terminate()
         drives[0].wait(10)

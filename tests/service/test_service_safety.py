@@ -9,7 +9,7 @@ import threading
 import time
 
 import pytest
-from service_host import until
+from service_host import held_connections, until
 
 from rasidctl.service.client import ServiceRefused
 from rasidctl.service.jobs import Job
@@ -93,21 +93,13 @@ def test_a_law_with_other_pd_gains_runs_on_the_emulator_set_up_for_them(service)
 
 def test_estop_and_status_are_answered_when_every_connection_is_taken(service):
     s = service()
-    held = []
-    try:
-        for _ in range(32):
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            sock.connect(s.socket)
-            held.append(sock)
+    with held_connections(s.socket, 32):
         time.sleep(0.3)
         assert s.call("status")["state"] == "idle"
         assert s.call("estop")["sent"] is True
         with pytest.raises(ServiceRefused) as refused:
             s.call("history")
         assert refused.value.rpc_code == REFUSED and "connections already" in str(refused.value)
-    finally:
-        for sock in held:
-            sock.close()
 
 
 def test_the_latch_survives_a_restart_until_clear_fault(service):
@@ -199,10 +191,10 @@ def test_more_api_refusals(service):
 
 def test_the_history_forgets_finished_jobs_first_and_keeps_the_waiting_ones(tmp_path):
     service = MotionService(None, str(tmp_path / "nodrive"), None, None)
-    waiting = Job(1, {}, "vsc", "55mm", 1.0, (0.0, 0.0))
+    waiting = Job(1, {}, "vsc", "55mm", 1.0)
     service.jobs[1] = waiting
     for job_id in range(2, MAX_HISTORY + 10):
-        service.jobs[job_id] = Job(job_id, {}, "vsc", "55mm", 1.0, (0.0, 0.0), state="done")
+        service.jobs[job_id] = Job(job_id, {}, "vsc", "55mm", 1.0, state="done")
     service._forget_old_jobs()
     assert len(service.jobs) == MAX_HISTORY and 1 in service.jobs and 2 not in service.jobs
 
