@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -58,13 +59,20 @@ class Service:
             time.sleep(0.05)
         raise AssertionError(f"job {job} did not end within {timeout} s")
 
-    def wait_phase(self, phase: str, timeout: float = 90.0) -> None:
+    def wait_phase(self, phase: str, job: int | None = None, timeout: float = 90.0) -> None:
+        """Until the running job (``job``, when given) is in ``phase``."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.call("status").get("phase") == phase:
+            status = self.call("status")
+            if status.get("phase") == phase and (job is None or (status["job"] or {}).get("job") == job):
                 return
             time.sleep(0.02)
-        raise AssertionError(f"phase {phase} not reached")
+        raise AssertionError(f"phase {phase} of job {job} not reached")
+
+    def in_background(self, method: str, **params) -> "Pending":
+        """``method`` called from a thread: a ``queue`` sent while a job moves may be answered
+        only when that job ends (the worker that checks it runs below the job)."""
+        return Pending(self, method, params)
 
     def raw(self, data: bytes, timeout: float = 5.0) -> list[dict]:
         """Send raw bytes on a new connection; every answer line until the service closes or goes quiet."""
@@ -110,6 +118,27 @@ class Service:
         self.proc.stdout.close()
         self._stderr.close()
         return self.proc.returncode
+
+
+class Pending:
+    """One call in a thread; ``result()`` is its answer or the exception it raised."""
+
+    def __init__(self, service: Service, method: str, params: dict, timeout: float = 120.0) -> None:
+        self.outcome = None
+        self._thread = threading.Thread(target=self._call, args=(service, method, params, timeout), daemon=True)
+        self._thread.start()
+
+    def _call(self, service: Service, method: str, params: dict, timeout: float) -> None:
+        try:
+            with service.client(timeout) as client:
+                self.outcome = client.call(method, **params)
+        except Exception as exc:  # noqa: BLE001 - handed to the test
+            self.outcome = exc
+
+    def result(self, timeout: float = 130.0):
+        self._thread.join(timeout)
+        assert not self._thread.is_alive(), "the call did not end"
+        return self.outcome
 
 
 def until(predicate, timeout: float = 30.0):

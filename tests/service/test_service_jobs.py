@@ -74,7 +74,7 @@ def test_one_job_moves_at_a_time_queued_jobs_wait_and_run_is_refused_while_busy(
 def test_stop_is_the_controlled_stop_with_exit_0_and_latches_nothing(service):
     s = service()
     job = s.call("queue", cycles=3)["job"]
-    s.wait_phase("run")
+    s.wait_phase("run", job=job)
     assert s.call("stop")["state"] == "stopping"
     record = s.wait_job(job)
     assert record["state"] == "done" and record["exit_code"] == 0
@@ -82,14 +82,19 @@ def test_stop_is_the_controlled_stop_with_exit_0_and_latches_nothing(service):
     assert s.call("status")["latched_fault"] is None
 
 
-def test_an_estop_latches_until_clear_fault_cancels_the_queue_and_nothing_starts_before(service):
+def test_an_estop_latches_until_clear_fault_ends_what_waits_and_nothing_starts_before(service):
     s = service()
     job = s.call("queue", cycles=3)["job"]
-    waiting = s.call("queue", cycles=1)["job"]
-    s.wait_phase("run")
+    behind = s.in_background("queue", cycles=1)
+    s.wait_phase("run", job=job)
     assert s.call("estop")["sent"] is True
-    assert s.wait_job(job)["state"] == "failed"
-    assert s.call("history", job=waiting)["jobs"][0]["state"] == "cancelled"
+    record = s.wait_job(job)
+    assert record["state"] == "failed" and record["exit_code"] == 21, record
+    waiting = behind.result()
+    if isinstance(waiting, ServiceRefused):  # its check ended after the latch: refused, never queued
+        assert waiting.rpc_code == FAULT_LATCHED, waiting
+    else:  # queued behind the job: the estop cancelled it
+        assert s.call("history", job=waiting["job"])["jobs"][0]["state"] == "cancelled"
     status = s.call("status")
     assert status["state"] == "fault" and "estop" in status["latched_fault"]
     with pytest.raises(ServiceRefused) as refused:
@@ -97,6 +102,7 @@ def test_an_estop_latches_until_clear_fault_cancels_the_queue_and_nothing_starts
     assert refused.value.rpc_code == FAULT_LATCHED
     time.sleep(0.5)
     assert s.call("status")["job"] is None  # still nothing running: a latch is never cleared by itself
+    assert [e["job"] for e in s.events("run end")] == [job]
     cleared = s.call("clear_fault")
     assert "estop" in cleared["cleared"] and cleared["drive_state"] == "DISABLED"
     again = s.call("queue", cycles=1)["job"]

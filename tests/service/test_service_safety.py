@@ -119,8 +119,8 @@ def test_the_latch_survives_a_restart_until_clear_fault(service):
 def test_a_restart_mid_job_replays_neither_the_job_nor_the_queue(service):
     s = service()
     running = s.call("queue", cycles=20)["job"]
-    s.call("queue", cycles=1)
-    s.wait_phase("run")
+    s.in_background("queue", cycles=1)  # queued, or still being checked, when the service stops
+    s.wait_phase("run", job=running)
     assert s.stop() == 0
     assert [e["job"] for e in s.events("run end")] == [running]
     again = service()
