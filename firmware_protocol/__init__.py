@@ -18,7 +18,7 @@ Typical use (host side)::
                                           position_counts=r)))
 """
 
-from .codes import (Direction, DriveState, FaultCode, FaultFlag, SensorFlag,
+from .codes import (Direction, DriveState, FaultCode, FaultFlag, PlanFlag, SensorFlag,
                     describe_code, fault_flag)
 from .constants import MAX_FRAME_SIZE, MAX_PAYLOAD, OVERHEAD, SYNC
 from .crc import CRC16_CHECK, crc16
@@ -26,9 +26,9 @@ from .errors import (DecodeError, EncodeError, HandshakeError, IncompatibleVersi
                      ProtocolError, UnknownMessageType)
 from .framing import (DecoderStats, Frame, FrameDecoder, FrameEncoder, decode_frame,
                       encode_frame)
-from .handshake import answer_hello, check_hello_ack, make_hello
-from .messages import (REGISTRY, Camera, ClearFault, Disable, Enable, Estop, Fault,
-                       Hello, HelloAck, Message, Sensor, Setpoint, Status,
+from .handshake import answer_hello, check_hello_ack, make_hello, plan_depth
+from .messages import (PLAN_BLOCK, PLAN_ENTRIES, REGISTRY, Camera, ClearFault, Disable, Enable,
+                       Estop, Fault, Hello, HelloAck, Message, Plan, Sensor, Setpoint, Status,
                        message_class)
 from .sequence import SeqEvent, SequenceCounter, SequenceTracker, tick_delta, wrap_delta
 from .validity import SensorLimits, hello_ack_problems, out_of_range
@@ -37,10 +37,10 @@ from .version import PROTOCOL_VERSION, ProtocolVersion, is_compatible, negotiate
 __all__ = [
     # messages
     "Message", "REGISTRY", "message_class",
-    "Hello", "Enable", "Disable", "ClearFault", "Setpoint", "Estop",
-    "HelloAck", "Sensor", "Camera", "Fault", "Status",
+    "Hello", "Enable", "Disable", "ClearFault", "Setpoint", "Estop", "Plan",
+    "HelloAck", "Sensor", "Camera", "Fault", "Status", "PLAN_ENTRIES", "PLAN_BLOCK",
     # codes
-    "Direction", "DriveState", "FaultCode", "FaultFlag", "SensorFlag",
+    "Direction", "DriveState", "FaultCode", "FaultFlag", "SensorFlag", "PlanFlag",
     "fault_flag", "describe_code",
     # framing
     "Frame", "FrameDecoder", "FrameEncoder", "DecoderStats",
@@ -51,7 +51,7 @@ __all__ = [
     "SequenceTracker", "SequenceCounter", "SeqEvent", "tick_delta", "wrap_delta",
     # versions and handshake
     "PROTOCOL_VERSION", "ProtocolVersion", "is_compatible", "negotiate",
-    "make_hello", "answer_hello", "check_hello_ack",
+    "make_hello", "answer_hello", "check_hello_ack", "plan_depth",
     # valid ranges of wire values
     "out_of_range", "hello_ack_problems", "SensorLimits",
     # errors

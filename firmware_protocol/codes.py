@@ -16,6 +16,7 @@ __all__ = [
     "FaultCode",
     "FaultFlag",
     "SensorFlag",
+    "PlanFlag",
     "fault_flag",
     "describe_code",
     "MEANING",
@@ -78,6 +79,13 @@ class SensorFlag(IntFlag):
     SETPOINT_VALID = 1 << 0
     SETPOINT_MISSED = 1 << 1
     FORCE_SATURATED = 1 << 2
+    ON_PLAN = 1 << 3  # 1.1
+
+
+class PlanFlag(IntFlag):
+    """How a PLAN frame is loaded (PLAN.flags, uint8; protocol 1.1)."""
+
+    REPLACE = 1 << 0
 
 
 MEANING: dict[type, dict[str, str]] = {
@@ -89,7 +97,8 @@ MEANING: dict[type, dict[str, str]] = {
     },
     FaultCode: {
         "NONE": "No fault (never sent in FAULT).",
-        "WATCHDOG": "No new valid SETPOINT for `watchdog_ticks` ticks while ENABLED.",
+        "WATCHDOG": "No new valid SETPOINT for `watchdog_ticks` ticks while ENABLED; "
+                    "in 1.1 with a plan: the plan ran dry, or no host frame for the host-silence limit.",
         "LIMIT": "Encoder outside [travel_min_counts, travel_max_counts].",
         "ESTOP": "ESTOP received from the host (or a hardware e-stop input).",
         "COMMS": "The drive judged the link unusable (drive-defined threshold).",
@@ -103,6 +112,11 @@ MEANING: dict[type, dict[str, str]] = {
         "SETPOINT_MISSED": "ENABLED and no new SETPOINT was accepted for this tick "
                            "(the previous one is held).",
         "FORCE_SATURATED": "The PD force was clamped at the force limit during this tick.",
+        "ON_PLAN": "(1.1) No SETPOINT for this tick: its PD target is the plan's entry (PLAN).",
+    },
+    PlanFlag: {
+        "REPLACE": "Drop every target at and after `first_tick` (plan entries and scheduled "
+                   "setpoints) before loading this frame's entries; with `count` 0 it truncates the plan.",
     },
 }
 """Enum class -> member name -> one-line meaning (used by the spec tables).

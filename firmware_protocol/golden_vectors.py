@@ -27,8 +27,8 @@ from .constants import HEADER_SIZE, MAX_PAYLOAD, SYNC
 from .crc import CRC16_CHECK, CRC16_INIT, CRC16_POLY
 from .framing import encode_frame
 from .messages import (REGISTRY, Camera, ClearFault, Disable, Enable, Estop, Fault,
-                       Hello, HelloAck, Message, Sensor, Setpoint, Status)
-from .codes import DriveState, FaultCode, FaultFlag, SensorFlag
+                       Hello, HelloAck, Message, Plan, Sensor, Setpoint, Status)
+from .codes import DriveState, FaultCode, FaultFlag, PlanFlag, SensorFlag
 from .version import PROTOCOL_VERSION
 
 __all__ = ["GoldenVector", "golden_path", "load_golden_vectors", "load_golden_file",
@@ -63,13 +63,19 @@ def load_golden_file(path: Path | None = None) -> dict[str, Any]:
 def load_golden_vectors(path: Path | None = None) -> list[GoldenVector]:
     """All stored vectors, frames as bytes."""
     doc = load_golden_file(path)
-    return [GoldenVector(v["case"], v["name"], v["seq"], v["fields"],
+    return [GoldenVector(v["case"], v["name"], v["seq"], _fields(v["fields"]),
                          bytes.fromhex(v["frame_hex"])) for v in doc["vectors"]]
 
 
+def _fields(fields: dict[str, Any]) -> dict[str, Any]:
+    """Stored fields as the message holds them (an array, a JSON list, is a tuple)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+
+
 def message_from_fields(name: str, fields: dict[str, Any]) -> Message:
-    """Build a message from its NAME and a field dict (as stored in the file)."""
-    return _BY_NAME[name](**fields)
+    """Build a message from its NAME and a field dict (as stored in the file;
+    an array is a JSON list)."""
+    return _BY_NAME[name](**_fields(fields))
 
 
 _ACK = HelloAck(
@@ -79,7 +85,7 @@ _ACK = HelloAck(
     accel_ng_per_lsb=122070, accel_range_mg=4000, watchdog_ticks=5,
     force_limit_mn=100_000, kp_n_per_m=250000.0, kd_ns_per_m=1500.0,
     travel_min_counts=-5000, travel_max_counts=65000,
-    camera_rate_mhz=30000, camera_delay_us=25000)
+    camera_rate_mhz=30000, camera_delay_us=25000, plan_blocks=32)
 
 
 def build_cases() -> list[tuple[str, int, Message]]:
@@ -97,7 +103,12 @@ def build_cases() -> list[tuple[str, int, Message]]:
         ("SETPOINT/scheduled", 6, Setpoint(for_tick=2000, position_counts=31415,
                                            force_ff_mn=-2718, apply_tick=2004)),
         ("ESTOP", 7, Estop()),
+        ("PLAN/full", 8, Plan.of_targets(2007, [31415 + 40 * j - j * j for j in range(28)])),
+        ("PLAN/short-negative", 9, Plan.of_targets(0xFFFFFFFE, [-5000, -5000 - 32767, -5000 + 32767])),
+        ("PLAN/truncate", 10, Plan.of_targets(2300, [], flags=PlanFlag.REPLACE)),
         ("HELLO_ACK/accepted", 0, _ACK),
+        ("HELLO_ACK/v1.0-no-plan", 2, HelloAck(**{**_ACK.to_dict(), "version_minor": 0,
+                                                 "plan_blocks": 0})),
         ("HELLO_ACK/refused", 1, HelloAck(**{**_ACK.to_dict(), "version_major": 2,
                                            "version_minor": 1, "accepted": 0,
                                            "device_name": "RASID-X8"})),
@@ -113,6 +124,10 @@ def build_cases() -> list[tuple[str, int, Message]]:
             fault_flags=FaultFlag.WATCHDOG | FaultFlag.ESTOP,
             sp_applied_tick=0xFFFFFFF0, sp_for_tick=0xFFFFFFEE, force_mn=0,
             force_mean_mn=-0x80000000)),
+        ("SENSOR/on-plan", 1003, Sensor(
+            tick=2010, encoder_counts=31800, accel_raw=2047, state=DriveState.ENABLED,
+            flags=SensorFlag.SETPOINT_VALID | SensorFlag.ON_PLAN, fault_flags=0,
+            sp_applied_tick=1990, sp_for_tick=1984, force_mn=4500, force_mean_mn=4410)),
         ("CAMERA/detected", 42, Camera(capture_tick=1200, tip_um=54987, quality=230,
                                        frame_index=36)),
         ("CAMERA/no-detection", 43, Camera(capture_tick=1233, tip_um=0, quality=0,
@@ -127,11 +142,13 @@ def build_cases() -> list[tuple[str, int, Message]]:
         ("STATUS", 1100, Status(tick=100000, rx_frames=99950, rx_bytes_invalid=17,
                                 rx_crc_errors=2, rx_unknown_types=1, rx_seq_gaps=3,
                                 late_setpoints=4, missed_setpoints=9, watchdog_trips=1,
-                                rejected_commands=2, faults_total=1)),
+                                rejected_commands=2, faults_total=1, plan_fill=287)),
     ]
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [int(v) for v in value]
     return int(value) if isinstance(value, int) else value
 
 

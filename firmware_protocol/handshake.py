@@ -17,10 +17,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 from .errors import HandshakeError, IncompatibleVersion
-from .messages import Hello, HelloAck
+from .messages import PLAN_BLOCK, Hello, HelloAck
 from .version import PROTOCOL_VERSION, ProtocolVersion, is_compatible, negotiate
 
-__all__ = ["make_hello", "answer_hello", "check_hello_ack"]
+__all__ = ["make_hello", "answer_hello", "check_hello_ack", "plan_depth"]
 
 
 def make_hello(session: int, version: tuple[int, int] = PROTOCOL_VERSION) -> Hello:
@@ -99,3 +99,12 @@ def check_hello_ack(ack: HelloAck, hello: Hello,
         raise IncompatibleVersion(ProtocolVersion(*version), ProtocolVersion(*remote),
                                   "host", "drive", "the drive refused the host's version")
     return agreed
+
+
+def plan_depth(ack: HelloAck, version: tuple[int, int] = PROTOCOL_VERSION) -> int:
+    """The plan depth [ticks] a session may use: ``plan_blocks × 16`` of the
+    drive's HELLO_ACK when both sides speak 1.1 or later (the lower minor is
+    used, §8), else 0 (no PLAN; a 1.0 drive's reserved byte is not read)."""
+    if min(ack.version_minor, version[1]) < 1 or ack.version_major != version[0]:
+        return 0
+    return ack.plan_blocks * PLAN_BLOCK

@@ -12,8 +12,10 @@ layout anywhere.
 
 Format codes (always little-endian, no implicit padding): ``B b H h I i``
 (unsigned / signed 8, 16, 32-bit integers), ``f`` (IEEE-754 binary32) and
-``Ns`` (ASCII text in N bytes, NUL-padded). Leading or trailing ``x`` in a
-field's code are reserved bytes, sent as 0 and ignored on receipt.
+``Ns`` (ASCII text in N bytes, NUL-padded), and ``N`` + an integer code for
+an array of N integers (``27h``: ``int16[27]``, a tuple in Python; only
+PLAN has one). Leading or trailing ``x`` in a field's code are reserved
+bytes, sent as 0 and ignored on receipt.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ _FMT_RE = re.compile(r"^(x*)(\d*)([BbHhIifs])(x*)$")
 
 
 def wire(fmt: str, unit: str, doc: str, *, default: Any = MISSING,
-         valid: tuple[float, float] | str | None = None) -> Field:
+         valid: tuple[float, float] | str | None = None, kw_only: bool = False) -> Field:
     """Declare a message field and its wire encoding.
 
     Parameters
@@ -59,6 +61,11 @@ def wire(fmt: str, unit: str, doc: str, *, default: Any = MISSING,
         :func:`firmware_protocol.validity.out_of_range`, or a sentence for a
         rule that depends on other values (e.g. the announced force limit),
         which the receiver checks itself. Shown in the spec tables.
+    kw_only : bool
+        A field added in a reserved byte by a minor version (HELLO_ACK's
+        ``plan_blocks``): keyword-only with its default, so code written for
+        the lower minor still builds the message; its wire position is where
+        it is declared.
 
     Returns
     -------
@@ -71,8 +78,8 @@ def wire(fmt: str, unit: str, doc: str, *, default: Any = MISSING,
         raise ValueError(f"bad valid range {valid!r}")
     metadata = {"fmt": fmt, "unit": unit, "doc": doc, "valid": valid}
     if default is MISSING:
-        return field(metadata=metadata)
-    return field(default=default, metadata=metadata)
+        return field(metadata=metadata, kw_only=kw_only)
+    return field(default=default, metadata=metadata, kw_only=kw_only)
 
 
 class FieldSpec(NamedTuple):
@@ -87,16 +94,20 @@ class FieldSpec(NamedTuple):
     wire_type: str
     """C-like name: ``uint32``, ``float32``, ``char[8]``."""
     kind: str
-    """``"int"``, ``"float"`` or ``"str"``."""
+    """``"int"``, ``"float"``, ``"str"`` or ``"array"`` (of integers)."""
     lo: float
     hi: float
-    """Inclusive value range (ints); length bound (str: 0 ... size)."""
+    """Inclusive value range (ints, array elements); length bound (str: 0 ... size)."""
     pad_before: int
     pad_after: int
     unit: str
     doc: str
     valid: tuple | str | None = None
     """Documented valid range: inclusive ``(lo, hi)``, a rule in words, or none."""
+    count: int = 1
+    """Number of values (an array's length; 1 otherwise)."""
+    kw_only: bool = False
+    """Keyword-only in the dataclass (a field a minor version added in a reserved byte)."""
 
 
 def build_layout(dc_fields: tuple[Field, ...]) -> tuple[str, tuple[FieldSpec, ...]]:
@@ -132,16 +143,20 @@ def build_layout(dc_fields: tuple[Field, ...]) -> tuple[str, tuple[FieldSpec, ..
             core, size, wire_type, kind = "f", 4, "float32", "float"
             lo, hi = -3.4028234663852886e38, 3.4028234663852886e38
         else:
-            if count:
-                raise ValueError(f"repeat count not allowed: {code_fmt!r}")
-            core = code
-            size = struct.calcsize("<" + code)
             wire_type, lo, hi = _INT_CODES[code]
-            kind = "int"
+            n = int(count) if count else 1
+            if count and n < 2:
+                raise ValueError(f"an array has at least 2 elements: {code_fmt!r}")
+            core = f"{n}{code}" if count else code
+            size = n * struct.calcsize("<" + code)
+            kind = "array" if count else "int"
+            if count:
+                wire_type = f"{wire_type}[{n}]"
         specs.append(FieldSpec(f.name, offset, size, core, wire_type, kind,
                                lo, hi, len(pre), len(post),
                                f.metadata["unit"], f.metadata["doc"],
-                               f.metadata.get("valid")))
+                               f.metadata.get("valid"), int(count) if count and code != "s" else 1,
+                               bool(f.kw_only)))
         offset += size + len(post)
         fmt += code_fmt
     return fmt, tuple(specs)

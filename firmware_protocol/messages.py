@@ -27,16 +27,16 @@ from dataclasses import dataclass, fields
 from operator import attrgetter
 from typing import Any, ClassVar, TypeVar
 
-from .codes import Direction, DriveState, FaultCode, FaultFlag, SensorFlag, describe_code
+from .codes import Direction, DriveState, FaultCode, FaultFlag, PlanFlag, SensorFlag, describe_code
 from .constants import INVALID_TYPE_IDS, MAX_PAYLOAD, OVERHEAD
 from .errors import DecodeError, EncodeError, UnknownMessageType
 from .layout import FieldSpec, build_layout, byte_diagram, layout_table, wire
 
 __all__ = [
     "Message", "register", "REGISTRY", "message_class",
-    "Hello", "Enable", "Disable", "ClearFault", "Setpoint", "Estop",
+    "Hello", "Enable", "Disable", "ClearFault", "Setpoint", "Estop", "Plan",
     "HelloAck", "Sensor", "Camera", "Fault", "Status",
-    "FAULT_DETAIL_SIZE", "DEVICE_NAME_SIZE",
+    "FAULT_DETAIL_SIZE", "DEVICE_NAME_SIZE", "PLAN_ENTRIES", "PLAN_BLOCK",
 ]
 
 M = TypeVar("M", bound="Message")
@@ -46,6 +46,10 @@ REGISTRY: dict[int, type["Message"]] = {}
 
 FAULT_DETAIL_SIZE = 32
 DEVICE_NAME_SIZE = 8
+#: Plan entries one PLAN frame carries at most (``base_counts`` + 27 deltas).
+PLAN_ENTRIES = 28
+#: HELLO_ACK.plan_blocks counts blocks of this many ticks.
+PLAN_BLOCK = 16
 
 
 class Message:
@@ -132,9 +136,10 @@ class Message:
     def describe(self) -> str:
         """One-line, human-readable form with enum names (for post-mortems)."""
         parts = []
+        enums = _ENUM_BY_CLASS.get(self.NAME, _ENUM_FIELDS)
         for s in self.FIELDS:
             value = getattr(self, s.name)
-            enum = _ENUM_FIELDS.get(s.name)
+            enum = enums.get(s.name)
             text = describe_code(enum, value) if enum else repr(value)
             parts.append(f"{s.name}={text}")
         return f"{self.NAME}(" + ", ".join(parts) + ")"
@@ -142,6 +147,7 @@ class Message:
 
 _ENUM_FIELDS = {"state": DriveState, "code": FaultCode, "flags": SensorFlag,
                 "fault_flags": FaultFlag}
+_ENUM_BY_CLASS = {"PLAN": {"flags": PlanFlag}}
 
 
 def encode_error(msg: Message, exc: BaseException) -> EncodeError:
@@ -155,6 +161,14 @@ def encode_error(msg: Message, exc: BaseException) -> EncodeError:
             if not s.lo <= value <= s.hi:
                 return EncodeError(f"{msg.NAME}.{s.name} = {value} does not fit "
                                    f"{s.wire_type} [{s.lo}, {s.hi}]")
+        elif s.kind == "array":
+            if not isinstance(value, tuple) or len(value) != s.count:
+                return EncodeError(f"{msg.NAME}.{s.name} must be a tuple of {s.count} integers "
+                                   f"({s.wire_type}), got {value!r}"[:200])
+            for index, item in enumerate(value):
+                if not isinstance(item, int) or not s.lo <= item <= s.hi:
+                    return EncodeError(f"{msg.NAME}.{s.name}[{index}] = {item!r} does not fit "
+                                       f"{s.wire_type.split('[')[0]} [{s.lo}, {s.hi}]")
         elif s.kind == "float":
             if not isinstance(value, (int, float)):
                 return EncodeError(f"{msg.NAME}.{s.name} = {value!r} is not a number")
@@ -207,6 +221,10 @@ def register(cls: type[M]) -> type[M]:
     cls.FRAME_STRUCT = struct.Struct("<BBBBH" + fmt)
     names = [s.name for s in specs]
     text = [(i, _text_encoder(cls.NAME, s)) for i, s in enumerate(specs) if s.kind == "str"]
+    arrays = [(i, s.count) for i, s in enumerate(specs) if s.kind == "array"]
+    keywords = any(s.kw_only for s in specs)
+    if arrays and (text or keywords):
+        raise ValueError(f"{cls.__name__}: an array field with text or keyword-only fields is not supported")
 
     if not names:
         def values(msg):
@@ -233,7 +251,38 @@ def register(cls: type[M]) -> type[M]:
             v = list(values_)
             for i in text_idx:
                 v[i] = _text_decode(v[i])
+            if keywords:  # a keyword-only field sits between positional ones on the wire
+                return cls(**dict(zip(names, v)))
             return cls(*v)
+    elif arrays:
+        grouped = values
+        array_at = dict(arrays)
+
+        def values(msg):  # noqa: F811 - flattens the arrays for struct
+            out = []
+            for i, value in enumerate(grouped(msg)):
+                if i in array_at:
+                    if not isinstance(value, tuple) or len(value) != array_at[i]:
+                        raise TypeError(f"{names[i]} must be a tuple of {array_at[i]} integers")
+                    out.extend(value)
+                else:
+                    out.append(value)
+            return tuple(out)
+
+        def make(values_):
+            out, j = [], 0
+            for i in range(len(names)):
+                n = array_at.get(i)
+                if n is None:
+                    out.append(values_[j])
+                    j += 1
+                else:
+                    out.append(tuple(values_[j:j + n]))
+                    j += n
+            return cls(*out)
+    elif keywords:
+        def make(values_):  # a keyword-only field sits between positional ones on the wire
+            return cls(**dict(zip(names, values_)))
     else:
         def make(values_):
             return cls(*values_)
@@ -358,6 +407,53 @@ class Estop(Message):
     NAME: ClassVar[str] = "ESTOP"
 
 
+@register
+@dataclass(frozen=True, slots=True)
+class Plan(Message):
+    """PLAN (1.1): open-loop PD targets for future ticks, several per frame.
+
+    Entry ``j`` (0 ≤ j < ``count``) is the PD target for the interval of
+    tick ``first_tick + j``: ``base_counts`` for j = 0, ``base_counts +
+    deltas[j − 1]`` after (unused deltas are sent as 0). The drive follows
+    a tick's plan entry when no SETPOINT is scheduled for it (SENSOR flag
+    ON_PLAN): while the host is silent, the drive moves along the plan. A
+    SETPOINT for a tick always replaces its plan entry; a plan entry never
+    replaces a SETPOINT. ``flags`` are PlanFlag bits: REPLACE drops every
+    target at and after ``first_tick`` first (``count`` 0: truncate).
+    Sent only in a session that negotiated 1.1 or later with a drive whose
+    HELLO_ACK announced a plan (``plan_blocks`` > 0); docs/protocol.md §9.
+    """
+
+    TYPE_ID: ClassVar[int] = 0x78
+    NAME: ClassVar[str] = "PLAN"
+    first_tick: int = wire("I", "tick", "tick whose interval entry 0 is for")
+    base_counts: int = wire("i", "count", "entry 0: base position target, encoder counts",
+                            valid="travel_min_counts … travel_max_counts of HELLO_ACK")
+    count: int = wire("B", "-", "entries in this frame", valid=(0, PLAN_ENTRIES))
+    flags: int = wire("B", "-", "PlanFlag bits")
+    deltas: tuple = wire(f"{PLAN_ENTRIES - 1}h", "count",
+                         "entry j ≥ 1 is base_counts + deltas[j − 1]",
+                         valid="each entry within the travel")
+
+    def targets(self) -> list[int]:
+        """The frame's ``count`` targets [counts], entry 0 first (``count`` clamped to 28)."""
+        base = self.base_counts
+        n = min(self.count, PLAN_ENTRIES)
+        return [base] + [base + d for d in self.deltas[:n - 1]] if n else []
+
+    @classmethod
+    def of_targets(cls, first_tick: int, targets, flags: int = 0) -> "Plan":
+        """The PLAN for ``targets`` [counts] from ``first_tick`` (at most 28, each
+        within ±32 767 counts of the first)."""
+        targets = list(targets)
+        if len(targets) > PLAN_ENTRIES:
+            raise EncodeError(f"PLAN: at most {PLAN_ENTRIES} entries, got {len(targets)}")
+        base = targets[0] if targets else 0
+        deltas = [t - base for t in targets[1:]]
+        deltas += [0] * (PLAN_ENTRIES - 1 - len(deltas))
+        return cls(first_tick, base, len(targets), flags, tuple(deltas))
+
+
 # --------------------------------------------------------------------------
 # drive -> host
 # --------------------------------------------------------------------------
@@ -367,7 +463,8 @@ class Estop(Message):
 class HelloAck(Message):
     """HELLO_ACK: the drive's answer to HELLO -- its version and constants.
 
-    Type id and layout are frozen for all protocol versions. ``accepted`` is 1
+    Type id, size and the 1.0 fields are frozen for all protocol versions
+    (1.1 gave the reserved byte 3 a meaning a 1.0 host ignores: ``plan_blocks``). ``accepted`` is 1
     when the drive accepts the host's version (same major) and has opened the
     session, 0 otherwise. Conversions to SI on the host::
 
@@ -383,7 +480,10 @@ class HelloAck(Message):
     version_minor: int = wire("B", "-", "drive protocol minor version")
     accepted: int = wire("B", "-", "1 = host version accepted, session open; 0 = refused",
                          valid=(0, 1))
-    session: int = wire("xI", "-", "echo of HELLO.session")
+    plan_blocks: int = wire("B", "16 ticks", "(1.1) plan depth: targets the drive holds ahead, "
+                            "in blocks of 16 ticks; 0 = no plan (1.0: reserved, 0)",
+                            default=0, kw_only=True)
+    session: int = wire("I", "-", "echo of HELLO.session")
     device_serial: int = wire("I", "-", "drive serial number")
     device_name: str = wire(f"{DEVICE_NAME_SIZE}s", "-",
                             "drive model name, ASCII, NUL-padded")
@@ -499,5 +599,7 @@ class Status(Message):
     missed_setpoints: int = wire("I", "tick", "ENABLED ticks without a new setpoint")
     watchdog_trips: int = wire("H", "event", "WATCHDOG faults since boot")
     rejected_commands: int = wire("H", "frame", "commands refused (session, state)")
-    faults_total: int = wire("Hxx", "event", "faults latched since boot")
+    faults_total: int = wire("H", "event", "faults latched since boot")
+    plan_fill: int = wire("H", "tick", "(1.1) ticks after `tick` the plan covers without a gap "
+                          "(1.0: reserved, 0)", default=0)
 

@@ -8,7 +8,10 @@ Rules
   Peers with the same major interoperate: each ignores message types it does
   not know (the decoder counts them as ``unknown_types``) and tolerates
   unknown enum values; both use only the features of the lower minor.
-* HELLO (0x1E) and HELLO_ACK (0x87) never change, in any version.
+* HELLO (0x1E) and HELLO_ACK (0x87) keep their type ids, sizes and 1.0
+  fields in every version; a minor version may give one of their reserved
+  bytes a meaning a lower minor ignores (1.1: HELLO_ACK byte 3,
+  ``plan_blocks``).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ class ProtocolVersion(NamedTuple):
         return cls(int(major), int(minor or 0))
 
 
-PROTOCOL_VERSION = ProtocolVersion(1, 0)
+PROTOCOL_VERSION = ProtocolVersion(1, 1)
 """The version this package implements."""
 
 

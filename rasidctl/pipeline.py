@@ -29,6 +29,8 @@ from __future__ import annotations
 
 from collections import deque
 
+from firmware_protocol import PLAN_ENTRIES
+
 from rasidctl.schedule import TargetSchedule
 
 #: How the estimate is carried over the loop delay (see :class:`TickPipeline`).
@@ -53,16 +55,22 @@ class TickPipeline:
         ``u(j−1)`` at tick ``j``: :meth:`MultirateEstimator.predict`).
     bridge_ticks : int
         How far beyond ``D`` the daemon schedules the plan's own setpoint
-        (the stall bridge, ``runtime.bridge_ticks``) [ticks].
+        (the stall bridge for a 1.0 drive, ``runtime.bridge_ticks``) [ticks].
+    plan_ticks : int
+        How far beyond ``D`` the daemon keeps the drive's plan (protocol 1.1,
+        ``runtime.plan_ticks``; 0: none) [ticks]; the schedule then holds the
+        plan's targets too.
     run_start : int
         The tick at which the reference's first row acts (the daemon settles
         first) [ticks].
     """
 
     __slots__ = ("law", "controller", "estimator", "delay", "predictor", "rejects_disturbance", "schedule",
-                 "held_target", "encoder", "run_start", "reference", "bridge_ticks", "_forces", "_plan", "_x1_drive")
+                 "held_target", "encoder", "run_start", "reference", "bridge_ticks", "plan_ticks", "_forces", "_plan",
+                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored")
 
-    def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0) -> None:
+    def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0,
+                 plan_ticks: int = 0) -> None:
         self.law = law
         self.controller = law.controller
         self.estimator = estimator
@@ -71,7 +79,9 @@ class TickPipeline:
         # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
         self.rejects_disturbance = law.rejects_disturbance and estimator.n == 5
         self.bridge_ticks = bridge_ticks
-        self.schedule = TargetSchedule(self.delay + bridge_ticks)
+        self.plan_ticks = plan_ticks
+        # a plan is topped up a frame at a time: up to two frames beyond its depth
+        self.schedule = TargetSchedule(self.delay + max(bridge_ticks, plan_ticks + 2 * PLAN_ENTRIES if plan_ticks else 0))
         self.reference = law.reference.rows()
         self.run_start = run_start
         self._forces: deque = deque(maxlen=max(self.delay, 1))
@@ -79,6 +89,10 @@ class TickPipeline:
         self.held_target = 0.0
         self.encoder = 0.0
         self._x1_drive = 0.0
+        self._next_command = None  # the tick the next command() is for
+        self._last_command = None  # the tick the last one was for
+        self._anchor = None  # (r, x1) the drive will have the tick before the next command, after a gap
+        self.reanchored = 0  # commands after a gap whose Eq. 13 history was re-anchored
 
     def reset(self, x0, tick: int = -1, force: float = 0.0, start: float | None = None) -> None:
         """Start from the state ``x0`` [m, m, m/s, m/s] at ``tick`` with ``force`` [N] acting.
@@ -93,10 +107,12 @@ class TickPipeline:
         self.held_target = start  # the drive holds its enable position until a setpoint
         self.encoder = x0[0]
         self.schedule.clear()
+        self._next_command = self._last_command = None
         self._forces.clear()
         self._forces.extend([0.0] * max(self.delay, 1))
         # the stall bridge's plan (only the daemon schedules one)
-        self._plan = self.controller.planned_setpoints(self.reference, start) if self.bridge_ticks else []
+        self._plan = (self.controller.planned_setpoints(self.reference, start)
+                      if self.bridge_ticks or self.plan_ticks else [])
 
     # ---------------------------------------------------------------- inputs
 
@@ -128,6 +144,12 @@ class TickPipeline:
             r_prev, targets = self.schedule.upcoming(tick, D, self.held_target)
             self.held_target = r_prev
             state = self.predictor.predict(est.state, targets, r_prev, est.disturbance)
+            last = self._last_command
+            if last is not None and last != tick + D - 1:
+                # a gap: the last command was not for the tick before this one
+                self._anchor = (targets[-1], self.predictor.predict(est.state, targets[:-1], r_prev,
+                                                                    est.disturbance)[0])
+            self._next_command = tick + D
         else:
             state = est.predict(list(self._forces))
         self._x1_drive = state[0]
@@ -143,6 +165,18 @@ class TickPipeline:
         """
         if self.rejects_disturbance:
             f_ff -= self.estimator.disturbance
+        self._last_command = self._next_command
+        anchor = self._anchor
+        if anchor is not None:
+            # after a gap (samples skipped, lost or not answered), Eq. 13's history is
+            # what the drive will have the tick before, not the last command's: the
+            # target scheduled there (a plan entry, a held target) and the base
+            # predicted there. Otherwise its derivative term Kd [r(k−1) − x1(k−1)]
+            # (Kd = kd/T = 1.2·10⁶ N/m) acts on a stale difference: measured, the first
+            # setpoint after a 150 ms stall was 0.3 mm off and the law answered with 100 N.
+            self._anchor = None
+            self.controller.reanchor(anchor[0], anchor[1], ref)
+            self.reanchored += 1
         return self.controller.step(state, ref, f_ff, self._x1_drive)
 
     def sent(self, tick: int, target: float, force: float = 0.0) -> None:
@@ -156,6 +190,11 @@ class TickPipeline:
         """A provisional PD target ``target`` [m] left for ``tick`` (the stall bridge's;
         the closed-loop setpoint for that tick replaces it in time)."""
         self.schedule.put(tick, target)
+
+    def unplanned(self, first: int, last: int) -> None:
+        """The plan's targets for ticks ``first … last`` were dropped (a truncated plan:
+        the drive holds the last target it has there)."""
+        self.schedule.forget(first, last)
 
     def prepare_next(self) -> None:
         """Work that needs no measurement, done after the write (the next prior covariance)."""

@@ -54,6 +54,14 @@ class TargetSchedule:
         self._targets[i] = target
         self._ticks[i] = tick
 
+    def forget(self, first: int, last: int) -> None:
+        """Forget the targets of ticks ``first … last`` (a truncated plan; at most
+        the ring's size of work)."""
+        mask, ticks = self._mask, self._ticks
+        for tick in range(first, min(last, first + mask) + 1):
+            if ticks[tick & mask] == tick:
+                ticks[tick & mask] = _EMPTY
+
     def get(self, tick: int, held: float) -> float:
         """The target scheduled for ``tick``, else ``held`` (none scheduled:
         the drive keeps its previous target)."""

@@ -184,6 +184,8 @@ class Runner:
         self.stall_end: int | None = None
         self.stall_ticks = 0
         self.stall_wall = 0.0   # lockstep: wall time a stall that just began still takes [s]
+        self.pause_end: int | None = None  # lockstep hostpause: host frames held until this run tick
+        self.pause_ticks = 0
         self.lateness = LatencyStats()
         self.lockstep_timeouts = 0
         self.t_start = time.perf_counter()
@@ -251,6 +253,9 @@ class Runner:
                     self.stall_wall = ev.ms / 1000.0
                     drive.suspended = True
                     inj._count("stalls")
+                elif ev.kind == "hostpause":
+                    self.pause_end = n + max(1, inj.ticks(ev.ms / 1000.0))
+                    inj._count("hostpauses")
                 elif ev.kind == "disconnect":
                     inj._count("disconnect")
                     raise ScriptedDisconnect()
@@ -396,6 +401,7 @@ class Runner:
         else:
             rep["lockstep_timeouts"] = self.lockstep_timeouts
         rep["stall_ticks"] = self.stall_ticks
+        rep["host_pause_ticks"] = self.pause_ticks
         rep["rx"] = self.decoder.stats().as_dict()
         rep["tx_frames"] = self.writer.frames_out
         rep["tx_bytes"] = getattr(self.link, "bytes_out", 0)
@@ -534,6 +540,18 @@ class LockstepRunner(Runner):
                 self.stall_wall = 0.0
                 while not self.stop_requested and clock() < t_end:
                     fill(t_end - clock())
+            if self.pause_end is not None:
+                if n + 1 < self.pause_end:
+                    # the host's frames are held (queued, not handed over): the drive
+                    # ticks on, paced at its rate so the host sees a 1 kHz stream
+                    self.pause_ticks += 1
+                    consume = []
+                    pace = clock() + 1.0 / self.cfg.drive.tick_rate
+                    while not self.stop_requested and clock() < pace:
+                        fill(max(0.0, pace - clock()))
+                    continue
+                self.pause_end = None  # over: this tick waits for the answer as usual, and the
+                # next one gets every held frame up to it, in order
             if awaited is None or drive.suspended:
                 consume = []
                 continue

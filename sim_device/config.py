@@ -133,6 +133,10 @@ class DriveConfig:
     start_tick: int = leaf(integer(ge=0, le=2 ** 32 - 1, unit="tick"), "first tick counter value")
     device_serial: int = leaf(integer(ge=0, le=2 ** 32 - 1), "serial number")
     device_name: str = leaf(_device_name, "name")
+    plan_depth: int = leaf(integer(ge=0, le=4080, unit="tick"),
+                           "plan depth, a multiple of 16 (protocol 1.1; 0: no plan)")
+    host_silence: float = leaf(number(gt=0.0, le=10.0, unit="s"),
+                               "with a plan: no host frame for this long -> WATCHDOG")
 
     def _check(self, fail: Fail) -> None:
         if self.travel_min >= self.travel_max:
@@ -141,6 +145,8 @@ class DriveConfig:
             fail("stop_hold_max", f"must be >= drive.stop_hold ({self.stop_hold_max} < {self.stop_hold})")
         if self.tick_rate * self.pd_substeps > 65535:
             fail("pd_substeps", "tick_rate x pd_substeps must fit uint16 (pd_rate_hz)")
+        if self.plan_depth % 16:
+            fail("plan_depth", f"must be a multiple of 16 ticks (HELLO_ACK.plan_blocks), got {self.plan_depth}")
         for key in ("travel_min", "travel_max"):
             if abs(getattr(self, key) / self.encoder_resolution) >= 2 ** 31:
                 fail(key, "does not fit int32 encoder counts")
@@ -232,6 +238,9 @@ class SimConfig:
             fail("camera.delay", f"must be a whole number of ticks (1/{d.tick_rate} s), got {quote(cam.delay)}")
         if cam.rate > d.tick_rate:
             fail("camera.rate", "cannot exceed drive.tick_rate")
+        if self.clock.mode != "lockstep" and any(f.kind == "hostpause" for f in self.faults):
+            fail("faults", "hostpause needs --clock lockstep (a realtime host stall is the host's own: "
+                           "freeze it with SIGSTOP)")
         # the mass matrix of (x1, theta, q) must stay positive definite
         p = self.plant.params
         free = p.m1 + p.m2 - (p.m2 * p.r) ** 2 / (p.I + p.m2 * p.r ** 2)

@@ -42,6 +42,8 @@ drive:
   start_tick: 0           # first tick counter value (e.g. 4294966296 to test wrap-around)
   device_serial: 1
   device_name: RASIDSIM   # at most 8 ASCII characters
+  plan_depth: 512         # protocol 1.1: PD targets held ahead (PLAN) [ticks], a multiple of 16; 0: no plan
+  host_silence: 0.25      # with a plan: no host frame for this long -> WATCHDOG [s]
 
 accelerometer:
   noise_std: 0.04909      # [m/s^2]  (sqrt of Table 2's 2.41e-3)

@@ -19,7 +19,20 @@ Semantics of SENSOR(k) (sampled at the start of tick k)
 * ``sp_applied_tick`` / ``sp_for_tick``: tick at which the last accepted
   setpoint was first used and its ``for_tick`` (0 until SETPOINT_VALID).
 * ``flags``: SETPOINT_VALID, SETPOINT_MISSED (no new setpoint for tick k
-  while ENABLED), FORCE_SATURATED (the clamp acted in (k-1, k]).
+  while ENABLED, and no plan entry), FORCE_SATURATED (the clamp acted in
+  (k-1, k]), ON_PLAN (1.1: tick k's target is the plan's entry).
+
+The plan (protocol 1.1)
+-----------------------
+In a session that negotiated 1.1 (and ``drive.plan_depth`` > 0) the drive
+holds up to ``plan_depth`` ticks of PLAN entries, in a ring indexed by tick
+(bounded memory, O(1) per tick). A tick's target is, in order: the SETPOINT
+scheduled for it, an unscheduled SETPOINT, the plan's entry (ON_PLAN), or
+the previous target held (SETPOINT_MISSED). The watchdog then fires when
+the plan runs dry (the previous tick was on the plan and this one has no
+target) or when no host frame has arrived for ``drive.host_silence``; the
+1.0 rule (``watchdog_ticks`` ticks without a target) still covers a host
+that sends no plan.
 
 Stopping
 --------
@@ -37,10 +50,10 @@ from __future__ import annotations
 import math
 import random
 
-from firmware_protocol import (PROTOCOL_VERSION, Camera as CameraMsg, ClearFault, Disable,
-                               DriveState, Enable, Estop, Fault, FaultCode, FaultFlag,
-                               Hello, HelloAck, SensorFlag, Sensor, Setpoint, Status,
-                               answer_hello, tick_delta)
+from firmware_protocol import (PLAN_BLOCK, PLAN_ENTRIES, PROTOCOL_VERSION, Camera as CameraMsg,
+                               ClearFault, Disable, DriveState, Enable, Estop, Fault, FaultCode,
+                               FaultFlag, Hello, HelloAck, Plan, PlanFlag, SensorFlag, Sensor,
+                               Setpoint, Status, answer_hello, tick_delta)
 
 from .config import SimConfig
 from .flexplant import Effects, FlexPlant
@@ -63,6 +76,8 @@ STOPPING = int(DriveState.STOPPING)
 F_VALID = int(SensorFlag.SETPOINT_VALID)
 F_MISSED = int(SensorFlag.SETPOINT_MISSED)
 F_SAT = int(SensorFlag.FORCE_SATURATED)
+F_ON_PLAN = int(SensorFlag.ON_PLAN)
+REPLACE = int(PlanFlag.REPLACE)
 LIMIT_BIT = int(FaultFlag.LIMIT)
 _U32 = 0xFFFFFFFF
 _U16 = 0xFFFF
@@ -72,6 +87,15 @@ _U16 = 0xFFFF
 #: Scheduled setpoints kept at most, and how far ahead one may be (ticks).
 MAX_SCHEDULED = 16
 MAX_SCHEDULE_AHEAD = 16
+
+
+def _ring_size(depth: int) -> int:
+    """Slots of the plan ring: a power of two (so it divides 2^32 and wire ticks
+    index it directly) above the depth plus one frame."""
+    size = 64
+    while size < depth + PLAN_ENTRIES + 1:
+        size *= 2
+    return size
 
 class Drive:
     """Emulated RASID drive (no I/O).
@@ -167,7 +191,23 @@ class Drive:
             kp_n_per_m=float(d.kp), kd_ns_per_m=float(d.kd),
             travel_min_counts=self.tmin, travel_max_counts=self.tmax,
             camera_rate_mhz=self.camera.rate_mhz,
-            camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)))
+            camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)),
+            plan_blocks=d.plan_depth // PLAN_BLOCK)
+        # the plan (1.1): wire tick -> target counts, tagged by tick
+        self.plan_depth = d.plan_depth
+        self.host_silence_ticks = max(1, int(round(d.host_silence * d.tick_rate)))
+        self._plan_mask = _ring_size(d.plan_depth) - 1
+        self.plan_tags = [-1] * (self._plan_mask + 1)
+        self.plan_counts = [0] * (self._plan_mask + 1)
+        self.plan_on = False  # this session negotiated the plan
+        self.plan_end = 0  # ticks after tick_no the last plan entry is at (0: none ahead)
+        self.last_on_plan = False
+        self.plan_frames = 0
+        self.plan_entries_late = 0
+        self.ticks_on_plan = 0
+        self.plan_underruns = 0
+        self.host_silent_trips = 0
+        self.last_rx_n = 0
         # state machine
         self.n = 0
         self.tick_no = d.start_tick
@@ -214,9 +254,12 @@ class Drive:
             The answer to a HELLO (to be sent at once), else None.
         """
         self.last_rx_tick = self.tick_no
+        self.last_rx_n = self.n
         t = type(msg)
         if t is Setpoint:
             self._setpoint(msg)
+        elif t is Plan:
+            self._plan(msg)
         elif t is Hello:
             return self._hello(msg)
         elif t is Enable:
@@ -238,6 +281,9 @@ class Drive:
             self.session = msg.session
             self.session_open = True
             self.pending_sp = None
+            # the lower minor is used: a 1.0 host gets the 1.0 drive
+            self.plan_on = self.plan_depth > 0 and min(msg.version_minor, PROTOCOL_VERSION.minor) >= 1
+            self._clear_plan()
             if self.state == ENABLED:
                 self._begin_stop("HELLO")
         return ack
@@ -259,6 +305,8 @@ class Drive:
         self.pending_sp = None
         self.scheduled.clear()
         self.missed_consec = 0
+        self.last_rx_n = self.n
+        self._clear_plan()
 
     def _clear_fault(self, msg: ClearFault) -> None:
         if not self.session_open or msg.session != self.session or self.state != FAULT:
@@ -298,6 +346,62 @@ class Drive:
             self.late_setpoints += 1
             return
         self.pending_sp = (ft, msg.position_counts)
+
+    def _clear_plan(self) -> None:
+        if self.plan_end or self.last_on_plan:
+            self.plan_tags = [-1] * (self._plan_mask + 1)
+        self.plan_end = 0
+        self.last_on_plan = False
+
+    def _plan(self, msg: Plan) -> None:
+        """Load a PLAN frame (1.1), all or nothing: every check before any entry changes."""
+        n = msg.count
+        if not self.plan_on or self.state != ENABLED or n > PLAN_ENTRIES:
+            self.rejected_commands += 1
+            return
+        now = self.tick_no
+        ahead = tick_delta(msg.first_tick, now)
+        if ahead + n > self.plan_depth or ahead < -PLAN_ENTRIES:
+            self.rejected_commands += 1  # beyond the depth, or from long ago: not a plan of this session
+            return
+        targets = msg.targets()
+        lo, hi = self.tmin, self.tmax
+        for t in targets:
+            if t < lo or t > hi:
+                self.rejected_commands += 1
+                return
+        self.plan_frames += 1
+        tags, counts, mask = self.plan_tags, self.plan_counts, self._plan_mask
+        if msg.flags & REPLACE:
+            first = max(ahead, 0)
+            for j in range(first, self.plan_end + 1):  # at most the depth: bounded by the drive's own number
+                tags[(now + j) & mask] = -1
+            self.plan_end = min(self.plan_end, max(first - 1, 0))
+            for t in [t for t in self.scheduled if tick_delta(t, now) >= first]:
+                del self.scheduled[t]
+        for j, target in enumerate(targets):
+            at = ahead + j
+            if at < 0:
+                self.plan_entries_late += 1
+                continue
+            tick = (now + at) & _U32
+            tags[tick & mask] = tick
+            counts[tick & mask] = target
+            if at > self.plan_end:
+                self.plan_end = at
+
+    def plan_fill(self) -> int:
+        """Ticks after the current one the targets cover without a gap (STATUS.plan_fill)."""
+        if not self.plan_on:
+            return 0
+        tags, mask, now, scheduled = self.plan_tags, self._plan_mask, self.tick_no, self.scheduled
+        fill = 0
+        for j in range(1, self.plan_end + 1):
+            tick = (now + j) & _U32
+            if tags[tick & mask] != tick and tick not in scheduled:
+                break
+            fill = j
+        return min(fill, 0xFFFF)
 
     # ------------------------------------------------------------------
     # faults and the controlled stop
@@ -356,6 +460,7 @@ class Drive:
         """The emulator itself was frozen (realtime clock): restart the
         watchdog count so the host is not blamed for the emulator's pause."""
         self.missed_consec = 0
+        self.last_rx_n = self.n
 
     def _begin_stop(self, cause: str, emergency: bool = False) -> None:
         """Enter STOPPING; the stop starts in the tick (from that tick's reading)."""
@@ -363,6 +468,7 @@ class Drive:
         self.stop_request = (cause, emergency)
         self.scheduled.clear()
         self.pending_sp = None
+        self._clear_plan()
 
     def _stop_target(self, n: int) -> float | None:
         """PD target of the safe stop for the end of this tick; None when it is over."""
@@ -412,6 +518,7 @@ class Drive:
                 self.latch(2, f"encoder {cnt} < min {self.tmin}")
         flags = 0
         r_new = None
+        on_plan = 0
         if self.state == ENABLED:
             sp = self.scheduled.pop(k, None) if self.scheduled else None
             if sp is None:
@@ -431,16 +538,35 @@ class Drive:
                 self.sp_valid = True
                 self.missed_consec = 0
                 self.setpoints_applied += 1
+                self.last_on_plan = False
+            elif self.plan_on and self.plan_tags[k & self._plan_mask] == k:
+                r_new = self.plan_counts[k & self._plan_mask] * self.res
+                flags = F_ON_PLAN
+                on_plan = 1
+                self.ticks_on_plan += 1
+                self.missed_consec = 0
+                self.last_on_plan = True
             else:
                 self.missed_setpoints += 1
                 flags = F_MISSED
-                if not self.suspended:
+                if self.last_on_plan and not self.suspended:
+                    self.last_on_plan = False
+                    self.plan_underruns += 1
+                    self.latch(1, "plan ran dry")
+                elif not self.suspended:
                     self.missed_consec += 1
                     # armed by the first applied setpoint; before it a grace
                     # covers the host's round trip (docs/protocol.md §9)
                     limit = self.wd if self.sp_valid else self.enable_grace
                     if self.missed_consec >= limit:
                         self.latch(1, f"no setpoint for {self.missed_consec} ticks")
+            if self.plan_on:
+                if self.plan_end:
+                    self.plan_end -= 1  # the tick passes: one tick less ahead
+                if (self.state == ENABLED and not self.suspended
+                        and n - self.last_rx_n >= self.host_silence_ticks):
+                    self.host_silent_trips += 1
+                    self.latch(1, f"host silent {round((n - self.last_rx_n) * 1000 / self.rate)} ms")
         state = self.state
         if state == STOPPING:
             r_new = self._stop_target(n)
@@ -476,7 +602,7 @@ class Drive:
                 out.append((Status, self._status_values(k)))
         elif cam.queue and cam.queue[0][0] <= n:
             cam.due(n)   # frames completed with nobody to send them to
-        self.row = (k, n * self.period, x1, x2, v1, v2, th, f, state, servo.r)
+        self.row = (k, n * self.period, x1, x2, v1, v2, th, f, state, servo.r, on_plan)
         servo.integrate(plant)
         self.n = n + 1
         self.tick_no = (k + 1) & _U32
@@ -486,7 +612,7 @@ class Drive:
         return (k, src[0] & _U32, src[1] & _U32, src[2] & _U32, src[3] & _U32, src[4] & _U32,
                 self.late_setpoints & _U32, self.missed_setpoints & _U32,
                 self.watchdog_trips & _U16, self.rejected_commands & _U16,
-                self.faults_total & _U16)
+                self.faults_total & _U16, self.plan_fill())
 
     def counters(self) -> dict:
         """Drive counters for the exit report."""
@@ -496,7 +622,11 @@ class Drive:
                 "late_setpoints": self.late_setpoints,
                 "rejected_commands": self.rejected_commands,
                 "watchdog_trips": self.watchdog_trips, "faults_total": self.faults_total,
-                "camera_frames": self.camera.frames, "host_last_frame_tick": self.last_rx_tick}
+                "camera_frames": self.camera.frames, "host_last_frame_tick": self.last_rx_tick,
+                "plan": {"negotiated": self.plan_on, "depth_ticks": self.plan_depth if self.plan_on else 0,
+                         "frames": self.plan_frames, "ticks_on_plan": self.ticks_on_plan,
+                         "underruns": self.plan_underruns, "host_silent_trips": self.host_silent_trips,
+                         "entries_late": self.plan_entries_late}}
 
     def profile_report(self) -> dict:
         """The profile, the values of its effects and what they did (exit report)."""

@@ -14,6 +14,8 @@ duplicate      rate, [type, dir, from, until]                   frame sent / see
 delay          ms, rate, [type, from, until]                    frame released ``ms`` later (overtaken)
 nodetect       rate, [from, until]                              CAMERA quality 0 (no detection)
 stall          at, ms                                           drive sends and processes nothing
+hostpause      at, ms                                           (lockstep) host frames held ``ms``, then
+                                                                delivered in order; the drive ticks on
 disconnect     at                                               close the pty, flush truth, exit 0
 fault          at, code                                         latch a drive fault (e.g. OVERCURRENT)
 =============  ==============================================  =================
@@ -45,6 +47,7 @@ KINDS: dict[str, tuple[set, set]] = {
     "delay": ({"ms", "rate"}, {"type", "from", "until"}),
     "nodetect": ({"rate"}, {"from", "until"}),
     "stall": ({"at", "ms"}, set()),
+    "hostpause": ({"at", "ms"}, set()),
     "disconnect": ({"at"}, set()),
     "fault": ({"at", "code"}, set()),
 }
@@ -225,7 +228,7 @@ class FaultInjector:
         self.rx = [s for s in specs if s.dir == "rx" and s.kind in
                    ("corrupt", "drop", "duplicate")]
         self.nodetect_specs = [s for s in specs if s.kind == "nodetect"]
-        self.events = sorted((s for s in specs if s.kind in ("stall", "disconnect", "fault")),
+        self.events = sorted((s for s in specs if s.kind in ("stall", "hostpause", "disconnect", "fault")),
                              key=lambda s: s.at)
         self.tx_active = bool(self.tx)
         self.rx_active = bool(self.rx)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from firmware_protocol import Direction, FrameDecoder, Setpoint
+from firmware_protocol import Direction, FrameDecoder, Plan, Setpoint
 
 __all__ = ["HostQueue", "FaultedHostQueue", "make_host_queue"]
 
@@ -38,7 +38,10 @@ def _advancing(frames, start: int, awaited: int, enabled: bool) -> int:
     """Index of the first advancing frame at or after ``start``, else -1."""
     for i in range(start, len(frames)):
         msg = frames[i].message
-        if type(msg) is not Setpoint or not enabled or msg.for_tick == awaited:
+        kind = type(msg)
+        if kind is Plan and enabled:  # far-ahead targets, sent after the tick's SETPOINT: never the answer
+            continue
+        if kind is not Setpoint or not enabled or msg.for_tick == awaited:
             return i
     return -1
 

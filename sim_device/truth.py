@@ -12,6 +12,8 @@ on SIGTERM and on host disconnect. Columns (SI)::
     force     force applied from the tick start (SENSOR.force_mn) [N]
     state     DriveState as an int (0 DISABLED, 1 ENABLED, 2 FAULT, 3 STOPPING)
     setpoint  PD target in force at the tick start (r_1 of the tick) [m]
+    on_plan   1 when the tick's target was the plan's entry (protocol 1.1, no
+              SETPOINT for it: the host was late or silent), else 0
 
 Floats are written with ``repr`` (shortest round-trip form), so the file
 is exact and two identical runs give byte-identical files.
@@ -23,8 +25,8 @@ from pathlib import Path
 
 __all__ = ["TruthWriter", "HEADER", "read_truth"]
 
-HEADER = "tick,t,x1,x2,v1,v2,theta,force,state,setpoint"
-_FMT = "%d,%r,%r,%r,%r,%r,%r,%r,%d,%r\n"
+HEADER = "tick,t,x1,x2,v1,v2,theta,force,state,setpoint,on_plan"
+_FMT = "%d,%r,%r,%r,%r,%r,%r,%r,%d,%r,%d\n"
 
 
 class TruthWriter:
@@ -44,7 +46,7 @@ class TruthWriter:
         self._write = self._f.write
 
     def write(self, row: tuple) -> None:
-        """Append one row (the 10-tuple of ``Drive.row``)."""
+        """Append one row (the 11-tuple of ``Drive.row``)."""
         self._write(_FMT % row)
         self.rows += 1
 
@@ -62,5 +64,5 @@ def read_truth(path: str | Path) -> dict[str, list[float]]:
     cols: dict[str, list[float]] = {n: [] for n in names}
     for line in lines[1:]:
         for n, v in zip(names, line.split(",")):
-            cols[n].append(int(v) if n in ("tick", "state") else float(v))
+            cols[n].append(int(v) if n in ("tick", "state", "on_plan") else float(v))
     return cols

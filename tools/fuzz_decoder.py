@@ -157,6 +157,8 @@ def random_message(rng: random.Random):
     for spec in cls.FIELDS:
         if spec.kind == "int":
             values.append(rng.randint(int(spec.lo), int(spec.hi)))
+        elif spec.kind == "array":
+            values.append(tuple(rng.randint(int(spec.lo), int(spec.hi)) for _ in range(spec.count)))
         elif spec.kind == "float":
             while True:
                 (x,) = struct.unpack("<f", rng.randbytes(4))
@@ -165,7 +167,7 @@ def random_message(rng: random.Random):
                     break
         else:
             values.append("".join(rng.choices(_PRINTABLE, k=rng.randint(0, spec.size))))
-    return cls(*values)
+    return cls(**{spec.name: value for spec, value in zip(cls.FIELDS, values)})
 
 
 def mutate(rng: random.Random, frame: bytes, other: bytes) -> bytes:

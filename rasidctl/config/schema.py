@@ -247,6 +247,8 @@ class RuntimeParams:
     link_timeout: float = _spec(number(gt=0.0, le=10.0, unit="s"), "link-loss timeout")
     setpoint_lead: int = _spec(integer(ge=1), "ticks from a sample to its setpoint's action")
     bridge_ticks: int = _spec(integer(ge=0), "provisional planned setpoints beyond the lead")
+    plan_ticks: int = _spec(integer(ge=0, le=4000, unit="ticks"),
+                            "the drive's plan: open-loop targets kept this far beyond the lead (protocol 1.1)")
     settle: float = _spec(number(ge=0.0, le=60.0, unit="s"), "hold before the trajectory")
     final_hold: float = _spec(number(ge=0.0, le=60.0, unit="s"), "hold after the trajectory")
     stop_deceleration: float = _spec(number(gt=0.0, le=1000.0, unit="m/s^2"), "controlled-stop acceleration limit")

@@ -46,11 +46,12 @@ class SetpointConverter:
         Setpoint quantum [m]; 0 for none.
     """
 
-    __slots__ = ("kp", "kd_discrete", "_inverse_sum", "r_prev", "x1_prev", "resolution")
+    __slots__ = ("kp", "kd_discrete", "period", "_inverse_sum", "r_prev", "x1_prev", "resolution")
 
     def __init__(self, kp: float, kd: float, period: float, resolution: float = 0.0) -> None:
         self.kp = float(kp)
         self.kd_discrete = float(kd) / float(period)
+        self.period = float(period)
         self._inverse_sum = 1.0 / (self.kp + self.kd_discrete)
         self.resolution = float(resolution)
         self.r_prev = 0.0
@@ -220,6 +221,16 @@ class VSCController:
             x1 += lead * v1 if v1_prev is None else lead * v1 + self._half_lead_sq_rate * (v1 - v1_prev)
         return u, self.converter(u, x1)
 
+    def reanchor(self, r_prev: float, x1_prev: float, ref: Sequence[float]) -> None:
+        """After a gap in the commands, Eq. 13's history as the drive will have it:
+        ``r(k−1) = r_prev`` (the target scheduled there) and ``x1(k−1) = x1_prev``
+        (the base predicted there), with this law's lead on the reference speed
+        ``ref[2]`` (the reference's speed one tick earlier differs by a·T)."""
+        converter = self.converter
+        converter.r_prev = r_prev
+        converter.x1_prev = x1_prev + self.lead * ref[2] if self.lead else x1_prev
+        self._v1_prev = ref[2] if self.lead else None
+
     def planned_setpoints(self, rows, x0: float = 0.0) -> list:
         """The setpoints of a perfect run along ``rows`` ``((x1_d, x2_d, ẋ1_d, ẋ2_d), F)``
         offset by ``x0``, from rest at ``x0``: the state on its reference, so
@@ -300,6 +311,9 @@ class PDPassThrough:
             u = math.copysign(limit, u)
         return u, r
 
+    def reanchor(self, r_prev: float, x1_prev: float, ref: Sequence[float]) -> None:
+        """No history: the setpoint is the reference itself."""
+
     def planned_setpoints(self, rows, x0: float = 0.0) -> list:
         """The setpoints this law sends along ``rows`` offset by ``x0``: the tip reference itself."""
         return [row[1] + x0 for row, _ in rows]
@@ -375,6 +389,17 @@ class FeedForwardPD:
             self.saturated_ticks += 1
             u = math.copysign(limit, u)
         return u, r
+
+    def reanchor(self, r_prev: float, x1_prev: float, ref: Sequence[float]) -> None:
+        """After a gap: Eq. 13's history is the target scheduled at the tick before and
+        the base *reference* there (this law's setpoints depend on the reference
+        alone), approximated by ``ref[0] − ref[2]·T``; the forward law's offset too."""
+        converter = self.converter
+        base_prev = ref[0] - ref[2] * converter.period
+        converter.r_prev = r_prev
+        converter.x1_prev = base_prev
+        self._base_prev = base_prev
+        self._offset_prev = x1_prev - base_prev
 
     def planned_setpoints(self, rows, x0: float = 0.0) -> list:
         """The setpoints this law sends along ``rows`` offset by ``x0`` (:func:`planned_setpoints`),

@@ -27,7 +27,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-from firmware_protocol import Disable, DriveState, FaultFlag, describe_code
+from firmware_protocol import Disable, DriveState, FaultFlag, describe_code, plan_depth
 
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode, RasidctlError
@@ -255,7 +255,7 @@ class Daemon:
         if options.tap is not None:
             record = options.tap(record)
         control = self.control = ControlLoop(config, options.law, build_estimator(config), units, link,
-                                             record, frame_log)
+                                             record, frame_log, plan_depth=plan_depth(ack))
         if frame_log is not None:
             frame_log(("A", ack))  # the drive's units and limits, for a replay
         self.finished = self.loop.create_future()
@@ -408,6 +408,8 @@ class Daemon:
         else:
             code, reason = ExitCode.OK, "trajectory complete"
         control.take_stats()
+        if control._on_plan_run:
+            control.end_of_stall()  # the run ended on the plan
         latencies = control.latency_all
         summary.update(
             exit_reason=reason,
@@ -431,6 +433,8 @@ class Daemon:
             faults=control.faults,
             estimator={k: v for k, v in control.estimator.stats.items() if v},
             link=link.stats(),
+            host_freezes=control.host_freezes,
+            plan=control.plan_report(),
         )
         truth = None
         if self.emulator is not None:

@@ -25,6 +25,7 @@ kind    payload
 ``R``   a read: ``t_rx`` (f64 LE, monotonic seconds), then its frames
 ``P``   the setpoints of one tick offered in one write: ``written`` (u8: how
         many left whole), then the SETPOINT frames
+``L``   the PLAN frames of one tick offered in one write (protocol 1.1), as ``P``
 ``Q``   a stop requested (a signal): the reason, UTF-8
 ``X``   the loop ended from outside its frames: JSON ``{cause, code, detail}``
 ======  ==========================================================================
@@ -44,7 +45,7 @@ import struct
 from pathlib import Path
 from typing import Iterator
 
-from firmware_protocol import ProtocolError, Setpoint, decode_frame, encode_frame
+from firmware_protocol import Plan, ProtocolError, Setpoint, decode_frame, encode_frame
 from firmware_protocol.framing import FrameEncoder
 
 from rasidctl.output.recording import RecordingError
@@ -59,7 +60,7 @@ _HEAD = struct.Struct("<cI")
 _LEN = struct.Struct("<H")
 _T = struct.Struct("<d")
 SUFFIX = ".frames"
-KINDS = frozenset(b"ASRPQX")
+KINDS = frozenset(b"ASRPLQX")
 
 
 class FrameLogError(RecordingError):
@@ -101,6 +102,9 @@ class RecordEncoder:
         elif kind == "P":
             encode = self._setpoints.encode_values
             payload = bytes((item[1],)) + _frames([encode(Setpoint, v) for v in item[2]])
+        elif kind == "L":
+            encode = self._setpoints.encode_values
+            payload = bytes((item[1],)) + _frames([encode(Plan, v) for v in item[2]])
         elif kind == "S":
             payload = _frames([encode_frame(m, 0) for m in item[1:] if m is not None])
         elif kind == "A":

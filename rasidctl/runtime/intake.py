@@ -23,6 +23,7 @@ from rasidctl.runtime.phases import SETTLE
 _SETPOINT_VALID = int(SensorFlag.SETPOINT_VALID)
 _SETPOINT_MISSED = int(SensorFlag.SETPOINT_MISSED)
 _FORCE_SATURATED = int(SensorFlag.FORCE_SATURATED)
+_ON_PLAN = int(SensorFlag.ON_PLAN)
 _ENABLED = int(DriveState.ENABLED)
 _SETTLE = SETTLE
 
@@ -114,9 +115,23 @@ class SensorIntake:
             self.setpoints_missed += 1
         if flags & _FORCE_SATURATED:
             self.force_limit_ticks += 1
+        if flags & _ON_PLAN:  # the drive followed the plan: this process (or its link) stalled
+            self.ticks_on_plan += 1
+            self._on_plan_run += 1
+            # what acted at this tick was the plan's entry, not a setpoint that came late:
+            # the predictor's schedule says so from now on
+            self.pipeline.bridged(tick, self.plan_target(tick))
+        elif self._on_plan_run:
+            self.end_of_stall()
         self.ticks += 1
         self.last_sensor_time = t_rx
         return True
+
+    def end_of_stall(self) -> None:
+        """A run of ON_PLAN ticks ended (or the run did): one stall, of that many ticks."""
+        self.stalls += 1
+        self.longest_stall = max(self.longest_stall, self._on_plan_run)
+        self._on_plan_run = 0
 
     def _reject(self, sensor: str, tick: int, value, clipped: bool = False) -> None:
         """One implausible reading: counted; a sensor that keeps failing trips 26."""

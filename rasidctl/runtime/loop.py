@@ -43,8 +43,8 @@ import math
 import time
 import traceback
 
-from firmware_protocol import (Camera, Fault, Sensor, SensorLimits,
-                               Setpoint, Status)
+from firmware_protocol import (PLAN_ENTRIES, Camera, Fault, Plan, PlanFlag, Sensor, SensorFlag,
+                               SensorLimits, Setpoint, Status)
 
 from rasidctl.errors import ExitCode
 from rasidctl.config import Config
@@ -63,6 +63,11 @@ _NO_LIMITS = SensorLimits(-(1 << 31), (1 << 31) - 1, 1 << 31, 1 << 31, 1 << 31)
 #: Ticks the drive is ahead of the newest sample we hold (USB latency + 1):
 #: samples older than ``D − ANSWER_MARGIN`` cannot be answered in time.
 ANSWER_MARGIN = 3
+#: A read with more SENSOR frames than this, one of them on the plan, is a
+#: stall's backlog: fused, not answered (a late read of 2 or 3 frames is
+#: answered as before; skipping only makes the host faster, so it cannot
+#: starve the drive of setpoints).
+CATCH_UP_FRAMES = 3
 #: No linear stage of this kind moves faster [m/s]: an encoder reading that
 #: implies more is a sensor fault, not motion (a real overspeed, far below it,
 #: is the speed monitor's: runtime.speed_limit).
@@ -71,6 +76,7 @@ PLAUSIBLE_SPEED = 10.0
 
 #: Phases as module constants: the tick compares with ``is`` (no enum lookups)
 _SETTLE, _RUN, _HOLD, _STOPPING, _DONE = SETTLE, RUN, HOLD, STOPPING, DONE
+_ON_PLAN = int(SensorFlag.ON_PLAN)
 
 
 class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
@@ -88,12 +94,15 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         Called with one tuple per tick (the telemetry queue's ``put``).
     log_frames : callable, optional
         Called with each of the loop's inputs as a frame-log record
-        (:mod:`rasidctl.runtime.framelog`: the reads, the setpoints offered,
-        stop requests and trips from outside the frames), for ``rasidctl replay``.
+        (:mod:`rasidctl.runtime.framelog`: the reads, the setpoints and plans
+        offered, stop requests and trips from outside the frames), for ``rasidctl replay``.
+    plan_depth : int
+        The drive's plan depth in this session [ticks] (protocol 1.1,
+        :func:`firmware_protocol.plan_depth`; 0: a 1.0 drive, the bridge instead).
     """
 
     def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
-                 log_frames=None) -> None:
+                 log_frames=None, plan_depth: int = 0) -> None:
         self.config = config
         self.law = law
         self.controller = law.controller
@@ -108,13 +117,26 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         self.settle_ticks = int(round(rt.settle * rate))
         self.hold_ticks = int(round(rt.final_hold * rate))
         self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
-        self.bridge_ticks = rt.bridge_ticks
+        # the drive's plan (1.1): open-loop targets up to plan_ticks beyond the lead,
+        # within what the drive holds (the drive is about ANSWER_MARGIN ticks ahead)
+        self.plan_depth = plan_depth
+        self.plan_ticks = max(0, min(rt.plan_ticks, plan_depth - self.delay - PLAN_ENTRIES))
+        self.bridge_ticks = 0 if self.plan_ticks else rt.bridge_ticks
         #: everything between a sample and a setpoint (the simulation's too)
         self.pipeline = TickPipeline(
             law, estimator, self.delay,
             PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps),
-            self.bridge_ticks, run_start=self.settle_ticks,
+            self.bridge_ticks, run_start=self.settle_ticks, plan_ticks=self.plan_ticks,
         )
+        self.plan_end = 0  # the last tick the plan has been sent for (unwrapped)
+        self.plan_truncated = False
+        self.plan_frames = 0  # PLAN frames that left whole
+        self.plan_dropped = 0  # PLAN frames a write could not take
+        self.ticks_on_plan = 0  # SENSOR frames flagged ON_PLAN: the drive followed the plan
+        self.stalls = 0  # runs of such ticks
+        self.catch_up_reads = 0  # reads of a stall's backlog, fused and not answered
+        self.longest_stall = 0  # [ticks]
+        self._on_plan_run = 0
         self.reference = self.pipeline.reference
         self._reference_at = self.pipeline.reference_at  # bound once: the tick and the monitors call it
         #: the PD target of every tick as scheduled with the drive (closed-loop or bridge)
@@ -269,10 +291,19 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
 
     def _on_frames(self, frames, t_rx: float) -> None:
         sensors = 0
+        on_plan = 0
         for frame in frames:
             if type(frame.message) is Sensor:
                 sensors += 1
+                on_plan |= frame.message.flags
         answer_from = sensors - max(1, self.delay - ANSWER_MARGIN)
+        if on_plan & _ON_PLAN and sensors > CATCH_UP_FRAMES:
+            # the backlog of a stall (the drive is on the plan): the newest of
+            # this read may still be far behind the drive, and a setpoint that
+            # arrives late would act nowhere while the predictor counted on it;
+            # fuse all, answer none, until the reads are short again
+            answer_from = sensors
+            self.catch_up_reads += 1
         index = 0
         for frame in frames:
             message = frame.message
@@ -355,6 +386,11 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
                 written -= 1
             if written and ahead:
                 pipe.bridged(ahead, bridge_counts * metres_per_count)
+        if self.plan_ticks:
+            if not stopping:
+                self._top_up_plan(k, raw)
+            elif not self.plan_truncated:
+                self._truncate_plan(k, raw)
         latency = (time.monotonic() - t_rx) * 1e6
         self.latencies_us.append(latency)
         pipe.prepare_next()  # the next prior covariance, now that the setpoint is out
@@ -434,6 +470,74 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
             return
         self.stop = None  # planned at the next tick, from the state its setpoint acts on
         self._set_phase(Phase.STOPPING)
+
+    # ------------------------------------------------------------- the plan
+
+    def _top_up_plan(self, k: int, raw: int) -> None:
+        """Keep the drive's plan ``plan_ticks`` beyond the lead (protocol 1.1).
+
+        The plan's targets are the law's Eq. 13 along the planned reference
+        (:meth:`TickPipeline.planned_setpoint`, the bridge's), sent in full
+        frames of 28 once the plan is a frame short (one frame every 28
+        ticks), at most two frames a tick after a stall or at the start; the
+        closed-loop setpoint of each tick replaces its entry in time. Only
+        frames that left whole enter the schedule the predictor reads.
+        """
+        D = self.delay
+        want = k + D + self.plan_ticks
+        end = max(self.plan_end, k + D)
+        if want - end < PLAN_ENTRIES:
+            return
+        planned, x0, metres_per_count = self.pipeline.planned_setpoint, self.x0, self._metres_per_count
+        lo, hi = self._enc_lo, self._enc_hi
+        batches, values = [], []
+        while len(batches) < 2 and want - end >= PLAN_ENTRIES:
+            first = end + 1
+            targets = []
+            for tick in range(first, first + PLAN_ENTRIES):
+                counts = round(planned(tick, x0) / metres_per_count)
+                if not lo <= counts <= hi or (targets and not -32767 <= counts - targets[0] <= 32767):
+                    break  # (the motion check keeps the plan inside the travel; a fast move: a short frame)
+                targets.append(counts)
+            if not targets:
+                break
+            batches.append((first, targets))
+            values.append(Plan.of_targets((raw + first - k) & 0xFFFFFFFF, targets).wire_values())
+            end = first + len(targets) - 1
+        if not values:
+            return
+        written = self.link.send_values(Plan, *values)
+        if self.log_frames is not None:
+            self.log_frames(("L", written, values))
+        self.plan_dropped += len(values) - written
+        bridged = self.pipeline.bridged
+        for first, targets in batches[:written]:
+            for j, counts in enumerate(targets):
+                bridged(first + j, counts * metres_per_count)
+            self.plan_end = first + len(targets) - 1
+            self.plan_frames += 1
+
+    def plan_target(self, tick: int) -> float:
+        """The plan's target for ``tick`` [m], as it was sent (on the wire's grid): what
+        the drive applied at a tick it reports ON_PLAN."""
+        metres_per_count = self._metres_per_count
+        return round(self.pipeline.planned_setpoint(tick, self.x0) / metres_per_count) * metres_per_count
+
+    def _truncate_plan(self, k: int, raw: int) -> None:
+        """Stopping: drop the plan beyond this tick's setpoint (PLAN REPLACE, no entries),
+        so a host that dies in its controlled stop leaves the drive no trajectory to
+        follow: the drive's own watchdog stops it. Sent until it leaves whole."""
+        first = k + self.delay + 1
+        values = Plan.of_targets((raw + first - k) & 0xFFFFFFFF, [], flags=PlanFlag.REPLACE).wire_values()
+        written = self.link.send_values(Plan, values)
+        if self.log_frames is not None:
+            self.log_frames(("L", written, [values]))
+        if written:
+            self.plan_truncated = True
+            self.pipeline.unplanned(first, max(self.plan_end, first))
+            self.plan_end = first - 1
+        else:
+            self.plan_dropped += 1
 
     def _stop_command(self, tick: int, state: tuple) -> tuple:
         """The law on the stop profile (:mod:`rasidctl.runtime.safety`): ``(u, r, X_d)`` for ``tick``."""

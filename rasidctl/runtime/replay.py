@@ -26,7 +26,7 @@ from pathlib import Path
 import json
 
 import numpy as np
-from firmware_protocol import HelloAck, Sensor, Setpoint
+from firmware_protocol import HelloAck, Plan, Sensor, Setpoint, plan_depth
 
 from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
@@ -51,6 +51,8 @@ class SetpointComparison:
     misplaced: int = 0  # frames for another tick than the recorded one
     extra_writes: int = 0  # writes the replay made where the run made none
     missing_writes: int = 0  # writes of the run the replay did not make
+    plans_compared: int = 0  # PLAN writes compared (protocol 1.1)
+    plans_differing: int = 0
     first_difference: str | None = None
 
     def compare(self, offered: tuple, recorded: list) -> None:
@@ -76,6 +78,15 @@ class SetpointComparison:
             self.max_position_counts = max(self.max_position_counts, dp)
             self.max_force_mn = max(self.max_force_mn, df)
 
+    def compare_plans(self, offered: tuple, recorded: list) -> None:
+        """A write of PLAN frames against the run's (equal, or one difference counted)."""
+        offered = [Plan.from_wire_values(v) for v in offered]
+        self.plans_compared += 1
+        if offered != recorded:
+            self.plans_differing += 1
+            self._note(f"a plan write of {len(offered)} frame(s) from tick {offered[0].first_tick if offered else '-'} "
+                       f"where the run wrote {[type(m).__name__ for m in recorded]}")
+
     def _note(self, text: str) -> None:
         if self.first_difference is None:
             self.first_difference = text
@@ -92,14 +103,22 @@ class ReplayLink:
         self.recorded: list = []  # (written, [Setpoint]) of the read being replayed, in order
 
     def send_values(self, cls, *values) -> int:
-        if cls is not Setpoint:  # pragma: no cover - the loop writes only setpoints
+        if cls is not Setpoint and cls is not Plan:  # pragma: no cover - the loop writes nothing else
             raise TypeError(f"the loop wrote a {cls.__name__}")
         if not self.recorded:
             self.comparison.extra_writes += 1
-            self.comparison._note(f"a write for tick {values[0][3]} the run did not make")
+            what = f"tick {values[0][3]}" if cls is Setpoint else f"a plan from tick {values[0][0]}"
+            self.comparison._note(f"a write for {what} the run did not make")
             return len(values)
         written, frames = self.recorded.pop(0)
-        self.comparison.compare(values, frames)
+        if frames and type(frames[0]) is not cls:
+            self.comparison.differing += 1
+            self.comparison._note(f"a {cls.NAME} write where the run wrote {type(frames[0]).NAME}")
+            return min(written, len(values))
+        if cls is Plan:
+            self.comparison.compare_plans(values, frames)
+        else:
+            self.comparison.compare(values, frames)
         return min(written, len(values))
 
     def stats(self) -> dict:
@@ -130,7 +149,8 @@ class ReplayResult:
             "max_setpoint_diff_um": round(1e6 * c.max_position_counts * self.metres_per_count, 6),
             "max_force_diff_N": round(1e-3 * c.max_force_mn, 6),
             "misplaced_setpoints": c.misplaced, "extra_writes": c.extra_writes,
-            "missing_writes": c.missing_writes, "first_difference": c.first_difference,
+            "missing_writes": c.missing_writes, "plans_compared": c.plans_compared,
+            "plans_differing": c.plans_differing, "first_difference": c.first_difference,
             "truncated": self.truncated, "scored_on": "estimate", **self.scores,
         }
 
@@ -199,9 +219,9 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
 
         for index, (kind, payload) in enumerate(records, 1):
             at = f"{where}: record {index}"
-            if kind == "P":
+            if kind == "P" or kind == "L":
                 if pending is None or not payload:
-                    raise FrameLogError(f"{at}: a setpoint record without its read")
+                    raise FrameLogError(f"{at}: a {'setpoint' if kind == 'P' else 'plan'} record without its read")
                 link.recorded.append((payload[0], [f.message for f in parse_frames(payload[1:], at)]))
                 continue
             if pending is not None:
@@ -214,7 +234,8 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
                 units = DeviceUnits.from_hello_ack(frames[0].message)
                 result.metres_per_count = units.metres_per_count
                 estimator = build_estimator(config)
-                loop = ControlLoop(config, law, estimator, units, link, row)
+                loop = ControlLoop(config, law, estimator, units, link, row,
+                                   plan_depth=plan_depth(frames[0].message))
             elif loop is None:
                 raise FrameLogError(f"{at}: a {kind!r} record before the drive's HELLO_ACK")
             elif kind == "S":

@@ -31,6 +31,8 @@ class LoopStats:
             "reply_latency_us_p99": round(percentile_sorted(lat, 99), 1),
             "x2_mm": round(1e3 * (x[1] - self.x0), 4) if self.started else None,
         }
+        if self.plan_ticks:
+            stats["ticks_on_plan"] = self.ticks_on_plan
         link = self.link.stats()
         stats.update({k: link[k] for k in ("crc_errors", "bytes_invalid", "seq_gaps", "tx_dropped") if k in link})
         est = self.estimator.stats
@@ -38,3 +40,22 @@ class LoopStats:
         if self.last_status is not None:
             stats["drive_late_setpoints"] = self.last_status.late_setpoints
         return stats
+
+    def plan_report(self) -> dict:
+        """The drive's plan in this run (protocol 1.1; the summary's ``plan``).
+
+        ``stalls`` are the runs of ticks the drive followed the plan (no
+        closed-loop setpoint had arrived for them: this process, or its link,
+        stalled); ``longest_stall_ms`` the longest, in the drive's ticks.
+        """
+        ms_per_tick = 1000.0 / self.rate
+        return {
+            "drive_depth_ticks": self.plan_depth,
+            "ahead_ticks": self.plan_ticks,
+            "frames": self.plan_frames,
+            "frames_dropped": self.plan_dropped,
+            "ticks_on_plan": self.ticks_on_plan,
+            "stalls": self.stalls,
+            "longest_stall_ms": round(self.longest_stall * ms_per_tick, 3),
+            "catch_up_reads": self.catch_up_reads,
+        }

@@ -24,13 +24,13 @@ def test_bit7_of_the_type_id_is_the_direction():
         expected = Direction.DRIVE_TO_HOST if type_id & 0x80 else Direction.HOST_TO_DRIVE
         assert cls.DIRECTION is expected
     names = {c.NAME for c in REGISTRY.values() if c.DIRECTION is Direction.HOST_TO_DRIVE}
-    assert names == {"HELLO", "ENABLE", "DISABLE", "CLEAR_FAULT", "SETPOINT", "ESTOP"}
+    assert names == {"HELLO", "ENABLE", "DISABLE", "CLEAR_FAULT", "SETPOINT", "ESTOP", "PLAN"}
 
 
 def test_payload_sizes_are_the_documented_ones_and_fit_the_global_maximum():
     sizes = {c.NAME: c.SIZE for c in REGISTRY.values()}
     assert sizes == {"HELLO": 8, "ENABLE": 4, "DISABLE": 0, "CLEAR_FAULT": 4,
-                     "SETPOINT": 16, "ESTOP": 0, "HELLO_ACK": 64, "SENSOR": 32,
+                     "SETPOINT": 16, "ESTOP": 0, "PLAN": 64, "HELLO_ACK": 64, "SENSOR": 32,
                      "CAMERA": 12, "FAULT": 40, "STATUS": 40}
     assert max(sizes.values()) == MAX_PAYLOAD
 
@@ -40,7 +40,7 @@ def test_every_multi_byte_field_is_naturally_aligned():
     for cls in REGISTRY.values():
         for spec in cls.FIELDS:
             if spec.kind != "str":
-                assert spec.offset % spec.size == 0, (cls.NAME, spec.name)
+                assert spec.offset % (spec.size // spec.count) == 0, (cls.NAME, spec.name)
 
 
 def test_out_of_range_field_raises_encode_error_naming_the_field():
@@ -91,7 +91,7 @@ def test_strict_decode_rejects_wrong_payload_size():
 
 def test_unknown_type_lookup_raises_a_lookup_error_of_the_package():
     with pytest.raises(UnknownMessageType) as info:
-        message_class(0x78)
+        message_class(0xD2)
     assert isinstance(info.value, LookupError) and isinstance(info.value, ProtocolError)
 
 

@@ -20,13 +20,15 @@ _ASCII_NO_NUL = st.characters(min_codepoint=1, max_codepoint=127)
 def field_strategy(spec):
     if spec.kind == "int":
         return st.integers(int(spec.lo), int(spec.hi))
+    if spec.kind == "array":
+        return st.tuples(*[st.integers(int(spec.lo), int(spec.hi))] * spec.count)
     if spec.kind == "float":
         return st.floats(width=32, allow_nan=False)
     return st.text(_ASCII_NO_NUL, max_size=spec.size)
 
 
 def message_strategy(cls):
-    return st.builds(cls, *[field_strategy(s) for s in cls.FIELDS])
+    return st.builds(cls, **{s.name: field_strategy(s) for s in cls.FIELDS})
 
 
 ANY_MESSAGE = st.one_of([message_strategy(c) for c in CLASSES])

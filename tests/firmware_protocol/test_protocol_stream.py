@@ -136,7 +136,7 @@ def test_frame_after_a_false_long_candidate_arrives_within_one_max_frame():
     # A sync + header of an unknown type announcing 64 bytes precedes a real
     # frame: the real frame must come out once MAX_FRAME_SIZE bytes counted
     # from its own start have arrived -- not later, and it must not be lost.
-    fake = SYNC + bytes((64, 0x78))           # 0x78: spare id, LEN 64 allowed
+    fake = SYNC + bytes((64, 0xD2))           # 0xD2: spare id, LEN 64 allowed
     real = encode_frame(Setpoint(for_tick=1, position_counts=2), 3)
     stream = fake + real + bytes(200)
     start = len(fake)
@@ -152,7 +152,7 @@ def test_frame_after_a_false_long_candidate_arrives_within_one_max_frame():
 
 
 def test_valid_frame_of_unknown_type_is_counted_and_skipped():
-    unknown = _raw_frame(0x78, b"future", seq=4)
+    unknown = _raw_frame(0xD2, b"future", seq=4)
     good = encode_frame(Disable(), 5)
     dec = FrameDecoder()
     assert [f.seq for f in dec.feed(unknown + good)] == [5]
@@ -169,7 +169,7 @@ def test_known_type_with_wrong_length_is_rejected_at_the_header():
 
 def test_length_above_the_global_maximum_is_rejected_at_the_header():
     dec = FrameDecoder()
-    dec.feed(SYNC + bytes((65, 0x78)) + bytes(100))
+    dec.feed(SYNC + bytes((65, 0xD2)) + bytes(100))
     assert dec.header_errors == 1 and dec.buffered < MAX_FRAME_SIZE
 
 

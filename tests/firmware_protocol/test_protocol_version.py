@@ -40,7 +40,7 @@ def test_drive_refuses_a_host_of_another_major_and_the_host_error_names_both():
     hello = make_hello(session=7, version=(2, 0))
     ack = answer_hello(hello, DRIVE_TEMPLATE)            # drive speaks 1.0
     assert ack.accepted == 0
-    with pytest.raises(IncompatibleVersion, match=r"host speaks 2\.0, drive speaks 1\.0"):
+    with pytest.raises(IncompatibleVersion, match=r"host speaks 2\.0, drive speaks 1\.1"):
         check_hello_ack(ack, hello)
 
 
@@ -48,7 +48,7 @@ def test_host_refuses_a_drive_of_another_major_even_if_it_claims_acceptance():
     hello = make_hello(session=7)
     ack = HelloAck(**{**DRIVE_TEMPLATE.to_dict(), "version_major": 3, "version_minor": 4,
                       "accepted": 1, "session": 7})
-    with pytest.raises(IncompatibleVersion, match=r"host speaks 1\.0, drive speaks 3\.4"):
+    with pytest.raises(IncompatibleVersion, match=r"host speaks 1\.1, drive speaks 3\.4"):
         check_hello_ack(ack, hello)
 
 

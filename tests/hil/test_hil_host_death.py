@@ -191,7 +191,7 @@ def analyse(truth: dict, report: dict, tick_rate: int = 1000) -> dict:
 
 def _assert_truth_complete(path: Path, report: dict) -> dict:
     lines = path.read_text().splitlines()
-    assert lines[0].startswith("tick,t,x1") and all(len(ln.split(",")) == 10 for ln in lines)
+    assert lines[0].startswith("tick,t,x1") and all(len(ln.split(",")) == len(lines[0].split(",")) for ln in lines)
     truth = read_truth(path)
     assert len(truth["tick"]) == report["truth_rows"] == report["ticks"]
     assert all(b == a + 1 for a, b in zip(truth["tick"], truth["tick"][1:]))

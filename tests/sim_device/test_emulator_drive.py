@@ -205,7 +205,7 @@ def test_frame_writer_is_byte_identical_to_firmware_protocol_encode_frame():
     for cls, values in tick(d):
         frame = w.encode(cls, values)
         assert decode_frame(frame).message == as_msg(cls, values)
-    assert len(REGISTRY) == 11
+    assert len(REGISTRY) == 12
 
 
 def test_watchdog_gives_a_grace_before_the_first_setpoint():

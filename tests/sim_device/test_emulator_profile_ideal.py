@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import math
 
-from firmware_protocol import Disable, Enable, Hello, Setpoint
+from firmware_protocol import Disable, Enable, Hello, Setpoint, Status
 
 from sim_device.config import load_config, with_changes
 from sim_device.drive import Drive
@@ -70,10 +70,14 @@ def digest_run(name: str, **sections) -> str:
                 d.receive(Setpoint(for_tick=d.tick_no - 3, position_counts=_target_counts(i)))
         d.tick(out)
         for cls, values in out:
+            if cls is Status:
+                values = values[:11]  # 1.1 added plan_fill in the reserved bytes (0 in a 1.0 session)
             h.update(f"{cls.NAME}{values!r}\n".encode())
         out.clear()
-        h.update((",".join(repr(v) for v in d.row) + "\n").encode())
-    h.update(repr(d.counters()).encode())
+        h.update((",".join(repr(v) for v in d.row[:10]) + "\n").encode())  # 1.1 added on_plan
+    counters = d.counters()
+    assert counters.pop("plan")["ticks_on_plan"] == 0  # 1.1's plan counters: a 1.0 session has no plan
+    h.update(repr(counters).encode())
     return h.hexdigest()
 
 
