@@ -32,7 +32,7 @@ from .config import SimConfig, load_config, with_changes
 from .drive import Drive
 from .stop import stop_reach, stop_time
 
-__all__ = ["Move", "MOVES", "move_profile", "run_case", "bound", "host_death_bound", "sweep", "main"]
+__all__ = ["Move", "MOVES", "move_profile", "run_case", "bound", "host_death_bound", "plan_death_bound", "sweep", "main"]
 
 SESSION = 0x57095
 
@@ -118,6 +118,19 @@ def host_death_bound(cfg: SimConfig, v: float, a: float, lead: int) -> float:
     T = 1.0 / d.tick_rate
     vmax = abs(v) + abs(a) * lead * T
     return (lead + d.watchdog_ticks + 1) * vmax * T + bound(cfg, vmax, abs(a))
+
+
+def plan_death_bound(cfg: SimConfig, plan_reach: float, v: float, a: float) -> float:
+    """Bound of the distance after the host's last frame, plan path (protocol 1.1) [m].
+
+    The drive follows the plan until it runs dry or the host has been silent
+    for ``drive.host_silence``; the base stays within ``plan_reach`` (the
+    plan's targets' farthest distance from the base at the last frame) plus
+    the PD's offset from its target (at most ``force_limit / kp``), then the
+    stop from its estimate ``(v, a)`` there is :func:`bound`.
+    """
+    d = cfg.drive
+    return plan_reach + d.force_limit / d.kp + bound(cfg, v, a)
 
 
 def _com_speed(cfg: SimConfig, row: tuple) -> float:

@@ -115,12 +115,15 @@ class SensorIntake:
             self.setpoints_missed += 1
         if flags & _FORCE_SATURATED:
             self.force_limit_ticks += 1
-        if flags & _ON_PLAN:  # the drive followed the plan: this process (or its link) stalled
-            self.ticks_on_plan += 1
-            self._on_plan_run += 1
-            # what acted at this tick was the plan's entry, not a setpoint that came late:
-            # the predictor's schedule says so from now on
-            self.pipeline.bridged(tick, self.plan_target(tick))
+        if flags & _ON_PLAN and self.plan_ticks:  # (1.0: an unknown bit, ignored)
+            if msg.sp_applied_tick == raw:  # "a setpoint applied at this tick" and "on the plan": a lie
+                self.contradictory_flags += 1
+            else:  # the drive followed the plan: this process (or its link) stalled
+                self.ticks_on_plan += 1
+                self._on_plan_run += 1
+                # what acted at this tick was the plan's entry, not a setpoint that came late:
+                # the predictor's schedule says so from now on
+                self.pipeline.bridged(tick, self.plan_target(tick))
         elif self._on_plan_run:
             self.end_of_stall()
         self.ticks += 1

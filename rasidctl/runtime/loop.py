@@ -135,6 +135,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         self.ticks_on_plan = 0  # SENSOR frames flagged ON_PLAN: the drive followed the plan
         self.stalls = 0  # runs of such ticks
         self.catch_up_reads = 0  # reads of a stall's backlog, fused and not answered
+        self.contradictory_flags = 0  # ON_PLAN on a frame that also reports a setpoint applied at its tick
         self.longest_stall = 0  # [ticks]
         self._on_plan_run = 0
         self.reference = self.pipeline.reference
@@ -297,7 +298,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
                 sensors += 1
                 on_plan |= frame.message.flags
         answer_from = sensors - max(1, self.delay - ANSWER_MARGIN)
-        if on_plan & _ON_PLAN and sensors > CATCH_UP_FRAMES:
+        if on_plan & _ON_PLAN and sensors > CATCH_UP_FRAMES and self.plan_ticks:
             # the backlog of a stall (the drive is on the plan): the newest of
             # this read may still be far behind the drive, and a setpoint that
             # arrives late would act nowhere while the predictor counted on it;
@@ -363,7 +364,14 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         # target there (and the schedule knows it)
         frames = [(raw, counts, force_mn, apply_tick)] if apply_tick else []
         ahead = 0
-        if self.bridge_ticks and not stopping:
+        if not apply_tick and self.plan_ticks:
+            # with the plan there is no bridge frame to answer this SENSOR with (protocol
+            # §10: one SETPOINT per SENSOR; a lockstep drive waits for it): this tick's
+            # target goes to the tick after, where the next closed-loop setpoint replaces it
+            ahead = k + D + 1
+            bridge_counts = counts
+            frames.append((raw, counts, force_mn, 1))
+        elif self.bridge_ticks and not stopping:
             # a provisional target further ahead: the planned trajectory's own
             # Eq. 13 setpoint. The closed-loop one overwrites it in time; if
             # this process stalls, the drive follows the plan instead of

@@ -58,4 +58,5 @@ class LoopStats:
             "stalls": self.stalls,
             "longest_stall_ms": round(self.longest_stall * ms_per_tick, 3),
             "catch_up_reads": self.catch_up_reads,
+            "contradictory_flags": self.contradictory_flags,
         }
