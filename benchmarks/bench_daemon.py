@@ -94,7 +94,7 @@ from daemon_bench_pty import (  # noqa: E402
     pin_drive_and_hosts,
 )
 from firmware_protocol import (  # noqa: E402
-    Camera, Direction, Enable, FrameDecoder, FrameEncoder, Sensor, Setpoint, make_hello,
+    Camera, Direction, Enable, FrameDecoder, FrameEncoder, Plan, Sensor, Setpoint, make_hello, plan_depth,
 )
 
 
@@ -126,14 +126,28 @@ class FakeLink:
         return {}
 
 
-def _control_loop(config, controller: str, cycles: int, units, link):
+def _control_loop(config, controller: str, cycles: int, units, link, plan_depth: int = 0):
     from rasidctl.estimator import build_estimator
     from rasidctl.method.laws import build_law
     from rasidctl.runtime.loop import ControlLoop
     from rasidctl.method.trajectory import resolve
 
     law = build_law(config, controller, resolve("55mm", config, cycles=cycles))
-    return ControlLoop(config, law, build_estimator(config), units, link)
+    return ControlLoop(config, law, build_estimator(config), units, link, plan_depth=plan_depth)
+
+
+def drive_read(drive, link, writer, decoder, out: list, sent: list | None = None) -> tuple:
+    """One tick of the pure drive, given the host's messages since the last:
+    ``(frames as decoded, their bytes, the SENSOR or None)``."""
+    for message in link.take():
+        if sent is not None:
+            sent.append(message)
+        drive.receive(message)
+    drive.tick(out)
+    data = b"".join([writer.encode(cls, values) for cls, values in out])
+    out.clear()
+    frames = decoder.feed(data)
+    return frames, data, next((f.message for f in frames if type(f.message) is Sensor), None)
 
 
 def cycles_for(config, seconds: float) -> int:
@@ -168,7 +182,7 @@ def bench_compute(args) -> str:
     units = DeviceUnits.from_hello_ack(ack)
     drive.receive(Enable(session=SESSION))
     link = FakeLink()
-    control = _control_loop(config, args.controller, cycles, units, link)
+    control = _control_loop(config, args.controller, cycles, units, link, plan_depth(ack))
     writer = FrameWriter()
     decoder = FrameDecoder(direction=Direction.DRIVE_TO_HOST)
     stream: list = []  # per tick: (sensor, the tick's frames as decoded, whether one is a CAMERA)
@@ -182,14 +196,7 @@ def bench_compute(args) -> str:
     gc.disable()
     try:
         while len(stream) < n:
-            for message in link.take():
-                sent_closed_loop.append(message)
-                drive.receive(message)
-            drive.tick(out)
-            data = b"".join([writer.encode(cls, values) for cls, values in out])
-            out.clear()
-            frames = decoder.feed(data)
-            sensor = next((f.message for f in frames if type(f.message) is Sensor), None)
+            frames, data, sensor = drive_read(drive, link, writer, decoder, out, sent_closed_loop)
             camera = any(type(f.message) is Camera for f in frames)
             if sensor is None:
                 continue
@@ -220,7 +227,7 @@ def bench_compute(args) -> str:
     # setpoints (checked), so this is the same work without the drive's
     # simulation running on this core between ticks.
     link_warm = FakeLink()
-    control_warm = _control_loop(config, args.controller, cycles, units, link_warm)
+    control_warm = _control_loop(config, args.controller, cycles, units, link_warm, plan_depth(ack))
     control_warm.start(stream[0][0])
     warm: list = []
     warm_camera: list = []
@@ -247,8 +254,8 @@ def bench_compute(args) -> str:
 
     # ---- pass 2 (untimed): replay the same frames, record every stage's inputs -------
     link2 = FakeLink()
-    control2 = _control_loop(config, args.controller, cycles, units, link2)
-    rec = {"reset": None, "step": [], "camera": [], "predict": [], "law": [], "setpoint": []}
+    control2 = _control_loop(config, args.controller, cycles, units, link2, plan_depth(ack))
+    rec = {"reset": None, "step": [], "camera": [], "predict": [], "law": [], "setpoint": [], "plan": []}
     est2 = control2.estimator
     pipe2 = control2.pipeline
     est_reset, est_step, est_cam = est2.reset, est2.step, est2.add_camera
@@ -277,7 +284,7 @@ def bench_compute(args) -> str:
         return law_step(*a)
 
     def rec_send(cls, *values):
-        rec["setpoint"].extend(values)
+        rec["setpoint" if cls is Setpoint else "plan"].extend(values)
         return len(values)
 
     est2.reset, est2.step, est2.add_camera = rec_reset, rec_step, rec_cam
@@ -296,6 +303,7 @@ def bench_compute(args) -> str:
 
     # ---- pass 3: each stage alone, on the recorded inputs ----------------------------
     est_alone, cam_alone, pred_alone, law_alone, enc_alone, base, base_u = [], [], [], [], [], [], []
+    plan_alone: list = []
     est3 = build_estimator(config)
     a, kw = rec["reset"]
     est3.reset(*a, **kw)
@@ -344,6 +352,10 @@ def bench_compute(args) -> str:
             t0 = clock()
             encode_values(Setpoint, values)
             enc_alone.append((clock() - t0) / 1e3)
+        for values in rec["plan"]:
+            t0 = clock()
+            encode_values(Plan, values)
+            plan_alone.append((clock() - t0) / 1e3)
         for sa, la in zip(rec["step"], rec["law"]):
             _tick, x1, accel, force, _mean = sa
             state, ref, f_ff = la[0], la[1], la[2]
@@ -381,9 +393,15 @@ def bench_compute(args) -> str:
     row(f"  law alone: `{type(ctl3).__name__}.step` (law + Eq. 13)", law_alone)
     per_tick = len(rec["setpoint"]) / max(1, len(rec["step"]))
     row(f"  SETPOINT `FrameEncoder.encode_values` alone (per frame; {per_tick:.2f} frames per tick)", enc_alone)
+    plans_per_tick = len(rec["plan"]) / max(1, len(rec["step"]))
+    if plan_alone:
+        row(f"  PLAN `FrameEncoder.encode_values` alone (per frame; {plans_per_tick:.3f} frames per tick)", plan_alone)
     parts = [pct(s, 50) for s in (est_alone, pred_alone, law_alone)] + [per_tick * pct(enc_alone, 50)]
+    if plan_alone:
+        parts.append(plans_per_tick * pct(plan_alone, 50))
     rest = pct(warm, 50) - sum(parts)
-    rows.append(["  rest: units, targets, bridge, reference, monitors (p50 difference)", "", fmt(rest), "", "", ""])
+    rows.append(["  rest: units, targets, plan or bridge, reference, monitors (p50 difference)", "", fmt(rest), "",
+                 "", ""])
     row(f"baseline: filterpy `KalmanFilter` predict+update ({n_states}×2) + numpy dot-product law", base)
 
     lines = [f"## 1. Tick compute cost (in-process, {len(full)} SENSOR ticks, no I/O) [µs]", ""]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from enum import Enum
 
-from .codes import MEANING, Direction, DriveState, FaultCode, FaultFlag, SensorFlag
+from .codes import MEANING, Direction, DriveState, FaultCode, FaultFlag, PlanFlag, SensorFlag
 from .constants import OVERHEAD
 from .layout import byte_diagram, layout_table
 from .messages import REGISTRY, Message
@@ -65,6 +65,7 @@ def codes_section() -> str:
         _enum_table(FaultCode, "FAULT.code, uint16"),
         _enum_table(FaultFlag, "SENSOR.fault_flags and FAULT.fault_flags, uint16 bits", 4),
         _enum_table(SensorFlag, "SENSOR.flags, uint8 bits", 2),
+        _enum_table(PlanFlag, "PLAN.flags, uint8 bits (1.1)", 2),
     ])
 
 

@@ -129,6 +129,10 @@ def check_motion(config: Config, reference: Reference, start: float | None = Non
     watchdog_ticks : int
         The drive's watchdog (HELLO_ACK): how long it may follow the last
         scheduled setpoints after the host falls silent, before its own stop.
+        A 1.1 drive with a plan follows the plan instead, for up to its
+        host-silence limit: the plan is this reference's own Eq. 13 setpoints,
+        so that motion and the drive's stop from any tick of it are the ones
+        checked here (docs/reliability.md §12).
 
     Raises
     ------

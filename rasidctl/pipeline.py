@@ -214,6 +214,16 @@ class TickPipeline:
             return reference[-1]
         return reference[index]
 
+    def planned_setpoints(self, first: int, count: int, start: float) -> list:
+        """The plan's setpoints for ticks ``first … first + count − 1`` [m] (as
+        :meth:`planned_setpoint` of each, by slicing)."""
+        plan = self._plan
+        lo = first - self.run_start
+        hi = lo + count
+        if lo >= 0 and hi <= len(plan):
+            return plan[lo:hi]
+        return [self.planned_setpoint(first + j, start) for j in range(count)]
+
     def planned_setpoint(self, tick: int, start: float) -> float:
         """The plan's setpoint for ``tick`` [m]: the law's Eq. 13 along its reference
         (the stall bridge), ``start`` before the run."""

@@ -16,7 +16,7 @@ only what ``/proc`` shows this process: as root every process; under the
 service's sandbox (``User=rasidctl``, ``ProtectProc=invisible``) only the
 service user's own, so a holder running as another user (ModemManager, a
 root terminal) goes unnamed there — the advisory lock and ``TIOCEXCL``
-still keep later openers out (docs/reliability.md §12).
+still keep later openers out (docs/reliability.md §13).
 """
 
 from __future__ import annotations

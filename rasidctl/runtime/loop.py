@@ -77,6 +77,7 @@ PLAUSIBLE_SPEED = 10.0
 #: Phases as module constants: the tick compares with ``is`` (no enum lookups)
 _SETTLE, _RUN, _HOLD, _STOPPING, _DONE = SETTLE, RUN, HOLD, STOPPING, DONE
 _ON_PLAN = int(SensorFlag.ON_PLAN)
+_NO_DELTAS = (0,) * PLAN_ENTRIES
 
 
 class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
@@ -496,22 +497,27 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         end = max(self.plan_end, k + D)
         if want - end < PLAN_ENTRIES:
             return
-        planned, x0, metres_per_count = self.pipeline.planned_setpoint, self.x0, self._metres_per_count
+        planned, x0, metres_per_count = self.pipeline.planned_setpoints, self.x0, self._metres_per_count
         lo, hi = self._enc_lo, self._enc_hi
         batches, values = [], []
         while len(batches) < 2 and want - end >= PLAN_ENTRIES:
             first = end + 1
-            targets = []
-            for tick in range(first, first + PLAN_ENTRIES):
-                counts = round(planned(tick, x0) / metres_per_count)
-                if not lo <= counts <= hi or (targets and not -32767 <= counts - targets[0] <= 32767):
-                    break  # (the motion check keeps the plan inside the travel; a fast move: a short frame)
-                targets.append(counts)
-            if not targets:
-                break
+            targets = [round(r / metres_per_count) for r in planned(first, PLAN_ENTRIES, x0)]
+            base = targets[0]
+            if min(targets) < lo or max(targets) > hi or max(targets) - base > 32767 or base - min(targets) > 32767:
+                # (the motion check keeps the plan inside the travel; a fast move: a shorter frame)
+                n = 0
+                while n < PLAN_ENTRIES and lo <= targets[n] <= hi and -32767 <= targets[n] - base <= 32767:
+                    n += 1
+                targets = targets[:n]
+                if not targets:
+                    break
             batches.append((first, targets))
-            values.append(Plan.of_targets((raw + first - k) & 0xFFFFFFFF, targets).wire_values())
-            end = first + len(targets) - 1
+            n = len(targets)
+            # PLAN's wire values (first_tick, base_counts, count, flags, 27 deltas), built flat
+            values.append(((raw + first - k) & 0xFFFFFFFF, base, n, 0,
+                           *[t - base for t in targets[1:]], *_NO_DELTAS[:PLAN_ENTRIES - n]))
+            end = first + n - 1
         if not values:
             return
         written = self.link.send_values(Plan, *values)

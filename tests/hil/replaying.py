@@ -21,6 +21,12 @@ def assert_replays_exactly(result: dict, summary: dict) -> None:
     assert result["setpoints_differing"] == 0 and result["max_setpoint_diff_um"] == 0.0
     assert result["extra_writes"] == 0 and result["missing_writes"] == 0
     assert result["ticks"] == summary["ticks"]
-    # every write of the run was compared: at least each tick's closed-loop setpoint (and
-    # the bridge's while not stopping)
+    # every write of the run was compared: at least each tick's closed-loop setpoint, and
+    # the plan's frames (a 1.1 drive) or the bridge's setpoints (1.0)
     assert result["setpoints_compared"] >= summary["ticks"] - 10
+    assert result["plans_differing"] == 0
+    # (a write holds one or two PLAN frames; 28 targets each)
+    if summary["plan"]["ahead_ticks"]:
+        assert summary["plan"]["frames"] / 2 <= result["plans_compared"] <= summary["plan"]["frames"] + 1
+    else:
+        assert result["plans_compared"] == 0

@@ -94,11 +94,14 @@ def test_the_main_command_frozen_three_times_for_150_ms_completes_with_exit_0():
     assert summary["force_limit_ticks"] <= 3, summary
 
 
-def test_a_host_frozen_for_good_leaves_the_drive_on_the_plan_then_its_safe_stop(tmp_path):
+def frozen_host(tmp: Path, after: float = 0.7) -> dict:
+    """rasid-sim + ``rasidctl run --device``, the host SIGSTOPped for good ``after`` s after
+    ENABLE; rasid-sim SIGTERMed 2 s later. The drive's report and truth, measured."""
     cfg = load_config()
-    truth_path = tmp_path / "truth.csv"
+    truth_path = tmp / "truth.csv"
     sim = subprocess.Popen([sys.executable, "-m", "sim_device", "--clock", "realtime", "--truth", str(truth_path)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    host = None
     try:
         pty = sim.stdout.readline().strip()
         assert pty.startswith("/dev/"), sim.stderr.read()
@@ -107,39 +110,67 @@ def test_a_host_frozen_for_good_leaves_the_drive_on_the_plan_then_its_safe_stop(
         for line in host.stderr:
             if '"event": "enabled"' in line:
                 break
-        time.sleep(0.7)  # mid-move
+        time.sleep(after)  # mid-move
         os.kill(host.pid, signal.SIGSTOP)
         time.sleep(2.0)  # the silence limit, the stop and its hold: long enough, not a speed claim
         sim.send_signal(signal.SIGTERM)
         _, sim_err = sim.communicate(timeout=HANG)
     finally:
-        for proc in (locals().get("host"), sim):
+        for proc in (host, sim):
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.communicate()
     report = json.loads([ln for ln in sim_err.splitlines() if ln.startswith("{")][-1])
     stop = report["safe_stop"]
-    assert stop["cause"] == "WATCHDOG" and report["state"] == "FAULT" and stop["at_rest"] is True
-    assert report["plan"]["host_silent_trips"] == 1 and report["plan"]["underruns"] == 0
     truth = read_truth(truth_path)
     index = {t: i for i, t in enumerate(truth["tick"])}
     i_last, i_stop = index[report["host_last_frame_tick"]], index[stop["tick"]]
-    silence = round(cfg.drive.host_silence * cfg.drive.tick_rate)
-    assert silence <= i_stop - i_last <= silence + 5  # the silence limit, not the depth, ended it
-    # between the host's last frame and the stop the drive was on its plan (a few of its last
-    # setpoints still acted first)
-    on_plan = truth["on_plan"][i_last:i_stop]
-    assert sum(on_plan) >= len(on_plan) - 10
-    x1, sp = truth["x1"], truth["setpoint"]
-    assert abs(truth["v1"][i_last]) > 0.05  # it was moving
+    x1, sp, force = truth["x1"], truth["setpoint"], truth["force"]
     reach = max(abs(r - x1[i_last]) for r in sp[i_last:i_stop + 1])
-    travelled = max(abs(x - x1[i_last]) for x in x1[i_last:])
-    assert travelled <= plan_death_bound(cfg, reach, stop["v0"], stop["a0"])
-    assert max(abs(x - x1[i_stop]) for x in x1[i_stop:]) <= bound(cfg, stop["v0"], stop["a0"])
+    return {
+        "report": report, "stop": stop, "truth": truth,
+        "ticks_last_frame_to_stop": i_stop - i_last,
+        "on_plan": sum(truth["on_plan"][i_last:i_stop]), "v_last_frame": truth["v1"][i_last],
+        "plan_reach": reach, "travelled": max(abs(x - x1[i_last]) for x in x1[i_last:]),
+        "stop_distance": max(abs(x - x1[i_stop]) for x in x1[i_stop:]),
+        "stop_bound": bound(cfg, stop["v0"], stop["a0"]),
+        "bound": plan_death_bound(cfg, reach, stop["v0"], stop["a0"]),
+        "peak_force": max(abs(f) for f in force[i_last:]),
+        "ticks_at_limit": sum(1 for f in force[i_last:] if abs(f) >= cfg.drive.force_limit - 1e-9),
+    }
+
+
+def test_a_host_frozen_for_good_leaves_the_drive_on_the_plan_then_its_safe_stop(tmp_path):
+    cfg = load_config()
+    m = frozen_host(tmp_path)
+    report, stop, truth = m["report"], m["stop"], m["truth"]
+    assert stop["cause"] == "WATCHDOG" and report["state"] == "FAULT" and stop["at_rest"] is True
+    assert report["plan"]["host_silent_trips"] == 1 and report["plan"]["underruns"] == 0
+    silence = round(cfg.drive.host_silence * cfg.drive.tick_rate)
+    # the silence limit, not the depth, ended it
+    assert silence <= m["ticks_last_frame_to_stop"] <= silence + 5
+    # between the host's last frame and the stop the drive was on its plan (a few of its
+    # last setpoints still acted first)
+    assert m["on_plan"] >= m["ticks_last_frame_to_stop"] - 10
+    assert abs(m["v_last_frame"]) > 0.05  # it was moving
+    assert m["travelled"] <= m["bound"] and m["stop_distance"] <= m["stop_bound"]
+    assert m["ticks_at_limit"] == 0  # no stale target held at the force limit (the 1.0 window's 21-24 ticks)
     assert truth["state"][-1] in OFF and abs(truth["v1"][-1]) < 1e-3
 
 
 if __name__ == "__main__":  # pragma: no cover - a measurement, not a test
-    for _ in range(int(sys.argv[1]) if len(sys.argv) > 1 else 5):
-        rc, s, _ = _stall_run()
-        print(rc, s.get("exit_reason"), s.get("max_tip_error_mm"), s.get("peak_force_N"), s.get("plan"))
+    import tempfile
+
+    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    print("SIGSTOP 3 x 150 ms:")
+    for _ in range(runs):
+        rc, summary, _ = _stall_run()
+        print(" ", rc, summary.get("exit_reason"), summary.get("max_tip_error_mm"), summary.get("peak_force_N"),
+              summary.get("plan"))
+    print("host frozen for good (mm, N):")
+    for j in range(runs):
+        m = frozen_host(Path(tempfile.mkdtemp()), after=0.55 + 0.1 * j)
+        print(f"  v {m['v_last_frame']:+.3f} m/s, {m['ticks_last_frame_to_stop']} ticks to the stop, travelled "
+              f"{1e3 * m['travelled']:.1f} (plan reach {1e3 * m['plan_reach']:.1f}, stop "
+              f"{1e3 * m['stop_distance']:.2f} of {1e3 * m['stop_bound']:.2f}; bound {1e3 * m['bound']:.1f}), "
+              f"peak {m['peak_force']:.1f} N, {m['ticks_at_limit']} ticks at the limit")
