@@ -34,7 +34,7 @@ from .constants import (CRC_SIZE, HEADER_SIZE, INVALID_TYPE_IDS, MAX_PAYLOAD,
                         OVERHEAD, SYNC, SYNC0, SYNC1)
 from .crc import CRC16_INIT
 from .errors import DecodeError, EncodeError
-from .messages import REGISTRY, Message, encode_error
+from .message_base import REGISTRY, Message, encode_error
 from .sequence import SequenceCounter, SequenceTracker
 
 __all__ = ["Frame", "encode_frame", "decode_frame", "FrameEncoder",

@@ -50,15 +50,15 @@ from __future__ import annotations
 import math
 import random
 
-from firmware_protocol import (PLAN_BLOCK, PLAN_ENTRIES, PROTOCOL_VERSION, Camera as CameraMsg,
-                               ClearFault, Disable, DriveState, Enable, Estop, Fault, FaultCode,
-                               FaultFlag, Hello, HelloAck, Plan, PlanFlag, SensorFlag, Sensor,
-                               Setpoint, Status, answer_hello, tick_delta)
+from firmware_protocol import (PLAN_BLOCK, PROTOCOL_VERSION, Camera as CameraMsg, ClearFault, Disable,
+                               DriveState, Enable, Estop, Fault, FaultCode, FaultFlag, Hello, HelloAck,
+                               Plan, SensorFlag, Sensor, Setpoint, Status, answer_hello, tick_delta)
 
 from .config import SimConfig
 from .flexplant import Effects, FlexPlant
 from .flexservo import FlexServo
 from .pd import Servo
+from .plan import DrivePlan
 from .plant import Plant
 from .profile import EFFECTS, effect_values
 from .sensor_errors import BiasedAccelerometer, JitterCamera
@@ -77,7 +77,6 @@ F_VALID = int(SensorFlag.SETPOINT_VALID)
 F_MISSED = int(SensorFlag.SETPOINT_MISSED)
 F_SAT = int(SensorFlag.FORCE_SATURATED)
 F_ON_PLAN = int(SensorFlag.ON_PLAN)
-REPLACE = int(PlanFlag.REPLACE)
 LIMIT_BIT = int(FaultFlag.LIMIT)
 _U32 = 0xFFFFFFFF
 _U16 = 0xFFFF
@@ -87,15 +86,6 @@ _U16 = 0xFFFF
 #: Scheduled setpoints kept at most, and how far ahead one may be (ticks).
 MAX_SCHEDULED = 16
 MAX_SCHEDULE_AHEAD = 16
-
-
-def _ring_size(depth: int) -> int:
-    """Slots of the plan ring: a power of two (so it divides 2^32 and wire ticks
-    index it directly) above the depth plus one frame."""
-    size = 64
-    while size < depth + PLAN_ENTRIES + 1:
-        size *= 2
-    return size
 
 class Drive:
     """Emulated RASID drive (no I/O).
@@ -193,17 +183,12 @@ class Drive:
             camera_rate_mhz=self.camera.rate_mhz,
             camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)),
             plan_blocks=d.plan_depth // PLAN_BLOCK)
-        # the plan (1.1): wire tick -> target counts, tagged by tick
+        # the plan (1.1, sim_device.plan)
         self.plan_depth = d.plan_depth
         self.host_silence_ticks = max(1, int(round(d.host_silence * d.tick_rate)))
-        self._plan_mask = _ring_size(d.plan_depth) - 1
-        self.plan_tags = [-1] * (self._plan_mask + 1)
-        self.plan_counts = [0] * (self._plan_mask + 1)
+        self.plan = DrivePlan(d.plan_depth, self.tmin, self.tmax)
         self.plan_on = False  # this session negotiated the plan
-        self.plan_end = 0  # ticks after tick_no the last plan entry is at (0: none ahead)
         self.last_on_plan = False
-        self.plan_frames = 0
-        self.plan_entries_late = 0
         self.ticks_on_plan = 0
         self.plan_underruns = 0
         self.host_silent_trips = 0
@@ -348,60 +333,17 @@ class Drive:
         self.pending_sp = (ft, msg.position_counts)
 
     def _clear_plan(self) -> None:
-        if self.plan_end or self.last_on_plan:
-            self.plan_tags = [-1] * (self._plan_mask + 1)
-        self.plan_end = 0
+        self.plan.clear()
         self.last_on_plan = False
 
     def _plan(self, msg: Plan) -> None:
-        """Load a PLAN frame (1.1), all or nothing: every check before any entry changes."""
-        n = msg.count
-        if not self.plan_on or self.state != ENABLED or n > PLAN_ENTRIES:
+        """Load a PLAN frame (1.1), all or nothing (:meth:`DrivePlan.load`)."""
+        if not self.plan_on or self.state != ENABLED or not self.plan.load(msg, self.tick_no, self.scheduled):
             self.rejected_commands += 1
-            return
-        now = self.tick_no
-        ahead = tick_delta(msg.first_tick, now)
-        if ahead + n > self.plan_depth or ahead < -PLAN_ENTRIES:
-            self.rejected_commands += 1  # beyond the depth, or from long ago: not a plan of this session
-            return
-        targets = msg.targets()
-        lo, hi = self.tmin, self.tmax
-        for t in targets:
-            if t < lo or t > hi:
-                self.rejected_commands += 1
-                return
-        self.plan_frames += 1
-        tags, counts, mask = self.plan_tags, self.plan_counts, self._plan_mask
-        if msg.flags & REPLACE:
-            first = max(ahead, 0)
-            for j in range(first, self.plan_end + 1):  # at most the depth: bounded by the drive's own number
-                tags[(now + j) & mask] = -1
-            self.plan_end = min(self.plan_end, max(first - 1, 0))
-            for t in [t for t in self.scheduled if tick_delta(t, now) >= first]:
-                del self.scheduled[t]
-        for j, target in enumerate(targets):
-            at = ahead + j
-            if at < 0:
-                self.plan_entries_late += 1
-                continue
-            tick = (now + at) & _U32
-            tags[tick & mask] = tick
-            counts[tick & mask] = target
-            if at > self.plan_end:
-                self.plan_end = at
 
     def plan_fill(self) -> int:
         """Ticks after the current one the targets cover without a gap (STATUS.plan_fill)."""
-        if not self.plan_on:
-            return 0
-        tags, mask, now, scheduled = self.plan_tags, self._plan_mask, self.tick_no, self.scheduled
-        fill = 0
-        for j in range(1, self.plan_end + 1):
-            tick = (now + j) & _U32
-            if tags[tick & mask] != tick and tick not in scheduled:
-                break
-            fill = j
-        return min(fill, 0xFFFF)
+        return self.plan.fill(self.tick_no, self.scheduled) if self.plan_on else 0
 
     # ------------------------------------------------------------------
     # faults and the controlled stop
@@ -539,8 +481,8 @@ class Drive:
                 self.missed_consec = 0
                 self.setpoints_applied += 1
                 self.last_on_plan = False
-            elif self.plan_on and self.plan_tags[k & self._plan_mask] == k:
-                r_new = self.plan_counts[k & self._plan_mask] * self.res
+            elif self.plan_on and (planned := self.plan.target(k)) is not None:
+                r_new = planned * self.res
                 flags = F_ON_PLAN
                 on_plan = 1
                 self.ticks_on_plan += 1
@@ -561,8 +503,7 @@ class Drive:
                     if self.missed_consec >= limit:
                         self.latch(1, f"no setpoint for {self.missed_consec} ticks")
             if self.plan_on:
-                if self.plan_end:
-                    self.plan_end -= 1  # the tick passes: one tick less ahead
+                self.plan.passed()
                 if (self.state == ENABLED and not self.suspended
                         and n - self.last_rx_n >= self.host_silence_ticks):
                     self.host_silent_trips += 1
@@ -624,9 +565,9 @@ class Drive:
                 "watchdog_trips": self.watchdog_trips, "faults_total": self.faults_total,
                 "camera_frames": self.camera.frames, "host_last_frame_tick": self.last_rx_tick,
                 "plan": {"negotiated": self.plan_on, "depth_ticks": self.plan_depth if self.plan_on else 0,
-                         "frames": self.plan_frames, "ticks_on_plan": self.ticks_on_plan,
+                         "frames": self.plan.frames, "ticks_on_plan": self.ticks_on_plan,
                          "underruns": self.plan_underruns, "host_silent_trips": self.host_silent_trips,
-                         "entries_late": self.plan_entries_late}}
+                         "entries_late": self.plan.entries_late}}
 
     def profile_report(self) -> dict:
         """The profile, the values of its effects and what they did (exit report)."""

@@ -25,8 +25,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 from firmware_protocol import DriveState
 from sim_device.config import load_config
 from sim_device.stopsweep import bound, plan_death_bound

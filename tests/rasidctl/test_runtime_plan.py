@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from firmware_protocol import PLAN_ENTRIES, DriveState, Frame, HelloAck, Plan, PlanFlag, Sensor, SensorFlag, Setpoint
+from firmware_protocol import PLAN_ENTRIES, DriveState, Frame, Plan, PlanFlag, Sensor, SensorFlag, Setpoint
 from firmware_protocol import encode_frame, plan_depth
 
 from rasidctl.estimator import build_estimator

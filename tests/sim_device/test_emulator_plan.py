@@ -116,7 +116,7 @@ def test_a_1_0_session_ignores_plans_and_keeps_the_1_0_watchdog():
 def test_a_bad_plan_frame_is_rejected_whole_and_changes_nothing(case):
     d = session()
     load(d, 1, [3] * 10)
-    before = (list(d.plan_tags), d.plan_end, d.rejected_commands)
+    before = (list(d.plan.tags), d.plan.end, d.rejected_commands)
     if case == "beyond the depth":
         d.receive(Plan.of_targets(d.tick_no + d.plan_depth - 2, [1, 2, 3]))
     elif case == "outside the travel":
@@ -126,7 +126,7 @@ def test_a_bad_plan_frame_is_rejected_whole_and_changes_nothing(case):
     else:
         d.state = int(DriveState.DISABLED)
         d.receive(Plan.of_targets(d.tick_no + 5, [1]))
-    assert (list(d.plan_tags), d.plan_end) == before[:2] and d.rejected_commands == before[2] + 1
+    assert (list(d.plan.tags), d.plan.end) == before[:2] and d.rejected_commands == before[2] + 1
 
 
 def test_replace_truncates_the_plan_and_the_scheduled_setpoints_from_its_first_tick():
