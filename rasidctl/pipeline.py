@@ -38,7 +38,8 @@ PREDICTIONS = ("pd", "forces")
 
 
 class TickPipeline:
-    """Estimator, delay prediction, target schedule, law, reference and bridge plan.
+    """Estimator, delay prediction, target schedule, law, reference and the planned setpoints
+    (the drive's plan, or the 1.0 bridge).
 
     Parameters
     ----------
@@ -81,7 +82,7 @@ class TickPipeline:
         self.bridge_ticks = bridge_ticks
         self.plan_ticks = plan_ticks
         # a plan is topped up a frame at a time: up to two frames beyond its depth
-        self.schedule = TargetSchedule(self.delay + max(bridge_ticks, plan_ticks + 2 * PLAN_ENTRIES if plan_ticks else 0))
+        self.schedule = TargetSchedule(self.delay + max(bridge_ticks, plan_ticks + 2 * PLAN_ENTRIES))
         self.reference = law.reference.rows()
         self.run_start = run_start
         self._forces: deque = deque(maxlen=max(self.delay, 1))
@@ -110,7 +111,7 @@ class TickPipeline:
         self._next_command = self._last_command = None
         self._forces.clear()
         self._forces.extend([0.0] * max(self.delay, 1))
-        # the stall bridge's plan (only the daemon schedules one)
+        # the planned setpoints of the drive's plan or the 1.0 bridge (only the daemon sends them)
         self._plan = (self.controller.planned_setpoints(self.reference, start)
                       if self.bridge_ticks or self.plan_ticks else [])
 

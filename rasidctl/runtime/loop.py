@@ -26,6 +26,15 @@ with Eq. 13's large discrete derivative gain that is a force error of
 hundreds of newtons — measured: every law goes unstable in simulation with
 the delay off by one tick.)
 
+The drive's plan (protocol 1.1, a drive that announced one): the loop keeps
+``runtime.plan_ticks`` of the law's planned Eq. 13 setpoints beyond the lead
+(PLAN frames, one every 28 ticks), so that a stall of this process leaves the
+drive on the planned motion instead of a stale target; it truncates the plan
+when it stops, answers no frame of a stall's backlog, and enters the ticks the
+drive reports ON_PLAN into its schedule (docs/reliability.md §12). A 1.0
+drive gets the bridge instead: one provisional setpoint ``bridge_ticks``
+beyond the lead each tick.
+
 Phases (:mod:`rasidctl.runtime.phases`): ``settle``, ``run``, ``hold``,
 ``done``.  A trip or a signal switches to ``stopping``: the law follows a
 jerk-limited profile from the predicted state to rest and holds it
@@ -141,7 +150,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         self._on_plan_run = 0
         self.reference = self.pipeline.reference
         self._reference_at = self.pipeline.reference_at  # bound once: the tick and the monitors call it
-        #: the PD target of every tick as scheduled with the drive (closed-loop or bridge)
+        #: the PD target of every tick as scheduled with the drive (closed-loop, the plan's, or the bridge's)
         self.schedule = self.pipeline.schedule
         self._force_limit = config.actuator.force_limit
         # the tick's constants, read once (attribute chains cost per tick)
