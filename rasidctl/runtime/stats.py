@@ -39,6 +39,8 @@ class LoopStats:
         stats.update(camera_fused=est["camera_fused"] + est["camera_replayed"], outliers=est["encoder_outliers"] + est["accel_outliers"])
         if self.last_status is not None:
             stats["drive_late_setpoints"] = self.last_status.late_setpoints
+            if self.plan_ticks:  # the drive's own count of what its plan covers (STATUS, 1.1)
+                stats["drive_plan_fill"] = self.last_status.plan_fill
         return stats
 
     def plan_report(self) -> dict:

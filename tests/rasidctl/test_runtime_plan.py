@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from firmware_protocol import PLAN_ENTRIES, DriveState, Frame, Plan, PlanFlag, Sensor, SensorFlag, Setpoint
+from firmware_protocol import PLAN_ENTRIES, DriveState, Frame, Plan, PlanFlag, Sensor, SensorFlag, Setpoint, Status
 from firmware_protocol import encode_frame, plan_depth
 
 from rasidctl.estimator import build_estimator
@@ -196,3 +196,14 @@ def test_across_the_counter_wrap_every_sample_is_answered_once_and_the_plan_cove
     assert 0 not in [m.apply_tick for m in setpoints]
     covered = {(p.first_tick + j) & 0xFFFFFFFF for p in plans(control) for j in range(p.count)}
     assert 0 in covered  # the tick no setpoint can name is the plan's
+
+
+def test_the_stats_line_carries_the_drives_plan_fill_from_status(loop):
+    for t in range(1000, 1050):
+        feed(loop, sensor(t))
+    status = Status(tick=1050, rx_frames=0, rx_bytes_invalid=0, rx_crc_errors=0, rx_unknown_types=0, rx_seq_gaps=0,
+                    late_setpoints=0, missed_setpoints=0, watchdog_trips=0, rejected_commands=0, faults_total=0,
+                    plan_fill=301)
+    feed(loop, status)
+    stats = loop.take_stats()
+    assert stats["drive_plan_fill"] == 301 and stats["ticks_on_plan"] == 0
