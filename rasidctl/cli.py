@@ -14,17 +14,7 @@ import sys
 from typing import Sequence
 
 from rasidctl import __version__
-from rasidctl.commands import check_config as check_config_command
-from rasidctl.commands import design as design_command
-from rasidctl.commands import plot as plot_command
-from rasidctl.commands import replay as replay_command
-from rasidctl.commands import reproduce as reproduce_command
-from rasidctl.commands import run as run_command
-from rasidctl.commands import serve as serve_command
 from rasidctl.commands import service_client as service_client_commands
-from rasidctl.commands import simulate as simulate_command
-from rasidctl.commands import sweep as sweep_command
-from rasidctl.commands import tune as tune_command
 from rasidctl.config.files import shorten
 from rasidctl.errors import ExitCode, RasidctlError
 
@@ -40,7 +30,7 @@ class OneLineErrorParser(argparse.ArgumentParser):
         raise SystemExit(ExitCode.USAGE)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _root_parser() -> tuple:
     parser = OneLineErrorParser(
         prog="rasidctl",
         description="Sliding-mode tip control of a flexible beam on a RASID drive.",
@@ -48,18 +38,37 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rasidctl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrorParser)
     commands.required = True
-    for command in (
-        run_command, design_command, simulate_command, sweep_command, plot_command, check_config_command,
-        reproduce_command, tune_command, replay_command, serve_command,
-    ):
+    return parser, commands
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Every command (the controller's modules are imported here, not at import time)."""
+    from rasidctl.commands import (check_config, design, plot, replay, reproduce, run, serve, simulate, sweep,
+                                   tune)
+
+    parser, commands = _root_parser()
+    for command in (run, design, simulate, sweep, plot, check_config, reproduce, tune, replay, serve):
         command.add_parser(commands)
     service_client_commands.add_parsers(commands)  # status, history, stop, estop, clear-fault, watch
     return parser
 
 
+def build_client_parser() -> argparse.ArgumentParser:
+    """Only the commands that talk to a running service (:data:`CLIENT_COMMANDS`): they
+    start without the controller (scipy.signal and the design are 1.3 s of a 1.7 s start)."""
+    parser, commands = _root_parser()
+    service_client_commands.add_parsers(commands)
+    return parser
+
+
+#: Parsed by :func:`build_client_parser` when they come first on the command line.
+CLIENT_COMMANDS = service_client_commands.COMMANDS
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rasidctl`` console script; returns the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_client_parser() if argv and argv[0] in CLIENT_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.run(args))

@@ -40,6 +40,10 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the API's result as one JSON object")
 
 
+#: The commands :func:`add_parsers` adds (``rasidctl.cli`` parses them without the controller).
+COMMANDS = frozenset({"status", "history", "stop", "estop", "clear-fault", "watch"})
+
+
 def add_parsers(commands) -> None:
     specs = (
         ("status", "the service's state: phase, job, drive, faults, latest tick, link", _status),
