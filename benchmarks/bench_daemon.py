@@ -150,6 +150,18 @@ def drive_read(drive, link, writer, decoder, out: list, sent: list | None = None
     return frames, data, next((f.message for f in frames if type(f.message) is Sensor), None)
 
 
+def ready(control, sensor) -> bool:
+    """Whether the loop takes this read: a SENSOR frame, from the first ENABLED one on
+    (which starts the loop)."""
+    if sensor is None:
+        return False
+    if not control.started:
+        if sensor.state != ENABLED:
+            return False
+        control.start(sensor)
+    return True
+
+
 def cycles_for(config, seconds: float) -> int:
     """Cycles of the 55 mm preset that outlast ``seconds`` of trajectory."""
     from rasidctl.method.trajectory import resolve
@@ -198,12 +210,8 @@ def bench_compute(args) -> str:
         while len(stream) < n:
             frames, data, sensor = drive_read(drive, link, writer, decoder, out, sent_closed_loop)
             camera = any(type(f.message) is Camera for f in frames)
-            if sensor is None:
+            if not ready(control, sensor):
                 continue
-            if not control.started:
-                if sensor.state != ENABLED:
-                    continue
-                control.start(sensor)
             t_rx = time.monotonic()
             t0 = clock()
             control.on_frames(frames, t_rx)

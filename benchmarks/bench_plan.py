@@ -70,13 +70,11 @@ def one_round(config, version, ticks: int) -> dict:
     try:
         while answered < ticks:
             frames, data, sensor = bd.drive_read(drive, link, writer, decoder, out)
-            if sensor is None:
+            starting = not control.started
+            if not bd.ready(control, sensor):
                 continue
-            if not control.started:
-                if sensor.state != bd.ENABLED:
-                    continue
-                control.start(sensor)
-                link.bytes_out = 0
+            if starting:
+                link.bytes_out = 0  # (the handshake and ENABLE are not the loop's)
             bytes_in += len(data)
             t0 = clock()
             control.on_frames(frames, time.monotonic())

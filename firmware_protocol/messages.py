@@ -41,6 +41,7 @@ DEVICE_NAME_SIZE = 8
 PLAN_ENTRIES = 28
 #: HELLO_ACK.plan_blocks counts blocks of this many ticks.
 PLAN_BLOCK = 16
+_NO_DELTAS = (0,) * (PLAN_ENTRIES - 1)
 
 # --------------------------------------------------------------------------
 # host -> drive
@@ -165,17 +166,21 @@ class Plan(Message):
         n = min(self.count, PLAN_ENTRIES)
         return [base] + [base + d for d in self.deltas[:n - 1]] if n else []
 
+    @staticmethod
+    def values_of(first_tick: int, targets, flags: int = 0) -> tuple:
+        """PLAN's wire values (``first_tick, base_counts, count, flags``, 27 deltas, flat as
+        ``FrameEncoder.encode_values`` takes them) for ``targets`` [counts]: at most 28,
+        each within ±32 767 counts of the first (else the encoder names the delta)."""
+        n = len(targets)
+        if n > PLAN_ENTRIES:
+            raise EncodeError(f"PLAN: at most {PLAN_ENTRIES} entries, got {n}")
+        base = targets[0] if n else 0
+        return (first_tick, base, n, flags, *[t - base for t in targets[1:]], *_NO_DELTAS[:PLAN_ENTRIES - max(n, 1)])
+
     @classmethod
     def of_targets(cls, first_tick: int, targets, flags: int = 0) -> "Plan":
-        """The PLAN for ``targets`` [counts] from ``first_tick`` (at most 28, each
-        within ±32 767 counts of the first)."""
-        targets = list(targets)
-        if len(targets) > PLAN_ENTRIES:
-            raise EncodeError(f"PLAN: at most {PLAN_ENTRIES} entries, got {len(targets)}")
-        base = targets[0] if targets else 0
-        deltas = [t - base for t in targets[1:]]
-        deltas += [0] * (PLAN_ENTRIES - 1 - len(deltas))
-        return cls(first_tick, base, len(targets), flags, tuple(deltas))
+        """The PLAN for ``targets`` [counts] from ``first_tick`` (:meth:`values_of`)."""
+        return cls.from_wire_values(cls.values_of(first_tick, list(targets), flags))
 
 
 # --------------------------------------------------------------------------

@@ -266,7 +266,7 @@ class Runner:
             if n >= self.stall_end:
                 self.stall_end = None
                 drive.suspended = False
-                drive.note_freeze()
+                drive.end_stall()
             else:
                 self.stall_ticks += 1
         out = self.out

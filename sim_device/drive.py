@@ -52,7 +52,8 @@ import random
 
 from firmware_protocol import (PLAN_BLOCK, PROTOCOL_VERSION, Camera as CameraMsg, ClearFault, Disable,
                                DriveState, Enable, Estop, Fault, FaultCode, FaultFlag, Hello, HelloAck,
-                               Plan, SensorFlag, Sensor, Setpoint, Status, answer_hello, tick_delta)
+                               Plan, SensorFlag, Sensor, Setpoint, Status, answer_hello, plan_depth,
+                               tick_delta)
 
 from .config import SimConfig
 from .flexplant import Effects, FlexPlant
@@ -266,8 +267,8 @@ class Drive:
             self.session = msg.session
             self.session_open = True
             self.pending_sp = None
-            # the lower minor is used: a 1.0 host gets the 1.0 drive
-            self.plan_on = self.plan_depth > 0 and min(msg.version_minor, PROTOCOL_VERSION.minor) >= 1
+            # the lower minor is used: a 1.0 host gets the 1.0 drive (the host's own rule)
+            self.plan_on = plan_depth(ack, (msg.version_major, msg.version_minor)) > 0
             self._clear_plan()
             if self.state == ENABLED:
                 self._begin_stop("HELLO")
@@ -400,7 +401,14 @@ class Drive:
 
     def note_freeze(self) -> None:
         """The emulator itself was frozen (realtime clock): restart the
-        watchdog count so the host is not blamed for the emulator's pause."""
+        watchdog count so the host is not blamed for the emulator's pause.
+        The host-silence count needs no restart: it counts ticks, and emulated
+        time stood still during the freeze."""
+        self.missed_consec = 0
+
+    def end_stall(self) -> None:
+        """An injected stall is over: the drive's ticks went on while it processed no
+        host frame, so both watchdog counts restart (the host was not silent)."""
         self.missed_consec = 0
         self.last_rx_n = self.n
 

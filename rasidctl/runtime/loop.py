@@ -86,7 +86,6 @@ PLAUSIBLE_SPEED = 10.0
 #: Phases as module constants: the tick compares with ``is`` (no enum lookups)
 _SETTLE, _RUN, _HOLD, _STOPPING, _DONE = SETTLE, RUN, HOLD, STOPPING, DONE
 _ON_PLAN = int(SensorFlag.ON_PLAN)
-_NO_DELTAS = (0,) * PLAN_ENTRIES
 
 
 class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
@@ -522,11 +521,8 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
                 if not targets:
                     break
             batches.append((first, targets))
-            n = len(targets)
-            # PLAN's wire values (first_tick, base_counts, count, flags, 27 deltas), built flat
-            values.append(((raw + first - k) & 0xFFFFFFFF, base, n, 0,
-                           *[t - base for t in targets[1:]], *_NO_DELTAS[:PLAN_ENTRIES - n]))
-            end = first + n - 1
+            values.append(Plan.values_of((raw + first - k) & 0xFFFFFFFF, targets))  # flat: no message object
+            end = first + len(targets) - 1
         if not values:
             return
         written = self.link.send_values(Plan, *values)
@@ -551,7 +547,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         so a host that dies in its controlled stop leaves the drive no trajectory to
         follow: the drive's own watchdog stops it. Sent until it leaves whole."""
         first = k + self.delay + 1
-        values = Plan.of_targets((raw + first - k) & 0xFFFFFFFF, [], flags=PlanFlag.REPLACE).wire_values()
+        values = Plan.values_of((raw + first - k) & 0xFFFFFFFF, [], flags=PlanFlag.REPLACE)
         written = self.link.send_values(Plan, values)
         if self.log_frames is not None:
             self.log_frames(("L", written, [values]))

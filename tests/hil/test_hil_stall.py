@@ -142,19 +142,19 @@ def test_a_host_frozen_for_good_leaves_the_drive_on_the_plan_then_its_safe_stop(
     cfg = load_config()
     m = frozen_host(tmp_path)
     report, stop, truth = m["report"], m["stop"], m["truth"]
-    assert stop["cause"] == "WATCHDOG" and report["state"] == "FAULT" and stop["at_rest"] is True
-    assert report["plan"]["host_silent_trips"] == 1 and report["plan"]["underruns"] == 0
+    shown = {k: v for k, v in m.items() if k not in ("report", "truth")}
+    assert stop["cause"] == "WATCHDOG" and report["state"] == "FAULT" and stop["at_rest"] is True, shown
+    assert report["plan"]["host_silent_trips"] == 1 and report["plan"]["underruns"] == 0, report["plan"]
     silence = round(cfg.drive.host_silence * cfg.drive.tick_rate)
     # the silence limit, not the depth, ended it
-    assert silence <= m["ticks_last_frame_to_stop"] <= silence + 5
+    assert silence <= m["ticks_last_frame_to_stop"] <= silence + 5, shown
     # between the host's last frame and the stop the drive was on its plan (a few of its
     # last setpoints still acted first)
-    assert m["on_plan"] >= m["ticks_last_frame_to_stop"] - 10
-    assert abs(m["v_last_frame"]) > 0.05  # it was moving
-    assert m["travelled"] <= m["bound"] and m["stop_distance"] <= m["stop_bound"]
-    assert m["ticks_at_limit"] == 0  # no stale target held at the force limit (the 1.0 window's 21-24 ticks)
-    assert truth["state"][-1] in OFF and abs(truth["v1"][-1]) < 1e-3
-
+    assert m["on_plan"] >= m["ticks_last_frame_to_stop"] - 10, shown
+    assert abs(m["v_last_frame"]) > 0.05, shown  # it was moving
+    assert m["travelled"] <= m["bound"] and m["stop_distance"] <= m["stop_bound"], shown
+    assert m["ticks_at_limit"] == 0, shown  # no stale target held at the force limit (the 1.0 window's 21-24 ticks)
+    assert truth["state"][-1] in OFF and abs(truth["v1"][-1]) < 1e-3, shown
 
 if __name__ == "__main__":  # pragma: no cover - a measurement, not a test
     import tempfile
