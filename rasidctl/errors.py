@@ -28,6 +28,9 @@ class ExitCode(IntEnum):
     USAGE = 2
     #: The requested design cannot be computed (e.g. Riccati equation unsolvable).
     DESIGN = 3
+    #: ``rasidctl identify``: the experiment does not determine the model (too
+    #: short, saturated, not exciting enough, no convergence, a poor fit).
+    IDENTIFY = 4
 
     # The daemon (`rasidctl run`): a bad start, then a trip by its cause.
     #: The device path does not exist, is busy, is not a tty, or cannot be opened.

@@ -1,0 +1,186 @@
+"""``rasidctl identify``: measure the beam's parameters on the drive (or from a recording).
+
+Without ``--from`` it runs two experiments on the drive through its PD
+(:mod:`rasidctl.identify.experiment`): a multisine for the fit and a second
+one, with other phases, held out to check it. With ``--from RECORDING`` it
+fits a recording made earlier (an experiment's or a normal run's) and holds
+out ``--validate RECORDING``, or else the last 30 % of the same recording.
+It prints the parameters with their standard errors and the held-out fit,
+and writes ``--out plant.yaml`` (a ``plant:`` section ``--config`` takes as
+it is), ``--json`` and ``--plot F.png``. docs/identification.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
+from rasidctl.commands.options import add_config_option, add_log_level_option, load_with_flags, positive_number, whole_number
+from rasidctl.config import PDGains
+from rasidctl.errors import InputError
+from rasidctl.output.plain import plain
+
+FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
+#: The share of a single recording held out when no --validate is given.
+HELD_OUT_SHARE = 0.3
+
+
+def add_parser(commands) -> None:
+    parser = commands.add_parser(
+        "identify",
+        help="measure the beam's parameters (m1, m2, I, k, b) on the drive or from a recording",
+        description="Run a small multisine through the drive's PD, fit the pendulum model (Eq. 1-5) to the "
+        "encoder, accelerometer, camera and force, check it on a second, held-out experiment, and print a "
+        "plant: section for --config. docs/identification.md.",
+    )
+    add_config_option(parser)
+    parser.add_argument("--device", metavar="PATH", help="tty of the drive (default: the built-in emulator)")
+    parser.add_argument("--from", dest="source", metavar="RECORDING",
+                        help="fit this recording (its CSV or frame log) instead of running experiments")
+    parser.add_argument("--validate", metavar="RECORDING",
+                        help="with --from: the held-out recording (default: the last 30 %% of --from)")
+    parser.add_argument("--out", metavar="PLANT.yaml", help="write the plant: section here (a new file)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument("--plot", metavar="F.png", help="draw measured against predicted outputs and the "
+                        "frequency response (needs matplotlib)")
+    parser.add_argument("--record-dir", metavar="DIR",
+                        help="keep the experiments' recordings in DIR (default: a temporary directory)")
+    parser.add_argument("--amplitude", type=positive_number, default=1.0, metavar="MM",
+                        help="largest base excursion of the excitation [mm] (default 1)")
+    parser.add_argument("--periods", type=whole_number(1, 20), default=3,
+                        help="multisine periods of 2 s in each experiment (default 3)")
+    parser.add_argument("--seed", type=whole_number(0, 2**31 - 1), default=1,
+                        help="the phases of the fit's experiment (the held-out one uses seed + 1)")
+    add_log_level_option(parser)
+    add_emulator_options(parser, "embedded emulator (no --device)")
+    parser.set_defaults(run=run)
+
+
+def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tuple:
+    from rasidctl.identify.data import read_experiment
+    from rasidctl.identify.excitation import ExcitationSpec, design_excitation
+    from rasidctl.identify.experiment import run_experiment
+
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    out = []
+    excitation_info = {}
+    for role, seed in (("estimation", args.seed), ("validation", args.seed + 1)):
+        spec = ExcitationSpec(amplitude=args.amplitude * 1e-3, periods=args.periods, seed=seed)
+        excitation = design_excitation(config, spec)
+        if role == "estimation":
+            excitation_info = {"lines": int(excitation.frequencies.size),
+                               "band_hz": [float(excitation.frequencies[0]), float(excitation.frequencies[-1])],
+                               "amplitude_mm": 1e3 * excitation.scale, "limited_by": excitation.limited_by,
+                               "duration_s": spec.duration, "seeds": [args.seed, args.seed + 1]}
+        recording = record_dir / f"identify-{stamp}-{role}.csv"
+        run = run_experiment(config, excitation, recording, device=device, clock=emulator["clock"],
+                             true_params=emulator["true_params"], sim_profile=emulator["sim_profile"],
+                             sim_faults=emulator["sim_faults"])
+        out.append(read_experiment(run.recording))
+    return out[0], out[1], excitation_info
+
+
+def identify(args: argparse.Namespace):
+    """Do the work; returns the :class:`rasidctl.identify.report.Identification`."""
+    from rasidctl.identify.data import read_experiment
+    from rasidctl.identify.errors import IdentifyError
+    from rasidctl.identify.fit import MIN_FIT_PERCENT, fit, fit_percent
+    from rasidctl.identify.report import Identification
+
+    check_device_choice(args)
+    config = load_with_flags(args, FLAGS)
+    device = None if args.emulator else config.runtime.device
+    notes = []
+    excitation = None
+    holdout_start = 0
+    if args.source is not None:
+        if args.emulator or args.device:
+            raise InputError("--from fits a recording: --device and --emulator do not apply")
+        if args.true or args.sim_fault or args.sim_profile is not None or args.clock != "realtime":
+            raise InputError("--from fits a recording: the emulator's flags do not apply")
+        whole = read_experiment(args.source)
+        if args.validate is not None:
+            estimation, validation = whole, read_experiment(args.validate)
+            validation_source = validation.source
+        else:
+            cut = int(len(whole) * (1.0 - HELD_OUT_SHARE))
+            estimation, validation, holdout_start = whole.window(0, cut), whole, cut
+            validation_source = f"{whole.source} [ticks {cut}…{len(whole) - 1}, not fitted]"
+            notes.append(f"no --validate: the fit used the first {100 * (1 - HELD_OUT_SHARE):.0f} % of the "
+                         "recording and is checked on the rest")
+        for exp in (estimation, validation):
+            notes.extend(exp.notes)
+    else:
+        emulator = emulator_settings(args, config, device)
+        if args.record_dir is not None:
+            record_dir = Path(args.record_dir)
+            if not record_dir.is_dir():
+                raise InputError(f"--record-dir {args.record_dir}: not a directory")
+            estimation, validation, excitation = _experiments(args, config, device, emulator, record_dir)
+        else:
+            temporary = Path(tempfile.mkdtemp(prefix="rasidctl-identify-"))
+            try:
+                estimation, validation, excitation = _experiments(args, config, device, emulator, temporary)
+            finally:
+                shutil.rmtree(temporary, ignore_errors=True)
+            estimation.source = f"experiment 1 (seed {args.seed}; not kept: --record-dir keeps it)"
+            validation.source = f"experiment 2 (seed {args.seed + 1}; not kept)"
+        validation_source = validation.source
+    result = fit(estimation, config.plant)
+    percent = fit_percent(validation, result.plant, result.nuisance, start=holdout_start)
+    nominal_percent = fit_percent(validation, config.plant, start=holdout_start)
+    poor = {c: v for c, v in percent.items() if c in ("accel", "camera") and not v >= MIN_FIT_PERCENT}
+    if poor:
+        raise IdentifyError("the identified model explains the held-out experiment badly ("
+                            + ", ".join(f"{c} {v:.1f} %" for c, v in poor.items())
+                            + f"; at least {MIN_FIT_PERCENT:g} % wanted): the beam is not this model, or the "
+                            "experiments differ (another load, a loose tip)")
+    return Identification(fit=result, nominal=config.plant, pd=PDGains(kp=config.pd.kp, kd=config.pd.kd),
+                          fit_percent=percent, nominal_fit_percent=nominal_percent,
+                          estimation_source=estimation.source, validation_source=validation_source,
+                          notes=notes, excitation=excitation), estimation, validation, holdout_start
+
+
+def run(args: argparse.Namespace) -> int:
+    from rasidctl.logs import configure
+    from rasidctl.safe_files import create_exclusive, write_and_close
+
+    configure(level=args.log_level)
+    if args.validate is not None and args.source is None:
+        raise InputError("--validate needs --from")
+    if args.plot is not None:
+        from rasidctl.output.plots import check_figure_path, pyplot
+
+        check_figure_path(args.plot)
+        pyplot()  # matplotlib missing: said before the experiments, not after
+    out_fd = create_exclusive(args.out, "--out") if args.out is not None else None
+    try:
+        ident, estimation, validation, holdout_start = identify(args)
+    except BaseException:
+        if out_fd is not None:
+            os.close(out_fd)
+            os.unlink(args.out)
+        raise
+    if out_fd is not None:
+        failed = write_and_close(out_fd, ident.yaml_fragment().encode())
+        if failed:
+            raise InputError(f"--out {args.out}: {failed}")
+    if args.plot is not None:
+        from rasidctl.identify.figure import identification_figure
+
+        identification_figure(ident, estimation, validation, args.plot, holdout_start)
+    if args.json:
+        json.dump(plain(ident.as_dict()), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(ident.text())
+        if args.out is not None:
+            print(f"\n  wrote {args.out} (use it with --config)")
+    return 0

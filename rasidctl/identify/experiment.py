@@ -1,0 +1,105 @@
+"""Run an identification experiment on the drive, through the daemon.
+
+The experiment is a run of the ``pd-paper`` law (the target sent straight
+to the drive's PD, no feedback from the host) along the excitation, so
+everything a run has, it has: the handshake and the check of the drive's
+constants, the motion check against the drive's absolute travel before
+ENABLE, every monitor (a trip ends it in a controlled stop), the drive's
+plan over a host stall, and a recording with its frame log, from which
+:mod:`rasidctl.identify.data` reads the experiment. The excitation is also
+written as a trajectory CSV beside the recording (``<name>.excitation.csv``)
+and the frame log names that file, so ``rasidctl replay`` replays the
+experiment like any run.
+
+One monitor is off during an experiment: the estimator's outlier count
+(``runtime.outlier_limit`` is set to 1). It compares the sensors with the
+*nominal* model's predictions, and a beam that differs from its nominal
+values, shaken at its resonance, is exactly what it would call outliers;
+the law uses no estimate. Every other monitor stays (base following,
+travel, speed, saturation, the sensors' plausibility, the link).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from rasidctl import __version__
+from rasidctl.config import Config, config_to_dict
+from rasidctl.errors import ExitCode
+from rasidctl.identify.errors import IdentifyError
+from rasidctl.identify.excitation import Excitation
+from rasidctl.method.laws import build_law
+from rasidctl.method.trajectory import from_csv
+from rasidctl.safe_files import create_exclusive
+
+#: The law an experiment runs: the target straight to the drive's PD.
+EXPERIMENT_LAW = "pd-paper"
+
+
+@dataclass
+class ExperimentRun:
+    """A finished experiment: its recording (CSV; the frame log beside it) and the run's summary."""
+
+    recording: Path
+    summary: dict
+
+
+def write_excitation_csv(excitation: Excitation, path: Path) -> Path:
+    """The excitation as a ``t,x_d,v_d,a_d`` CSV (created exclusively), read back as the run's trajectory.
+
+    The values are written with ``repr``, so :func:`rasidctl.method.trajectory.from_csv`
+    gives back the same samples bit for bit.
+    """
+    seg = excitation.trajectory.segments
+    fd = create_exclusive(path)
+    with os.fdopen(fd, "w", newline="") as out:
+        writer = csv.writer(out)
+        writer.writerow(("t", "x_d", "v_d", "a_d"))
+        for row in zip(seg.t0, seg.p0, seg.v0, seg.a0):
+            writer.writerow([float.__repr__(float(v)) for v in row])
+    return path
+
+
+def run_experiment(config: Config, excitation: Excitation, recording: Path, *, device: str | None,
+                   clock: str = "realtime", true_params=(), sim_profile: str = "ideal",
+                   sim_faults=()) -> ExperimentRun:
+    """Run ``excitation`` on the drive (or the embedded emulator when ``device`` is ``None``).
+
+    Raises
+    ------
+    IdentifyError
+        The run did not complete (a trip, a refused motion, no drive): the
+        message carries the run's exit reason; ``code`` is the run's exit code.
+    """
+    from rasidctl.runtime.daemon import RunOptions, run as run_daemon
+    from rasidctl.runtime.emulator import with_embedded_link_timeout
+    from rasidctl.runtime.framelog import frames_path_for, metadata
+    from rasidctl.runtime.telemetry import Recorder
+
+    recording = Path(recording)
+    config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, outlier_limit=1.0))
+    csv_path = write_excitation_csv(excitation, recording.with_name(recording.stem + ".excitation.csv"))
+    trajectory = from_csv(csv_path, rate_hz=config.rates.control_hz)
+    if device is None:
+        config = with_embedded_link_timeout(config)
+    law = build_law(config, EXPERIMENT_LAW, trajectory)
+    meta = metadata(__version__, law.name, str(csv_path), None, config_to_dict(config))
+    recorder = Recorder(recording, frames=(frames_path_for(recording), None, meta))
+    options = RunOptions(config=config, law=law, trajectory_name=trajectory.name, device=device, clock=clock,
+                         true_params=list(true_params), sim_faults=list(sim_faults), sim_profile=sim_profile,
+                         recorder=recorder, motion=excitation.motion)
+    try:
+        result = run_daemon(options)
+    finally:
+        recorder.close()
+    summary = result.summary
+    if result.code != ExitCode.OK or summary.get("exit_reason") != "trajectory complete":
+        error = IdentifyError(f"the experiment did not complete: {summary.get('exit_reason')} "
+                              f"(code {result.code}); its recording is {recording}")
+        error.code = result.code if result.code != ExitCode.OK else ExitCode.IDENTIFY
+        raise error
+    return ExperimentRun(recording=recording, summary=summary)

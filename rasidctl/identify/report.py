@@ -1,0 +1,124 @@
+"""What ``rasidctl identify`` prints and writes: the text, the JSON, the ``plant:`` fragment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from rasidctl.config import PDGains, PlantParams
+from rasidctl.identify.fit import CHANNELS, NUISANCE, FitResult
+from rasidctl.identify.identifiability import COMBINATIONS, IDENTIFIED
+from rasidctl.method.model import analyse
+from rasidctl.method.shaping import pd_beam_mode
+
+UNITS = {"m1": "kg", "m2": "kg", "L": "m", "r": "m", "I": "kg m^2", "k": "N m/rad", "b": "N m s/rad",
+         "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m"}
+COMBINATION_UNITS = {"M": "kg", "mu": "kg", "g": "-", "w2": "1/s^2", "c": "1/s"}
+#: What the fit cannot tell apart, whatever the experiment (docs/identification.md §3).
+CANNOT_SEPARATE = (
+    "L and r: geometry, taken from the configuration (a ruler measures them; the outputs depend only on "
+    "the five combinations)",
+    "a force constant k_f (amplifier force / commanded force) scales m1, m2, I, k, b together: the values "
+    "are those of the commanded force, which is what the controller commands",
+)
+
+
+@dataclass
+class Identification:
+    """A finished identification: the fit, its held-out check and where the data came from."""
+
+    fit: FitResult
+    nominal: PlantParams
+    pd: PDGains
+    fit_percent: dict
+    nominal_fit_percent: dict
+    estimation_source: str
+    validation_source: str
+    notes: list = field(default_factory=list)
+    excitation: dict | None = None
+
+    def clamped_hz(self) -> float:
+        return analyse(self.fit.plant).clamped_frequency_hz
+
+    def as_dict(self) -> dict:
+        p = self.fit.plant
+        try:
+            mode_hz, mode_zeta = pd_beam_mode(p, self.pd)
+        except Exception:  # noqa: BLE001 - no oscillatory mode under the PD
+            mode_hz = mode_zeta = None
+        analysis = analyse(p)
+        return {
+            "parameters": {n: float(getattr(p, n)) for n in IDENTIFIED},
+            "stderr": {n: self.fit.stderr[n] for n in IDENTIFIED},
+            "relative_stderr": self.fit.relative_stderr(),
+            "fixed": {"L": p.L, "r": p.r},
+            "nominal": {n: float(getattr(self.nominal, n)) for n in IDENTIFIED},
+            "combinations": self.fit.combinations,
+            "nuisance": self.fit.nuisance,
+            "nuisance_stderr": {n: self.fit.stderr[n] for n in NUISANCE},
+            "fit_percent": self.fit_percent,
+            "nominal_fit_percent": self.nominal_fit_percent,
+            "residual_rms": self.fit.sigma,
+            "clamped_frequency_hz": analysis.clamped_frequency_hz,
+            "mode_frequency_hz": analysis.mode_frequency_hz,
+            "pd_beam_mode_hz": mode_hz,
+            "pd_beam_mode_damping": mode_zeta,
+            "estimation": self.estimation_source,
+            "validation": self.validation_source,
+            "fit": {"start": self.fit.start, "cost_start": self.fit.cost_start, "cost": self.fit.cost,
+                    "evaluations": self.fit.evaluations, "outliers": self.fit.outliers},
+            "excitation": self.excitation,
+            "cannot_separate": list(CANNOT_SEPARATE),
+            "notes": list(self.notes),
+        }
+
+    def text(self) -> str:
+        d = self.as_dict()
+        lines = [f"identified from {self.estimation_source}", f"  held out: {self.validation_source}", "",
+                 f"  {'parameter':<10} {'nominal':>12} {'identified':>12} {'± 1 sigma':>11}  unit"]
+        for n in IDENTIFIED:
+            rel = d["relative_stderr"][n]
+            lines.append(f"  {n:<10} {d['nominal'][n]:>12.6g} {d['parameters'][n]:>12.6g} "
+                         f"{100 * rel:>10.2f}%  {UNITS[n]}")
+        for n in ("L", "r"):
+            lines.append(f"  {n:<10} {'':>12} {d['fixed'][n]:>12.6g} {'fixed':>11}  {UNITS[n]}")
+        lines.append("")
+        lines.append("  combinations (what the sensors determine): " + ", ".join(
+            f"{n} = {d['combinations'][n]:.5g} {COMBINATION_UNITS[n]}" for n in COMBINATIONS))
+        lines.append(f"  clamped beam frequency  {d['clamped_frequency_hz']:.2f} Hz (the paper measured 23 Hz)")
+        if d["pd_beam_mode_hz"] is not None:
+            lines.append(f"  beam mode under the PD  {d['pd_beam_mode_hz']:.2f} Hz, damping "
+                         f"{d['pd_beam_mode_damping']:.3f}")
+        lines.append("  nuisance                " + ", ".join(
+            f"{n} {d['nuisance'][n]:.3g} ± {d['nuisance_stderr'][n]:.2g} {UNITS[n]}" for n in NUISANCE))
+        lines.append("")
+        lines.append("  held-out fit (NRMSE %)  " + ", ".join(
+            f"{c} {d['fit_percent'].get(c, float('nan')):.1f}" for c in CHANNELS))
+        lines.append("  ... nominal model       " + ", ".join(
+            f"{c} {d['nominal_fit_percent'].get(c, float('nan')):.1f}" for c in CHANNELS))
+        for note in self.notes:
+            lines.append(f"  note: {note}")
+        return "\n".join(lines)
+
+    def yaml_fragment(self) -> str:
+        """A ``plant:`` section ``--config`` accepts as it is, the uncertainty in comments."""
+        d = self.as_dict()
+        fits = ", ".join(f"{c} {d['fit_percent'].get(c, float('nan')):.1f} %" for c in CHANNELS)
+        lines = [
+            "# rasidctl identify: the pendulum model (Eq. 1-5) fitted to the drive's own measurements",
+            f"# estimation: {self.estimation_source}",
+            f"# held out:   {self.validation_source}",
+            f"# held-out fit (NRMSE): {fits}",
+            f"# clamped beam frequency {d['clamped_frequency_hz']:.2f} Hz; standard errors are 1 sigma",
+            "# from the fit's Jacobian (white residuals assumed; docs/identification.md section 5)",
+            "plant:",
+        ]
+        for n in ("m1", "m2", "L", "r", "I", "k", "b"):
+            if n in IDENTIFIED:
+                value = d["parameters"][n]
+                comment = (f"# {UNITS[n]}  +- {d['stderr'][n]:.3g} ({100 * d['relative_stderr'][n]:.2f} %), "
+                           f"nominal {d['nominal'][n]:.6g}")
+            else:
+                value = d["fixed"][n]
+                comment = f"# {UNITS[n]}  fixed (geometry, not identified)"
+            lines.append(f"  {n}: {value!r:<24} {comment}")
+        return "\n".join(lines) + "\n"
