@@ -1,6 +1,6 @@
 """The embedded emulator's flags, shared by ``run`` and ``serve``.
 
-``--emulator``, ``--clock``, ``--true``, ``--sim-fault`` and
+``--emulator``, ``--clock``, ``--true``, ``--sim-fault``, ``--sim-seed`` and
 ``--sim-profile`` choose and shape the built-in ``rasid-sim`` child that
 stands in for the drive. They are checked with the emulator's own parsers
 before anything starts, and refused next to a device (they would be
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from rasidctl.commands.options import add_true_option, true_plant
+from rasidctl.commands.options import add_true_option, true_plant, whole_number
 from rasidctl.config import Config
 from rasidctl.errors import InputError
 
@@ -25,6 +25,8 @@ def add_emulator_options(parser: argparse.ArgumentParser, title: str) -> None:
     add_true_option(group)
     group.add_argument("--sim-fault", action="append", metavar="SPEC", default=[],
                        help="inject an emulator fault, e.g. corrupt:rate=0.001 (see docs/emulator.md)")
+    group.add_argument("--sim-seed", type=whole_number(0, 2**31 - 1), default=None, metavar="N",
+                       help="the emulator's master random seed (noise, jitter, faults; default its own, 1)")
     group.add_argument("--sim-profile", metavar="NAME", default=None,
                        help="the emulated drive's model error: ideal (default, the paper's model), realistic "
                        "(friction, cogging, k_f, a second beam mode, accelerometer bias and low-pass, camera "
@@ -40,8 +42,8 @@ def emulator_settings(args: argparse.Namespace, config: Config, device: str | No
     """The emulator's settings (``clock``, ``true_params``, ``sim_faults``, ``sim_profile``),
     every flag checked; with a ``device``, a refusal if any of them was given."""
     if device is not None and (args.true or args.sim_fault or args.clock != "realtime"
-                               or args.sim_profile is not None):
-        raise InputError("--clock, --true, --sim-fault and --sim-profile apply to the emulator only, "
+                               or args.sim_profile is not None or args.sim_seed is not None):
+        raise InputError("--clock, --true, --sim-fault, --sim-profile and --sim-seed apply to the emulator only, "
                          "not with a device")
     true_params = []
     if args.true:
@@ -49,6 +51,7 @@ def emulator_settings(args: argparse.Namespace, config: Config, device: str | No
         true_params = [(name, getattr(plant, name)) for name, _ in args.true]
     _check_faults(args.sim_fault)
     return {"clock": args.clock, "true_params": true_params, "sim_faults": list(args.sim_fault),
+            "sim_seed": args.sim_seed,
             "sim_profile": _profile(args.sim_profile)}
 
 

@@ -54,13 +54,20 @@ def add_parser(commands) -> None:
                         help="keep the experiments' recordings in DIR (default: a temporary directory)")
     parser.add_argument("--amplitude", type=positive_number, default=1.0, metavar="MM",
                         help="largest base excursion of the excitation [mm] (default 1)")
-    parser.add_argument("--periods", type=whole_number(1, 20), default=3,
-                        help="multisine periods of 2 s in each experiment (default 3)")
+    parser.add_argument("--periods", type=whole_number(1, 20), default=8,
+                        help="multisine periods of 2 s in each experiment (default 8)")
     parser.add_argument("--seed", type=whole_number(0, 2**31 - 1), default=1,
                         help="the phases of the fit's experiment (the held-out one uses seed + 1)")
     add_log_level_option(parser)
     add_emulator_options(parser, "embedded emulator (no --device)")
     parser.set_defaults(run=run)
+
+
+def _sim_seed(emulator: dict, role: str) -> int:
+    """The emulator's seed of an experiment: ``--sim-seed`` (default 1) for the fit's, the next for the
+    held-out one, so the two have their own noise, as two experiments on a machine have."""
+    seed = emulator["sim_seed"] if emulator["sim_seed"] is not None else 1
+    return seed if role == "estimation" else seed + 1
 
 
 def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tuple:
@@ -82,7 +89,7 @@ def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tupl
         recording = record_dir / f"identify-{stamp}-{role}.csv"
         run = run_experiment(config, excitation, recording, device=device, clock=emulator["clock"],
                              true_params=emulator["true_params"], sim_profile=emulator["sim_profile"],
-                             sim_faults=emulator["sim_faults"])
+                             sim_faults=emulator["sim_faults"], sim_seed=_sim_seed(emulator, role))
         out.append(read_experiment(run.recording))
     return out[0], out[1], excitation_info
 

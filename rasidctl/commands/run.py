@@ -145,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(
         config=config, law=law, trajectory_name=trajectory.name, device=device, clock=emulator["clock"],
         true_params=emulator["true_params"], sim_faults=emulator["sim_faults"], sim_profile=sim_profile,
+        sim_seed=emulator["sim_seed"],
         recorder=recorder,
         motion=motion,
         live_status=sys.stderr.isatty() and not args.json, notifier=notifier,

@@ -75,7 +75,7 @@ class ExcitationSpec:
     f_low: float = 1.0
     f_high: float = 80.0
     period: float = 2.0
-    periods: int = 3
+    periods: int = 8
     ramp: float = 0.5
     lines: int = 40
     force_fraction: float = 0.5

@@ -66,7 +66,7 @@ def write_excitation_csv(excitation: Excitation, path: Path) -> Path:
 
 def run_experiment(config: Config, excitation: Excitation, recording: Path, *, device: str | None,
                    clock: str = "realtime", true_params=(), sim_profile: str = "ideal",
-                   sim_faults=()) -> ExperimentRun:
+                   sim_faults=(), sim_seed: int | None = None) -> ExperimentRun:
     """Run ``excitation`` on the drive (or the embedded emulator when ``device`` is ``None``).
 
     Raises
@@ -91,7 +91,7 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, d
     recorder = Recorder(recording, frames=(frames_path_for(recording), None, meta))
     options = RunOptions(config=config, law=law, trajectory_name=trajectory.name, device=device, clock=clock,
                          true_params=list(true_params), sim_faults=list(sim_faults), sim_profile=sim_profile,
-                         recorder=recorder, motion=excitation.motion)
+                         sim_seed=sim_seed, recorder=recorder, motion=excitation.motion)
     try:
         result = run_daemon(options)
     finally:

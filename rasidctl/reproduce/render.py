@@ -13,6 +13,7 @@ from rasidctl.reproduce.bakeoff_section import ratio_summary, render_bakeoff
 from rasidctl.reproduce.delay_section import render_delay
 from rasidctl.reproduce.fmt import ok, ratios
 from rasidctl.reproduce.hil_section import render_hil, render_margin, render_realtime
+from rasidctl.reproduce.identify_section import render_identify
 from rasidctl.reproduce.laws_section import render_laws
 from rasidctl.reproduce.model_section import render_design, render_model
 from rasidctl.reproduce.offline_section import render_offline
@@ -32,6 +33,7 @@ SECTIONS = (
     "### Realtime clock",
     "## The bake-off: every law in the loop",
     "## Beyond the paper: tracking error against the loop delay",
+    "## Identifying the beam (`rasidctl identify`)",
     "## How this report was made",
 )
 
@@ -173,6 +175,6 @@ def render(data: dict) -> str:
         _header(data), "## At a glance", headline(data), render_model(data), render_design(data),
         render_offline(data), render_table3(data), render_laws(data), render_hil(data), render_margin(data),
         render_realtime(data), render_bakeoff(data),
-        render_delay(data), _how(data),
+        render_delay(data), render_identify(data), _how(data),
     ]
     return "\n\n".join(parts) + "\n"

@@ -25,6 +25,7 @@ from rasidctl.reproduce import figures
 from rasidctl.reproduce.context import Context
 from rasidctl.reproduce.delay_section import LOOP_CURVES, UNMODELLED_CURVES, run_delay
 from rasidctl.reproduce.hil_section import run_lockstep, run_margin, run_realtime
+from rasidctl.reproduce.identify_section import run_identify
 from rasidctl.reproduce.laws_section import run_laws
 from rasidctl.reproduce.model_section import design_comparison, model_facts
 from rasidctl.reproduce.offline_section import run_effort, run_levels
@@ -117,7 +118,7 @@ def reproduce(
     figures.check_matplotlib()
     settings = settings_for(quick, jobs)
     config = load_config() if config is None else config
-    progress = Progress(12, stream=stream, live=live)
+    progress = Progress(13, stream=stream, live=live)
     ctx = Context(config, settings, progress, resolve("55mm", config))
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     t0 = time.monotonic()
@@ -147,6 +148,8 @@ def reproduce(
                              misset=settings.bakeoff_misset))
     with progress.step(f"Bake-off: every law in the loop, ideal and realistic drive, lockstep ({grid} runs)"):
         data["bakeoff"] = run_bakeoff(ctx, logs)
+    with progress.step("rasidctl identify: Table 1 and the 23 Hz beam, lockstep (2 identifications, 2 runs)"):
+        data["identify"] = run_identify(ctx, logs)
     with progress.step(f"Realtime daemon runs ({settings.realtime_runs})"):
         data["realtime"] = run_realtime(ctx, logs)
     with progress.step("Figures"):

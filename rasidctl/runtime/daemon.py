@@ -71,6 +71,8 @@ class RunOptions:
     sim_faults: list = field(default_factory=list)
     #: the embedded emulator's drive profile (``rasid-sim --profile``)
     sim_profile: str = "ideal"
+    #: the embedded emulator's master seed (``rasid-sim --seed``); ``None``: its default
+    sim_seed: int | None = None
     #: the telemetry recorder (created, with its file, before anything connects), or ``None``
     recorder: Recorder | None = None
     #: the model-based reference of the move, checked against the drive's travel before ENABLE
@@ -216,7 +218,7 @@ class Daemon:
                 notifier.status("starting the built-in emulator")
                 self.emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
                                                  profile=options.sim_profile,
-                                                 drive_gains=(config.pd.kp, config.pd.kd))
+                                                 drive_gains=(config.pd.kp, config.pd.kd), seed=options.sim_seed)
                 device = await self.loop.run_in_executor(None, self.emulator.start)
                 log.info("emulator started", pty=device, clock=options.clock,
                          true=dict(options.true_params) or None)

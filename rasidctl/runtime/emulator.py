@@ -63,8 +63,9 @@ class EmbeddedEmulator:
 
     def __init__(self, clock: str = "realtime", true_params=(), faults=(), extra_args=(),
                  profile: str = "ideal", drive_gains: tuple[float, float] | None = None,
-                 truth: bool = True) -> None:
+                 truth: bool = True, seed: int | None = None) -> None:
         self.clock = clock
+        self.seed = seed
         self.truth = truth
         self.profile = profile
         self.drive_gains = drive_gains
@@ -101,6 +102,8 @@ class EmbeddedEmulator:
             args += ["--true", f"{name}={value}"]
         for fault in self.faults:
             args += ["--fault", fault]
+        if self.seed is not None:
+            args += ["--seed", str(int(self.seed))]
         args += self.extra_args
         self._stderr = self.stderr_path.open("wb")
         try:

@@ -84,7 +84,8 @@ class DriveConnection:
                 opts = self.emulator_options
                 self.emulator = EmbeddedEmulator(opts.get("clock", "realtime"), opts.get("true_params", []),
                                                  opts.get("sim_faults", []), profile=opts.get("sim_profile", "ideal"),
-                                                 drive_gains=(config.pd.kp, config.pd.kd), truth=False)
+                                                 drive_gains=(config.pd.kp, config.pd.kd), truth=False,
+                                                 seed=opts.get("sim_seed"))
                 self.device = await loop.run_in_executor(None, self.emulator.start)
         link = SerialLink(self.device)
         link.open()

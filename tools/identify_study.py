@@ -1,0 +1,120 @@
+"""How well ``rasidctl identify`` measures the beam, and what that buys the loop: the tables of
+docs/identification.md §5, measured.
+
+For each true parameter set (Table 1 with ``m1, m2, I, k, b`` each changed by
+a random factor in ``[1 − spread, 1 + spread]``, seeded), on the emulator
+(lockstep, so every number reruns bit for bit):
+
+1. ``rasidctl identify --clock lockstep --true … --json --out plant.yaml``:
+   the errors of each identified parameter against the truth, and the
+   standard errors the fit claims (the experiments of set ``i`` run the
+   emulator with seeds ``10 i + 11`` and ``10 i + 12``: every set has its own noise);
+2. ``rasidctl run --trajectory 55mm --clock lockstep --true …`` three times,
+   the ``vsc`` law designed from (a) the identified ``plant.yaml``, (b) the
+   true parameters, (c) Table 1 (what a user without identify runs): the
+   tip MSE on the emulator's ground truth, and the ratio (a)/(b) — the
+   issue's goal is ≤ 1.1.
+
+``--profile realistic`` runs the same on the realistic emulated drive
+(friction, cogging, k_f = 0.95, a second mode, accelerometer bias and
+low-pass, camera jitter): there "true" means the pendulum's own values, which
+the drive's force constant makes unreachable (the identified masses, k and
+b are those of the commanded force: docs/identification.md §3).
+
+Usage::
+
+    python tools/identify_study.py --sets 8 --spread 0.3 [--profile realistic] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+NAMES = ("m1", "m2", "I", "k", "b")
+TABLE1 = {"m1": 8.0, "m2": 2.55, "I": 0.4367, "k": 32199.0, "b": 9.8863}
+
+
+def rasidctl(*args: str, allow_trip: bool = False) -> dict:
+    """One command's ``--json`` output (a run that trips still prints its summary: with
+    ``allow_trip`` it is returned with its exit code, else it is an error)."""
+    done = subprocess.run([sys.executable, "-m", "rasidctl", *args, "--json"], capture_output=True, text=True,
+                          timeout=600)
+    if done.returncode != 0 and not (allow_trip and done.stdout.strip()):
+        raise RuntimeError(f"rasidctl {' '.join(args)} exited {done.returncode}: {done.stderr[-400:]}")
+    out = json.loads(done.stdout)
+    out["exit_code"] = done.returncode
+    return out
+
+
+def one_set(true: dict, profile: str, work: Path, seed: int) -> dict:
+    true_flags = [f for n in NAMES for f in ("--true", f"{n}={true[n]!r}")]
+    emulator = ["--clock", "lockstep", "--sim-profile", profile, *true_flags]
+    plant = work / "plant.yaml"
+    # each set's experiments have their own noise (emulator seeds seed, seed + 1), as on a machine;
+    # the runs that score the designs all use the emulator's default seed
+    ident = rasidctl("identify", *emulator, "--sim-seed", str(seed), "--out", str(plant))
+    true_config = work / "true.yaml"
+    true_config.write_text("plant:\n" + "".join(f"  {n}: {true[n]!r}\n" for n in NAMES))
+    mse = {}
+    exits = {}
+    for label, config in (("identified", plant), ("true", true_config), ("table1", None)):
+        extra = ["--config", str(config)] if config is not None else []
+        summary = rasidctl("run", "--trajectory", "55mm", *emulator, *extra, allow_trip=label == "table1")
+        mse[label], exits[label] = summary["tip_mse_mm2"], summary["exit_code"]
+    errors = {n: ident["parameters"][n] / true[n] - 1.0 for n in NAMES}
+    return {"true": true, "identified": ident["parameters"], "errors": errors,
+            "relative_stderr": ident["relative_stderr"], "fit_percent": ident["fit_percent"],
+            "clamped_hz": ident["clamped_frequency_hz"], "mse": mse, "exits": exits, "ratio": mse["identified"] / mse["true"]}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sets", type=int, default=8)
+    parser.add_argument("--spread", type=float, default=0.3)
+    parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--profile", default="ideal")
+    parser.add_argument("--json", metavar="FILE")
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.sets):
+            factors = rng.uniform(1 - args.spread, 1 + args.spread, len(NAMES))
+            true = {n: float(f"{TABLE1[n] * f:.6g}") for n, f in zip(NAMES, factors)}
+            work = Path(tmp) / f"set{i}"
+            work.mkdir()
+            row = one_set(true, args.profile, work, seed=10 * i + 11)
+            rows.append(row)
+            errs = " ".join(f"{n} {100 * row['errors'][n]:+6.2f}%" for n in NAMES)
+            print(f"set {i}: {errs} | MSE ident {row['mse']['identified']:.3e} true {row['mse']['true']:.3e} "
+                  f"table1 {row['mse']['table1']:.3e}{' (trip ' + str(row['exits']['table1']) + ')' if row['exits']['table1'] else ''} "
+                  f"ratio {row['ratio']:.3f}", flush=True)
+    print()
+    print(f"profile {args.profile}, {args.sets} sets, factors in [{1 - args.spread:g}, {1 + args.spread:g}], "
+          f"seed {args.seed}")
+    print(f"{'':<12}" + "".join(f"{n:>10}" for n in NAMES))
+    worst = {n: max(abs(r["errors"][n]) for r in rows) for n in NAMES}
+    rms = {n: float(np.sqrt(np.mean([r["errors"][n] ** 2 for r in rows]))) for n in NAMES}
+    claimed = {n: float(np.sqrt(np.mean([r["relative_stderr"][n] ** 2 for r in rows]))) for n in NAMES}
+    for label, values in (("worst |err|", worst), ("RMS err", rms), ("RMS stderr", claimed)):
+        print(f"{label:<12}" + "".join(f"{100 * values[n]:>9.2f}%" for n in NAMES))
+    ratios = [r["ratio"] for r in rows]
+    table1 = [r["mse"]["table1"] / r["mse"]["true"] for r in rows if not r["exits"]["table1"]]
+    trips = sum(1 for r in rows if r["exits"]["table1"])
+    print(f"tip MSE identified/true: max {max(ratios):.3f}, median {np.median(ratios):.3f}; "
+          f"the Table 1 design: {trips} of {len(rows)} runs tripped"
+          + (f", the others' MSE/true max {max(table1):.1f}, median {np.median(table1):.1f}" if table1 else ""))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
