@@ -15,6 +15,12 @@ a random factor in ``[1 − spread, 1 + spread]``, seeded), on the emulator
    tip MSE on the emulator's ground truth, and the ratio (a)/(b) — the
    issue's goal is ≤ 1.1.
 
+``--roughness SET`` measures instead how rough the tip MSE is as a function
+of the design: the ``vsc`` law designed from set ``SET``'s true parameters
+with one parameter at a time changed by ``±--step`` (default 0.03 %, below
+the fit's standard errors), each run against the true design's MSE — the
+band any estimate's design lands in, however good (docs/identification.md §5).
+
 ``--profile realistic`` runs the same on the realistic emulated drive
 (friction, cogging, k_f = 0.95, a second mode, accelerometer bias and
 low-pass, camera jitter): there "true" means the pendulum's own values, which
@@ -53,7 +59,7 @@ def rasidctl(*args: str, allow_trip: bool = False) -> dict:
     return out
 
 
-def one_set(true: dict, profile: str, work: Path, seed: int) -> dict:
+def one_set(true: dict, profile: str, work: Path, seed: int, cycles: int | None = None) -> dict:
     true_flags = [f for n in NAMES for f in ("--true", f"{n}={true[n]!r}")]
     emulator = ["--clock", "lockstep", "--sim-profile", profile, *true_flags]
     plant = work / "plant.yaml"
@@ -66,12 +72,44 @@ def one_set(true: dict, profile: str, work: Path, seed: int) -> dict:
     exits = {}
     for label, config in (("identified", plant), ("true", true_config), ("table1", None)):
         extra = ["--config", str(config)] if config is not None else []
+        extra += ["--cycles", str(cycles)] if cycles else []
         summary = rasidctl("run", "--trajectory", "55mm", *emulator, *extra, allow_trip=label == "table1")
         mse[label], exits[label] = summary["tip_mse_mm2"], summary["exit_code"]
     errors = {n: ident["parameters"][n] / true[n] - 1.0 for n in NAMES}
     return {"true": true, "identified": ident["parameters"], "errors": errors,
             "relative_stderr": ident["relative_stderr"], "fit_percent": ident["fit_percent"],
             "clamped_hz": ident["clamped_frequency_hz"], "mse": mse, "exits": exits, "ratio": mse["identified"] / mse["true"]}
+
+
+def _sets(rng, count: int, spread: float) -> list:
+    out = []
+    for _ in range(count):
+        factors = rng.uniform(1 - spread, 1 + spread, len(NAMES))
+        out.append({n: float(f"{TABLE1[n] * f:.6g}") for n, f in zip(NAMES, factors)})
+    return out
+
+
+def roughness(rng, args) -> int:
+    true = _sets(rng, args.roughness + 1, args.spread)[args.roughness]
+    flags = ["--clock", "lockstep", "--sim-profile", args.profile,
+             *[f for n in NAMES for f in ("--true", f"{n}={true[n]!r}")]]
+    with tempfile.TemporaryDirectory() as tmp:
+        def mse(plant: dict) -> float:
+            config = Path(tmp) / "plant.yaml"
+            config.write_text("plant:\n" + "".join(f"  {n}: {plant[n]!r}\n" for n in NAMES))
+            cycles = ["--cycles", str(args.cycles)] if args.cycles else []
+            return rasidctl("run", "--trajectory", "55mm", *flags, *cycles, "--config", str(config))["tip_mse_mm2"]
+        base = mse(true)
+        print(f"set {args.roughness} {true}: the true design's tip MSE {base:.4e} mm^2")
+        ratios = []
+        for name in NAMES:
+            for sign in (1, -1):
+                plant = dict(true, **{name: true[name] * (1 + sign * args.step)})
+                ratios.append(mse(plant) / base)
+                print(f"  {name} {sign * 100 * args.step:+.3f} %: MSE / true design's {ratios[-1]:.3f}", flush=True)
+    print(f"ratios {min(ratios):.3f} … {max(ratios):.3f}, median {np.median(ratios):.3f}, "
+          f"{sum(r > 1.1 for r in ratios)} of {len(ratios)} above 1.1")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -81,16 +119,21 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--profile", default="ideal")
     parser.add_argument("--json", metavar="FILE")
+    parser.add_argument("--cycles", type=int, default=None,
+                        help="score on --cycles N of the 55 mm move (default the preset's): a longer run averages "
+                             "the roughness out")
+    parser.add_argument("--roughness", type=int, metavar="SET", help="the design roughness around set SET")
+    parser.add_argument("--step", type=float, default=3e-4, help="relative change of --roughness (default 3e-4)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
+    if args.roughness is not None:
+        return roughness(rng, args)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for i in range(args.sets):
-            factors = rng.uniform(1 - args.spread, 1 + args.spread, len(NAMES))
-            true = {n: float(f"{TABLE1[n] * f:.6g}") for n, f in zip(NAMES, factors)}
+        for i, true in enumerate(_sets(rng, args.sets, args.spread)):
             work = Path(tmp) / f"set{i}"
             work.mkdir()
-            row = one_set(true, args.profile, work, seed=10 * i + 11)
+            row = one_set(true, args.profile, work, seed=10 * i + 11, cycles=args.cycles)
             rows.append(row)
             errs = " ".join(f"{n} {100 * row['errors'][n]:+6.2f}%" for n in NAMES)
             print(f"set {i}: {errs} | MSE ident {row['mse']['identified']:.3e} true {row['mse']['true']:.3e} "
@@ -98,7 +141,7 @@ def main(argv=None) -> int:
                   f"ratio {row['ratio']:.3f}", flush=True)
     print()
     print(f"profile {args.profile}, {args.sets} sets, factors in [{1 - args.spread:g}, {1 + args.spread:g}], "
-          f"seed {args.seed}")
+          f"seed {args.seed}, scored on {f'{args.cycles} cycles of ' if args.cycles else ''}the 55 mm move")
     print(f"{'':<12}" + "".join(f"{n:>10}" for n in NAMES))
     worst = {n: max(abs(r["errors"][n]) for r in rows) for n in NAMES}
     rms = {n: float(np.sqrt(np.mean([r["errors"][n] ** 2 for r in rows]))) for n in NAMES}
