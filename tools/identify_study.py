@@ -73,12 +73,13 @@ def one_set(true: dict, profile: str, work: Path, seed: int, cycles: int | None 
     for label, config in (("identified", plant), ("true", true_config), ("table1", None)):
         extra = ["--config", str(config)] if config is not None else []
         extra += ["--cycles", str(cycles)] if cycles else []
-        summary = rasidctl("run", "--trajectory", "55mm", *emulator, *extra, allow_trip=label == "table1")
+        summary = rasidctl("run", "--trajectory", "55mm", *emulator, *extra, allow_trip=True)
         mse[label], exits[label] = summary["tip_mse_mm2"], summary["exit_code"]
     errors = {n: ident["parameters"][n] / true[n] - 1.0 for n in NAMES}
     return {"true": true, "identified": ident["parameters"], "errors": errors,
             "relative_stderr": ident["relative_stderr"], "fit_percent": ident["fit_percent"],
-            "clamped_hz": ident["clamped_frequency_hz"], "mse": mse, "exits": exits, "ratio": mse["identified"] / mse["true"]}
+            "clamped_hz": ident["clamped_frequency_hz"], "mse": mse, "exits": exits,
+            "ratio": (mse["identified"] / mse["true"] if not exits["identified"] and not exits["true"] else None)}
 
 
 def _sets(rng, count: int, spread: float) -> list:
@@ -136,9 +137,11 @@ def main(argv=None) -> int:
             row = one_set(true, args.profile, work, seed=10 * i + 11, cycles=args.cycles)
             rows.append(row)
             errs = " ".join(f"{n} {100 * row['errors'][n]:+6.2f}%" for n in NAMES)
-            print(f"set {i}: {errs} | MSE ident {row['mse']['identified']:.3e} true {row['mse']['true']:.3e} "
-                  f"table1 {row['mse']['table1']:.3e}{' (trip ' + str(row['exits']['table1']) + ')' if row['exits']['table1'] else ''} "
-                  f"ratio {row['ratio']:.3f}", flush=True)
+            cells = " ".join(f"{label} " + (f"{row['mse'][label]:.3e}" if row["mse"][label] is not None else "-")
+                             + (f" (trip {row['exits'][label]})" if row["exits"][label] else "")
+                             for label in ("identified", "true", "table1"))
+            ratio = f"{row['ratio']:.3f}" if row["ratio"] is not None else "-"
+            print(f"set {i}: {errs} | MSE {cells} ratio {ratio}", flush=True)
     print()
     print(f"profile {args.profile}, {args.sets} sets, factors in [{1 - args.spread:g}, {1 + args.spread:g}], "
           f"seed {args.seed}, scored on {f'{args.cycles} cycles of ' if args.cycles else ''}the 55 mm move")
@@ -148,12 +151,15 @@ def main(argv=None) -> int:
     claimed = {n: float(np.sqrt(np.mean([r["relative_stderr"][n] ** 2 for r in rows]))) for n in NAMES}
     for label, values in (("worst |err|", worst), ("RMS err", rms), ("RMS stderr", claimed)):
         print(f"{label:<12}" + "".join(f"{100 * values[n]:>9.2f}%" for n in NAMES))
-    ratios = [r["ratio"] for r in rows]
-    table1 = [r["mse"]["table1"] / r["mse"]["true"] for r in rows if not r["exits"]["table1"]]
-    trips = sum(1 for r in rows if r["exits"]["table1"])
-    print(f"tip MSE identified/true: max {max(ratios):.3f}, median {np.median(ratios):.3f}; "
-          f"the Table 1 design: {trips} of {len(rows)} runs tripped"
-          + (f", the others' MSE/true max {max(table1):.1f}, median {np.median(table1):.1f}" if table1 else ""))
+    ratios = [r["ratio"] for r in rows if r["ratio"] is not None]
+    trips = {label: sum(1 for r in rows if r["exits"][label]) for label in ("identified", "true", "table1")}
+    table1 = [r["mse"]["table1"] / r["mse"]["true"] for r in rows if not r["exits"]["table1"] and not r["exits"]["true"]]
+    print("runs that tripped: " + ", ".join(f"{label} design {n} of {len(rows)}" for label, n in trips.items()))
+    if ratios:
+        print(f"tip MSE identified/true: max {max(ratios):.3f}, median {np.median(ratios):.3f}, "
+              f"{sum(r > 1.1 for r in ratios)} of {len(ratios)} above 1.1")
+    if table1:
+        print(f"tip MSE Table 1/true: max {max(table1):.1f}, median {np.median(table1):.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
     return 0

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rasidctl.config import Config, PDGains
+from rasidctl.errors import InputError
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.tick_model import DriveLoop, TickModel
 from rasidctl.method.reference import Reference
@@ -82,10 +83,10 @@ class ExcitationSpec:
     seed: int = 1
 
     def check(self) -> None:
-        """Refuse settings outside their bounds (:class:`IdentifyError` naming the setting)."""
+        """Refuse settings outside their bounds (:class:`rasidctl.errors.InputError`, exit 2, naming the setting)."""
         def need(ok: bool, text: str) -> None:
             if not ok:
-                raise IdentifyError(f"excitation: {text}")
+                raise InputError(f"excitation: {text}")
         need(math.isfinite(self.amplitude) and 1e-5 <= self.amplitude <= 0.02,
              f"amplitude must be 0.01 … 20 mm, got {self.amplitude * 1e3:g} mm")
         need(math.isfinite(self.period) and 0.5 <= self.period <= MAX_PERIOD,

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.signal
 
 from rasidctl.identify.data import Experiment
-from rasidctl.identify.fit import Residuals, _theta_of
+from rasidctl.identify.fit import NUISANCE, Residuals, _theta_of
 from rasidctl.output.plots import pyplot, save_figure
 
 
@@ -37,7 +37,7 @@ def identification_figure(ident, estimation: Experiment, validation: Experiment,
                                    ("nominal", ident.nominal, {})):
         residuals = Residuals(validation, plant)
         theta = _theta_of(plant)
-        for i, name in enumerate(("accel_bias", "coulomb", "viscous")):
+        for i, name in enumerate(NUISANCE):
             theta[5 + i] = nuisance.get(name, 0.0)
         predictions[label] = residuals.predict(theta)
     fig = plt.figure(figsize=(12, 8))

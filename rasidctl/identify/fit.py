@@ -15,10 +15,15 @@ reports for the sample instant (it carries the PD's derivative kicks of the
 quantised encoder exactly; the model's own force would not).
 
 Parameters ``θ``: ``log m1, log m2, log I, log k, log b`` (positive by
-construction, steps relative), and three nuisance parameters that are not
-the beam's: the accelerometer's bias [m/s²] and the base's Coulomb and
-viscous friction ``F_c tanh(ẋ1 / v_0) + c_v ẋ1`` [N, N s/m], ``ẋ1`` from
-the encoder (:data:`COULOMB_SPEED` = ``v_0``). ``L`` and ``r`` are given
+construction, steps relative), and four nuisance parameters that are not
+the beam's: the accelerometer's bias [m/s²], the base's Coulomb and
+viscous friction ``F_c tanh(ẋ1 / v_0) + c_v ẋ1`` [N, N s/m] (``ẋ1`` from
+the encoder, :data:`COULOMB_SPEED` = ``v_0``), and the accelerometer's lag
+``τ`` [s], ``0 … 1 ms``: its low-pass (an ADXL50 has a pole near 1 kHz,
+``τ ≈ 1 / (2π f_c)`` = 0.16 ms) as the acceleration ``τ`` before the sample,
+interpolated between ticks. Unmodelled, that lag alone biased ``I`` by −6 %
+and ``k`` by −4 % (docs/identification.md §5): a phase lag at the beam mode
+is what the beam's own parameters would otherwise have to explain. ``L`` and ``r`` are given
 (:mod:`rasidctl.identify.identifiability`).
 
 Procedure:
@@ -56,7 +61,9 @@ from rasidctl.identify.tick_model import TickModel
 #: Output channels, in the order of the residual vector.
 CHANNELS = ("encoder", "force", "accel", "camera")
 #: Nuisance parameters, after the five of :data:`IDENTIFIED`.
-NUISANCE = ("accel_bias", "coulomb", "viscous")
+NUISANCE = ("accel_bias", "coulomb", "viscous", "accel_lag")
+#: Largest accelerometer lag the fit considers [s] (one tick).
+MAX_ACCEL_LAG = 1e-3
 #: The Coulomb friction's smoothing speed ``v_0`` [m/s].
 COULOMB_SPEED = 2e-3
 #: Residuals beyond this many σ are left out of the refit.
@@ -190,12 +197,16 @@ class Residuals:
         """The four outputs the model predicts for ``θ`` (full length; the camera at its capture ticks)."""
         self.evaluations += 1
         plant = self.plant_of(theta)
-        bias, coulomb, viscous = theta[5:8]
+        bias, coulomb, viscous, lag = theta[5:9]
         model = TickModel(plant, self.exp.drive, viscous=float(viscous))
         disturbance = -coulomb * self.friction_sign
         pred = model.simulate(self.exp.target, self.exp.target_before, self.z0, disturbance)
         accel = (pred.state[:, :4] @ model.accel_row
-                 + model.accel_feedthrough * (self.force_now + disturbance) + bias)
+                 + model.accel_feedthrough * (self.force_now + disturbance))
+        share = float(np.clip(lag / self.exp.drive.period, 0.0, 1.0))
+        if share:  # the sensor's low-pass as a lag: the acceleration ``lag`` seconds before the sample
+            accel = (1.0 - share) * accel + share * np.concatenate((accel[:1], accel[:-1]))
+        accel = accel + bias
         return {"encoder": pred.base, "force": pred.force_mean, "accel": accel,
                 "camera": pred.tip[self.exp.camera_index]}
 
@@ -241,8 +252,8 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
     check_experiment(exp)
     residuals = Residuals(exp, nominal)
     theta0, start, cost_start = _start(residuals, nominal)
-    lower = np.concatenate((np.full(5, -np.inf), [-np.inf, 0.0, 0.0]))
-    upper = np.full(8, np.inf)
+    lower = np.concatenate((np.full(5, -np.inf), [-np.inf, 0.0, 0.0, 0.0]))
+    upper = np.concatenate((np.full(8, np.inf), [MAX_ACCEL_LAG]))
     outliers = 0
     result = None
     for attempt in range(2):

@@ -11,7 +11,7 @@ from rasidctl.method.model import analyse
 from rasidctl.method.shaping import pd_beam_mode
 
 UNITS = {"m1": "kg", "m2": "kg", "L": "m", "r": "m", "I": "kg m^2", "k": "N m/rad", "b": "N m s/rad",
-         "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m"}
+         "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m", "accel_lag": "s"}
 COMBINATION_UNITS = {"M": "kg", "mu": "kg", "g": "-", "w2": "1/s^2", "c": "1/s"}
 #: What the fit cannot tell apart, whatever the experiment (docs/identification.md §3).
 CANNOT_SEPARATE = (

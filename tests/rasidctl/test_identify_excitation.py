@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rasidctl.config import load_config
-from rasidctl.identify.errors import IdentifyError
+from rasidctl.errors import InputError
 from rasidctl.identify.excitation import ExcitationSpec, design_excitation, excitation_lines
 from rasidctl.identify.experiment import write_excitation_csv
 from rasidctl.method.trajectory import from_csv
@@ -57,7 +57,7 @@ def test_other_seeds_give_other_signals_with_the_same_lines():
     ("force_fraction", 1.5, "force_fraction"), ("lines", 10**7, "lines"), ("f_low", 0.1, "grid"),
 ])
 def test_bad_excitation_settings_are_refused_naming_the_setting(field, value, words):
-    with pytest.raises(IdentifyError, match=words):
+    with pytest.raises(InputError, match=words):
         design_excitation(CONFIG, dataclasses.replace(ExcitationSpec(), **{field: value}))
 
 

@@ -148,8 +148,20 @@ def test_the_default_reaching_rate_keeps_its_margin_from_a_lighter_to_a_much_hea
 
 def test_progress_shows_each_step_once_with_its_time(quick):
     lines = [line for line in quick["proc"].stderr.splitlines() if line.startswith("[")]
-    assert [int(re.match(r"\[(\d+)/12\]", line).group(1)) for line in lines] == list(range(1, 13))
+    assert [int(re.match(r"\[(\d+)/13\]", line).group(1)) for line in lines] == list(range(1, 14))
     assert all(re.search(r" … \d+\.\d s$", line) for line in lines), lines
+
+
+def test_quick_identify_finds_table1s_frequency_and_the_23hz_beams_design_beats_table1s(quick):
+    machines = {m["machine"]: m for m in quick["data"]["identify"]["machines"]}
+    table1, beam = machines["table1"], machines["paper-23hz"]
+    assert table1["identify"]["exit_code"] == 0 and beam["identify"]["exit_code"] == 0
+    assert table1["identify"]["clamped_frequency_hz"] == pytest.approx(31.94, abs=0.1)
+    assert beam["identify"]["clamped_frequency_hz"] == pytest.approx(23.0, abs=0.1)
+    runs = beam["runs"]
+    assert runs["identified"]["exit_code"] == 0
+    assert runs["table1"]["exit_code"] != 0 or runs["table1"]["tip_mse_mm2"] > 10 * runs["identified"]["tip_mse_mm2"]
+    assert "## Identifying the beam" in quick["report"] and "cannot describe the same beam" in quick["report"]
 
 
 def test_quick_hil_numbers_are_those_of_the_run_command(quick):
