@@ -21,6 +21,14 @@ with one parameter at a time changed by ``±--step`` (default 0.03 %, below
 the fit's standard errors), each run against the true design's MSE — the
 band any estimate's design lands in, however good (docs/identification.md §5).
 
+``--swap SET`` (with ``--profile realistic``, where the designs differ
+most) identifies set ``SET`` and runs the design from the true parameters
+with one of them replaced by its identified value, and the identified
+design with one replaced by its true value: which parameter's difference
+decides the run.
+
+``--controller LAW`` scores another law than ``vsc`` (``--roughness``, ``--swap``).
+
 ``--profile realistic`` runs the same on the realistic emulated drive
 (friction, cogging, k_f = 0.95, a second mode, accelerometer bias and
 low-pass, camera jitter): there "true" means the pendulum's own values, which
@@ -90,18 +98,49 @@ def _sets(rng, count: int, spread: float) -> list:
     return out
 
 
-def roughness(rng, args) -> int:
-    true = _sets(rng, args.roughness + 1, args.spread)[args.roughness]
+def _scorer(true: dict, args, tmp: str):
+    """``score(plant) -> summary`` of the 55 mm run of ``args.controller`` designed from ``plant`` on ``true``."""
     flags = ["--clock", "lockstep", "--sim-profile", args.profile,
              *[f for n in NAMES for f in ("--true", f"{n}={true[n]!r}")]]
+
+    def score(plant: dict) -> dict:
+        config = Path(tmp) / "plant.yaml"
+        config.write_text("plant:\n" + "".join(f"  {n}: {plant[n]!r}\n" for n in NAMES))
+        cycles = ["--cycles", str(args.cycles)] if args.cycles else []
+        return rasidctl("run", "--trajectory", "55mm", "--controller", args.controller, *flags, *cycles,
+                        "--config", str(config), allow_trip=True)
+    return flags, score
+
+
+def swap(rng, args) -> int:
+    true = _sets(rng, args.swap + 1, args.spread)[args.swap]
     with tempfile.TemporaryDirectory() as tmp:
+        flags, score = _scorer(true, args, tmp)
+        ident = rasidctl("identify", *flags, "--sim-seed", str(10 * args.swap + 11))["parameters"]
+
+        def show(label: str, plant: dict) -> None:
+            s = score(plant)
+            print(f"  {label:<28} {s['exit_reason'][:40]:<40} tip MSE {s['tip_mse_mm2']} mm^2, "
+                  f"peak {s['peak_force_N']:.1f} N", flush=True)
+        print(f"set {args.swap} {true} ({args.profile}); identified {ident}")
+        show("true", true)
+        show("identified", ident)
+        for name in NAMES:
+            show(f"true, {name} identified", dict(true, **{name: ident[name]}))
+        for name in NAMES:
+            show(f"identified, {name} true", dict(ident, **{name: true[name]}))
+    return 0
+
+
+def roughness(rng, args) -> int:
+    true = _sets(rng, args.roughness + 1, args.spread)[args.roughness]
+    with tempfile.TemporaryDirectory() as tmp:
+        _, score = _scorer(true, args, tmp)
+
         def mse(plant: dict) -> float:
-            config = Path(tmp) / "plant.yaml"
-            config.write_text("plant:\n" + "".join(f"  {n}: {plant[n]!r}\n" for n in NAMES))
-            cycles = ["--cycles", str(args.cycles)] if args.cycles else []
-            return rasidctl("run", "--trajectory", "55mm", *flags, *cycles, "--config", str(config))["tip_mse_mm2"]
+            return score(plant)["tip_mse_mm2"]
         base = mse(true)
-        print(f"set {args.roughness} {true}: the true design's tip MSE {base:.4e} mm^2")
+        print(f"set {args.roughness} {true} ({args.controller}): the true design's tip MSE {base:.4e} mm^2")
         ratios = []
         for name in NAMES:
             for sign in (1, -1):
@@ -124,11 +163,15 @@ def main(argv=None) -> int:
                         help="score on --cycles N of the 55 mm move (default the preset's): a longer run averages "
                              "the roughness out")
     parser.add_argument("--roughness", type=int, metavar="SET", help="the design roughness around set SET")
+    parser.add_argument("--swap", type=int, metavar="SET", help="one parameter at a time, true <-> identified")
+    parser.add_argument("--controller", default="vsc")
     parser.add_argument("--step", type=float, default=3e-4, help="relative change of --roughness (default 3e-4)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     if args.roughness is not None:
         return roughness(rng, args)
+    if args.swap is not None:
+        return swap(rng, args)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for i, true in enumerate(_sets(rng, args.sets, args.spread)):

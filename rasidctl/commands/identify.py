@@ -99,7 +99,7 @@ def identify(args: argparse.Namespace):
     from rasidctl.identify.data import read_experiment
     from rasidctl.identify.errors import IdentifyError
     from rasidctl.identify.fit import MIN_FIT_PERCENT, fit, fit_percent
-    from rasidctl.identify.report import Identification
+    from rasidctl.identify.report import Identification, move_force
 
     check_device_choice(args)
     config = load_with_flags(args, FLAGS)
@@ -152,7 +152,8 @@ def identify(args: argparse.Namespace):
     return Identification(fit=result, nominal=config.plant, pd=PDGains(kp=config.pd.kp, kd=config.pd.kd),
                           fit_percent=percent, nominal_fit_percent=nominal_percent,
                           estimation_source=estimation.source, validation_source=validation_source,
-                          notes=notes, excitation=excitation), estimation, validation, holdout_start
+                          notes=notes, excitation=excitation, move_force=move_force(config, result.plant)), \
+        estimation, validation, holdout_start
 
 
 def run(args: argparse.Namespace) -> int:

@@ -22,6 +22,22 @@ CANNOT_SEPARATE = (
 )
 
 
+def move_force(config, plant: PlantParams, trajectory: str = "55mm") -> dict | None:
+    """The peak feed-forward force [N] the model reference of ``trajectory`` needs on ``plant`` and on the
+    configuration's: how much of the amplifier a correct model says the move takes (``None``: no such move)."""
+    from rasidctl.method.reference import plan_reference
+    from rasidctl.method.trajectory import resolve
+
+    try:
+        move = resolve(trajectory, config)
+        peaks = [float(abs(plan_reference(move, config.rates.control_hz, p, "model").force).max())
+                 for p in (plant, config.plant)]
+    except Exception:  # noqa: BLE001 - a model without a stable model reference: nothing to say
+        return None
+    return {"trajectory": trajectory, "force_limit_N": config.actuator.force_limit,
+            "identified_N": peaks[0], "nominal_N": peaks[1]}
+
+
 @dataclass
 class Identification:
     """A finished identification: the fit, its held-out check and where the data came from."""
@@ -35,6 +51,9 @@ class Identification:
     validation_source: str
     notes: list = field(default_factory=list)
     excitation: dict | None = None
+    #: ``{"trajectory", "force_limit_N", "identified_N", "nominal_N"}``: the peak feed-forward force
+    #: of that move on each model (:func:`move_force`), or ``None``
+    move_force: dict | None = None
 
     def clamped_hz(self) -> float:
         return analyse(self.fit.plant).clamped_frequency_hz
@@ -67,6 +86,7 @@ class Identification:
             "fit": {"start": self.fit.start, "cost_start": self.fit.cost_start, "cost": self.fit.cost,
                     "evaluations": self.fit.evaluations, "outliers": self.fit.outliers},
             "excitation": self.excitation,
+            "move_force": self.move_force,
             "cannot_separate": list(CANNOT_SEPARATE),
             "notes": list(self.notes),
         }
@@ -95,6 +115,11 @@ class Identification:
             f"{c} {d['fit_percent'].get(c, float('nan')):.1f}" for c in CHANNELS))
         lines.append("  ... nominal model       " + ", ".join(
             f"{c} {d['nominal_fit_percent'].get(c, float('nan')):.1f}" for c in CHANNELS))
+        if self.move_force is not None:
+            m = self.move_force
+            lines.append(f"  the {m['trajectory']} move needs  {m['identified_N']:.1f} N of feed-forward at its peak "
+                         f"on this model ({m['nominal_N']:.1f} N on the nominal one; the amplifier's limit is "
+                         f"{m['force_limit_N']:g} N)")
         for note in self.notes:
             lines.append(f"  note: {note}")
         return "\n".join(lines)
