@@ -33,7 +33,7 @@ decides the run.
 (friction, cogging, k_f = 0.95, a second mode, accelerometer bias and
 low-pass, camera jitter): there "true" means the pendulum's own values, which
 the drive's force constant makes unreachable (the identified masses, k and
-b are those of the commanded force: docs/identification.md §3).
+b are those of the commanded force: docs/identification.md §2).
 
 Usage::
 

@@ -152,7 +152,7 @@ def identify(args: argparse.Namespace):
     return Identification(fit=result, nominal=config.plant, pd=PDGains(kp=config.pd.kp, kd=config.pd.kd),
                           fit_percent=percent, nominal_fit_percent=nominal_percent,
                           estimation_source=estimation.source, validation_source=validation_source,
-                          notes=notes, excitation=excitation, move_force=move_force(config, result.plant)), \
+                          notes=notes, excitation=excitation, move_force=move_force(config, result.plant, result.nuisance)), \
         estimation, validation, holdout_start
 
 

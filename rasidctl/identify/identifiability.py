@@ -43,7 +43,7 @@ of 7). And one more thing is not, whatever the experiment: a force constant
 ``m1, m2, I, k, b`` together, since dividing Eq. 1–3 by ``k_f`` leaves
 every output unchanged; the identified values are those of the force the
 drive *commands*, which is the force the controller commands too — the
-right model for the design (docs/identification.md §3).
+right model for the design (docs/identification.md §2).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from rasidctl.method.shaping import pd_beam_mode
 UNITS = {"m1": "kg", "m2": "kg", "L": "m", "r": "m", "I": "kg m^2", "k": "N m/rad", "b": "N m s/rad",
          "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m", "accel_lag": "s"}
 COMBINATION_UNITS = {"M": "kg", "mu": "kg", "g": "-", "w2": "1/s^2", "c": "1/s"}
-#: What the fit cannot tell apart, whatever the experiment (docs/identification.md §3).
+#: What the fit cannot tell apart, whatever the experiment (docs/identification.md §2).
 CANNOT_SEPARATE = (
     "L and r: geometry, taken from the configuration (a ruler measures them; the outputs depend only on "
     "the five combinations)",
@@ -22,20 +22,29 @@ CANNOT_SEPARATE = (
 )
 
 
-def move_force(config, plant: PlantParams, trajectory: str = "55mm") -> dict | None:
-    """The peak feed-forward force [N] the model reference of ``trajectory`` needs on ``plant`` and on the
-    configuration's: how much of the amplifier a correct model says the move takes (``None``: no such move)."""
+#: Share of the force limit beyond which the report warns that a move leaves the loop little room.
+HEADROOM_WARNING = 0.8
+
+
+def move_force(config, plant: PlantParams, nuisance: dict | None = None, trajectory: str = "55mm") -> dict | None:
+    """How much of the amplifier ``trajectory`` takes on the identified model: the peak feed-forward
+    force of its model reference on ``plant`` and on the configuration's [N], and with the identified
+    friction at the move's peak speed (``F_c + c_v v_max``) added (``None``: no such move)."""
     from rasidctl.method.reference import plan_reference
     from rasidctl.method.trajectory import resolve
 
     try:
         move = resolve(trajectory, config)
-        peaks = [float(abs(plan_reference(move, config.rates.control_hz, p, "model").force).max())
-                 for p in (plant, config.plant)]
+        refs = [plan_reference(move, config.rates.control_hz, p, "model") for p in (plant, config.plant)]
     except Exception:  # noqa: BLE001 - a model without a stable model reference: nothing to say
         return None
+    peaks = [float(abs(ref.force).max()) for ref in refs]
+    nuisance = nuisance or {}
+    speed = float(abs(refs[0].state[:, 2]).max())
+    friction = nuisance.get("coulomb", 0.0) + nuisance.get("viscous", 0.0) * speed
     return {"trajectory": trajectory, "force_limit_N": config.actuator.force_limit,
-            "identified_N": peaks[0], "nominal_N": peaks[1]}
+            "identified_N": peaks[0], "nominal_N": peaks[1], "friction_N": friction,
+            "needed_N": peaks[0] + friction}
 
 
 @dataclass
@@ -118,8 +127,11 @@ class Identification:
         if self.move_force is not None:
             m = self.move_force
             lines.append(f"  the {m['trajectory']} move needs  {m['identified_N']:.1f} N of feed-forward at its peak "
-                         f"on this model ({m['nominal_N']:.1f} N on the nominal one; the amplifier's limit is "
-                         f"{m['force_limit_N']:g} N)")
+                         f"on this model ({m['nominal_N']:.1f} N on the nominal one), {m['needed_N']:.1f} N with the "
+                         f"friction; the amplifier's limit is {m['force_limit_N']:g} N")
+            if m["needed_N"] > HEADROOM_WARNING * m["force_limit_N"]:
+                lines.append(f"  warning: that leaves the loop less than {100 * (1 - HEADROOM_WARNING):.0f} % of the "
+                             "amplifier for its feedback on this move (docs/identification.md section 5)")
         for note in self.notes:
             lines.append(f"  note: {note}")
         return "\n".join(lines)

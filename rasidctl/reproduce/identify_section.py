@@ -113,5 +113,43 @@ def render_identify(data: dict) -> str:
                     f"this one — scores {cell(runs['table1'])}; designed from the identified model it scores "
                     f"{cell(runs['identified'])}. This agrees with the paper's own account of its experiments falling "
                     "short of its simulations through modelling uncertainty; identification removes that part.")
+    made = section.get("made")
+    if made:
+        text.append(f"(This section was added to the report on {made['date']} by `{made['command']}`; the "
+                    "other sections are from the run the header names.)")
     parts.append(" ".join(text))
     return "\n\n".join(parts)
+
+
+def update_report(results: Path) -> None:
+    """Add (or redo) this section in a committed full report made before it existed, and re-render the
+    report beside it: ``python -m rasidctl.reproduce.identify_section docs/results.json``.
+
+    The section records when and how it was made (``made``), and the report says so: its other
+    sections keep their own run's date."""
+    import datetime
+    import json
+
+    from rasidctl.config import load_config
+    from rasidctl.method.trajectory import resolve
+    from rasidctl.reproduce.progress import Progress
+    from rasidctl.reproduce.render import render
+    from rasidctl.reproduce.settings import settings_for
+
+    data = json.loads(results.read_text(encoding="utf-8"))
+    config = load_config()
+    ctx = Context(config, settings_for(data["meta"]["mode"] == "quick"), Progress(1), resolve("55mm", config))
+    with ctx.progress.step("rasidctl identify: Table 1 and the 23 Hz beam"):
+        section = run_identify(ctx, results.parent / "logs")
+    section["made"] = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                       "command": f"python -m rasidctl.reproduce.identify_section {results}"}
+    data["identify"] = section
+    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+    results.write_text(text, encoding="utf-8")
+    (results.parent / "results.md").write_text(render(json.loads(text)), encoding="utf-8")
+
+
+if __name__ == "__main__":  # pragma: no cover - a maintenance command, run by hand
+    import sys
+
+    update_report(Path(sys.argv[1]))
