@@ -61,6 +61,17 @@ def test_55mm_trajectory_completes_and_the_tip_follows_within_band(daemon, tmp_p
         summary["peak_force_N"], abs=5.0)  # applied (reported), not the command
 
 
+def test_sim_seed_picks_the_emulators_noise_and_its_default_is_the_emulators_own(daemon):
+    runs = {}
+    for seed in (None, "1", "2"):
+        code, summary, stderr = daemon("--trajectory", "55mm", "--cycles", "1", *LOCKSTEP,
+                                       *(["--sim-seed", seed] if seed else []))
+        assert code == 0, stderr[-2000:]
+        runs[seed] = summary["tip_mse_mm2"]
+    assert runs["1"] == runs[None]  # bit for bit: the emulator's default seed is 1
+    assert runs["2"] != runs["1"]
+
+
 def test_pd_paper_baseline_runs_the_same_trajectory(daemon):
     code, summary, err = daemon("--trajectory", "55mm", "--cycles", "1", *LOCKSTEP, "--controller", "pd-paper")
     assert code == 0, err[-2000:]
