@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args(argv)
     true = scaled(m2=1.1, k=0.8)
-    exp = synthetic_experiment(true)
+    exp = synthetic_experiment(true, periods=8)
     model = TickModel(true, exp.drive)
     inputs = np.column_stack((np.concatenate(([0.0], exp.target[:-1])), exp.target, np.zeros(len(exp))))
     drive = inputs @ model.M[:, 5:].T

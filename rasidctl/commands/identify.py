@@ -52,12 +52,12 @@ def add_parser(commands) -> None:
                         "frequency response (needs matplotlib)")
     parser.add_argument("--record-dir", metavar="DIR",
                         help="keep the experiments' recordings in DIR (default: a temporary directory)")
-    parser.add_argument("--amplitude", type=positive_number, default=1.0, metavar="MM",
+    parser.add_argument("--amplitude", type=positive_number, default=None, metavar="MM",
                         help="largest base excursion of the excitation [mm] (default 1)")
-    parser.add_argument("--periods", type=whole_number(1, 20), default=8,
+    parser.add_argument("--periods", type=whole_number(1, 20), default=None,
                         help="multisine periods of 2 s in each experiment (default 8)")
-    parser.add_argument("--seed", type=whole_number(0, 2**31 - 1), default=1,
-                        help="the phases of the fit's experiment (the held-out one uses seed + 1)")
+    parser.add_argument("--seed", type=whole_number(0, 2**31 - 2), default=None,
+                        help="the phases of the fit's experiment (default 1; the held-out one uses seed + 1)")
     add_log_level_option(parser)
     add_emulator_options(parser, "embedded emulator (no --device)")
     parser.set_defaults(run=run)
@@ -78,14 +78,18 @@ def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tupl
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     out = []
     excitation_info = {}
-    for role, seed in (("estimation", args.seed), ("validation", args.seed + 1)):
-        spec = ExcitationSpec(amplitude=args.amplitude * 1e-3, periods=args.periods, seed=seed)
+    defaults = ExcitationSpec()
+    amplitude = defaults.amplitude if args.amplitude is None else args.amplitude * 1e-3
+    periods = defaults.periods if args.periods is None else args.periods
+    first_seed = defaults.seed if args.seed is None else args.seed
+    for role, seed in (("estimation", first_seed), ("validation", first_seed + 1)):
+        spec = ExcitationSpec(amplitude=amplitude, periods=periods, seed=seed)
         excitation = design_excitation(config, spec)
         if role == "estimation":
             excitation_info = {"lines": int(excitation.frequencies.size),
                                "band_hz": [float(excitation.frequencies[0]), float(excitation.frequencies[-1])],
                                "amplitude_mm": 1e3 * excitation.scale, "limited_by": excitation.limited_by,
-                               "duration_s": spec.duration, "seeds": [args.seed, args.seed + 1]}
+                               "duration_s": spec.duration, "seeds": [first_seed, first_seed + 1]}
         recording = record_dir / f"identify-{stamp}-{role}.csv"
         run = run_experiment(config, excitation, recording, device=device, clock=emulator["clock"],
                              true_params=emulator["true_params"], sim_profile=emulator["sim_profile"],
@@ -97,8 +101,8 @@ def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tupl
 def identify(args: argparse.Namespace):
     """Do the work; returns the :class:`rasidctl.identify.report.Identification`."""
     from rasidctl.identify.data import read_experiment
-    from rasidctl.identify.errors import IdentifyError
-    from rasidctl.identify.fit import MIN_FIT_PERCENT, fit, fit_percent
+    from rasidctl.identify.fit import (MAX_FIT_TICKS, MIN_HELD_OUT_CAMERA_FRAMES, MIN_HELD_OUT_TICKS,
+                                       WARN_FIT_PERCENT, check_experiment, check_held_out, fit, fit_percent)
     from rasidctl.identify.report import Identification, move_force
 
     check_device_choice(args)
@@ -110,8 +114,14 @@ def identify(args: argparse.Namespace):
     if args.source is not None:
         if args.emulator or args.device:
             raise InputError("--from fits a recording: --device and --emulator do not apply")
-        if args.true or args.sim_fault or args.sim_profile is not None or args.clock != "realtime":
+        if (args.true or args.sim_fault or args.sim_profile is not None or args.clock != "realtime"
+                or args.sim_seed is not None):
             raise InputError("--from fits a recording: the emulator's flags do not apply")
+        given = [flag for flag, value in (("--amplitude", args.amplitude), ("--periods", args.periods),
+                                          ("--seed", args.seed), ("--record-dir", args.record_dir))
+                 if value is not None]
+        if given:
+            raise InputError(f"--from fits a recording: {', '.join(given)} set(s) the experiments it does not run")
         whole = read_experiment(args.source)
         if args.validate is not None:
             estimation, validation = whole, read_experiment(args.validate)
@@ -124,6 +134,9 @@ def identify(args: argparse.Namespace):
                          "recording and is checked on the rest")
         for exp in (estimation, validation):
             notes.extend(exp.notes)
+        if len(estimation) > MAX_FIT_TICKS:
+            notes.append(f"the fit used the first {MAX_FIT_TICKS} ticks of {len(estimation)} (the longest it fits)")
+            estimation = estimation.window(0, MAX_FIT_TICKS)
     else:
         emulator = emulator_settings(args, config, device)
         if args.record_dir is not None:
@@ -137,18 +150,22 @@ def identify(args: argparse.Namespace):
                 estimation, validation, excitation = _experiments(args, config, device, emulator, temporary)
             finally:
                 shutil.rmtree(temporary, ignore_errors=True)
-            estimation.source = f"experiment 1 (seed {args.seed}; not kept: --record-dir keeps it)"
-            validation.source = f"experiment 2 (seed {args.seed + 1}; not kept)"
+            seeds = excitation["seeds"]
+            estimation.source = f"experiment 1 (seed {seeds[0]}; not kept: --record-dir keeps it)"
+            validation.source = f"experiment 2 (seed {seeds[1]}; not kept)"
         validation_source = validation.source
+    check_experiment(validation.window(holdout_start, len(validation)) if holdout_start else validation,
+                     MIN_HELD_OUT_TICKS, MIN_HELD_OUT_CAMERA_FRAMES)
     result = fit(estimation, config.plant)
     percent = fit_percent(validation, result.plant, result.nuisance, start=holdout_start)
     nominal_percent = fit_percent(validation, config.plant, start=holdout_start)
-    poor = {c: v for c, v in percent.items() if c in ("accel", "camera") and not v >= MIN_FIT_PERCENT}
-    if poor:
-        raise IdentifyError("the identified model explains the held-out experiment badly ("
-                            + ", ".join(f"{c} {v:.1f} %" for c, v in poor.items())
-                            + f"; at least {MIN_FIT_PERCENT:g} % wanted): the beam is not this model, or the "
-                            "experiments differ (another load, a loose tip)")
+    check_held_out(percent)
+    if percent["accel"] < WARN_FIT_PERCENT:
+        notes.append(f"the held-out accelerometer fit is {percent['accel']:.1f} % (below {WARN_FIT_PERCENT:g} %): "
+                     "the model misses part of this machine (friction with stiction, a second mode, the "
+                     "accelerometer's low-pass), and the parameters may be off by several times their standard "
+                     "errors; on the realistic emulated drive they were off by up to 7 % with standard errors "
+                     "of 0.3 % (docs/identification.md section 5)")
     return Identification(fit=result, nominal=config.plant, pd=PDGains(kp=config.pd.kp, kd=config.pd.kd),
                           fit_percent=percent, nominal_fit_percent=nominal_percent,
                           estimation_source=estimation.source, validation_source=validation_source,

@@ -11,18 +11,28 @@ From the frame log (docs/recording.md) of any run, an experiment of
 * every SETPOINT and PLAN frame the host sent.
 
 The PD target of each tick is rebuilt as the drive chose it
-(docs/protocol.md §9): a SENSOR frame whose ``sp_applied_tick`` is its own
-tick applied the SETPOINT ``sp_for_tick`` names; one flagged ON_PLAN
-followed the plan's entry for its tick; one flagged SETPOINT_MISSED held
-the previous target. A tick whose SENSOR frame was lost (corruption on the
-wire) takes the SETPOINT at the run's usual lead, or the plan's entry, and
-its own measurements are left out of the fit. The stretch ends at the first
-tick the drive is not ENABLED (its own stop's targets are not on the wire).
+(docs/protocol.md §9), from the frames that left whole (a write record's
+first byte; a frame the link dropped never reached the drive): a SENSOR
+frame whose ``sp_applied_tick`` is its own tick applied a SETPOINT — the
+one scheduled for that tick (``apply_tick``; the last written wins, as in
+the drive, so the 1.0 bridge's provisional setpoint is replaced by the
+closed-loop one that follows it), or an unscheduled one with that
+``sp_for_tick``; one flagged ON_PLAN followed the plan's entry for its tick;
+one flagged SETPOINT_MISSED held the previous target. A tick whose SENSOR
+frame was lost (corruption on the wire) takes the SETPOINT scheduled for it,
+or the plan's entry, and its own measurements are left out of the fit. The
+stretch ends at the first tick the drive is not ENABLED (its own stop's
+targets are not on the wire).
+
+The HELLO_ACK is checked against its documented ranges
+(:func:`firmware_protocol.hello_ack_problems`) before any of its constants
+is used. A SENSOR frame from before the stretch's first tick (a stale
+duplicate) is skipped and counted.
 
 Bounds: the frame log's reader bounds every record (1 MiB); the experiment
-holds at most :data:`MAX_TICKS` ticks (10 minutes at 1 kHz, the longest
-trajectory) — beyond, the rest is ignored and :attr:`Experiment.truncated`
-says so.
+holds at most :data:`MAX_TICKS` ticks (100 s at 1 kHz) and as many camera
+frames, and :data:`MAX_TARGETS` setpoints and plan entries (later ones are
+ignored); beyond, the rest of the recording is ignored and the notes say so.
 """
 
 from __future__ import annotations
@@ -32,16 +42,16 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint
+from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint, hello_ack_problems
 from firmware_protocol.codes import DriveState, SensorFlag
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.tick_model import DriveLoop
-from rasidctl.runtime.framelog import FrameLogReader, frames_path_for, parse_frames, t_rx_of
+from rasidctl.runtime.framelog import FrameLogError, FrameLogReader, frames_path_for, parse_frames, t_rx_of
 from rasidctl.runtime.units import DeviceUnits
 
-#: Most ticks an experiment holds (the longest trajectory, 600 s at 1 kHz).
-MAX_TICKS = 600_000
-#: Most distinct setpoint/plan targets remembered (a bounded map; oldest dropped first).
+#: Most ticks an experiment holds (100 s at 1 kHz; an identification experiment is 17 s).
+MAX_TICKS = 100_000
+#: Most setpoint and plan targets remembered each (a bounded map; later ones are ignored).
 MAX_TARGETS = 2 * MAX_TICKS
 
 
@@ -73,6 +83,10 @@ class Experiment:
         The recording held more than :data:`MAX_TICKS`, or ended mid-record.
     lost_frames : int
         SENSOR frames missing inside the stretch.
+    accel_clipped : int
+        Accelerometer samples at its full scale (left out: NaN in ``accel``).
+    notes : list of str
+        What the reader noticed (skipped frames, a truncated recording).
     """
 
     source: str
@@ -91,6 +105,7 @@ class Experiment:
     camera_tip: np.ndarray
     truncated: bool = False
     lost_frames: int = 0
+    accel_clipped: int = 0
     notes: list = field(default_factory=list)
 
     def __len__(self) -> int:
@@ -111,7 +126,9 @@ class Experiment:
             target_before=float(self.target[start - 1]) if start > 0 else self.target_before,
             saturated=self.saturated[start:stop], camera_index=self.camera_index[keep] - start,
             camera_tip=self.camera_tip[keep], truncated=self.truncated,
-            lost_frames=int(np.sum(np.isnan(self.encoder[start:stop]))))
+            lost_frames=int(np.sum(np.isnan(self.encoder[start:stop]))),
+            accel_clipped=int(np.sum(np.isnan(self.accel[start:stop]) & ~np.isnan(self.encoder[start:stop]))),
+            notes=list(self.notes))
 
 
 def _tick_offset(tick: int, first: int) -> int:
@@ -135,11 +152,13 @@ def read_experiment(path: str | Path) -> Experiment:
     ack = None
     sensors: dict = {}
     cameras: list = []
-    setpoints: dict = {}
+    scheduled: dict = {}  # apply_tick -> counts (the last written wins, as in the drive)
+    unscheduled: dict = {}  # for_tick -> counts (apply_tick 0)
     plans: dict = {}
     first = None
     ended = False
     truncated = False
+    stale = 0
     with FrameLogReader(frames_path) as log:  # a missing or malformed file: FrameLogError (exit 2)
         for index, (kind, payload) in enumerate(log.records(), 1):
             at = f"{where}: record {index}"
@@ -147,18 +166,24 @@ def read_experiment(path: str | Path) -> Experiment:
                 messages = [f.message for f in parse_frames(payload, at)]
                 if len(messages) == 1 and isinstance(messages[0], HelloAck):
                     ack = messages[0]
+                    problems = hello_ack_problems(ack)
+                    if problems:
+                        raise FrameLogError(f"{at}: the drive's HELLO_ACK breaks its documented ranges: "
+                                            + "; ".join(problems[:3]))
             elif kind in ("P", "L") and payload:
-                for frame in parse_frames(payload[1:], at):
+                for frame in parse_frames(payload[1:], at)[:payload[0]]:  # the frames that left whole
                     m = frame.message
                     if isinstance(m, Setpoint):
-                        if len(setpoints) < MAX_TARGETS:
-                            setpoints[m.for_tick] = (m.position_counts, m.apply_tick)
+                        table, key = (scheduled, m.apply_tick) if m.apply_tick else (unscheduled, m.for_tick)
+                        if key in table or len(table) < MAX_TARGETS:
+                            table[key] = m.position_counts
                     elif isinstance(m, Plan):
                         # (a REPLACE needs no deletion here: a tick the drive followed on
                         # the plan has the entry of the last PLAN that covered it)
                         for j, counts in enumerate(m.targets()):
-                            if len(plans) < MAX_TARGETS:
-                                plans[(m.first_tick + j) & 0xFFFFFFFF] = counts
+                            tick = (m.first_tick + j) & 0xFFFFFFFF
+                            if tick in plans or len(plans) < MAX_TARGETS:
+                                plans[tick] = counts
             elif kind == "R" and not ended:
                 _, body = t_rx_of(payload, at)
                 for frame in parse_frames(body, at):
@@ -172,6 +197,9 @@ def read_experiment(path: str | Path) -> Experiment:
                         if first is None:
                             first = m.tick
                         offset = _tick_offset(m.tick, first)
+                        if offset >= 1 << 31:  # before the first tick: a stale duplicate
+                            stale += 1
+                            continue
                         if offset >= MAX_TICKS:
                             truncated = ended = True
                             break
@@ -192,24 +220,27 @@ def read_experiment(path: str | Path) -> Experiment:
     force_mean = np.full(n, np.nan)
     saturated = np.zeros(n, dtype=bool)
     target = np.full(n, np.nan)
-    leads = {}
+    clip = units.limits.accel_clip  # the host's own rule (firmware_protocol.SensorLimits)
+    clipped = 0
     for offset, m in sensors.items():
         encoder[offset] = m.encoder_counts * res
-        accel[offset] = m.accel_raw * units.accel_per_lsb
+        if abs(m.accel_raw) >= clip:
+            clipped += 1  # at the accelerometer's full scale: not a measurement of the acceleration
+        else:
+            accel[offset] = m.accel_raw * units.accel_per_lsb
         force[offset] = m.force_mn * 1e-3
         force_mean[offset] = m.force_mean_mn * 1e-3
         saturated[offset] = bool(m.flags & SensorFlag.FORCE_SATURATED)
         if m.flags & SensorFlag.SETPOINT_VALID and m.sp_applied_tick == m.tick:
-            sp = setpoints.get(m.sp_for_tick)
-            if sp is not None:
-                target[offset] = sp[0] * res
-                lead = _tick_offset(m.tick, m.sp_for_tick)
-                leads[lead] = leads.get(lead, 0) + 1
+            counts = scheduled.get(m.tick)
+            if counts is None:
+                counts = unscheduled.get(m.sp_for_tick)
+            if counts is not None:
+                target[offset] = counts * res
         elif m.flags & SensorFlag.ON_PLAN:
             planned = plans.get(m.tick)
             if planned is not None:
                 target[offset] = planned * res
-    lead = max(leads, key=leads.get) if leads else None
     first_sensor = sensors[0]
     target_before = first_sensor.encoder_counts * res  # ENABLE holds the position it finds
     previous = target_before
@@ -220,8 +251,8 @@ def read_experiment(path: str | Path) -> Experiment:
             tick = (first + offset) & 0xFFFFFFFF
             if m is not None and m.flags & SensorFlag.SETPOINT_MISSED:
                 target[offset] = previous  # the drive held its target
-            elif m is None and lead is not None and ((tick - lead) & 0xFFFFFFFF) in setpoints:
-                target[offset] = setpoints[(tick - lead) & 0xFFFFFFFF][0] * res
+            elif m is None and tick in scheduled:
+                target[offset] = scheduled[tick] * res
             elif m is None and tick in plans:
                 target[offset] = plans[tick] * res
             elif m is not None and not m.flags & SensorFlag.SETPOINT_VALID:
@@ -245,8 +276,13 @@ def read_experiment(path: str | Path) -> Experiment:
     notes = []
     if unknown:
         notes.append(f"{unknown} tick(s) with an unknown target (held)")
+    if stale:
+        notes.append(f"{stale} SENSOR frame(s) from before the experiment's first tick skipped")
+    if truncated:
+        notes.append(f"the recording goes on beyond what was read ({n} ticks; at most {MAX_TICKS}, or it ends "
+                     "mid-record): the rest is not in the fit")
     return Experiment(source=str(path), drive=drive, force_limit=units.force_limit, encoder_resolution=res,
                       first_tick=first, encoder=encoder, accel=accel, force=force, force_mean=force_mean,
                       target=target, target_before=target_before, saturated=saturated,
                       camera_index=np.array(cam_index, dtype=int), camera_tip=np.array(cam_tip),
-                      truncated=truncated, lost_frames=n - len(sensors), notes=notes)
+                      truncated=truncated, lost_frames=n - len(sensors), accel_clipped=clipped, notes=notes)

@@ -71,9 +71,12 @@ OUTLIER_SIGMAS = 6.0
 #: Grid of the start (factors of the configuration's k and m2).
 START_FACTORS_K = np.geomspace(0.25, 2.0, 13)
 START_FACTORS_M2 = np.geomspace(0.25, 2.0, 7)
-#: Fewest ticks and camera frames a fit accepts.
+#: Fewest ticks and camera frames a fit accepts ...
 MIN_TICKS = 2000
 MIN_CAMERA_FRAMES = 20
+#: ... and a held-out check.
+MIN_HELD_OUT_TICKS = 1000
+MIN_HELD_OUT_CAMERA_FRAMES = 10
 #: Largest share of ticks at the force clamp (the model is linear without it).
 MAX_SATURATED_SHARE = 0.001
 #: Largest share of SENSOR frames missing inside the experiment.
@@ -82,6 +85,12 @@ MAX_LOST_SHARE = 0.01
 MAX_RELATIVE_STDERR = 0.05
 #: Fewest held-out fit percent of the accelerometer and the camera.
 MIN_FIT_PERCENT = 50.0
+#: A parameter is sought within this factor of its configured value either way (log bound ±ln 100).
+MAX_FACTOR = 100.0
+#: Longest stretch fitted [ticks] (60 s at 1 kHz; a longer recording is fitted on its first 60 s).
+MAX_FIT_TICKS = 60_000
+#: Below this held-out accelerometer fit the report warns that the model misses part of the machine.
+WARN_FIT_PERCENT = 95.0
 #: Ticks of the encoder's velocity estimate for the friction (either side).
 VELOCITY_HALF_WIDTH = 5
 
@@ -127,14 +136,15 @@ class FitResult:
         return combinations_of(self.plant)
 
     def relative_stderr(self) -> dict:
-        return {name: self.stderr[name] / abs(getattr(self.plant, name)) for name in IDENTIFIED}
+        return {name: self.stderr[name] / max(abs(getattr(self.plant, name)), 1e-300) for name in IDENTIFIED}
 
 
-def check_experiment(exp: Experiment) -> None:
-    """Refuse an experiment too short, saturated or without camera frames (:class:`IdentifyError`)."""
-    if len(exp) < MIN_TICKS:
+def check_experiment(exp: Experiment, min_ticks: int = MIN_TICKS, min_camera: int = MIN_CAMERA_FRAMES) -> None:
+    """Refuse an experiment too short, saturated, with lost frames or without camera frames
+    (:class:`IdentifyError`): the fit's experiment, and (with smaller minimums) the held-out one."""
+    if len(exp) < min_ticks:
         raise IdentifyError(f"{exp.source}: the experiment is too short: {len(exp)} ticks "
-                            f"({exp.duration:.2f} s); at least {MIN_TICKS} are needed")
+                            f"({exp.duration:.2f} s); at least {min_ticks} are needed")
     share = float(np.mean(exp.saturated))
     if share > MAX_SATURATED_SHARE:
         raise IdentifyError(f"{exp.source}: the force was at the amplifier's clamp in {100 * share:.2f} % of the "
@@ -143,9 +153,12 @@ def check_experiment(exp: Experiment) -> None:
     if exp.lost_frames > MAX_LOST_SHARE * len(exp):
         raise IdentifyError(f"{exp.source}: {exp.lost_frames} of {len(exp)} SENSOR frames are missing from the "
                             f"recording (at most {100 * MAX_LOST_SHARE:g} %)")
-    if exp.camera_index.size < MIN_CAMERA_FRAMES:
+    if exp.accel_clipped > MAX_SATURATED_SHARE * len(exp):
+        raise IdentifyError(f"{exp.source}: the accelerometer was at its full scale in {exp.accel_clipped} of "
+                            f"{len(exp)} ticks (at most {100 * MAX_SATURATED_SHARE:g} %): use a smaller --amplitude")
+    if exp.camera_index.size < min_camera:
         raise IdentifyError(f"{exp.source}: {exp.camera_index.size} camera frames with a detection; at least "
-                            f"{MIN_CAMERA_FRAMES} are needed (the camera is the only measurement of the tip's "
+                            f"{min_camera} are needed (the camera is the only measurement of the tip's "
                             "position)")
     for name, values in (("encoder", exp.encoder), ("force", exp.force_mean), ("target", exp.target)):
         good = values[np.isfinite(values)]
@@ -252,14 +265,16 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
     check_experiment(exp)
     residuals = Residuals(exp, nominal)
     theta0, start, cost_start = _start(residuals, nominal)
-    lower = np.concatenate((np.full(5, -np.inf), [-np.inf, 0.0, 0.0, 0.0]))
-    upper = np.concatenate((np.full(8, np.inf), [MAX_ACCEL_LAG]))
+    around = _theta_of(nominal)[:5]
+    span = math.log(MAX_FACTOR)
+    lower = np.concatenate((around - span, [-np.inf, 0.0, 0.0, 0.0]))
+    upper = np.concatenate((around + span, [np.inf, np.inf, np.inf, MAX_ACCEL_LAG]))
     outliers = 0
     result = None
     for attempt in range(2):
         result = scipy.optimize.least_squares(residuals, theta0, bounds=(lower, upper), x_scale="jac",
                                               method="trf", max_nfev=400)
-        if result.status <= 0:
+        if result.status < 0:
             raise IdentifyError(f"{exp.source}: the fit did not converge ({result.message})")
         theta0 = result.x
         if attempt == 0:
@@ -298,7 +313,26 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
                             f"{named} (at most ±{100 * MAX_RELATIVE_STDERR:g} % wanted): record an "
                             "identification experiment ('rasidctl identify' without --from), or a longer one "
                             "(--periods)")
+    at_bound = [n for n, v, lo, hi in zip(IDENTIFIED, theta[:5], lower, upper) if not lo + 1e-6 < v < hi - 1e-6]
+    if at_bound:
+        raise IdentifyError(f"{exp.source}: the fit ran to {MAX_FACTOR:g}x its configured value in "
+                            f"{', '.join(at_bound)}: the data is not this model (or the configuration is far "
+                            "off this machine)")
+    if result.status == 0:
+        raise IdentifyError(f"{exp.source}: the fit did not converge ({result.message})")
     return out
+
+
+def check_held_out(percent: dict) -> None:
+    """Refuse a model whose held-out accelerometer or camera fit (:func:`fit_percent`) is below
+    :data:`MIN_FIT_PERCENT`, or missing (:class:`IdentifyError`)."""
+    poor = {c: percent.get(c, float("nan")) for c in ("accel", "camera")
+            if not percent.get(c, float("nan")) >= MIN_FIT_PERCENT}
+    if poor:
+        raise IdentifyError("the identified model explains the held-out experiment badly ("
+                            + ", ".join(f"{c} {v:.1f} %" for c, v in poor.items())
+                            + f"; at least {MIN_FIT_PERCENT:g} % wanted): the beam is not this model, or the "
+                            "experiments differ (another load, a loose tip)")
 
 
 def fit_percent(exp: Experiment, plant: PlantParams, nuisance: dict | None = None, start: int = 0) -> dict:

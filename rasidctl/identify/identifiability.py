@@ -76,7 +76,7 @@ def parameters_from(combinations: dict, L: float, r: float) -> PlantParams:
 
 
 def model_entries(p: PlantParams) -> np.ndarray:
-    """What the outputs depend on: the last two rows of ``A`` and ``B`` of Eq. 4 (12 numbers)."""
+    """What the outputs depend on: the last two rows of ``A`` and ``B`` of Eq. 4 (10 numbers)."""
     co = coefficients(p)
     return np.array([co.a * p.k, -co.a * p.k, co.a * p.b, -co.a * p.b,
                      -co.c * p.k, co.c * p.k, -co.c * p.b, co.c * p.b, co.d, co.e])

@@ -134,6 +134,8 @@ class Identification:
                              "amplifier for its feedback on this move (docs/identification.md section 5)")
         for note in self.notes:
             lines.append(f"  note: {note}")
+        for item in CANNOT_SEPARATE:
+            lines.append(f"  not identified: {item}")
         return "\n".join(lines)
 
     def yaml_fragment(self) -> str:
@@ -147,6 +149,8 @@ class Identification:
             f"# held-out fit (NRMSE): {fits}",
             f"# clamped beam frequency {d['clamped_frequency_hz']:.2f} Hz; standard errors are 1 sigma",
             "# from the fit's Jacobian (white residuals assumed; docs/identification.md section 5)",
+            *[f"# note: {note}" for note in self.notes],
+            *[f"# not identified: {item}" for item in CANNOT_SEPARATE],
             "plant:",
         ]
         for n in ("m1", "m2", "L", "r", "I", "k", "b"):

@@ -23,9 +23,10 @@ and the sensors are (SI units)
 
 :func:`simulate` runs a whole experiment at once: the map is diagonalised
 (``M_z = V Λ V⁻¹``) and each mode is a first-order recursion run by
-``scipy.signal.lfilter``, so a 10 000-tick experiment costs about a
-millisecond, not a Python loop; a map whose eigenvectors are ill-conditioned
-(``cond(V) > 10⁸``) falls back to the loop.
+``scipy.signal.lfilter``: a 17 001-tick experiment in about 5 ms against
+about 90 ms for the same recursion as a Python loop
+(``benchmarks/bench_identify.py``); a map whose eigenvectors are
+ill-conditioned (``cond(V) > 10⁸``) falls back to the loop.
 """
 
 from __future__ import annotations

@@ -97,59 +97,30 @@ def render_identify(data: dict) -> str:
     beam = next((m for m in section["machines"] if m["machine"] == "paper-23hz"), None)
     table1 = next((m for m in section["machines"] if m["machine"] == "table1"), None)
     text = []
-    if table1 and table1["identify"].get("exit_code") == 0:
-        text.append(f"On a Table 1 machine the identified clamped frequency is "
-                    f"{g(table1['identify']['clamped_frequency_hz'], 4)} Hz: the identification reports what Table 1 "
-                    f"implies, not the paper's {g(paper.CLAMPED_FREQUENCY_HZ)} Hz, so the paper's measured frequency "
-                    "and its Table 1 cannot describe the same beam (the effect the paper reports as measured does not "
-                    "agree with its own model).")
+    measured = [m for m in (table1, beam) if m and m["identify"].get("exit_code") == 0]
+    if len(measured) == 2:
+        close = all(abs(m["identify"]["clamped_frequency_hz"] / m["true_clamped_hz"] - 1.0) < 0.01 for m in measured)
+        text.append(
+            f"The identified clamped frequency is {g(table1['identify']['clamped_frequency_hz'], 4)} Hz on the Table 1 "
+            f"machine and {g(beam['identify']['clamped_frequency_hz'], 4)} Hz on the 23 Hz beam: "
+            + ("each machine's own, within 1 %. So the method reports the beam it measures, not the model it starts "
+               "from; had the paper identified a beam that rings at 23 Hz, it could not have found Table 1's "
+               "parameters, whose clamped frequency is 31.9 Hz. The paper's measured frequency and its Table 1 "
+               "disagree, and this experiment cannot say which is the paper's beam."
+               if close else "not each machine's own within 1 % (see docs/identification.md)."))
     if beam and "runs" in beam:
         runs = beam["runs"]
+
         def cell(run):
             if run.get("exit_code") != 0:
                 return f"trip: {run.get('exit_reason')}"
             return f"{g(run['tip_mse_mm2'], 3)} mm² (max {g(run['max_tip_error_mm'], 3)} mm)"
-        text.append(f"On the 23 Hz beam, the loop designed from Table 1 — the paper's situation, had its beam been "
-                    f"this one — scores {cell(runs['table1'])}; designed from the identified model it scores "
-                    f"{cell(runs['identified'])}. This agrees with the paper's own account of its experiments falling "
-                    "short of its simulations through modelling uncertainty; identification removes that part.")
-    made = section.get("made")
-    if made:
-        text.append(f"(This section was added to the report on {made['date']} by `{made['command']}`; the "
-                    "other sections are from the run the header names.)")
+        text.append(f"On the 23 Hz beam the loop designed from Table 1 scores {cell(runs['table1'])}; designed from "
+                    f"the identified model, {cell(runs['identified'])}.")
+        both = all(r.get("exit_code") == 0 for r in runs.values())
+        if both and runs["identified"]["tip_mse_mm2"] < runs["table1"]["tip_mse_mm2"]:
+            text.append("The paper puts part of its experiments' shortfall on modelling uncertainty; on this emulated "
+                        "beam that part is what identification removes.")
     parts.append(" ".join(text))
     return "\n\n".join(parts)
 
-
-def update_report(results: Path) -> None:
-    """Add (or redo) this section in a committed full report made before it existed, and re-render the
-    report beside it: ``python -m rasidctl.reproduce.identify_section docs/results.json``.
-
-    The section records when and how it was made (``made``), and the report says so: its other
-    sections keep their own run's date."""
-    import datetime
-    import json
-
-    from rasidctl.config import load_config
-    from rasidctl.method.trajectory import resolve
-    from rasidctl.reproduce.progress import Progress
-    from rasidctl.reproduce.render import render
-    from rasidctl.reproduce.settings import settings_for
-
-    data = json.loads(results.read_text(encoding="utf-8"))
-    config = load_config()
-    ctx = Context(config, settings_for(data["meta"]["mode"] == "quick"), Progress(1), resolve("55mm", config))
-    with ctx.progress.step("rasidctl identify: Table 1 and the 23 Hz beam"):
-        section = run_identify(ctx, results.parent / "logs")
-    section["made"] = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-                       "command": f"python -m rasidctl.reproduce.identify_section {results}"}
-    data["identify"] = section
-    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-    results.write_text(text, encoding="utf-8")
-    (results.parent / "results.md").write_text(render(json.loads(text)), encoding="utf-8")
-
-
-if __name__ == "__main__":  # pragma: no cover - a maintenance command, run by hand
-    import sys
-
-    update_report(Path(sys.argv[1]))

@@ -125,10 +125,28 @@ def headline(data: dict) -> str:
          f"{realtime_done} of {len(realtime)} runs completed; "
          f"{'the other' if len(realtime) - realtime_done == 1 else 'the others'} ended in a safety trip"
          if realtime_done < len(realtime) else f"{realtime_done} of {len(realtime)} runs completed"],
+        _identify_row(data),
         ["trajectory", "Figure 3 (not given numerically)",
          "ours: the `55mm` preset, 0 → 55 mm → 0 twice, jerk-limited"],
     ]
     return table(["result", "paper", "rasidctl"], rows)
+
+
+def _identify_row(data: dict) -> list:
+    """The headline's row of ``rasidctl identify``: the clamped frequency, and the 23 Hz beam's two designs."""
+    machines = {m["machine"]: m for m in data["identify"]["machines"]}
+    table1, beam = machines.get("table1"), machines.get("paper-23hz")
+    label = "clamped beam frequency, identified (`rasidctl identify`)"
+    paper_side = f"{g(paper.CLAMPED_FREQUENCY_HZ)} Hz measured; 31.9 Hz from its Table 1"
+    if not table1 or table1["identify"].get("exit_code") != 0:
+        return [label, paper_side, MISSING]
+    text = f"{g(table1['identify']['clamped_frequency_hz'], 4)} Hz on a Table 1 machine"
+    runs = (beam or {}).get("runs")
+    if runs and all(r.get("exit_code") == 0 for r in runs.values()):
+        text += (f"; on the 23 Hz beam, the loop designed from the identified model: "
+                 f"{g(runs['table1']['tip_mse_mm2'] / runs['identified']['tip_mse_mm2'], 2)}× lower tip MSE "
+                 "than Table 1's")
+    return [label, paper_side, text]
 
 
 def _header(data: dict) -> str:

@@ -1,9 +1,10 @@
 """``rasidctl identify`` against the emulator, true parameters unknown to the host: the issue's goals.
 
 Two true parameter sets, each within ±30 % of Table 1 in every parameter it
-changes. For each, one ``identify`` on the emulator (lockstep, so it reruns
-bit for bit) and three lockstep runs of the 55 mm move with the ``vsc`` law
-designed from the identified model, the true one and Table 1's:
+changes, written down before they were measured. For each, one ``identify``
+on the emulator (lockstep, so it reruns bit for bit) and two lockstep runs
+of the 55 mm move with the ``vsc`` law designed from the identified model
+and from the true one:
 
 * k and m2 within 3 %, b within 15 %;
 * the identified model's loop within 1.1× the tip MSE of the true model's;
@@ -20,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from firmware_protocol import Camera
+from framelog_edit import rewrite
 from rasidctl.config import load_config
 
 from conftest import run_daemon
@@ -109,6 +112,28 @@ def test_a_normal_runs_recording_identifies_the_beam_too(tmp_path):
     assert result["parameters"]["k"] == pytest.approx(true["k"], rel=0.03)
     assert result["parameters"]["m2"] == pytest.approx(true["m2"], rel=0.03)
     assert any("first 70 %" in note for note in result["notes"])
+
+
+def test_identify_reads_a_drive_without_a_plan_right(tmp_path):
+    """With no plan (a 1.0 drive, or plan_ticks 0) the loop sends each tick's setpoint twice, a
+    provisional one first: the target the drive applied is the second."""
+    (tmp_path / "noplan.yaml").write_text("runtime:\n  plan_ticks: 0\n")
+    true = SETS["heavier-softer"]
+    code, result, stderr = _identify("--clock", "lockstep", *_true_flags(true), "--periods", "3",
+                                     "--config", str(tmp_path / "noplan.yaml"))
+    assert code == 0, stderr[-2000:]
+    assert result["parameters"]["k"] == pytest.approx(true["k"], rel=0.03)
+    assert result["parameters"]["m2"] == pytest.approx(true["m2"], rel=0.03)
+
+
+def test_a_held_out_recording_without_camera_frames_is_refused(identified, tmp_path):
+    _, _, _, work, _ = identified
+    validation = next(work.glob("identify-*-validation.frames"))
+    estimation = next(work.glob("identify-*-estimation.csv"))
+    blind = rewrite(validation, tmp_path / "blind.frames",
+                    lambda kind, frames, written: ([f for f in frames if not isinstance(f.message, Camera)], written))
+    code, result, stderr = _identify("--from", str(estimation), "--validate", str(blind))
+    assert code == 4 and result is None and "camera frames" in stderr
 
 
 def test_a_single_move_is_too_short_and_identify_says_so(tmp_path):

@@ -19,13 +19,14 @@ TABLE1 = load_config(None).plant
 
 
 def synthetic_experiment(plant: PlantParams, seed: int = 1, noise: bool = True, targets=None,
-                         camera_every: int = 33) -> Experiment:
+                         camera_every: int = 33, periods: int = 3) -> Experiment:
     """The experiment the drive would record for ``plant`` (encoder quantised to 1 µm,
-    accelerometer noise 0.049 m/s², force ±0.5 N, camera noise 45 µm every ``camera_every`` ticks)."""
+    accelerometer noise 0.049 m/s², force ±0.5 N, camera noise 45 µm every ``camera_every`` ticks),
+    on the excitation of ``periods`` periods (3: 7 s, enough for the tests' tolerances)."""
     config = load_config(None)
     drive = drive_loop_of(config)
     if targets is None:
-        excitation = design_excitation(config, ExcitationSpec(seed=seed))
+        excitation = design_excitation(config, ExcitationSpec(seed=seed, periods=periods))
         x = excitation.trajectory.segments.p0
         targets = np.append(x[1:], 0.0)
     targets = np.round(np.asarray(targets) / 1e-6) * 1e-6

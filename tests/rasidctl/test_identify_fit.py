@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rasidctl.identify.errors import IdentifyError
-from rasidctl.identify.fit import fit, fit_percent
+from rasidctl.identify.fit import check_held_out, fit, fit_percent
 from rasidctl.identify.identifiability import IDENTIFIED
 
 from identify_synthetic import TABLE1, scaled, synthetic_experiment
@@ -34,6 +34,7 @@ def test_noise_free_data_gives_the_parameters_to_round_off_and_standard_errors_n
     result = fit(synthetic_experiment(true, noise=False), TABLE1)
     for name in IDENTIFIED:
         assert getattr(result.plant, name) == pytest.approx(getattr(true, name), rel=1e-5)
+    assert max(result.relative_stderr().values()) < 1e-5
 
 
 def test_standard_errors_are_of_the_size_of_the_errors():
@@ -55,6 +56,20 @@ def test_held_out_fit_is_high_for_the_identified_model_and_low_for_the_nominal()
     nominal = fit_percent(held_out, TABLE1)
     assert identified["accel"] > 95 and identified["camera"] > 80
     assert nominal["accel"] < identified["accel"] - 30
+
+
+def test_a_model_that_explains_the_held_out_experiment_badly_is_refused():
+    # fitted on one beam, checked on another (a heavier tip added between the experiments)
+    result = fit(synthetic_experiment(TABLE1, seed=1), TABLE1)
+    other = synthetic_experiment(scaled(m2=1.3, k=0.7), seed=2)
+    with pytest.raises(IdentifyError, match="explains the held-out experiment badly"):
+        check_held_out(fit_percent(other, result.plant, result.nuisance))
+    check_held_out(fit_percent(synthetic_experiment(TABLE1, seed=2), result.plant, result.nuisance))
+
+
+def test_a_held_out_fit_without_a_channel_is_refused():
+    with pytest.raises(IdentifyError, match="camera nan"):
+        check_held_out({"encoder": 99.0, "force": 90.0, "accel": 97.0})
 
 
 def _cut(exp, n):
@@ -88,8 +103,8 @@ def test_an_experiment_that_does_not_excite_the_beam_is_refused():
         fit(exp, TABLE1)
 
 
-def test_lost_sensor_frames_beyond_one_percent_are_refused():
+def test_an_experiment_that_lost_more_than_one_percent_of_its_frames_is_refused():
     exp = synthetic_experiment(TABLE1)
-    exp.lost_frames = len(exp) // 50
+    exp.lost_frames = len(exp) // 50  # (the reader's count of them: tests/rasidctl/test_identify_data.py)
     with pytest.raises(IdentifyError, match="missing"):
         fit(exp, TABLE1)

@@ -102,7 +102,7 @@ def test_quick_report_has_every_section_in_order(quick):
 
 def test_every_table_of_the_quick_report_is_complete(quick):
     found = tables(quick["report"])
-    assert len(found) == 15  # headline, Table 1, model, S/α/β, levels, Figure 6 sweep, Table 3, laws, HIL, margin,
+    assert len(found) == 16  # headline, Table 1, model, S/α/β, levels, Figure 6 sweep, Table 3, laws, HIL, margin,
     #                          2 bake-off (quick: no mis-set shapers), 2 delay, steps
     for rows in found:
         header = rows[0]
