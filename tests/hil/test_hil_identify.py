@@ -49,8 +49,8 @@ def identified(request, tmp_path_factory):
     true = SETS[request.param]
     work = tmp_path_factory.mktemp(f"identify-{request.param}")
     flags = ["--clock", "lockstep", *_true_flags(true)]
-    code, result, stderr = _identify(*flags, "--out", str(work / "plant.yaml"), "--record-dir", str(work),
-                                     "--plot", str(work / "identify.png"))
+    plot = ["--plot", str(work / "identify.png")] if request.param == "heavier-softer" else []  # one is enough
+    code, result, stderr = _identify(*flags, "--out", str(work / "plant.yaml"), "--record-dir", str(work), *plot)
     assert code == 0, stderr[-2000:]
     return request.param, true, flags, work, result
 
@@ -95,9 +95,12 @@ def test_identify_from_the_kept_recordings_gives_the_live_result_bit_for_bit(ide
     assert again["fit_percent"] == live["fit_percent"]
 
 
-def test_identify_draws_its_figure(identified):
-    _, _, _, work, _ = identified
+def test_identify_draws_its_figure_when_asked_and_only_then(identified):
+    name, _, _, work, _ = identified
     png = work / "identify.png"
+    if name != "heavier-softer":  # the fixture asks for the figure of one set only
+        assert not png.exists()
+        return
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
 

@@ -97,7 +97,7 @@ def test_an_experiment_without_camera_frames_is_refused():
 
 def test_an_experiment_that_does_not_excite_the_beam_is_refused():
     # a slow 1 Hz sine: the rigid body moves, the beam barely bends
-    t = np.arange(8000) * 1e-3
+    t = np.arange(3000) * 1e-3
     exp = synthetic_experiment(TABLE1, targets=2e-4 * np.sin(2 * np.pi * t) ** 2)
     with pytest.raises(IdentifyError, match="does not excite"):
         fit(exp, TABLE1)

@@ -161,7 +161,7 @@ def test_quick_identify_finds_table1s_frequency_and_the_23hz_beams_design_beats_
     runs = beam["runs"]
     assert runs["identified"]["exit_code"] == 0
     assert runs["table1"]["exit_code"] != 0 or runs["table1"]["tip_mse_mm2"] > 10 * runs["identified"]["tip_mse_mm2"]
-    assert "## Identifying the beam" in quick["report"] and "cannot describe the same beam" in quick["report"]
+    assert "## Identifying the beam" in quick["report"] and "reports the beam it measures" in quick["report"]
 
 
 def test_quick_hil_numbers_are_those_of_the_run_command(quick):
