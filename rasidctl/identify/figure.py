@@ -15,7 +15,7 @@ import numpy as np
 import scipy.signal
 
 from rasidctl.identify.data import Experiment
-from rasidctl.identify.fit import NUISANCE, Residuals, _theta_of
+from rasidctl.identify.fit import Residuals, theta_of
 from rasidctl.output.plots import pyplot, save_figure
 
 
@@ -36,9 +36,7 @@ def identification_figure(ident, estimation: Experiment, validation: Experiment,
     for label, plant, nuisance in (("identified", ident.fit.plant, ident.fit.nuisance),
                                    ("nominal", ident.nominal, {})):
         residuals = Residuals(validation, plant)
-        theta = _theta_of(plant)
-        for i, name in enumerate(NUISANCE):
-            theta[5 + i] = nuisance.get(name, 0.0)
+        theta = theta_of(plant, nuisance)
         predictions[label] = residuals.predict(theta)
     fig = plt.figure(figsize=(12, 8))
     grid = fig.add_gridspec(4, 2)

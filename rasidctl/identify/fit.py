@@ -236,8 +236,10 @@ class Residuals:
         return out
 
 
-def _theta_of(p: PlantParams) -> np.ndarray:
-    return np.concatenate((np.log([getattr(p, n) for n in IDENTIFIED]), np.zeros(len(NUISANCE))))
+def theta_of(p: PlantParams, nuisance: dict | None = None) -> np.ndarray:
+    """The fit's parameter vector ``θ`` of ``p`` and the nuisance values (0 where not given)."""
+    nuisance = nuisance or {}
+    return np.concatenate((np.log([getattr(p, n) for n in IDENTIFIED]), [nuisance.get(n, 0.0) for n in NUISANCE]))
 
 
 def _start(residuals: Residuals, nominal: PlantParams) -> tuple[np.ndarray, dict, float]:
@@ -245,7 +247,7 @@ def _start(residuals: Residuals, nominal: PlantParams) -> tuple[np.ndarray, dict
     for fk in START_FACTORS_K:
         for fm in START_FACTORS_M2:
             p = dataclasses.replace(nominal, k=nominal.k * fk, m2=nominal.m2 * fm)
-            theta = _theta_of(p)
+            theta = theta_of(p)
             cost = 0.5 * float(np.sum(residuals(theta) ** 2))
             if best is None or cost < best[2]:
                 best = (theta, {"k": float(fk), "m2": float(fm)}, cost)
@@ -265,7 +267,7 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
     check_experiment(exp)
     residuals = Residuals(exp, nominal)
     theta0, start, cost_start = _start(residuals, nominal)
-    around = _theta_of(nominal)[:5]
+    around = theta_of(nominal)[:5]
     span = math.log(MAX_FACTOR)
     lower = np.concatenate((around - span, [-np.inf, 0.0, 0.0, 0.0]))
     upper = np.concatenate((around + span, [np.inf, np.inf, np.inf, MAX_ACCEL_LAG]))
@@ -345,8 +347,7 @@ def fit_percent(exp: Experiment, plant: PlantParams, nuisance: dict | None = Non
     residuals.masks["accel"] &= np.arange(len(exp)) >= start
     residuals.masks["camera"] &= exp.camera_index >= start
     nuisance = nuisance or {}
-    theta = np.concatenate((np.log([getattr(plant, n) for n in IDENTIFIED]),
-                            [nuisance.get(n, 0.0) for n in NUISANCE]))
+    theta = theta_of(plant, nuisance)
     pred = residuals.predict(theta)
     out = {}
     for c in CHANNELS:

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from firmware_protocol import HelloAck, Sensor, Setpoint
+from firmware_protocol import Sensor
 from rasidctl.config import load_config
 from rasidctl.identify.data import read_experiment
 from rasidctl.identify.errors import IdentifyError
@@ -43,6 +43,25 @@ def bridged(tmp_path_factory):
     return _experiment(tmp_path_factory, "bridge", {"plan_ticks": 0})
 
 
+def enabled_sensors(change):
+    """A :func:`framelog_edit.rewrite` edit applying ``change(n, frame) -> list of frames`` to the
+    n-th ENABLED SENSOR frame of the reads (n from 1), every other frame kept."""
+    count = {"n": 0}
+
+    def edit(kind, frames, written):
+        if kind != "R":
+            return frames, written
+        out = []
+        for f in frames:
+            if isinstance(f.message, Sensor) and f.message.state == 1:
+                count["n"] += 1
+                out.extend(change(count["n"], f))
+            else:
+                out.append(f)
+        return out, written
+    return edit
+
+
 def _sent_in_order(exp, excitation):
     """The rebuilt targets must be the excitation's samples (in 1 µm counts), in order, after the hold."""
     x = np.round(excitation.trajectory.segments.p0 / 1e-6).astype(int)
@@ -76,19 +95,7 @@ def test_a_hello_ack_outside_its_documented_ranges_is_refused(planned, tmp_path)
 
 def test_lost_sensor_frames_keep_their_targets_and_leave_their_outputs_out(planned, tmp_path):
     recording, excitation = planned
-    seen = {"n": 0}
-
-    def edit(kind, frames, written):
-        if kind == "R":
-            kept = []
-            for f in frames:
-                if isinstance(f.message, Sensor) and f.message.state == 1:
-                    seen["n"] += 1
-                    if seen["n"] % 97 == 0:
-                        continue
-                kept.append(f)
-            frames = kept
-        return frames, written
+    edit = enabled_sensors(lambda n, f: [] if n % 97 == 0 else [f])
     lossy = read_experiment(rewrite(recording.with_suffix(".frames"), tmp_path / "lossy.frames", edit))
     whole = read_experiment(recording)
     assert lossy.lost_frames > 20 and np.isnan(lossy.encoder).sum() == lossy.lost_frames
@@ -111,21 +118,11 @@ def test_setpoints_that_never_left_the_host_are_not_taken_for_targets(planned, t
 
 def test_a_stale_sensor_frame_is_skipped_and_said(planned, tmp_path):
     recording, _ = planned
-    state = {"first": None, "n": 0}
+    first = read_experiment(recording).first_tick
 
-    def edit(kind, frames, written):
-        if kind == "R":
-            out = []
-            for f in frames:
-                m = f.message
-                if isinstance(m, Sensor) and m.state == 1:
-                    state["first"] = m.tick if state["first"] is None else state["first"]
-                    state["n"] += 1
-                    if state["n"] == 1500:  # a duplicate of a frame from before the experiment
-                        out.append(f._replace(message=dataclasses.replace(m, tick=state["first"] - 1)))
-                out.append(f)
-            frames = out
-        return frames, written
+    def stale(n, f):  # at the 1500th, a duplicate of a frame from before the experiment, then the frame
+        return [f._replace(message=dataclasses.replace(f.message, tick=first - 1)), f] if n == 1500 else [f]
+    edit = enabled_sensors(stale)
     exp = read_experiment(rewrite(recording.with_suffix(".frames"), tmp_path / "stale.frames", edit))
     assert len(exp) == len(read_experiment(recording))
     assert any("before the experiment's first tick" in note for note in exp.notes)
@@ -133,19 +130,7 @@ def test_a_stale_sensor_frame_is_skipped_and_said(planned, tmp_path):
 
 def test_accelerometer_samples_at_full_scale_are_left_out_and_counted(planned, tmp_path):
     recording, _ = planned
-    state = {"n": 0}
-
-    def edit(kind, frames, written):
-        if kind == "R":
-            out = []
-            for f in frames:
-                m = f.message
-                if isinstance(m, Sensor) and m.state == 1:
-                    state["n"] += 1
-                    if state["n"] % 50 == 0:
-                        f = f._replace(message=dataclasses.replace(m, accel_raw=32767))
-                out.append(f)
-            frames = out
-        return frames, written
+    edit = enabled_sensors(
+        lambda n, f: [f._replace(message=dataclasses.replace(f.message, accel_raw=32767))] if n % 50 == 0 else [f])
     exp = read_experiment(rewrite(recording.with_suffix(".frames"), tmp_path / "clip.frames", edit))
     assert exp.accel_clipped == np.isnan(exp.accel).sum() > 50
