@@ -44,6 +44,18 @@ def _with_priority(renderer):
     return render
 
 
+class _CurrentStderr:
+    """``sys.stderr`` as it is at each write, not as it was when logging was configured: a caller
+    that runs rasidctl in its own process (a test's captured stream, an application that redirects
+    stderr) and later closes or swaps the stream gets the lines on the new one, not an error."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
 def configure(json_output: bool | None = None, level: str = "info", journal: bool | None = None) -> None:
     """Configure structlog for the process (idempotent)."""
     if json_output is None:
@@ -60,7 +72,7 @@ def configure(json_output: bool | None = None, level: str = "info", journal: boo
             renderer,
         ],
         wrapper_class=structlog.make_filtering_bound_logger(getattr(logging, level.upper(), logging.INFO)),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
+        logger_factory=structlog.PrintLoggerFactory(file=_CurrentStderr()),
         cache_logger_on_first_use=False,
     )
 

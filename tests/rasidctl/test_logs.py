@@ -59,3 +59,19 @@ def test_a_run_that_cannot_start_ends_with_an_error_line_naming_its_cause(tmp_pa
     assert records and all(r["level"] == "error" for r in records)  # the threshold: no info lines
     ends = [r for r in records if r["event"] == "run end"]
     assert len(ends) == 1 and ends[0]["exit_code"] == 10 and "none" in ends[0]["cause"]
+
+
+def test_log_lines_go_to_the_stderr_of_the_moment_even_after_the_configured_one_is_closed(monkeypatch):
+    import io
+
+    from rasidctl.logs import configure, get_logger
+
+    first = io.StringIO()
+    monkeypatch.setattr("sys.stderr", first)
+    configure(level="info", json_output=True, journal=False)
+    get_logger().info("one")
+    first.close()  # e.g. a captured stream a test runner has finished with
+    second = io.StringIO()
+    monkeypatch.setattr("sys.stderr", second)
+    get_logger().info("two")
+    assert '"event": "two"' in second.getvalue()
