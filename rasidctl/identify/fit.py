@@ -87,6 +87,8 @@ MAX_RELATIVE_STDERR = 0.05
 MIN_FIT_PERCENT = 50.0
 #: A parameter is sought within this factor of its configured value either way (log bound ±ln 100).
 MAX_FACTOR = 100.0
+#: Most model evaluations of one least-squares pass (a healthy fit takes about 100: 10 Jacobians).
+MAX_EVALUATIONS = 250
 #: Longest stretch fitted [ticks] (60 s at 1 kHz; a longer recording is fitted on its first 60 s).
 MAX_FIT_TICKS = 60_000
 #: Below this held-out accelerometer fit the report warns that the model misses part of the machine.
@@ -275,7 +277,7 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
     result = None
     for attempt in range(2):
         result = scipy.optimize.least_squares(residuals, theta0, bounds=(lower, upper), x_scale="jac",
-                                              method="trf", max_nfev=400)
+                                              method="trf", max_nfev=MAX_EVALUATIONS)
         if result.status < 0:
             raise IdentifyError(f"{exp.source}: the fit did not converge ({result.message})")
         theta0 = result.x

@@ -23,9 +23,9 @@ and the sensors are (SI units)
 
 :func:`simulate` runs a whole experiment at once: the map is diagonalised
 (``M_z = V Λ V⁻¹``) and each mode is a first-order recursion run by
-``scipy.signal.lfilter``: a 17 001-tick experiment in about 5 ms against
-about 90 ms for the same recursion as a Python loop
-(``benchmarks/bench_identify.py``); a map whose eigenvectors are
+``scipy.signal.lfilter``: a 17 001-tick experiment in 2.5 ms against 47 ms
+for the same recursion as a Python loop (``benchmarks/bench_identify.py``,
+19×); a map whose eigenvectors are
 ill-conditioned (``cond(V) > 10⁸``) falls back to the loop.
 """
 

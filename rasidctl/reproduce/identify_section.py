@@ -29,7 +29,7 @@ RUN_KEYS = ("exit_code", "exit_reason", "tip_mse_mm2", "max_tip_error_mm", "peak
 
 
 def _periods(ctx: Context) -> int:
-    return 2 if ctx.settings.quick else 8
+    return 1 if ctx.settings.quick else 8
 
 
 def run_identify(ctx: Context, log_dir: Path) -> dict:

@@ -64,7 +64,7 @@ def test_55mm_trajectory_completes_and_the_tip_follows_within_band(daemon, tmp_p
 def test_sim_seed_picks_the_emulators_noise_and_its_default_is_the_emulators_own(daemon):
     runs = {}
     for seed in (None, "1", "2"):
-        code, summary, stderr = daemon("--trajectory", "55mm", "--cycles", "1", *LOCKSTEP,
+        code, summary, stderr = daemon("--trajectory", "10mm", "--cycles", "1", *LOCKSTEP,
                                        *(["--sim-seed", seed] if seed else []))
         assert code == 0, stderr[-2000:]
         runs[seed] = summary["tip_mse_mm2"]

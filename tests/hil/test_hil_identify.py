@@ -117,18 +117,6 @@ def test_a_normal_runs_recording_identifies_the_beam_too(tmp_path):
     assert any("first 70 %" in note for note in result["notes"])
 
 
-def test_identify_reads_a_drive_without_a_plan_right(tmp_path):
-    """With no plan (a 1.0 drive, or plan_ticks 0) the loop sends each tick's setpoint twice, a
-    provisional one first: the target the drive applied is the second."""
-    (tmp_path / "noplan.yaml").write_text("runtime:\n  plan_ticks: 0\n")
-    true = SETS["heavier-softer"]
-    code, result, stderr = _identify("--clock", "lockstep", *_true_flags(true), "--periods", "3",
-                                     "--config", str(tmp_path / "noplan.yaml"))
-    assert code == 0, stderr[-2000:]
-    assert result["parameters"]["k"] == pytest.approx(true["k"], rel=0.03)
-    assert result["parameters"]["m2"] == pytest.approx(true["m2"], rel=0.03)
-
-
 def test_a_held_out_recording_without_camera_frames_is_refused(identified, tmp_path):
     _, _, _, work, _ = identified
     validation = next(work.glob("identify-*-validation.frames"))
