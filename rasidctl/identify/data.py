@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint, hello_ack_problems
+from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint, hello_ack_problems, tick_delta
 from firmware_protocol.codes import DriveState, SensorFlag
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.tick_model import DriveLoop
@@ -131,10 +131,6 @@ class Experiment:
             notes=list(self.notes))
 
 
-def _tick_offset(tick: int, first: int) -> int:
-    return (tick - first) & 0xFFFFFFFF
-
-
 def read_experiment(path: str | Path) -> Experiment:
     """Read the experiment of a recording (its CSV, or the frame log itself).
 
@@ -196,8 +192,8 @@ def read_experiment(path: str | Path) -> Experiment:
                             continue
                         if first is None:
                             first = m.tick
-                        offset = _tick_offset(m.tick, first)
-                        if offset >= 1 << 31:  # before the first tick: a stale duplicate
+                        offset = tick_delta(m.tick, first)
+                        if offset < 0:  # before the first tick: a stale duplicate
                             stale += 1
                             continue
                         if offset >= MAX_TICKS:
@@ -267,8 +263,8 @@ def read_experiment(path: str | Path) -> Experiment:
     cam_index = []
     cam_tip = []
     for c in cameras:
-        offset = _tick_offset(c.capture_tick, first)
-        if offset < n:
+        offset = tick_delta(c.capture_tick, first)
+        if 0 <= offset < n:
             cam_index.append(offset)
             cam_tip.append(c.tip_um * 1e-6)
     drive = DriveLoop(kp=float(ack.kp_n_per_m), kd=float(ack.kd_ns_per_m), period=1.0 / ack.tick_rate_hz,

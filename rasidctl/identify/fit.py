@@ -108,7 +108,7 @@ class FitResult:
     stderr : dict
         One standard error per identified and nuisance parameter (same units).
     nuisance : dict
-        ``accel_bias`` [m/s²], ``coulomb`` [N], ``viscous`` [N s/m].
+        ``accel_bias`` [m/s²], ``coulomb`` [N], ``viscous`` [N s/m], ``accel_lag`` [s].
     sigma : dict
         Each channel's residual RMS on the fitted experiment (SI units).
     correlation : ndarray
@@ -281,17 +281,16 @@ def fit(exp: Experiment, nominal: PlantParams) -> FitResult:
         if result.status < 0:
             raise IdentifyError(f"{exp.source}: the fit did not converge ({result.message})")
         theta0 = result.x
-        if attempt == 0:
-            parts = residuals.channel_residuals(result.x)
-            for c in CHANNELS:
-                rms = float(np.sqrt(np.mean(parts[c] ** 2))) if parts[c].size else residuals.sigma[c]
-                residuals.sigma[c] = max(rms, 1e-12)
+        if attempt == 0:  # reweight by each channel's own residual RMS, leave out what is beyond 6 σ
             full = residuals.predict(result.x)
             for c in CHANNELS:
-                wild = residuals.masks[c].copy()
-                wild[wild] = np.abs((residuals.measured[c] - full[c])[residuals.masks[c]]) > OUTLIER_SIGMAS * residuals.sigma[c]
+                mask = residuals.masks[c]
+                error = np.abs(residuals.measured[c] - full[c])
+                rms = float(np.sqrt(np.mean(error[mask] ** 2))) if mask.any() else residuals.sigma[c]
+                residuals.sigma[c] = max(rms, 1e-12)
+                wild = mask & (error > OUTLIER_SIGMAS * residuals.sigma[c])
                 outliers += int(wild.sum())
-                residuals.masks[c] &= ~wild
+                residuals.masks[c] = mask & ~wild
     theta = result.x
     J = result.jac
     dof = max(J.shape[0] - J.shape[1], 1)
@@ -344,13 +343,9 @@ def fit_percent(exp: Experiment, plant: PlantParams, nuisance: dict | None = Non
     ``100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖)`` [%] (100: exact; 0: no better than the mean),
     over the ticks from ``start`` on (the simulation always starts at tick 0, from rest)."""
     residuals = Residuals(exp, plant)
-    residuals.masks["encoder"] &= np.arange(len(exp)) >= start
-    residuals.masks["force"] &= np.arange(len(exp)) >= start
-    residuals.masks["accel"] &= np.arange(len(exp)) >= start
-    residuals.masks["camera"] &= exp.camera_index >= start
-    nuisance = nuisance or {}
-    theta = theta_of(plant, nuisance)
-    pred = residuals.predict(theta)
+    for c in CHANNELS:
+        residuals.masks[c] &= (exp.camera_index if c == "camera" else np.arange(len(exp))) >= start
+    pred = residuals.predict(theta_of(plant, nuisance))
     out = {}
     for c in CHANNELS:
         mask = residuals.masks[c]
