@@ -38,6 +38,9 @@ import numpy as np
 
 LAWS = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
 WALL_CLOCK_COLUMNS = {"reply_latency_us"}
+#: Columns a change adds (``--exclude-columns``): left out of the new tree's pin, so that it
+#: compares with an old tree's, which has no such columns, on every column both have.
+EXCLUDED_COLUMNS: set = set()
 SUMMARY_KEYS = ("exit_code", "exit_reason", "ticks", "scored_ticks", "tip_mse_mm2", "max_tip_error_mm",
                 "peak_force_N", "force_limit_ticks", "cmd_saturated_ticks", "missed_ticks")
 
@@ -66,7 +69,7 @@ def run_daemon(name: str, args: list) -> tuple:
         with open(record, newline="") as f:
             reader = csv.reader(f)
             header = next(reader)
-            keep = [i for i, col in enumerate(header) if col not in WALL_CLOCK_COLUMNS]
+            keep = [i for i, col in enumerate(header) if col not in WALL_CLOCK_COLUMNS | EXCLUDED_COLUMNS]
             digest.update(",".join(header[i] for i in keep).encode())
             for row in reader:
                 digest.update(("\n" + ",".join(row[i] for i in keep)).encode())
@@ -143,12 +146,15 @@ def main() -> int:
     parser.add_argument("--out", help="write the pin of this tree to this JSON file")
     parser.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"))
     parser.add_argument("--jobs", type=int, default=2, help="lockstep runs at once (default 2)")
+    parser.add_argument("--exclude-columns", default="", metavar="A,B",
+                        help="recording columns to leave out of the hash (columns the change adds)")
     args = parser.parse_args()
     if args.compare:
         with open(args.compare[0]) as a, open(args.compare[1]) as b:
             return compare(json.load(a), json.load(b))
     if not args.out:
         parser.error("give --out FILE or --compare BEFORE AFTER")
+    EXCLUDED_COLUMNS.update(c for c in args.exclude_columns.split(",") if c)
     data = pin(max(1, min(args.jobs, 8)))
     with open(args.out, "w") as f:
         json.dump(data, f, indent=1, sort_keys=True)

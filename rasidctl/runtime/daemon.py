@@ -43,7 +43,7 @@ from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.realtime import apply_realtime
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
-from rasidctl.runtime.telemetry import Recorder, join_truth
+from rasidctl.runtime.telemetry import Recorder
 from rasidctl.runtime.units import DeviceUnits
 
 #: How often the link-loss and camera timers are checked [s].
@@ -271,6 +271,9 @@ class Daemon:
         if phase in (Phase.STOPPING, Phase.DONE):
             why = str(control.trip) if control.trip is not None else control.stop_reason
             self.notifier.stopping(f"phase {phase.value}" + (f": {why}" if why else ""))
+            if why and self.recorder is not None:
+                self.recorder.put_event("stopping", 4 if control.trip is not None else 2,
+                                        f"phase {phase.value}: {why}")
         else:
             self.notifier.status(f"phase {phase.value}: {_PHASE_TEXT[phase]}")
 
@@ -448,11 +451,9 @@ class Daemon:
                                         control.scored_end)
                 summary.update(scored, scored_on="emulator ground truth")
         if recorder is not None:
-            recorder.close()
-            if truth is not None and recorder.error is None:
-                failed = join_truth(recorder.path, truth, control.reference_of)
-                if failed:
-                    log.warning("ground truth not joined to the recording", detail=failed)
+            failed = recorder.finish(truth, control.reference_of, summary)
+            if failed:
+                log.warning("ground truth not joined to the recording", detail=failed)
             summary["telemetry"] = recorder.report()
             summary["telemetry_rows"] = recorder.rows
         return RunResult(code, summary)

@@ -413,12 +413,14 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         pipe.prepare_next()  # the next prior covariance, now that the setpoint is out
         if self.record is not None:
             x = self.estimator.state
+            nis = self.estimator.last_nis
             stop = self.stop  # the row is tick k's (the stop's reference once it acts); cmd_* are k + D's
             (_, x2d, _, v2d), _ = stop.reference(k) if stop is not None and k >= stop.tick else self._reference_at(k)
             self.record((
                 k / self.rate, raw, PHASE_CODE[phase], 1 if self.run_start <= k < self.scored_end else 0,
                 x2d + self.x0, v2d, x[0], x[1], x[2], x[3], self.applied_force, self.mean_force,
                 self.encoder, msg.accel_raw, msg.flags, (raw + D) & 0xFFFFFFFF, ref[1], u, r, D, latency,
+                nis["encoder"], nis["accel"], nis["camera"],
             ))
         self.last_tick_done = t_rx
         if not stopping and self.phase is phase:  # (a link lost in the write has ended the run)

@@ -30,7 +30,10 @@ tick before it, as reported, N), ``encoder`` [m] (NaN if rejected),
 ``accel_raw`` [LSB], ``sensor_flags``, ``cmd_tick, cmd_x_d`` (the tip
 reference the law was given), ``cmd_force`` (the law's force, clamped, N),
 ``cmd_setpoint`` (the PD target sent, m), ``delay_ticks``,
-``reply_latency_us``; on the emulator, ``true_x1, true_x2, true_force`` at
+``reply_latency_us``, ``nis_encoder, nis_accel, nis_camera`` (the
+estimator's normalised innovation squared ν²/s of each sensor's last
+update: the encoder's and the accelerometer's at ``tick``, the last camera
+frame's; about 1 on average when the filter is consistent); on the emulator, ``true_x1, true_x2, true_force`` at
 ``tick`` are joined at the end (:func:`join_truth`).
 
 With a frame log (:mod:`rasidctl.runtime.framelog`, ``<name>.frames``), the
@@ -56,7 +59,7 @@ from rasidctl.safe_files import create_exclusive
 HEADER = (
     "t", "tick", "phase", "scored", "x_d", "v_d", "x1", "x2", "v1", "v2", "force", "force_mean",
     "encoder", "accel_raw", "sensor_flags", "cmd_tick", "cmd_x_d", "cmd_force", "cmd_setpoint",
-    "delay_ticks", "reply_latency_us",
+    "delay_ticks", "reply_latency_us", "nis_encoder", "nis_accel", "nis_camera",
 )
 #: Ground-truth columns joined from the emulator's truth file at the end.
 TRUTH_COLUMNS = ("true_x1", "true_x2", "true_force")
@@ -171,6 +174,13 @@ class Recorder:
         # so a SIGKILL never leaves half a row behind
         self._buffer = io.StringIO()
         self._writer = csv.writer(self._buffer)
+        self._init_queue()
+        self._writer.writerow(HEADER)
+        self._flush()
+        self._start()
+
+    def _init_queue(self) -> None:
+        """The queue and the counts every recorder keeps (before its first write)."""
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._put = self._queue.put
         self.queued = 0  # rows handed to the writer (tick thread)
@@ -181,8 +191,9 @@ class Recorder:
         self.dropped = 0  # rows refused because the writer was MAX_BACKLOG behind
         self.error: str | None = None
         self.closed = False
-        self._writer.writerow(HEADER)
-        self._flush()
+        self.writer_cpu_s = 0.0  # CPU time of the writer thread (for the benchmark)
+
+    def _start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
         self._thread.start()
 
@@ -212,9 +223,14 @@ class Recorder:
         sink.queued += 1
         self._put(record)
 
+    def put_event(self, kind: str, level: int, text: str, tick: int | None = None) -> None:
+        """An event of the run (a stop's reason, from outside the tick): kept by the
+        MCAP recording's ``/rasidctl/events``; the CSV has no place for it."""
+
     def _run(self) -> None:
-        get, write = self._queue.get, self._writer.writerow
+        get, take = self._queue.get, self._take
         next_flush = time.monotonic() + FLUSH_INTERVAL
+        cpu0 = time.thread_time()
         while True:
             try:
                 row = get(timeout=max(next_flush - time.monotonic(), 0.0) if self._pending() else None)
@@ -223,21 +239,31 @@ class Recorder:
             if row is _STOP:
                 break
             if row is not None:
-                if type(row[0]) is str:  # a frame-log record
-                    sink = self.frames
-                    sink.taken += 1
-                    if sink.error is None:
-                        sink.buffer += sink.encode(row)
-                        sink.buffered += 1
-                else:
-                    self.taken += 1
-                    if self.error is None:
-                        write([f"{row[0]:.6f}", row[1]] + [_repr(v) if isinstance(v, float) else v for v in row[2:]])
-                        self._buffered += 1
-            if self._pending() and (time.monotonic() >= next_flush or self._buffer.tell() >= FLUSH_BYTES
-                                    or (self.frames is not None and len(self.frames.buffer) >= FLUSH_BYTES)):
+                take(row)
+            if self._pending() and (time.monotonic() >= next_flush or self._full()):
                 self._flush()
                 next_flush = time.monotonic() + FLUSH_INTERVAL
+            self.writer_cpu_s = time.thread_time() - cpu0
+
+    def _take(self, row: tuple) -> None:
+        """Format one queued item (the writer thread)."""
+        if type(row[0]) is str:  # a frame-log record
+            sink = self.frames
+            sink.taken += 1
+            if sink.error is None:
+                sink.buffer += sink.encode(row)
+                sink.buffered += 1
+        else:
+            self.taken += 1
+            if self.error is None:
+                self._writer.writerow([f"{row[0]:.6f}", row[1]]
+                                      + [_repr(v) if isinstance(v, float) else v for v in row[2:]])
+                self._buffered += 1
+
+    def _full(self) -> bool:
+        """Enough formatted to write before the flush interval is up."""
+        return self._buffer.tell() >= FLUSH_BYTES or (self.frames is not None
+                                                      and len(self.frames.buffer) >= FLUSH_BYTES)
 
     def _pending(self) -> int:
         """Rows or records formatted but not yet written."""
@@ -271,6 +297,10 @@ class Recorder:
             if self._thread.is_alive():  # a hung disk: the writer still owns the buffer and the file
                 self.error = self.error or f"telemetry writer did not finish within 30 s after {self.rows} rows"
                 return
+        self._finish_files()
+
+    def _finish_files(self) -> None:
+        """Write what is left and close the files (after the writer thread ended)."""
         self._flush()
         if self.frames is not None:
             self.frames.close()
@@ -280,6 +310,15 @@ class Recorder:
             if self.error is None:
                 self.error = f"telemetry file not closed: {exc.strerror or exc}"
 
+    def finish(self, truth: dict | None = None, reference_of=None, summary: dict | None = None) -> str | None:
+        """Close at the run's end, with the emulator's ground truth (or ``None``):
+        :func:`join_truth` adds it to the CSV. Returns why the truth is not in the
+        recording, or ``None``. (``summary`` is for the MCAP recording's metadata.)"""
+        self.close()
+        if truth is None or self.error is not None:
+            return None
+        return join_truth(self.path, truth, reference_of)
+
     @property
     def lost(self) -> int:
         """Rows the run produced that are not in the file (a failure or the backlog)."""
@@ -287,7 +326,8 @@ class Recorder:
 
     def report(self) -> dict:
         """For the run summary: what was written and what was lost, and why."""
-        out = {"path": str(self.path), "rows": self.rows, "lost_rows": self.lost}
+        out = {"path": str(self.path), "rows": self.rows, "lost_rows": self.lost,
+               "writer_cpu_s": round(self.writer_cpu_s, 4)}
         if self.dropped:
             out["dropped_backlog"] = self.dropped
         if self.error:
@@ -319,8 +359,6 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
     gap is filled only up to :data:`MAX_FILLED_GAP` ticks.
     """
     path = Path(path)
-    ticks = [int(t) for t in truth["tick"]]
-    by_tick = {t: (x1, x2, f) for t, x1, x2, f in zip(ticks, truth["x1"], truth["x2"], truth["force"])}
     temp = path.with_name(f".{path.name}.truth-{os.getpid()}")
     try:
         with path.open(newline="", encoding="utf-8") as source:
@@ -328,38 +366,8 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
             header = next(reader, None)
             if header is None or not {"t", "tick", "phase", "scored", "x_d", "v_d"} <= set(header):
                 return "recording has no header"
-            col = {name: i for i, name in enumerate(header)}
             out = io.StringIO()
-            writer = csv.writer(out)
-            writer.writerow(header + list(TRUTH_COLUMNS))
-            previous = None
-            for row in reader:
-                tick = int(row[col["tick"]])
-                if previous is None and reference_of is not None:
-                    # ticks of the run before the first row (a burst at the start the loop did not answer)
-                    before = sorted((t for t in ticks if 0 < (tick - t) & 0xFFFFFFFF <= MAX_FILLED_GAP),
-                                    key=lambda t: (t - tick) & 0xFFFFFFFF)
-                    for early in before:
-                        if reference_of(early) is not None:
-                            _filler(writer, early, 0.0, row, row, col, by_tick, reference_of, len(header))
-                if previous is not None:
-                    first = int(previous[col["tick"]])
-                    gap = (tick - first) & 0xFFFFFFFF  # the drive's counter wraps
-                    if 1 < gap <= MAX_FILLED_GAP:
-                        for i in range(1, gap):
-                            _filler(writer, (first + i) & 0xFFFFFFFF, i / gap, previous, row, col, by_tick,
-                                    reference_of, len(header))
-                true = by_tick.get(tick)
-                writer.writerow(row + ([_repr(float(v)) for v in true] if true else ["nan"] * 3))
-                previous = row
-            if previous is not None and reference_of is not None:  # scored ticks after the last row
-                last = int(previous[col["tick"]])
-                after = [t for t in ticks if 0 < (t - last) & 0xFFFFFFFF <= MAX_FILLED_GAP]
-                for tick in after:
-                    known = reference_of(tick)
-                    if known is None or not known[4]:
-                        break
-                    _filler(writer, tick, 0.0, previous, previous, col, by_tick, reference_of, len(header))
+            write_joined(csv.writer(out), header, reader, truth, reference_of)
         fd = create_exclusive(temp, "truth join")
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as handle:
             handle.write(out.getvalue())
@@ -371,6 +379,43 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
         except OSError:
             pass
         return getattr(exc, "strerror", None) or str(exc)
+
+
+def write_joined(writer, header: list, rows, truth: dict, reference_of) -> None:
+    """The rows of a recording (text fields, as the CSV has them) with the truth joined,
+    to a :func:`csv.writer` (:func:`join_truth`'s rule; the MCAP reader's too)."""
+    ticks = [int(t) for t in truth["tick"]]
+    by_tick = {t: (x1, x2, f) for t, x1, x2, f in zip(ticks, truth["x1"], truth["x2"], truth["force"])}
+    col = {name: i for i, name in enumerate(header)}
+    writer.writerow(list(header) + list(TRUTH_COLUMNS))
+    previous = None
+    for row in rows:
+        tick = int(row[col["tick"]])
+        if previous is None and reference_of is not None:
+            # ticks of the run before the first row (a burst at the start the loop did not answer)
+            before = sorted((t for t in ticks if 0 < (tick - t) & 0xFFFFFFFF <= MAX_FILLED_GAP),
+                            key=lambda t: (t - tick) & 0xFFFFFFFF)
+            for early in before:
+                if reference_of(early) is not None:
+                    _filler(writer, early, 0.0, row, row, col, by_tick, reference_of, len(header))
+        if previous is not None:
+            first = int(previous[col["tick"]])
+            gap = (tick - first) & 0xFFFFFFFF  # the drive's counter wraps
+            if 1 < gap <= MAX_FILLED_GAP:
+                for i in range(1, gap):
+                    _filler(writer, (first + i) & 0xFFFFFFFF, i / gap, previous, row, col, by_tick,
+                            reference_of, len(header))
+        true = by_tick.get(tick)
+        writer.writerow(row + ([_repr(float(v)) for v in true] if true else ["nan"] * 3))
+        previous = row
+    if previous is not None and reference_of is not None:  # scored ticks after the last row
+        last = int(previous[col["tick"]])
+        after = [t for t in ticks if 0 < (t - last) & 0xFFFFFFFF <= MAX_FILLED_GAP]
+        for tick in after:
+            known = reference_of(tick)
+            if known is None or not known[4]:
+                break
+            _filler(writer, tick, 0.0, previous, previous, col, by_tick, reference_of, len(header))
 
 
 def _filler(writer, tick: int, fraction: float, previous: list, row: list, col: dict, by_tick: dict,

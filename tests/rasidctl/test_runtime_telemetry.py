@@ -15,7 +15,8 @@ from rasidctl.runtime.telemetry import HEADER, Recorder, join_truth
 
 
 def row(k):
-    return (k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, k + 6, 0.0, 2.0, 1e-6, 6, 50.0)
+    return (k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, k + 6, 0.0, 2.0, 1e-6, 6, 50.0,
+            0.5, 1.0, 2.0)
 
 
 def test_rows_are_written_in_order_and_the_file_is_mode_0640(tmp_path):
@@ -26,7 +27,9 @@ def test_rows_are_written_in_order_and_the_file_is_mode_0640(tmp_path):
     recorder.close()
     data = read_csv(path)
     assert list(data["tick"]) == list(range(500))
-    assert recorder.report() == {"path": str(path), "rows": 500, "lost_rows": 0}
+    report = recorder.report()
+    assert report.pop("writer_cpu_s") >= 0.0
+    assert report == {"path": str(path), "rows": 500, "lost_rows": 0}
     assert stat.S_IMODE(os.stat(path).st_mode) & 0o137 == 0  # at most rw-r-----
 
 
