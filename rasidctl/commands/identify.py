@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
-from rasidctl.commands.options import add_config_option, add_log_level_option, load_with_flags, positive_number, whole_number
+from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option, load_with_flags, positive_number, whole_number
 from rasidctl.config import PDGains
 from rasidctl.errors import InputError
 from rasidctl.output.plain import plain
@@ -52,6 +52,7 @@ def add_parser(commands) -> None:
                         "frequency response (needs matplotlib)")
     parser.add_argument("--record-dir", metavar="DIR",
                         help="keep the experiments' recordings in DIR (default: a temporary directory)")
+    add_record_format_option(parser)
     parser.add_argument("--amplitude", type=positive_number, default=None, metavar="MM",
                         help="largest base excursion of the excitation [mm] (default 1)")
     parser.add_argument("--periods", type=whole_number(1, 20), default=None,
@@ -90,7 +91,7 @@ def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tupl
                                "band_hz": [float(excitation.frequencies[0]), float(excitation.frequencies[-1])],
                                "amplitude_mm": 1e3 * excitation.scale, "limited_by": excitation.limited_by,
                                "duration_s": spec.duration, "seeds": [first_seed, first_seed + 1]}
-        recording = record_dir / f"identify-{stamp}-{role}.csv"
+        recording = record_dir / f"identify-{stamp}-{role}.{args.record_format}"
         run = run_experiment(config, excitation, recording, device=device, clock=emulator["clock"],
                              true_params=emulator["true_params"], sim_profile=emulator["sim_profile"],
                              sim_faults=emulator["sim_faults"], sim_seed=_sim_seed(emulator, role))

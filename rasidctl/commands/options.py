@@ -69,6 +69,12 @@ def add_log_level_option(parser: argparse.ArgumentParser) -> None:
                         help="least severe log line written to stderr (default info)")
 
 
+def add_record_format_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--record-format", choices=("csv", "mcap"), default="csv",
+                        help="the format of --record-dir's recordings: csv (default: the CSV and its frame log) "
+                             "or mcap (one MCAP file for Foxglove and PlotJuggler, docs/telemetry.md)")
+
+
 def add_config_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", metavar="FILE", help="YAML file overriding the built-in defaults key by key"

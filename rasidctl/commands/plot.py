@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 
 from rasidctl.config.files import shorten
-from rasidctl.output.recording import read_csv
+from rasidctl.runtime.recorders import read_recording
 
 #: Longest figure title drawn [characters].
 MAX_TITLE_CHARS = 200
@@ -25,7 +25,7 @@ def add_parser(commands) -> None:
         "plot", help="draw tracking, error and force from a recording",
         description="Draw a recording written by 'simulate --csv' or 'run --record'.",
     )
-    parser.add_argument("recording", metavar="FILE.csv")
+    parser.add_argument("recording", metavar="FILE.csv|FILE.mcap")
     parser.add_argument("-o", "--output", required=True, metavar="FILE.png")
     parser.add_argument("--title", default=None)
     parser.set_defaults(run=run)
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from rasidctl.output import plots
 
     output = plots.check_figure_path(args.output)  # before reading or drawing anything
-    data = read_csv(args.recording)
+    data = read_recording(args.recording)
     scores, source, ticks = score(data)
     scored = (f"max tip error {scores['max_tip_error_mm']:.12g} mm, tip MSE {scores['tip_mse_mm2']:.12g} mm^2 "
               f"({source}, {ticks} ticks)") if scores else "no scored tick"

@@ -13,7 +13,9 @@ from rasidctl.config import load_config, tuned_section
 from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
-from rasidctl.runtime.framelog import SUFFIX, FrameLogError, FrameLogReader, frames_path_for
+from rasidctl.runtime.framelog import SUFFIX, FrameLogError, frames_path_for
+from rasidctl.runtime.mcap_recorder import SUFFIX as MCAP_SUFFIX
+from rasidctl.runtime.recorders import open_frame_log
 
 
 def add_parser(commands) -> None:
@@ -26,7 +28,8 @@ def add_parser(commands) -> None:
         "loop, the plant never saw those commands (docs/recording.md).",
     )
     parser.add_argument("recording", metavar="RECORDING",
-                        help=f"the run's frame log ({SUFFIX}), or its CSV with the frame log beside it")
+                        help=f"the run's frame log ({SUFFIX}), its CSV with the frame log beside it, "
+                             "or its MCAP recording (.mcap)")
     parser.add_argument("--controller", choices=LAWS, default=None,
                         help="another law (default: the recorded one); its tuned values apply")
     add_design_options(parser)
@@ -35,8 +38,9 @@ def add_parser(commands) -> None:
 
 
 def _frame_log(text: str) -> Path:
+    """The recording to replay: a frame log, an MCAP file, or the frame log beside a CSV."""
     path = Path(text)
-    if path.suffix == SUFFIX:
+    if path.suffix in (SUFFIX, MCAP_SUFFIX):
         return path
     beside = frames_path_for(path)
     if not beside.exists():
@@ -51,7 +55,7 @@ def _config(args: argparse.Namespace, path: Path):
 
     if args.config is not None:
         return load_with_flags(args, DESIGN_FLAGS)
-    with FrameLogReader(path) as log:
+    with open_frame_log(path) as log:
         meta = log.meta
     base = recorded_config(meta, str(path))
     layers = []

@@ -21,7 +21,7 @@ import traceback
 
 from rasidctl import __version__
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
-from rasidctl.commands.options import add_config_option, add_log_level_option, load_with_flags
+from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option, load_with_flags
 from rasidctl.commands.simulate import add_trajectory_options
 from rasidctl.config import config_to_dict
 from rasidctl.errors import ExitCode, RasidctlError
@@ -31,7 +31,7 @@ from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.output.plain import plain
 from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
-from rasidctl.safe_files import claim_run_files, write_and_close
+from rasidctl.safe_files import write_and_close
 from rasidctl.method.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
@@ -49,9 +49,13 @@ def add_parser(commands) -> None:
     add_trajectory_options(parser)
     parser.add_argument("--controller", choices=LAWS, default="vsc", help="control law (default vsc, ours)")
     record = parser.add_mutually_exclusive_group()
-    record.add_argument("--record", metavar="FILE.csv", help="record every tick to a CSV file")
+    record.add_argument("--record", metavar="FILE.csv|FILE.mcap",
+                        help="record every tick to a CSV file (and its frame log beside it), or to one MCAP "
+                             "file for Foxglove and PlotJuggler if the name ends in .mcap (docs/telemetry.md)")
     record.add_argument("--record-dir", metavar="DIR",
-                        help="record every tick to DIR/run-<UTC start>.csv and the summary to the .json beside it")
+                        help="record every tick to DIR/run-<UTC start>.csv (or .mcap: --record-format) and the "
+                             "summary to the .json beside it")
+    add_record_format_option(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     add_log_level_option(parser)
     parser.add_argument("--socket", metavar="PATH",
@@ -98,15 +102,13 @@ def _open_recording(args: argparse.Namespace, meta: dict):
     """The recorder (its CSV and frame log created exclusively, before anything
     connects) and the claimed summary file of ``--record-dir``:
     ``(recorder, json_path, json_fd)``. ``meta`` is the frame log's metadata."""
-    from rasidctl.runtime.framelog import frames_path_for
-    from rasidctl.runtime.telemetry import Recorder
+    from rasidctl.runtime.recorders import open_claimed, open_recorder
 
     if args.record_dir is not None:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        (csv_path, csv_fd), (json_path, json_fd), (frames_path, frames_fd) = claim_run_files(args.record_dir, stamp)
-        return Recorder(csv_path, csv_fd, frames=(frames_path, frames_fd, meta)), json_path, json_fd
+        return open_claimed(args.record_dir, stamp, meta, args.record_format)
     if args.record is not None:
-        return Recorder(args.record, frames=(frames_path_for(args.record), None, meta)), None, None
+        return open_recorder(args.record, meta), None, None
     return None, None, None
 
 

@@ -46,7 +46,8 @@ from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint, hello_ac
 from firmware_protocol.codes import DriveState, SensorFlag
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.tick_model import DriveLoop
-from rasidctl.runtime.framelog import FrameLogError, FrameLogReader, frames_path_for, parse_frames, t_rx_of
+from rasidctl.runtime.framelog import FrameLogError, parse_frames, t_rx_of
+from rasidctl.runtime.recorders import open_frame_log
 from rasidctl.runtime.units import DeviceUnits
 
 #: Most ticks an experiment holds (100 s at 1 kHz; an identification experiment is 17 s).
@@ -143,8 +144,8 @@ def read_experiment(path: str | Path) -> Experiment:
         targets cannot be rebuilt.
     """
     path = Path(path)
-    frames_path = path if path.suffix == ".frames" else frames_path_for(path)
-    where = str(frames_path)
+    log = open_frame_log(path)  # a missing or malformed file: FrameLogError (exit 2)
+    where = str(log.path)
     ack = None
     sensors: dict = {}
     cameras: list = []
@@ -155,7 +156,7 @@ def read_experiment(path: str | Path) -> Experiment:
     ended = False
     truncated = False
     stale = 0
-    with FrameLogReader(frames_path) as log:  # a missing or malformed file: FrameLogError (exit 2)
+    with log:
         for index, (kind, payload) in enumerate(log.records(), 1):
             at = f"{where}: record {index}"
             if kind == "A":

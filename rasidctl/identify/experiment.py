@@ -77,8 +77,8 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, d
     """
     from rasidctl.runtime.daemon import RunOptions, run as run_daemon
     from rasidctl.runtime.emulator import with_embedded_link_timeout
-    from rasidctl.runtime.framelog import frames_path_for, metadata
-    from rasidctl.runtime.telemetry import Recorder
+    from rasidctl.runtime.framelog import metadata
+    from rasidctl.runtime.recorders import open_recorder
 
     recording = Path(recording)
     config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, outlier_limit=1.0))
@@ -88,7 +88,7 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, d
         config = with_embedded_link_timeout(config)
     law = build_law(config, EXPERIMENT_LAW, trajectory)
     meta = metadata(__version__, law.name, str(csv_path), None, config_to_dict(config))
-    recorder = Recorder(recording, frames=(frames_path_for(recording), None, meta))
+    recorder = open_recorder(recording, meta)
     options = RunOptions(config=config, law=law, trajectory_name=trajectory.name, device=device, clock=clock,
                          true_params=list(true_params), sim_faults=list(sim_faults), sim_profile=sim_profile,
                          sim_seed=sim_seed, recorder=recorder, motion=excitation.motion)

@@ -100,6 +100,11 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
         text = read_text(path, MAX_RECORDING_BYTES, "a CSV recording")
     except FileRefused as exc:
         raise RecordingError(f"cannot read {exc}") from None
+    return parse_csv(name, text)
+
+
+def parse_csv(name: str, text: str) -> dict[str, np.ndarray]:
+    """:func:`read_csv`'s checks and table, of a recording's text (``name`` for the messages)."""
     reader = csv.reader(lines(text))
     try:
         header = next(reader, None)

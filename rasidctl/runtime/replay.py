@@ -32,9 +32,10 @@ from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import build_law
 from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.runtime.framelog import FrameLogError, FrameLogReader, parse_frames, t_rx_of
+from rasidctl.runtime.framelog import FrameLogError, parse_frames, t_rx_of
 from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.phases import Phase
+from rasidctl.runtime.recorders import open_frame_log
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.sim.metrics import tip_scores
 from rasidctl.method.trajectory import resolve
@@ -169,14 +170,14 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
     Parameters
     ----------
     path : str or Path
-        The frame log (``<recording>.frames``).
+        The frame log (``<recording>.frames``) or an MCAP recording (``.mcap``).
     controller : str, optional
         Another law (default: the recorded one).
     config : Config, optional
         Another configuration (default: the recorded one).
     """
     where = str(path)
-    with FrameLogReader(path) as log:
+    with open_frame_log(path) as log:
         meta = log.meta
         recorded_law = meta.get("controller")
         if not isinstance(recorded_law, str):

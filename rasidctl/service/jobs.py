@@ -46,7 +46,10 @@ JOB_PARAMS = {
     "controller": ((str,), "vsc"),
     "config": ((dict,), None),
     "record": ((bool,), None),
+    "record_format": ((str,), None),
 }
+#: ``record_format`` choices (:data:`rasidctl.runtime.recorders.FORMATS`).
+RECORD_FORMATS = ("csv", "mcap")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,8 @@ def _build(params: dict, base: ConfigBase, embedded: bool, ack=None):
     cycles = request["cycles"]
     if cycles is not None and not 1 <= cycles <= MAX_CYCLES:
         raise RpcError(INVALID_PARAMS, f"invalid params: cycles must be 1 to {MAX_CYCLES}")
+    if request["record_format"] is not None and request["record_format"] not in RECORD_FORMATS:
+        raise RpcError(INVALID_PARAMS, f"invalid params: record_format must be one of {', '.join(RECORD_FORMATS)}")
     law_name = request["controller"]
     if law_name not in LAWS:
         raise RpcError(INVALID_PARAMS, f"invalid params: controller must be one of {', '.join(LAWS)}")

@@ -16,7 +16,7 @@ import math
 from typing import Any
 
 #: The API's version (``status``'s ``api``): major.minor; a minor adds, a major breaks.
-API_VERSION = "1.0"
+API_VERSION = "1.1"
 #: Longest request line [bytes, with its newline].
 MAX_LINE_BYTES = 64 * 1024
 #: Longest method name [characters].

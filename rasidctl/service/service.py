@@ -52,7 +52,7 @@ from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.session import FrameQueue, disable_drive
-from rasidctl.safe_files import claim_run_files, write_and_close
+from rasidctl.safe_files import write_and_close
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, build_job, check_job, lower_priority
@@ -89,11 +89,12 @@ class MotionService:
     """The service: the drive, the queue, the history, the latch, the subscribers."""
 
     def __init__(self, config_path: str | None, device: str | None, emulator: dict | None,
-                 record_dir: str | None, notifier: Notifier | None = None) -> None:
+                 record_dir: str | None, notifier: Notifier | None = None, record_format: str = "csv") -> None:
         self.base = _read_base(config_path)  # checked by the caller first: errors exit 2
         self.config = load_config(self.base.source, document=self.base.document)
         self.drive = DriveConnection(device, emulator)
         self.record_dir = Path(record_dir) if record_dir else None
+        self.record_format = record_format
         self.latch = FaultLatch(self.record_dir / LATCH_FILE if self.record_dir else None)
         self.notifier = notifier if notifier is not None else Notifier()
         self.log = get_logger()
@@ -273,7 +274,7 @@ class MotionService:
                 recorder, json_fd, json_path = self._recording(job, config, law)
                 options = RunOptions(config=config, law=law, trajectory_name=trajectory_name, recorder=recorder,
                                      motion=motion, notifier=JobNotifier(self.notifier, job.id),
-                                     connection=self.drive, handle_signals=False, tap=self.hub.tap(job.id),
+                                     connection=self.drive, handle_signals=False, tap=self.hub.tap(job.id, config.actuator.force_limit),
                                      clear_faults=False)
                 daemon = self.daemon = Daemon(options)
                 result = await daemon.run()
@@ -337,18 +338,18 @@ class MotionService:
         """The job's recorder and summary file in ``--record-dir`` (or nothing)."""
         if self.record_dir is None or job.request.get("record") is False:
             return None, None, None
-        from rasidctl.runtime.telemetry import Recorder
+        from rasidctl.runtime.recorders import open_claimed
 
         stamp = f"job{job.id}-" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        meta = frame_log_metadata(__version__, law.name, job.request["trajectory"], job.request["cycles"],
+                                  config_to_dict(config))
+        fmt = job.request.get("record_format") or self.record_format
         try:
-            (csv_path, csv_fd), (json_path, json_fd), (frames_path, frames_fd) = claim_run_files(
-                self.record_dir, stamp)
+            recorder, json_path, json_fd = open_claimed(self.record_dir, stamp, meta, fmt)
         except RasidctlError as exc:
             self.log.warning("job not recorded", job=job.id, detail=str(exc))
             return None, None, None
-        meta = frame_log_metadata(__version__, law.name, job.request["trajectory"], job.request["cycles"],
-                                  config_to_dict(config))
-        return Recorder(csv_path, csv_fd, frames=(frames_path, frames_fd, meta)), json_fd, json_path
+        return recorder, json_fd, json_path
 
     # --------------------------------------------------------------- latch
 

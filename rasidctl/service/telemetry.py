@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 from array import array
 
+from rasidctl.runtime.channels import tick_message
 from rasidctl.runtime.phases import Phase
 from rasidctl.service import rpc
 
@@ -31,15 +32,6 @@ MAX_SUBSCRIBERS = 16
 RATES = (1, 2, 5, 10, 20, 25, 50, 100, 125, 200, 250, 500, 1000)
 
 _PHASES = [phase.value for phase in Phase]
-
-
-def tick_message(row: tuple) -> dict:
-    """A recording row as the telemetry notification's params (SI units, tip error in mm)."""
-    (t, tick, phase, _scored, x_d, _v_d, x1, x2, _v1, _v2, force, _force_mean, _encoder, _accel, _flags,
-     _cmd_tick, _cmd_x_d, cmd_force, cmd_setpoint, delay, latency) = row
-    return {"t": t, "tick": tick, "phase": _PHASES[phase], "x_d": x_d, "x1": x1, "x2": x2,
-            "tip_error_mm": (x2 - x_d) * 1e3, "force": force, "cmd_force": cmd_force,
-            "cmd_setpoint": cmd_setpoint, "delay_ticks": delay, "reply_latency_us": latency}
 
 
 class Subscriber:
@@ -70,15 +62,17 @@ class TelemetryHub:
         self.subscribers: dict[int, Subscriber] = {}
         self.last_row: tuple | None = None
         self.job: int | None = None
+        self.force_limit: float | None = None
         self.tip_errors = array("d")  # the running job's estimated tip errors [m]
         self._phase: int | None = None
         self._timer = None
         self._loop = None
 
-    def tap(self, job_id: int):
+    def tap(self, job_id: int, force_limit: float | None = None):
         """``tap(put) -> record`` for :class:`rasidctl.runtime.daemon.RunOptions`:
         the recorder's ``put`` (or none) plus one append to the ring."""
         self.job = job_id
+        self.force_limit = force_limit
         self._phase = None
         append = self.ring.append
         errors = self.tip_errors = array("d")  # bounded by the trajectory's ticks (600 000 at most)
@@ -149,14 +143,15 @@ class TelemetryHub:
                     continue
                 data = encoded.get(index)
                 if data is None:
-                    data = encoded[index] = rpc.notification("telemetry", {"job": self.job, **tick_message(row)})
+                    data = encoded[index] = rpc.notification("telemetry", {"job": self.job,
+                                                                              **tick_message(row, self.force_limit)})
                 if not sub.send(data):
                     self.subscribers.pop(key, None)
                     break
 
     def latest(self) -> dict | None:
         row = self.ring[-1] if self.ring else self.last_row
-        return tick_message(row) if row is not None else None
+        return tick_message(row, self.force_limit) if row is not None else None
 
     def describe(self) -> list:
         return [{"telemetry_hz": 1000 // sub.every if sub.telemetry else None, "events": sub.events,

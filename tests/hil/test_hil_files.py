@@ -89,11 +89,12 @@ def test_record_dir_skips_a_name_whose_frame_log_exists_and_leaves_no_partial_cl
 
 _WRITER = textwrap.dedent("""
     import sys, time
-    from rasidctl.runtime.telemetry import Recorder
-    recorder = Recorder(sys.argv[1])
+    from rasidctl.runtime.recorders import open_recorder
+    from rasidctl.runtime.telemetry import HEADER
+    recorder = open_recorder(sys.argv[1], {"format": 1})
     start = time.monotonic()
     for k in range(100000):
-        recorder.put((k / 1000, k) + (0.0,) * 19)
+        recorder.put((k / 1000, k, 1) + (0.0,) * (len(HEADER) - 3))
         if k % 100 == 0:
             print(k, flush=True)
         time.sleep(max(0.0, start + (k + 1) / 1000 - time.monotonic()))  # 1 kHz, like the loop
@@ -118,3 +119,28 @@ def test_a_sigkill_loses_at_most_the_flush_interval_of_rows(tmp_path):
     last = int(rows[-1].split(",")[1])
     lost_ms = k - last  # rows are 1 ms apart
     assert lost_ms <= 1000 * FLUSH_INTERVAL + 150, lost_ms  # 100 ms bound + slack for a loaded machine
+
+
+def test_a_sigkill_loses_at_most_the_flush_interval_of_an_mcap_recordings_ticks(tmp_path):
+    """The same for MCAP: the file has no summary section, reads to its last whole chunk
+    (truncated), and holds every tick older than the flush interval (plus slack)."""
+    from rasidctl.runtime.mcap_read import McapFile, read_mcap_table
+
+    path = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            k = int(line)
+            if k >= 2000:
+                break
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(30)
+    ticks = read_mcap_table(path)["tick"]
+    assert list(ticks) == list(range(len(ticks)))  # every tick up to the last whole chunk, in order
+    with McapFile(path) as file:
+        for _ in file.records():
+            pass
+        assert file.truncated and not file.complete
+    lost_ms = k - int(ticks[-1])
+    assert lost_ms <= 1000 * FLUSH_INTERVAL + 150, lost_ms

@@ -50,7 +50,9 @@ def identified(request, tmp_path_factory):
     work = tmp_path_factory.mktemp(f"identify-{request.param}")
     flags = ["--clock", "lockstep", *_true_flags(true)]
     plot = ["--plot", str(work / "identify.png")] if request.param == "heavier-softer" else []  # one is enough
-    code, result, stderr = _identify(*flags, "--out", str(work / "plant.yaml"), "--record-dir", str(work), *plot)
+    fmt = ["--record-format", "mcap"] if request.param == "five-changed" else []  # the other keeps CSVs
+    code, result, stderr = _identify(*flags, "--out", str(work / "plant.yaml"), "--record-dir", str(work), *plot,
+                                     *fmt)
     assert code == 0, stderr[-2000:]
     return request.param, true, flags, work, result
 
@@ -87,8 +89,10 @@ def test_the_plant_fragment_is_a_configuration_with_the_identified_values(identi
 
 def test_identify_from_the_kept_recordings_gives_the_live_result_bit_for_bit(identified):
     _, _, _, work, live = identified
-    estimation = next(work.glob("identify-*-estimation.csv"))
-    validation = next(work.glob("identify-*-validation.csv"))
+    name = identified[0]
+    suffix = "mcap" if name == "five-changed" else "csv"  # from an MCAP recording as from a CSV's frame log
+    estimation = next(work.glob(f"identify-*-estimation.{suffix}"))
+    validation = next(work.glob(f"identify-*-validation.{suffix}"))
     code, again, stderr = _identify("--from", str(estimation), "--validate", str(validation))
     assert code == 0, stderr[-2000:]
     assert again["parameters"] == live["parameters"] and again["stderr"] == live["stderr"]
@@ -118,9 +122,19 @@ def test_a_normal_runs_recording_identifies_the_beam_too(tmp_path):
 
 
 def test_a_held_out_recording_without_camera_frames_is_refused(identified, tmp_path):
-    _, _, _, work, _ = identified
-    validation = next(work.glob("identify-*-validation.frames"))
-    estimation = next(work.glob("identify-*-estimation.csv"))
+    name, _, _, work, _ = identified
+    if name == "five-changed":  # its MCAP holds the frame log exactly: written out, it is edited the same way
+        from rasidctl.runtime.framelog import _HEAD, header
+        from rasidctl.runtime.mcap_read import McapFrameLog
+
+        estimation = next(work.glob("identify-*-estimation.mcap"))
+        validation = tmp_path / "validation.frames"
+        with McapFrameLog(next(work.glob("identify-*-validation.mcap"))) as log:
+            validation.write_bytes(header(log.meta) + b"".join(
+                _HEAD.pack(kind.encode(), len(payload)) + payload for kind, payload in log.records()))
+    else:
+        validation = next(work.glob("identify-*-validation.frames"))
+        estimation = next(work.glob("identify-*-estimation.csv"))
     blind = rewrite(validation, tmp_path / "blind.frames",
                     lambda kind, frames, written: ([f for f in frames if not isinstance(f.message, Camera)], written))
     code, result, stderr = _identify("--from", str(estimation), "--validate", str(blind))

@@ -201,7 +201,24 @@ def test_status_and_history_cli_print_and_json(service):
     data = subprocess.run(RASIDCTL + ["status", "--socket", s.socket, "--json"], capture_output=True, text=True,
                           timeout=60)
     status = json.loads(data.stdout)
-    assert status["api"] == "1.0" and status["state"] == "idle" and status["tick"]["phase"] in ("hold", "done")
+    assert status["api"] == "1.1" and status["state"] == "idle" and status["tick"]["phase"] in ("hold", "done")
     with Client(s.socket) as client:
         one = client.call("history", job=job)["jobs"][0]
     assert one["summary"]["ticks"] > 1500
+
+
+def test_a_job_recorded_as_mcap_is_one_file_beside_its_summary_and_replays_exactly(service):
+    s = service(["--record-format", "mcap"])
+    first = s.call("queue", cycles=1)["job"]
+    second = s.call("queue", cycles=1, record_format="csv")["job"]  # a job's own choice wins
+    for job in (first, second):
+        assert s.wait_job(job)["state"] == "done"
+    records = [s.call("history", job=job)["jobs"][0]["summary"]["record"] for job in (first, second)]
+    assert records[0].endswith(".mcap") and records[1].endswith(".csv")
+    assert not os.path.exists(records[0].replace(".mcap", ".frames"))
+    summary = json.loads(open(records[0].replace(".mcap", ".json")).read())
+    assert summary["telemetry"]["frame_log"]["path"] == records[0] and summary["telemetry"]["lost_rows"] == 0
+    replay = subprocess.run(RASIDCTL + ["replay", records[0], "--json"], capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0 and json.loads(replay.stdout)["setpoints_differing"] == 0, replay.stderr
+    with pytest.raises(ServiceRefused, match="record_format must be one of csv, mcap"):
+        s.call("queue", record_format="bag")

@@ -1,0 +1,91 @@
+"""Which recorder a recording's name asks for: the CSV with its frame log, or one MCAP file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rasidctl.runtime.framelog import frames_path_for
+from rasidctl.runtime.mcap_recorder import McapRecorder, is_mcap
+from rasidctl.runtime.telemetry import Recorder
+from rasidctl.safe_files import claim_run_files
+
+#: ``--record-format`` choices.
+FORMATS = ("csv", "mcap")
+
+
+def _force_limit(meta: dict) -> float | None:
+    try:
+        return float(meta["config"]["actuator"]["force_limit"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def open_recorder(path: str | Path, meta: dict, fd: int | None = None, frames_fd: int | None = None) -> Recorder:
+    """The recorder for ``path``: ``.mcap`` → :class:`McapRecorder` (one file),
+    anything else → the CSV :class:`Recorder` with its frame log beside it.
+    ``meta`` is the frame log's metadata; ``fd``/``frames_fd`` are claimed,
+    empty files (``--record-dir``), else the files are created here.
+
+    Raises
+    ------
+    RecordingError
+        (exit 2) A file cannot be created; nothing has moved yet.
+    """
+    if is_mcap(path):
+        return McapRecorder(path, fd, meta, force_limit=_force_limit(meta))
+    return Recorder(path, fd, frames=(frames_path_for(path), frames_fd, meta))
+
+
+def claim_recording(directory: str | Path, stamp: str, fmt: str = "csv") -> tuple:
+    """Claim ``DIR/run-<stamp>`` for a recording of ``fmt``: ``((path, fd), (json_path,
+    json_fd), frames_fd or None)`` (:func:`rasidctl.safe_files.claim_run_files`)."""
+    if fmt == "mcap":
+        recording, summary = claim_run_files(directory, stamp, (".mcap", ".json"))
+        return recording, summary, None
+    recording, summary, (_frames_path, frames_fd) = claim_run_files(directory, stamp)
+    return recording, summary, frames_fd
+
+
+def open_claimed(directory: str | Path, stamp: str, meta: dict, fmt: str = "csv") -> tuple:
+    """Claim the files of a ``--record-dir`` run and open its recorder:
+    ``(recorder, json_path, json_fd)``."""
+    (path, fd), (json_path, json_fd), frames_fd = claim_recording(directory, stamp, fmt)
+    return open_recorder(path, meta, fd, frames_fd), json_path, json_fd
+
+
+def open_frame_log(path: str | Path):
+    """The frame log of a recording: an ``.mcap`` file's ``/rasidctl/frames``, a
+    ``.frames`` file, or the ``.frames`` beside a CSV. Either reader gives
+    ``meta``, ``records()`` and ``truncated``.
+
+    Raises
+    ------
+    FrameLogError
+        (exit 2) No frame log, or a malformed one.
+    """
+    from rasidctl.runtime.framelog import SUFFIX, FrameLogError, FrameLogReader
+
+    path = Path(path)
+    if is_mcap(path):
+        from rasidctl.runtime.mcap_read import McapFrameLog
+
+        return McapFrameLog(path)
+    if path.suffix == SUFFIX:
+        return FrameLogReader(path)
+    beside = frames_path_for(path)
+    if not beside.exists():
+        raise FrameLogError(f"{path}: no frame log {beside.name} beside it (recorded by rasidctl run "
+                            "--record or --record-dir since the frame log exists)")
+    return FrameLogReader(beside)
+
+
+def read_recording(path: str | Path) -> dict:
+    """A recording's table (one array per column): a CSV, or an MCAP file's tick
+    messages with the truth joined, exactly as the CSV of the same run reads."""
+    if is_mcap(path):
+        from rasidctl.runtime.mcap_read import read_mcap_table
+
+        return read_mcap_table(path)
+    from rasidctl.output.recording import read_csv
+
+    return read_csv(path)
