@@ -35,6 +35,8 @@ def add_parser(commands) -> None:
     parser.add_argument("--hz", type=int, choices=RATES, default=DEFAULT_HZ, metavar="HZ",
                         help=f"the tick channel's rate (default {DEFAULT_HZ}; a divisor of 1000)")
     add_log_level_option(parser)
+    # serve --foxglove: end when the service is gone, even by SIGKILL
+    parser.add_argument("--exit-with-parent", action="store_true", help=argparse.SUPPRESS)
     parser.set_defaults(run=run)
 
 
@@ -42,4 +44,4 @@ def run(args: argparse.Namespace) -> int:
     from rasidctl.service.foxglove_bridge import run_bridge
 
     configure(level=args.log_level)
-    return run_bridge(args.socket, args.listen, args.hz)
+    return run_bridge(args.socket, args.listen, args.hz, with_parent=args.exit_with_parent)

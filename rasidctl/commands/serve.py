@@ -15,6 +15,7 @@ import asyncio
 import os
 import subprocess
 import sys
+import threading
 
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
 from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option
@@ -96,8 +97,9 @@ class BridgeProcess:
 
     def __init__(self, socket_path: str, listen: str, log_level: str) -> None:
         self.command = [sys.executable, "-m", "rasidctl", "foxglove-bridge", "--socket", socket_path,
-                        "--listen", listen, "--log-level", log_level]
+                        "--listen", listen, "--log-level", log_level, "--exit-with-parent"]
         self.process: subprocess.Popen | None = None
+        self.stopping = False
 
     def start(self) -> None:
         try:
@@ -106,8 +108,17 @@ class BridgeProcess:
             get_logger().error("foxglove bridge not started", detail=exc.strerror or str(exc))
             return
         get_logger().info("foxglove bridge started", pid=self.process.pid)
+        threading.Thread(target=self._watch, name="foxglove-bridge", daemon=True).start()
+
+    def _watch(self) -> None:
+        """Say when the bridge ends on its own (a port in use, a bug): the service goes on."""
+        code = self.process.wait()
+        if not self.stopping:
+            get_logger().error("foxglove bridge exited; the service goes on without its live stream",
+                               exit_code=code)
 
     def stop(self) -> None:
+        self.stopping = True
         process = self.process
         if process is None or process.poll() is not None:
             return

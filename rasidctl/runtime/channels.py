@@ -152,7 +152,7 @@ def schema_bytes(topic: str) -> bytes:
     return json.dumps(SCHEMAS[topic][1], separators=(",", ":")).encode()
 
 
-def _value(v):
+def json_number(v):
     """A float as JSON takes it: NaN and ±inf are ``null``."""
     return v if v == v and v not in (math.inf, -math.inf) else None
 
@@ -165,14 +165,14 @@ def tick_message(row: tuple, force_limit: float | None = None) -> dict:
     """
     (t, tick, phase, scored, x_d, v_d, x1, x2, v1, v2, force, force_mean, encoder, accel, flags,
      cmd_tick, cmd_x_d, cmd_force, cmd_setpoint, delay, latency, nis_e, nis_a, nis_c) = row
+    n = json_number
     return {"t": float(f"{t:.6f}"), "tick": tick, "phase": PHASE_NAMES[phase], "scored": scored,
-            "x_d": _value(x_d), "v_d": _value(v_d), "x1": _value(x1), "x2": _value(x2), "v1": _value(v1),
-            "v2": _value(v2), "force": _value(force), "force_mean": _value(force_mean),
-            "encoder": _value(encoder), "accel_raw": accel, "sensor_flags": flags, "cmd_tick": cmd_tick,
-            "cmd_x_d": _value(cmd_x_d), "cmd_force": _value(cmd_force), "cmd_setpoint": _value(cmd_setpoint),
-            "delay_ticks": delay, "reply_latency_us": _value(latency), "nis_encoder": _value(nis_e),
-            "nis_accel": _value(nis_a), "nis_camera": _value(nis_c),
-            "tip_error_mm": _value((x2 - x_d) * 1e3), "force_limit": force_limit}
+            "x_d": n(x_d), "v_d": n(v_d), "x1": n(x1), "x2": n(x2), "v1": n(v1), "v2": n(v2), "force": n(force),
+            "force_mean": n(force_mean), "encoder": n(encoder), "accel_raw": accel, "sensor_flags": flags,
+            "cmd_tick": cmd_tick, "cmd_x_d": n(cmd_x_d), "cmd_force": n(cmd_force),
+            "cmd_setpoint": n(cmd_setpoint), "delay_ticks": delay, "reply_latency_us": n(latency),
+            "nis_encoder": n(nis_e), "nis_accel": n(nis_a), "nis_camera": n(nis_c),
+            "tip_error_mm": n((x2 - x_d) * 1e3), "force_limit": force_limit}
 
 
 _TICK_TEMPLATE = ('{"t":%r,"tick":%d,"phase":"%s","scored":%d,"x_d":%r,"v_d":%r,"x1":%r,"x2":%r,"v1":%r,'

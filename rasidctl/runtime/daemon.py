@@ -481,7 +481,7 @@ class Daemon:
                 log.warning("disable not confirmed by the drive")
         summary.update(exit_reason=f"{stop.cause}: {stop.detail}", exit_code=stop.code)
         if recorder is not None:
-            recorder.close()
+            recorder.finish(None, None, summary)  # (an MCAP recording keeps the summary)
             summary["telemetry"] = recorder.report()
             summary["telemetry_rows"] = recorder.rows
         return RunResult(stop.code, summary)

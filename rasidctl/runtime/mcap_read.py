@@ -33,7 +33,8 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from rasidctl.config.files import shorten
-from rasidctl.output.recording import MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, RecordingError, parse_csv
+from rasidctl.output.recording import (MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, MAX_RECORDING_VALUE, RecordingError,
+                                       parse_csv)
 from rasidctl.runtime import channels
 from rasidctl.runtime.framelog import FORMAT, KINDS, MAX_META, MAX_RECORD, FrameLogError
 from rasidctl.runtime.telemetry import HEADER, _repr, write_joined
@@ -44,11 +45,13 @@ MAX_RECORD_BYTES = 16 << 20
 MAX_CHUNK_BYTES = 64 << 20
 #: Most messages read from one file (10 minutes at 1 kHz on every channel, and more).
 MAX_MESSAGES = 10_000_000
+#: Most bytes decompressed from one file's chunks (zstd packs a repeated message ~100 times).
+MAX_DECOMPRESSED_BYTES = 4 * MAX_RECORDING_BYTES
 _META = "rasidctl.frame_log"
 _SUMMARY = "rasidctl.summary"
 #: What the library raises on a malformed file (besides its own McapError).
 _MALFORMED = (McapError, EndOfFile, struct.error, ValueError, KeyError, IndexError, TypeError, EOFError,
-              zstandard.ZstdError, UnicodeDecodeError, OverflowError, MemoryError)
+              zstandard.ZstdError, UnicodeDecodeError, OverflowError, MemoryError, RecursionError)
 
 
 class McapFile:
@@ -81,6 +84,7 @@ class McapFile:
         self.truncated = False
         self.complete = False  # the footer was read
         self.metadata: dict[str, dict] = {}
+        self.decompressed = 0
         self.topics: dict[int, str] = {}
         self.schemas: dict[int, str] = {}
         self.messages = 0
@@ -105,7 +109,6 @@ class McapFile:
             try:
                 record = next(iterator)
             except StopIteration:
-                self.complete = True
                 return
             except EndOfFile:
                 self.truncated = True  # a recording cut short: what came before it stands
@@ -123,6 +126,11 @@ class McapFile:
                 if record.uncompressed_size > MAX_CHUNK_BYTES:
                     raise self._fail(f"a chunk of {record.uncompressed_size} bytes uncompressed "
                                      f"(at most {MAX_CHUNK_BYTES})")
+                self.decompressed += record.uncompressed_size
+                if self.decompressed > MAX_DECOMPRESSED_BYTES:
+                    raise self._fail(f"more than {MAX_DECOMPRESSED_BYTES} bytes in its chunks, uncompressed")
+                if record.compression == "" and len(record.data) != record.uncompressed_size:
+                    raise self._fail("an uncompressed chunk whose size is not the one it declares")
                 if record.compression == "zstd":
                     try:
                         declared = zstandard.frame_content_size(record.data)
@@ -139,6 +147,7 @@ class McapFile:
             else:
                 yield record
             if isinstance(record, Footer):
+                self.complete = True
                 return
 
     def messages_of(self, topics: set[str]) -> Iterator[tuple[str, Message]]:
@@ -165,8 +174,8 @@ class McapFile:
     def json_of(self, message: Message, topic: str) -> dict:
         try:
             value = json.loads(message.data)
-        except (ValueError, UnicodeDecodeError):
-            raise self._fail(f"a {topic} message that is not JSON") from None
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            raise self._fail(f"a {topic} message that is not JSON (or nested beyond reason)") from None
         if not isinstance(value, dict):
             raise self._fail(f"a {topic} message that is not a JSON object")
         return value
@@ -199,7 +208,7 @@ class McapFrameLog:
         meta = self._file.metadata.get(_META, {}).get("meta")
         try:
             meta = json.loads(meta) if isinstance(meta, str) and len(meta) <= MAX_META else None
-        except ValueError:
+        except (ValueError, RecursionError):
             meta = None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             self.close()
@@ -255,7 +264,7 @@ def summary_of(path: str | Path) -> dict | None:
         text = file.metadata.get(_SUMMARY, {}).get("json")
     try:
         value = json.loads(text) if isinstance(text, str) else None
-    except ValueError:
+    except (ValueError, RecursionError):
         return None
     return value if isinstance(value, dict) else None
 
@@ -264,12 +273,21 @@ _TICK_COLUMNS = HEADER
 _TRUTH_FIELDS = ("tick", "x1", "x2", "force")
 
 
+def _number(value, what: str, file: McapFile, integer: bool = False):
+    """A message's number, checked as the CSV reader checks a field (``None``: no value)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)) \
+            or not abs(value) <= MAX_RECORDING_VALUE:
+        raise file._fail(f"a {what} that is not a finite number within +-{MAX_RECORDING_VALUE:g}")
+    return value
+
+
 def _field(value, name: str, file: McapFile) -> str:
     """A message's value as the CSV writes it."""
+    value = _number(value, f"/rasidctl/tick {shorten(name, 40)}", file)
     if value is None:
         return "nan"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise file._fail(f"a /rasidctl/tick message whose {shorten(name, 40)} is not a number")
     return _repr(value) if isinstance(value, float) else str(value)
 
 
@@ -277,32 +295,43 @@ def read_mcap_table(path: str | Path) -> dict:
     """The recording's table, exactly as :func:`rasidctl.output.recording.read_csv` reads
     the CSV of the same run: the ``/rasidctl/tick`` messages in the CSV's columns (``t``
     to the microsecond, ``phase`` by its code), with the ground truth joined by the
-    CSV's rule (:func:`rasidctl.runtime.telemetry.write_joined`).
+    CSV's rule (:func:`rasidctl.runtime.telemetry.write_joined`). Bounded as the CSV:
+    the rows' text at most :data:`rasidctl.output.recording.MAX_RECORDING_BYTES`, at
+    most :data:`rasidctl.output.recording.MAX_RECORDING_ROWS` rows with the truth's.
 
     Raises
     ------
     RecordingError
         (exit 2) A malformed file or message, no tick message, beyond the bounds.
     """
-    rows: list[list[str]] = []
+    lines: list[str] = []
+    size = 0
     truth = {name: [] for name in _TRUTH_FIELDS}
     references: dict[int, tuple] = {}
     with McapFile(path) as file:
         for topic, message in file.messages_of({channels.TICK, channels.TRUTH}):
             value = file.json_of(message, topic)
             if topic == channels.TICK:
-                if len(rows) >= MAX_RECORDING_ROWS:
+                if len(lines) >= MAX_RECORDING_ROWS:
                     raise file._fail(f"more than {MAX_RECORDING_ROWS} tick messages")
-                rows.append(_tick_row(value, file))
+                line = ",".join(_tick_row(value, file))
+                size += len(line) + 1
+                if size > MAX_RECORDING_BYTES:
+                    raise file._fail(f"more than {MAX_RECORDING_BYTES} bytes of ticks (as a CSV)")
+                lines.append(line)
             else:
                 _truth_of(value, truth, references, file)
         name = file.name
-    if not rows:
+    if not lines:
         raise RecordingError(f"{name}: no {channels.TICK} message")
     out = io.StringIO()
     writer = csv.writer(out)
+    rows = (line.split(",") for line in lines)  # (no field of a tick row holds a comma)
     if truth["tick"]:
-        write_joined(writer, list(_TICK_COLUMNS), rows, truth, references.get)
+        try:
+            write_joined(writer, list(_TICK_COLUMNS), rows, truth, references.get, max_rows=MAX_RECORDING_ROWS)
+        except ValueError as exc:
+            raise RecordingError(f"{name}: {exc}") from None
     else:
         writer.writerow(_TICK_COLUMNS)
         writer.writerows(rows)
@@ -314,11 +343,11 @@ def _tick_row(value: dict, file: McapFile) -> list[str]:
     for column in _TICK_COLUMNS:
         field = value.get(column)
         if column == "phase":
-            if field not in channels.PHASE_CODES:
+            if not isinstance(field, str) or field not in channels.PHASE_CODES:
                 raise file._fail("a /rasidctl/tick message without a known phase")
             row.append(str(channels.PHASE_CODES[field]))
         elif column == "t":
-            if isinstance(field, bool) or not isinstance(field, (int, float)):
+            if _number(field, "/rasidctl/tick t", file) is None:
                 raise file._fail("a /rasidctl/tick message without its time t")
             row.append(f"{field:.6f}")
         elif column == "tick":
@@ -334,22 +363,17 @@ def _truth_of(value: dict, truth: dict, references: dict, file: McapFile) -> Non
     tick = value.get("tick")
     if isinstance(tick, bool) or not isinstance(tick, int) or not 0 <= tick < 1 << 32:
         raise file._fail("a /rasidctl/truth message without its tick")
-    numbers = []
-    for name in ("x1", "x2", "force"):
-        v = value.get(name)
-        if v is None:
-            v = float("nan")
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise file._fail(f"a /rasidctl/truth message whose {name} is not a number")
-        numbers.append(float(v))
+    numbers = [_number(value.get(name), f"/rasidctl/truth {name}", file) for name in ("x1", "x2", "force")]
     if len(truth["tick"]) >= MAX_RECORDING_ROWS:
         raise file._fail(f"more than {MAX_RECORDING_ROWS} truth messages")
     truth["tick"].append(tick)
     for name, v in zip(("x1", "x2", "force"), numbers):
-        truth[name].append(v)
-    t, phase = value.get("t"), value.get("phase")
-    if t is not None and phase in channels.PHASE_CODES:
-        x_d, v_d, scored = value.get("x_d"), value.get("v_d"), value.get("scored")
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (t, x_d, v_d, scored)):
-            raise file._fail("a /rasidctl/truth message with a malformed reference")
-        references[tick] = (float(t), float(x_d), float(v_d), channels.PHASE_CODES[phase], int(scored))
+        truth[name].append(float("nan") if v is None else float(v))
+    phase = value.get("phase")
+    if value.get("t") is not None and isinstance(phase, str) and phase in channels.PHASE_CODES:
+        reference = [_number(value.get(name), f"/rasidctl/truth {name}", file) for name in ("t", "x_d", "v_d")]
+        scored = _number(value.get("scored"), "/rasidctl/truth scored", file, integer=True)
+        if None in reference or scored is None:
+            raise file._fail("a /rasidctl/truth message with a partial reference")
+        t, x_d, v_d = (float(v) for v in reference)
+        references[tick] = (t, x_d, v_d, channels.PHASE_CODES[phase], int(scored))

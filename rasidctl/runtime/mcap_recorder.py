@@ -42,7 +42,7 @@ from mcap.writer import CompressionType, Writer
 from firmware_protocol import Camera, Fault, FaultCode, HelloAck, Status, describe_code
 
 from rasidctl.runtime import channels
-from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, log_message
+from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, json_number, log_message
 from rasidctl.runtime.framelog import _HEAD, RecordEncoder, header
 from rasidctl.runtime.telemetry import FLUSH_BYTES, Recorder, write_whole
 from rasidctl.safe_files import create_exclusive
@@ -148,6 +148,7 @@ class McapRecorder(Recorder):
         self._mono0 = time.monotonic()
         self._now = self._wall0  # the time of the next message [ns]
         self._anchor: int | None = None  # the tick clock's origin [ns], from the first row on
+        self._first: tuple | None = None  # (tick, t) of the first row
         self._phase: int | None = None
         self._last_tick: int | None = None
         self._tick_rate = 1000.0
@@ -205,6 +206,7 @@ class McapRecorder(Recorder):
         t = row[0]
         if self._anchor is None:
             self._anchor = self._now - int(round(t * 1e9))
+            self._first = (row[1], t)
         self._now = max(self._now, self._anchor + int(round(t * 1e9)))
         self._last_tick = row[1]
         if row[2] != self._phase:
@@ -286,6 +288,7 @@ class McapRecorder(Recorder):
 
     def _finish_files(self) -> None:
         """After the writer thread: the truth, the summary, the MCAP summary section; close."""
+        self._flush()  # the run's rows first: whatever follows cannot cost them
         if self.error is None:
             try:
                 if self._truth is not None:
@@ -300,8 +303,8 @@ class McapRecorder(Recorder):
                             + (f" (exit {code})" if code is not None else ""))
                 self._mcap.finish()
                 self._write(self._stream.take())
-            except (ValueError, TypeError) as exc:  # a summary that is not JSON: a bug, reported
-                self.error = f"telemetry not finished: {exc}"
+            except Exception as exc:  # a bug (the rows are written already): reported, never raised
+                self._failed(f"telemetry not finished: {type(exc).__name__}: {exc}")
         try:
             os.close(self._fd)
         except OSError as exc:
@@ -311,19 +314,23 @@ class McapRecorder(Recorder):
     def _write_truth(self, truth: dict, reference_of) -> None:
         """One ``/rasidctl/truth`` message per tick of the emulator's truth, with the
         run's reference of that tick (for the ticks the host never saw)."""
-        anchored = self._anchor is not None
         for tick, x1, x2, force in zip(truth["tick"], truth["x1"], truth["x2"], truth["force"]):
             tick = int(tick)
             known = reference_of(tick) if reference_of is not None else None
-            message = {"tick": tick, "x1": float(x1), "x2": float(x2), "force": float(force),
-                       "t": None, "x_d": None, "v_d": None, "phase": None, "scored": None}
+            n = json_number
+            message = {"tick": tick, "x1": n(float(x1)), "x2": n(float(x2)), "force": n(float(force)), "t": None,
+                       "x_d": None, "v_d": None, "phase": None, "scored": None}
             if known is not None:
                 t, x_d, v_d, phase, scored = known
-                message.update(t=float(f"{t:.6f}"), x_d=float(x_d), v_d=float(v_d), phase=PHASE_NAMES[phase],
-                               scored=int(scored))
-                if anchored:
-                    self._now = self._anchor + int(round(t * 1e9))
-            message = {k: (None if isinstance(v, float) and v != v else v) for k, v in message.items()}
+                message.update(t=float(f"{t:.6f}"), x_d=n(float(x_d)), v_d=n(float(v_d)),
+                               phase=PHASE_NAMES[phase], scored=int(scored))
+            elif self._first is not None:  # before the run: its place on the tick clock all the same
+                first_tick, first_t = self._first
+                t = first_t + (((tick - first_tick + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)) / self._tick_rate
+            else:
+                t = None
+            if t is not None and self._anchor is not None:
+                self._now = self._anchor + int(round(t * 1e9))
             self._message(channels.TRUTH, message)
             if self._pending_bytes >= FLUSH_BYTES:
                 self._flush()

@@ -239,11 +239,20 @@ class Recorder:
             if row is _STOP:
                 break
             if row is not None:
-                take(row)
+                try:
+                    take(row)
+                except Exception as exc:  # a bug in the formatting: the writing ends, said; the queue drains
+                    self._failed(f"telemetry writer failed: {type(exc).__name__}: {exc}")
             if self._pending() and (time.monotonic() >= next_flush or self._full()):
                 self._flush()
                 next_flush = time.monotonic() + FLUSH_INTERVAL
             self.writer_cpu_s = time.thread_time() - cpu0
+
+    def _failed(self, text: str) -> None:
+        """End the writing (every file of this recorder) with ``text`` as the reason."""
+        self.error = self.error or text
+        if self.frames is not None:
+            self.frames.error = self.frames.error or text
 
     def _take(self, row: tuple) -> None:
         """Format one queued item (the writer thread)."""
@@ -381,9 +390,15 @@ def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
         return getattr(exc, "strerror", None) or str(exc)
 
 
-def write_joined(writer, header: list, rows, truth: dict, reference_of) -> None:
+def write_joined(writer, header: list, rows, truth: dict, reference_of, max_rows: int | None = None) -> None:
     """The rows of a recording (text fields, as the CSV has them) with the truth joined,
-    to a :func:`csv.writer` (:func:`join_truth`'s rule; the MCAP reader's too)."""
+    to a :func:`csv.writer` (:func:`join_truth`'s rule; the MCAP reader's too).
+
+    ``max_rows`` bounds what a file someone else wrote can make of it (each gap
+    fills up to :data:`MAX_FILLED_GAP` rows): beyond it, ``ValueError``.
+    """
+    if max_rows is not None:
+        writer = _BoundedWriter(writer, max_rows)
     ticks = [int(t) for t in truth["tick"]]
     by_tick = {t: (x1, x2, f) for t, x1, x2, f in zip(ticks, truth["x1"], truth["x2"], truth["force"])}
     col = {name: i for i, name in enumerate(header)}
@@ -416,6 +431,19 @@ def write_joined(writer, header: list, rows, truth: dict, reference_of) -> None:
             if known is None or not known[4]:
                 break
             _filler(writer, tick, 0.0, previous, previous, col, by_tick, reference_of, len(header))
+
+
+class _BoundedWriter:
+    """A :func:`csv.writer` that refuses more than ``limit`` rows."""
+
+    def __init__(self, writer, limit: int) -> None:
+        self._writer, self._left = writer, limit + 1  # (+1: the header)
+
+    def writerow(self, row) -> None:
+        self._left -= 1
+        if self._left < 0:
+            raise ValueError("the truth's ticks make more rows than a recording may hold")
+        self._writer.writerow(row)
 
 
 def _filler(writer, tick: int, fraction: float, previous: list, row: list, col: dict, by_tick: dict,

@@ -107,6 +107,12 @@ class Client:
                 raise ServiceRefused(message["error"] if isinstance(message["error"], dict) else {})
             return message.get("result")
 
+    def take_buffered(self) -> bytes:
+        """What arrived after the last answer and is not read yet (for a caller that reads
+        the socket itself from now on)."""
+        data, self._buffer = self._buffer, b""
+        return data
+
     def notification(self) -> dict:
         """The next notification (blocking up to the socket's timeout)."""
         if self.pending:

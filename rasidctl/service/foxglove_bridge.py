@@ -35,6 +35,7 @@ re-subscribed every :data:`RECONNECT_PERIOD`; the viewers stay connected.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import threading
@@ -56,6 +57,8 @@ RECONNECT_PERIOD = 1.0
 POLL = 0.2
 
 
+#: Viewers at once; one more is closed at once (1013, try again later).
+MAX_VIEWERS = 16
 #: The subprotocols the front accepts: the SDK's name first, the older name of the same protocol.
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 
@@ -111,6 +114,9 @@ class SubprotocolFront:
         from websockets.asyncio.client import connect
         from websockets.exceptions import WebSocketException
 
+        if self.viewers >= MAX_VIEWERS:
+            await viewer.close(1013, f"at most {MAX_VIEWERS} viewers")  # "try again later"
+            return
         self.viewers += 1
         try:
             async with connect(self.upstream, subprotocols=[SUBPROTOCOLS[0]], compression=None,
@@ -171,7 +177,9 @@ def _text_of(event: dict) -> str:
     if kind == "job":
         text = f"job {event.get('job')} {event.get('state')}"
         if event.get("exit_reason"):
-            text += f": {event['exit_reason']} (exit {event.get('exit_code')})"
+            text += f": {event['exit_reason']}"
+            if event.get("exit_code") is not None:
+                text += f" (exit {event['exit_code']})"
         return text
     if kind == "phase":
         return f"job {event.get('job')}: phase {event.get('phase')}"
@@ -197,13 +205,14 @@ class Bridge:
         The tick channel's rate (one of :data:`rasidctl.service.telemetry.RATES`).
     """
 
-    def __init__(self, socket_path: str, host: str, port: int, hz: int = DEFAULT_HZ) -> None:
+    def __init__(self, socket_path: str, host: str, port: int, hz: int = DEFAULT_HZ,
+                 parent: int | None = None) -> None:
         import foxglove
 
-        self.socket_path, self.hz = socket_path, hz
+        self.socket_path, self.hz, self.parent = socket_path, hz, parent
         self.log = get_logger()
         self.stop_flag = threading.Event()
-        self.counts = {"tick": 0, "event": 0, "malformed": 0, "connects": 0}
+        self.counts = {"ticks": 0, "events": 0, "malformed": 0, "connects": 0}
         self._context = foxglove.Context()
         self._channels = {
             topic: foxglove.Channel(topic, schema=foxglove.Schema(name=channels.SCHEMAS[topic][0],
@@ -226,13 +235,18 @@ class Bridge:
     def stop(self, *_args) -> None:
         self.stop_flag.set()
 
+    def _orphaned(self) -> bool:
+        """Started by ``serve`` (:attr:`parent`), and ``serve`` is gone (a SIGKILL leaves no
+        one to stop us): the port must not stay taken."""
+        return self.parent is not None and os.getppid() != self.parent
+
     def run(self) -> int:
         """Serve until :meth:`stop` (SIGTERM): exit code 0."""
         self.log.info("foxglove bridge listening", host=self.host, port=self.port, socket=self.socket_path,
                       telemetry_hz=self.hz, topics=list(channels.LIVE_TOPICS))
         waiting_said = False
         try:
-            while not self.stop_flag.is_set():
+            while not self.stop_flag.is_set() and not self._orphaned():
                 try:
                     self._serve_once()
                     waiting_said = False
@@ -260,27 +274,31 @@ class Bridge:
             client.pending.clear()
             sock = client.sock
             sock.settimeout(POLL)
+            chunk = client.take_buffered()  # what came with the answer is the stream's start
             buffer = b""
             while not self.stop_flag.is_set():
+                if chunk:
+                    buffer += chunk
+                    *lines, buffer = buffer.split(b"\n")
+                    if len(buffer) > MAX_LINE_BYTES:  # a line beyond the API's bound: not the service
+                        raise ServiceUnavailable(f"{self.socket_path}: a line longer than {MAX_LINE_BYTES} bytes")
+                    for line in lines:
+                        try:
+                            self._forward(json.loads(line))
+                        except (ValueError, TypeError, RecursionError):  # not what the service sends: counted
+                            self.counts["malformed"] += 1
+                if self._orphaned():
+                    self.stop()
+                    break
                 try:
                     chunk = sock.recv(1 << 16)
                 except socket.timeout:
+                    chunk = b""
                     continue
                 except OSError as exc:
                     raise ServiceUnavailable(f"{self.socket_path}: {exc.strerror or exc}") from None
                 if not chunk:
                     raise ServiceUnavailable(f"{self.socket_path}: the service closed the connection")
-                buffer += chunk
-                *lines, buffer = buffer.split(b"\n")
-                if len(buffer) > MAX_LINE_BYTES:  # a line beyond the API's bound: not the service
-                    raise ServiceUnavailable(f"{self.socket_path}: a line longer than {MAX_LINE_BYTES} bytes")
-                for line in lines:
-                    try:
-                        message = json.loads(line)
-                    except ValueError:
-                        self.counts["malformed"] += 1
-                        continue
-                    self._forward(message)
 
     def _forward(self, message) -> None:
         if not isinstance(message, dict) or not isinstance(message.get("params"), dict):
@@ -290,21 +308,26 @@ class Bridge:
         method = message.get("method")
         if method == "telemetry":
             self._channels[channels.TICK].log(channels.encode(params), log_time=now)
-            self.counts["tick"] += 1
+            self.counts["ticks"] += 1
         elif method == "event":
             kind = str(params.get("kind", ""))[:40]
             tick = params.get("tick") if isinstance(params.get("tick"), int) else None
             log = channels.log_message(now, _level_of(params), kind, _text_of(params), tick)
             self._channels[channels.EVENTS].log(channels.encode(log), log_time=now)
-            self.counts["event"] += 1
+            self.counts["events"] += 1
         else:
             self.counts["malformed"] += 1
 
 
-def run_bridge(socket_path: str, listen: str, hz: int = DEFAULT_HZ) -> int:
-    """The ``foxglove-bridge`` command: serve until SIGTERM or SIGINT."""
+def run_bridge(socket_path: str, listen: str, hz: int = DEFAULT_HZ, with_parent: bool = False) -> int:
+    """The ``foxglove-bridge`` command: serve until SIGTERM or SIGINT (or, ``with_parent``,
+    until the process that started it is gone). A bridge never runs real-time: it
+    drops any SCHED_FIFO it inherited (``serve`` under ``chrt``)."""
+    from rasidctl.service.jobs import lower_priority
+
+    lower_priority()
     host, port = parse_listen(listen)
-    bridge = Bridge(socket_path, host, port, hz)
+    bridge = Bridge(socket_path, host, port, hz, parent=os.getppid() if with_parent else None)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, bridge.stop)
     return bridge.run()

@@ -16,7 +16,7 @@ from __future__ import annotations
 import collections
 from array import array
 
-from rasidctl.runtime.channels import tick_message
+from rasidctl.runtime.channels import encode_tick, tick_message
 from rasidctl.runtime.phases import Phase
 from rasidctl.service import rpc
 
@@ -143,11 +143,19 @@ class TelemetryHub:
                     continue
                 data = encoded.get(index)
                 if data is None:
-                    data = encoded[index] = rpc.notification("telemetry", {"job": self.job,
-                                                                              **tick_message(row, self.force_limit)})
+                    data = encoded[index] = self._notification(row)
                 if not sub.send(data):
                     self.subscribers.pop(key, None)
                     break
+
+    def _notification(self, row: tuple) -> bytes:
+        """The telemetry notification of a row: the tick message with the job's id in front,
+        formatted at once (:func:`rasidctl.runtime.channels.encode_tick`), byte for byte what
+        ``rpc.notification`` makes of the message, in about two thirds of its time."""
+        if type(self.job) is int:
+            return (b'{"jsonrpc":"2.0","method":"telemetry","params":{"job":%d,' % self.job
+                    + encode_tick(row, self.force_limit)[1:] + b'}\n')
+        return rpc.notification("telemetry", {"job": self.job, **tick_message(row, self.force_limit)})
 
     def latest(self) -> dict | None:
         row = self.ring[-1] if self.ring else self.last_row

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import re
-import subprocess
 
 import pytest
-from test_deploy_unit import MAX_EXPOSURE, installed_binary, systemd_analyze
+from test_deploy_unit import MAX_EXPOSURE, exposure_of, verify_quietly
 from unitfile import DEPLOY, INSTALLED_BINARY, ROOT, exec_start, load_unit, service
 
 from rasidctl.cli import build_parser
@@ -23,21 +22,15 @@ def unit():
 
 
 def test_the_bridge_unit_verifies_without_a_single_warning(tmp_path):
-    text = FOXGLOVE_UNIT.read_text()
-    assert text.count(f"ExecStart={INSTALLED_BINARY} ") == 1
-    path = tmp_path / "rasidctl-foxglove.service"
-    path.write_text(text.replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} "))
-    proc = subprocess.run([systemd_analyze(), "verify", str(path)], capture_output=True, text=True, timeout=120)
+    proc = verify_quietly(FOXGLOVE_UNIT, tmp_path)
     assert proc.returncode == 0 and proc.stdout.strip() == "" and proc.stderr.strip() == "", proc.stderr
 
 
 def test_its_exposure_is_at_most_2_and_is_the_one_recorded_in_the_docs():
-    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(FOXGLOVE_UNIT)],
-                          capture_output=True, text=True, timeout=120)
-    pattern = r"Overall exposure level for rasidctl-foxglove\.service: ([0-9.]+)"
-    score = float(re.search(pattern, proc.stdout).group(1))
+    score = exposure_of(FOXGLOVE_UNIT)
     assert score <= MAX_EXPOSURE
-    assert re.findall(pattern, TELEMETRY.read_text()) == [f"{score:.1f}"]
+    recorded = re.findall(r"Overall exposure level for rasidctl-foxglove\.service: ([0-9.]+)", TELEMETRY.read_text())
+    assert recorded == [f"{score:.1f}"]
 
 
 def test_exec_start_subscribes_to_the_services_socket_and_listens_on_loopback_only(unit):

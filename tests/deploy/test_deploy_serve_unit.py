@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import re
-import subprocess
 from pathlib import Path
 
 import pytest
-from test_deploy_unit import MAX_EXPOSURE, installed_binary, systemd_analyze
+from test_deploy_unit import MAX_EXPOSURE, exposure_of, verify_quietly
 from unitfile import DEPLOY, INSTALLED_BINARY, INSTALLED_CONFIG, ROOT, UNIT, exec_start, load_unit, service
 
 from rasidctl.cli import build_parser
@@ -23,18 +22,12 @@ def unit():
 
 
 def test_the_service_unit_verifies_without_a_single_warning(tmp_path):
-    text = SERVE_UNIT.read_text()
-    assert text.count(f"ExecStart={INSTALLED_BINARY} ") == 1
-    path = tmp_path / "rasidctl-serve.service"
-    path.write_text(text.replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} "))
-    proc = subprocess.run([systemd_analyze(), "verify", str(path)], capture_output=True, text=True, timeout=120)
+    proc = verify_quietly(SERVE_UNIT, tmp_path)
     assert proc.returncode == 0 and proc.stdout.strip() == "" and proc.stderr.strip() == "", proc.stderr
 
 
 def test_its_exposure_is_at_most_2_and_is_the_one_recorded_in_the_docs():
-    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(SERVE_UNIT)],
-                          capture_output=True, text=True, timeout=120)
-    score = float(re.search(r"Overall exposure level for rasidctl-serve\.service: ([0-9.]+)", proc.stdout).group(1))
+    score = exposure_of(SERVE_UNIT)
     assert score <= MAX_EXPOSURE
     recorded = re.findall(r"Overall exposure level for rasidctl-serve\.service: ([0-9.]+)", OPERATIONS.read_text())
     assert recorded == [f"{score:.1f}"]

@@ -51,6 +51,25 @@ def installed_binary() -> str:
     return str(path)
 
 
+def verify_quietly(unit_path: Path, tmp_path: Path) -> subprocess.CompletedProcess:
+    """``systemd-analyze verify`` of a unit with its ExecStart pointed at this installation
+    (verify checks that the program exists; the only change to the file)."""
+    text = unit_path.read_text()
+    assert text.count(f"ExecStart={INSTALLED_BINARY} ") == 1
+    copy = tmp_path / unit_path.name
+    copy.write_text(text.replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} "))
+    return subprocess.run([systemd_analyze(), "verify", str(copy)], capture_output=True, text=True, timeout=120)
+
+
+def exposure_of(unit_path: Path) -> float:
+    """``systemd-analyze security --offline``'s overall exposure of a unit."""
+    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(unit_path)],
+                          capture_output=True, text=True, timeout=120)
+    match = re.search(rf"Overall exposure level for {re.escape(unit_path.name)}: ([0-9.]+)", proc.stdout)
+    assert match, proc.stdout[-2000:]
+    return float(match.group(1))
+
+
 # ------------------------------------------------------------- systemd-analyze
 
 def test_the_unit_verifies_without_a_single_warning(tmp_path):

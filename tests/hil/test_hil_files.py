@@ -11,23 +11,27 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from rasidctl.errors import ExitCode
-from rasidctl.output.recording import read_csv
+from rasidctl.runtime.recorders import read_recording
 from rasidctl.runtime.telemetry import FLUSH_INTERVAL
 
 LOCKSTEP = ("--clock", "lockstep")
 
 
-def test_a_disk_that_fills_up_mid_run_costs_telemetry_not_the_run(daemon, tmp_path):
+@pytest.mark.parametrize("fmt", ["csv", "mcap"])
+def test_a_disk_that_fills_up_mid_run_costs_telemetry_not_the_run(daemon, tmp_path, fmt):
     """RLIMIT_FSIZE makes every write past 300 kB fail with EFBIG, as a full disk fails
-    with ENOSPC: the run completes, the summary says how much telemetry was lost."""
+    with ENOSPC: the run completes, the summary says how much telemetry was lost, and
+    the file ends at its last whole write (rows; an MCAP file's chunks)."""
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
 
     record_dir = tmp_path / "runs"
     record_dir.mkdir()
     proc = subprocess.run([sys.executable, "-m", "rasidctl", "run", "--json", "--cycles", "1", *LOCKSTEP,
-                           "--record-dir", str(record_dir)],
+                           "--record-dir", str(record_dir), "--record-format", fmt],
                           capture_output=True, text=True, timeout=180, preexec_fn=limit, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads(proc.stdout)
@@ -35,9 +39,10 @@ def test_a_disk_that_fills_up_mid_run_costs_telemetry_not_the_run(daemon, tmp_pa
     telemetry = summary["telemetry"]
     assert "File too large" in telemetry["error"]
     assert telemetry["lost_rows"] > 0 and telemetry["rows"] + telemetry["lost_rows"] == summary["ticks"]
-    data = read_csv(telemetry["path"])  # what was written is whole rows, parseable
-    assert len(data["tick"]) == telemetry["rows"]
-    written = json.loads((record_dir / (os.path.basename(telemetry["path"])[:-4] + ".json")).read_text())
+    data = read_recording(telemetry["path"])  # what was written is whole rows (chunks), parseable
+    assert len(data["tick"]) == telemetry["rows"] > 0
+    assert os.path.getsize(telemetry["path"]) <= 300_000
+    written = json.loads((record_dir / (os.path.splitext(os.path.basename(telemetry["path"]))[0] + ".json")).read_text())
     assert written["telemetry"] == telemetry  # the summary file is written too
     assert "Traceback" not in proc.stderr
 
@@ -101,19 +106,26 @@ _WRITER = textwrap.dedent("""
 """)
 
 
-def test_a_sigkill_loses_at_most_the_flush_interval_of_rows(tmp_path):
-    """The process is killed right after it reported queuing row k: every row older
-    than the flush interval (plus scheduling slack) must be in the file, whole."""
-    path = tmp_path / "run.csv"
+def _killed_while_writing(path, after: int = 2000) -> int:
+    """Run the 1 kHz writer on ``path`` and SIGKILL it right after it reported queuing
+    row ``after`` or later; that row's number."""
     proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:
             k = int(line)
-            if k >= 2000:
+            if k >= after:
                 break
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(30)
+    return k
+
+
+def test_a_sigkill_loses_at_most_the_flush_interval_of_rows(tmp_path):
+    """The process is killed right after it reported queuing row k: every row older
+    than the flush interval (plus scheduling slack) must be in the file, whole."""
+    path = tmp_path / "run.csv"
+    k = _killed_while_writing(path)
     rows = path.read_text().splitlines()
     assert rows[-1].count(",") == rows[0].count(",")  # no half row
     last = int(rows[-1].split(",")[1])
@@ -127,15 +139,7 @@ def test_a_sigkill_loses_at_most_the_flush_interval_of_an_mcap_recordings_ticks(
     from rasidctl.runtime.mcap_read import McapFile, read_mcap_table
 
     path = tmp_path / "run.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE, text=True)
-    try:
-        for line in proc.stdout:
-            k = int(line)
-            if k >= 2000:
-                break
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait(30)
+    k = _killed_while_writing(path)
     ticks = read_mcap_table(path)["tick"]
     assert list(ticks) == list(range(len(ticks)))  # every tick up to the last whole chunk, in order
     with McapFile(path) as file:

@@ -129,8 +129,9 @@ def test_a_file_cut_short_reads_to_its_last_whole_chunk_and_says_truncated(runs,
     assert 0 < records <= total and (records < total or fraction > 0.9)  # 0.999: inside the summary section
     table = read_mcap_table(cut)
     assert 0 < len(table["tick"]) <= runs["run.mcap"][1]["ticks"]
-    replayed = rasidctl("replay", "--json", cut)
-    assert replayed.returncode == 0 and json.loads(replayed.stdout)["truncated"], replayed.stderr[-2000:]
+    if fraction == 0.75:  # and the command replays it, saying so (once: a process start is 2 s)
+        replayed = rasidctl("replay", "--json", cut)
+        assert replayed.returncode == 0 and json.loads(replayed.stdout)["truncated"], replayed.stderr[-2000:]
 
 
 # --------------------------------------------------------------- the writer
@@ -224,7 +225,7 @@ def test_a_chunk_beyond_the_bounds_is_refused_before_it_is_decompressed(tmp_path
         read_mcap_table(path)
 
 
-def test_not_mcap_a_directory_a_fifo_and_a_missing_file_are_refused_in_one_line(tmp_path, runs):
+def test_not_mcap_a_directory_a_fifo_and_a_missing_file_are_refused_in_one_line(tmp_path):
     (tmp_path / "text.mcap").write_text("time,tick\n")
     fifo = tmp_path / "fifo.mcap"
     os.mkfifo(fifo)
@@ -233,6 +234,9 @@ def test_not_mcap_a_directory_a_fifo_and_a_missing_file_are_refused_in_one_line(
                         (tmp_path / "dir.mcap", "not a regular file"), (tmp_path / "no.mcap", "cannot open")):
         with pytest.raises(RecordingError, match=words):
             read_mcap_table(path)
+        with pytest.raises(FrameLogError, match=words):
+            McapFrameLog(path)
+    for path in (tmp_path / "text.mcap", fifo):  # and the command says it in one line, exit 2
         replayed = rasidctl("replay", path, timeout=60)
         assert replayed.returncode == 2 and replayed.stderr.count("\n") == 1, replayed.stderr
         assert "Traceback" not in replayed.stderr
@@ -250,10 +254,29 @@ def test_a_file_without_rasidctls_metadata_is_not_replayed(tmp_path):
         McapFrameLog(path)
 
 
+@pytest.fixture(scope="module")
+def small_recording(tmp_path_factory):
+    """A short recording of every kind of message (ticks, frame records, events, truth), a few chunks."""
+    from firmware_protocol import Camera, Frame, Status
+
+    path = tmp_path_factory.mktemp("small") / "small.mcap"
+    recorder = McapRecorder(path, meta={"format": 1, "controller": "vsc"})
+    status = Status(tick=1, rx_frames=1, rx_bytes_invalid=0, rx_crc_errors=0, rx_unknown_types=0, rx_seq_gaps=0,
+                    late_setpoints=0, missed_setpoints=0, watchdog_trips=0, rejected_commands=0, faults_total=0)
+    for k in range(300):
+        frames = [Frame(k, Camera(capture_tick=k, tip_um=k, quality=200, frame_index=k))] if k % 40 == 0 else []
+        recorder.put_frames(("R", float(k), frames + ([Frame(k, status)] if k % 100 == 0 else [])))
+        recorder.put(row(k))
+    recorder.finish({"tick": list(range(300)), "x1": [0.0] * 300, "x2": [0.0] * 300, "force": [0.0] * 300},
+                    lambda tick: (tick / 1000, 0.0, 0.0, 1, 1), {"exit_code": 0, "exit_reason": "test"})
+    assert recorder.report()["rows"] == 300
+    return path
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_any_damage_to_a_recording_is_read_or_refused_never_a_traceback(runs, tmp_path, data):
-    original = runs["run.mcap"][0].read_bytes()
+def test_any_damage_to_a_recording_is_read_or_refused_never_a_traceback(small_recording, tmp_path, data):
+    original = small_recording.read_bytes()
     damaged = bytearray(original)
     for _ in range(data.draw(st.integers(1, 8))):
         position = data.draw(st.integers(0, len(damaged) - 1))
@@ -282,3 +305,110 @@ def test_the_layouts_own_rendering_draws_every_signal_of_a_recording(runs, tmp_p
     assert counts["/rasidctl/truth.x2"] >= ticks and counts["/rasidctl/camera.tip"] > 50
     assert counts["/rasidctl/drive_status.late_setpoints"] > 10
     assert (tmp_path / "layout.png").stat().st_size > 10_000
+
+
+# ------------------------------------------------- hostile messages (valid MCAP, bad JSON)
+
+
+def written(path, ticks=(), truths=(), raw=()):
+    """An MCAP file with rasidctl's channels holding the given messages (dicts, or raw bytes)."""
+    from mcap.writer import Writer
+
+    with path.open("wb") as handle:
+        writer = Writer(handle)
+        writer.start()
+        ids = {}
+        for topic in (channels.TICK, channels.TRUTH):
+            schema = writer.register_schema(name=channels.SCHEMAS[topic][0], encoding="jsonschema",
+                                            data=channels.schema_bytes(topic))
+            ids[topic] = writer.register_channel(topic=topic, message_encoding="json", schema_id=schema)
+        for topic, items in ((channels.TICK, ticks), (channels.TRUTH, truths), (channels.TICK, raw)):
+            for i, item in enumerate(items):
+                data = item if isinstance(item, bytes) else json.dumps(item).encode()
+                writer.add_message(ids[topic], log_time=i, data=data, publish_time=i)
+        writer.finish()
+    return path
+
+
+GOOD_TICK = channels.tick_message(row(5), 100.0)
+
+
+@pytest.mark.parametrize("data, words", [
+    (b"[" * 100_000 + b"]" * 100_000, "not JSON"),
+    (json.dumps({**GOOD_TICK, "x2": 10 ** 400}).encode(), "not a finite number"),
+    (json.dumps({**GOOD_TICK, "t": 10 ** 400}).encode(), "not a finite number"),
+    (json.dumps({**GOOD_TICK, "x2": float("inf")}).encode(), "not a finite number"),  # Infinity: json reads it
+    (json.dumps({**GOOD_TICK, "force": "12"}).encode(), "not a finite number"),
+    (json.dumps({**GOOD_TICK, "phase": ["run"]}).encode(), "known phase"),
+    (json.dumps({**GOOD_TICK, "tick": -1}).encode(), "without its tick"),
+    (b"\xff\xfe", "not JSON"),
+    (b"[1, 2]", "not a JSON object"),
+])
+def test_a_hostile_tick_message_is_refused_in_one_line(tmp_path, data, words):
+    with pytest.raises(RecordingError, match=words):
+        read_mcap_table(written(tmp_path / "hostile.mcap", raw=[data]))
+
+
+def test_a_hostile_truth_message_is_refused_in_one_line(tmp_path):
+    for truth in ({"tick": 5, "x1": 10 ** 400}, {"tick": 5, "x1": 0.0, "x2": 0.0, "force": 0.0, "t": 1.0,
+                                                  "phase": "run", "x_d": 0.0, "v_d": 0.0, "scored": float("nan")}):
+        with pytest.raises(RecordingError, match="not a finite number|partial reference"):
+            read_mcap_table(written(tmp_path / "truth.mcap", ticks=[GOOD_TICK], truths=[truth]))
+        (tmp_path / "truth.mcap").unlink()
+
+
+def test_ticks_crafted_to_make_the_truth_join_fill_gaps_are_bounded(tmp_path, monkeypatch):
+    from rasidctl.runtime import mcap_read
+
+    monkeypatch.setattr(mcap_read, "MAX_RECORDING_ROWS", 5000)
+    ticks = [{**GOOD_TICK, "tick": 1000 * (i % 2)} for i in range(40)]  # each pair a gap of 999 to fill
+    truths = [{"tick": k, "x1": 0.0, "x2": 0.0, "force": 0.0} for k in range(1000)]
+    with pytest.raises(RecordingError, match="more rows than a recording may hold"):
+        read_mcap_table(written(tmp_path / "gaps.mcap", ticks=ticks, truths=truths))
+
+
+def test_an_uncompressed_chunk_shorter_than_it_declares_is_refused(tmp_path):
+    path = tmp_path / "short.mcap"
+    path.write_bytes(crafted(Chunk(compression="", data=b"\0" * 10, message_start_time=0, message_end_time=0,
+                                   uncompressed_crc=0, uncompressed_size=1000)))
+    with pytest.raises(RecordingError, match="not the one it declares"):
+        read_mcap_table(path)
+
+
+def test_a_bug_in_the_writer_ends_the_writing_says_so_and_never_reaches_the_tick(tmp_path, monkeypatch):
+    def broken(row, force_limit=None):
+        raise TypeError("a bug")
+
+    monkeypatch.setattr(mcap_recorder, "encode_tick", broken)
+    recorder = McapRecorder(tmp_path / "bug.mcap", meta={"format": 1})
+    for k in range(100):
+        recorder.put(row(k))  # never raises
+    recorder.close()
+    report = recorder.report()
+    assert "telemetry writer failed: TypeError: a bug" in report["error"]
+    assert report["rows"] == 0 and report["lost_rows"] == 100
+
+
+def test_a_run_refused_at_the_start_keeps_its_summary_and_its_reason_in_the_file(tmp_path):
+    master, slave = os.openpty()  # a tty this test holds open: the run refuses it as busy (exit 10)
+    try:
+        proc = rasidctl("run", "--json", "--device", os.ttyname(slave), "--record", tmp_path / "refused.mcap",
+                        timeout=60)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 10, proc.stderr[-1000:]
+    kept = summary_of(tmp_path / "refused.mcap")
+    assert kept["exit_code"] == 10 and "busy" in kept["exit_reason"]
+    with (tmp_path / "refused.mcap").open("rb") as handle:
+        events = [json.loads(m.data) for _s, _c, m in make_reader(handle).iter_messages(topics=[channels.EVENTS])]
+    assert events[-1]["kind"] == "end" and events[-1]["level"] == channels.ERROR and "(exit 10)" in events[-1]["message"]
+
+
+def test_a_whole_file_is_read_to_its_footer(small_recording):
+    from rasidctl.runtime.mcap_read import McapFile
+
+    with McapFile(small_recording) as file:
+        for _ in file.records():
+            pass
+        assert file.complete and not file.truncated

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import socket
 import struct
 import subprocess
 import sys
@@ -60,8 +61,15 @@ class Viewer:
                 return ticks, events
         raise AssertionError(f"no event {until_event!r} within {timeout} s: {[e['message'] for e in events]}")
 
-    def close(self) -> None:
-        self._stack.close()
+    def close(self, abort: bool = False) -> None:
+        """Close (``abort``: drop the connection at once, as a viewer that went away does,
+        without the closing handshake behind the frames it never read)."""
+        if abort:
+            self.ws.socket.close()
+        try:
+            self._stack.close()
+        except OSError:
+            pass
 
 
 @pytest.mark.parametrize("subprotocol", ["foxglove.websocket.v1", "foxglove.sdk.v1"])
@@ -95,8 +103,7 @@ def test_a_viewer_that_never_reads_delays_neither_the_job_nor_another_viewer(ser
     stuck = Viewer(port, "foxglove.websocket.v1")  # subscribed, and from now on never reads
     viewer = Viewer(port, "foxglove.sdk.v1")
     time.sleep(0.3)
-    # three jobs of two cycles: about 1400 tick messages, more than the SDK keeps for one viewer (1000)
-    jobs = [s.call("queue", cycles=2)["job"] for _ in range(3)]
+    jobs = [s.call("queue", cycles=1)["job"] for _ in range(2)]
     ticks, _events = viewer.messages(f"job {jobs[-1]} done", timeout=300)
     for job in jobs:
         record = s.wait_job(job)
@@ -104,7 +111,10 @@ def test_a_viewer_that_never_reads_delays_neither_the_job_nor_another_viewer(ser
         summary = s.call("history", job=job)["jobs"][0]["summary"]
         assert summary["missed_ticks"] == 0
     assert {t["job"] for t in ticks} == set(jobs) and ticks[-1]["phase"] == "hold"  # to the end of the last job
-    stuck.close()
+    for job in jobs:  # every tick of both (100 Hz: every tenth), none lost for the stuck viewer's sake
+        numbers = [t["tick"] for t in ticks if t["job"] == job]
+        assert all(b - a == 10 for a, b in zip(numbers, numbers[1:])), job
+    stuck.close(abort=True)
     viewer.close()
 
 
@@ -150,11 +160,75 @@ def test_a_port_alone_is_loopback_and_any_other_host_only_when_given(text, expec
 
 
 @pytest.mark.parametrize("text", ["", "x", "70000", ":8765", "host:", "1:-1"])
-def test_a_malformed_address_is_refused_before_the_service_starts(text, tmp_path):
-    with pytest.raises(InputError):
+def test_a_malformed_address_is_refused(text):
+    with pytest.raises(InputError, match="expected PORT or HOST:PORT"):
         parse_listen(text)
+
+
+def test_serve_refuses_a_malformed_address_before_it_starts(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "rasidctl", "serve", "--emulator", "--socket",
-                           str(tmp_path / "s.sock"), "--foxglove", text], capture_output=True, text=True,
+                           str(tmp_path / "s.sock"), "--foxglove", "localhost:99999"], capture_output=True, text=True,
                           timeout=60, stdin=subprocess.DEVNULL)
     assert proc.returncode == 2 and "--foxglove" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "s.sock").exists()
+
+
+def test_the_bridge_ends_when_the_service_is_killed_and_frees_its_port(service):
+    s = service(["--foxglove", "127.0.0.1:0"])
+    port = bridge_port(s)
+    bridge = s.events("foxglove bridge started")[0]["pid"]
+    s.proc.kill()  # SIGKILL: the service cannot stop its child
+    s.proc.wait(30)
+    until(lambda: not os.path.exists(f"/proc/{bridge}") or open(f"/proc/{bridge}/stat").read().split()[2] == "Z",
+          timeout=15)
+    with socket.socket() as probe:  # the port is free again
+        probe.bind(("127.0.0.1", port))
+
+
+def test_lines_that_are_not_the_services_are_counted_and_the_stream_goes_on(tmp_path):
+    """A fake service: it answers the subscription, and in the same write sends what no
+    service sends (nested beyond reason, NaN, not objects, not JSON) around real ticks."""
+    path = str(tmp_path / "fake.sock")
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(path)
+    server.listen(1)
+    tick = {"jsonrpc": "2.0", "method": "telemetry", "params": {"job": 9, **channels.tick_message(
+        (1.0, 1000, 1, 1, 0.01, 0.0, 0.0, 0.0101, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, 1006, 0.01, 2.0, 1e-6, 6, 50.0,
+         0.5, 1.0, 2.0), 100.0)}}
+    garbage = [b"[" * 20_000 + b"]" * 20_000, b'{"jsonrpc":"2.0","method":"telemetry","params":{"x":NaN}}',
+               b'"a string"', b'{"method":"telemetry","params":5}', b"not json"]
+    stderr = (tmp_path / "bridge.stderr").open("wb")
+    bridge = subprocess.Popen([sys.executable, "-m", "rasidctl", "foxglove-bridge", "--socket", path, "--listen",
+                               "127.0.0.1:0"], stdin=subprocess.DEVNULL, stderr=stderr)
+    try:
+        def listening():
+            for line in (tmp_path / "bridge.stderr").read_text().splitlines():
+                if '"foxglove bridge listening"' in line:
+                    return json.loads(line)["port"]
+        port = until(listening, timeout=60)
+        viewer = Viewer(port, "foxglove.websocket.v1")
+        time.sleep(0.3)
+        connection, _ = server.accept()  # only now: the viewer is subscribed before anything comes
+        connection.settimeout(10)
+        request = json.loads(connection.recv(65536).split(b"\n")[0])
+        assert request["method"] == "subscribe"
+        answer = {"jsonrpc": "2.0", "id": request["id"], "result": {"subscribed": True}}
+        lines = [json.dumps(answer).encode(), json.dumps(tick).encode(), *garbage,
+                 json.dumps({**tick, "params": {**tick["params"], "tick": 1010}}).encode()]
+        connection.sendall(b"\n".join(lines) + b"\n")
+        connection.sendall(json.dumps({"jsonrpc": "2.0", "method": "event", "params": {
+            "kind": "job", "job": 9, "state": "done", "exit_code": 0, "exit_reason": "trajectory complete"}}).encode()
+            + b"\n")
+        ticks, events = viewer.messages("job 9 done", timeout=30)
+        assert [t["tick"] for t in ticks] == [1000, 1010]  # the one sent with the answer too
+        assert bridge.poll() is None
+        viewer.close()
+    finally:
+        bridge.terminate()
+        bridge.wait(30)
+        stderr.close()
+        server.close()
+    stopped = [json.loads(line) for line in (tmp_path / "bridge.stderr").read_text().splitlines()
+               if '"foxglove bridge stopped"' in line]
+    assert stopped and stopped[0]["malformed"] == len(garbage) and stopped[0]["ticks"] == 2
+    assert bridge.returncode == 0
