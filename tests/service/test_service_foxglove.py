@@ -72,29 +72,34 @@ class Viewer:
             pass
 
 
-@pytest.mark.parametrize("subprotocol", ["foxglove.websocket.v1", "foxglove.sdk.v1"])
-def test_a_viewer_gets_server_info_the_mcap_channels_and_the_live_ticks_of_a_job(service, subprotocol):
+def test_viewers_of_either_subprotocol_get_server_info_the_mcap_channels_and_the_live_ticks_of_a_job(service):
     s = service(["--foxglove", "127.0.0.1:0"])
-    viewer = Viewer(bridge_port(s), subprotocol)
-    assert viewer.subprotocol == subprotocol
-    assert viewer.info["op"] == "serverInfo" and viewer.info["name"] == "rasidctl"
-    for topic in channels.LIVE_TOPICS:  # the same channels as a recording's, so one layout serves both
-        advertised = viewer.channels[topic]
-        assert advertised["encoding"] == "json" and advertised["schemaEncoding"] == "jsonschema"
-        assert advertised["schemaName"] == channels.SCHEMAS[topic][0]
-        assert json.loads(advertised["schema"]) == channels.SCHEMAS[topic][1]
-    time.sleep(0.3)  # the subscription is through before the job starts
+    port = bridge_port(s)
+    viewers = {name: Viewer(port, name) for name in ("foxglove.websocket.v1", "foxglove.sdk.v1")}
+    time.sleep(0.3)  # the subscriptions are through before the job starts
     job = s.call("queue", trajectory="10mm", cycles=1)["job"]
-    ticks, events = viewer.messages(f"job {job} done")
-    viewer.close()
-    assert len(ticks) > 100
-    assert all(set(t) == set(channels.TICK_FIELDS) | {"job"} and t["job"] == job for t in ticks)
-    numbers = [t["tick"] for t in ticks]
-    assert all(b - a == 10 for a, b in zip(numbers, numbers[1:]))  # 100 Hz of the 1 kHz tick, none lost
-    assert {t["phase"] for t in ticks} >= {"settle", "run", "hold"}
-    assert [e["message"] for e in events if e["kind"] == "phase"] == [
-        f"job {job}: phase {p}" for p in ("settle", "run", "hold")]
-    assert events[-1]["level"] == channels.INFO
+    for subprotocol, viewer in viewers.items():
+        assert viewer.subprotocol == subprotocol
+        assert viewer.info["op"] == "serverInfo" and viewer.info["name"] == "rasidctl"
+        for topic in channels.LIVE_TOPICS:  # the same channels as a recording's, so one layout serves both
+            advertised = viewer.channels[topic]
+            assert advertised["encoding"] == "json" and advertised["schemaEncoding"] == "jsonschema"
+            assert advertised["schemaName"] == channels.SCHEMAS[topic][0]
+            assert json.loads(advertised["schema"]) == channels.SCHEMAS[topic][1]
+        ticks, events = viewer.messages(f"job {job} done")
+        viewer.close()
+        assert len(ticks) > 100
+        assert all(set(t) == set(channels.TICK_FIELDS) | {"job"} and t["job"] == job for t in ticks)
+        numbers = [t["tick"] for t in ticks]
+        assert all(b - a == 10 for a, b in zip(numbers, numbers[1:]))  # 100 Hz of the 1 kHz tick, none lost
+        assert {t["phase"] for t in ticks} >= {"settle", "run", "hold"}
+        assert [e["message"] for e in events if e["kind"] == "phase"] == [
+            f"job {job}: phase {p}" for p in ("settle", "run", "hold")]
+        assert events[-1]["level"] == channels.INFO
+    bridge = s.events("foxglove bridge started")[0]["pid"]
+    assert s.stop() == 0  # SIGTERM: the service stops its bridge
+    until(lambda: not os.path.exists(f"/proc/{bridge}") or open(f"/proc/{bridge}/stat").read().split()[2] == "Z",
+          timeout=10)
 
 
 def test_a_viewer_that_never_reads_delays_neither_the_job_nor_another_viewer(service):
@@ -141,16 +146,19 @@ def listening_inet_sockets() -> set[int]:
     return out
 
 
-def test_the_control_process_keeps_no_network_listener_and_its_bridge_ends_with_it(service):
+def test_the_control_process_keeps_no_network_listener_and_a_killed_service_takes_its_bridge_along(service):
     s = service(["--foxglove", "127.0.0.1:0"])
-    bridge_port(s)
+    port = bridge_port(s)
     bridge = s.events("foxglove bridge started")[0]["pid"]
     listening = listening_inet_sockets()
     assert not process_sockets(s.proc.pid) & listening  # the service: AF_UNIX only
     assert process_sockets(bridge) & listening  # the bridge listens
-    assert s.stop() == 0
+    s.proc.kill()  # SIGKILL: the service cannot stop its child; the child sees it gone
+    s.proc.wait(30)
     until(lambda: not os.path.exists(f"/proc/{bridge}") or open(f"/proc/{bridge}/stat").read().split()[2] == "Z",
-          timeout=10)
+          timeout=15)
+    with socket.socket() as probe:  # the port is free again
+        probe.bind(("127.0.0.1", port))
 
 
 @pytest.mark.parametrize("text, expected", [("8765", ("127.0.0.1", 8765)), ("0.0.0.0:9000", ("0.0.0.0", 9000)),
@@ -171,18 +179,6 @@ def test_serve_refuses_a_malformed_address_before_it_starts(tmp_path):
                           timeout=60, stdin=subprocess.DEVNULL)
     assert proc.returncode == 2 and "--foxglove" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "s.sock").exists()
-
-
-def test_the_bridge_ends_when_the_service_is_killed_and_frees_its_port(service):
-    s = service(["--foxglove", "127.0.0.1:0"])
-    port = bridge_port(s)
-    bridge = s.events("foxglove bridge started")[0]["pid"]
-    s.proc.kill()  # SIGKILL: the service cannot stop its child
-    s.proc.wait(30)
-    until(lambda: not os.path.exists(f"/proc/{bridge}") or open(f"/proc/{bridge}/stat").read().split()[2] == "Z",
-          timeout=15)
-    with socket.socket() as probe:  # the port is free again
-        probe.bind(("127.0.0.1", port))
 
 
 def test_lines_that_are_not_the_services_are_counted_and_the_stream_goes_on(tmp_path):
