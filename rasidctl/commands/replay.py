@@ -14,7 +14,7 @@ from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
 from rasidctl.runtime.framelog import SUFFIX, FrameLogError, frames_path_for
-from rasidctl.runtime.mcap_recorder import SUFFIX as MCAP_SUFFIX
+from rasidctl.runtime.mcap_recorder import is_mcap
 from rasidctl.runtime.recorders import open_frame_log
 
 
@@ -40,7 +40,7 @@ def add_parser(commands) -> None:
 def _frame_log(text: str) -> Path:
     """The recording to replay: a frame log, an MCAP file, or the frame log beside a CSV."""
     path = Path(text)
-    if path.suffix in (SUFFIX, MCAP_SUFFIX):
+    if path.suffix == SUFFIX or is_mcap(path):
         return path
     beside = frames_path_for(path)
     if not beside.exists():

@@ -95,7 +95,9 @@ def test_the_events_say_the_drive_the_start_and_each_phase_and_the_metadata_hold
 
 
 def test_replay_and_plot_read_the_mcap_as_they_read_the_csv(runs, tmp_path):
-    replayed = rasidctl("replay", "--json", runs["run.mcap"][0])
+    upper = tmp_path / "RUN.MCAP"  # the extension in any case, as the recorder takes it
+    os.link(runs["run.mcap"][0], upper)
+    replayed = rasidctl("replay", "--json", upper)
     assert replayed.returncode == 0, replayed.stderr[-2000:]
     result = json.loads(replayed.stdout)
     assert result["setpoints_differing"] == 0 and result["setpoints_compared"] == runs["run.mcap"][1]["ticks"]
