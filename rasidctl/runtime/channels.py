@@ -186,7 +186,7 @@ _INTS = (1, 3, 13, 14, 15, 19)
 
 def encode_tick(row: tuple, force_limit: float | None = None) -> bytes:
     """:func:`encode` of :func:`tick_message`, byte for byte, in one format: 12.6 µs
-    against 19.3 µs a tick here (the writer thread's largest item). A row with a
+    against 19.5 µs a tick here (the writer thread's largest item). A row with a
     non-finite value, or a value of another type, takes the general way."""
     floats = [row[i] for i in _FLOATS]
     if (all(type(v) is float and v - v == 0.0 for v in floats) and type(row[0]) is float
