@@ -70,7 +70,9 @@ def add_log_level_option(parser: argparse.ArgumentParser) -> None:
 
 
 def add_record_format_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--record-format", choices=("csv", "mcap"), default="csv",
+    from rasidctl.runtime.recorders import FORMATS
+
+    parser.add_argument("--record-format", choices=FORMATS, default="csv",
                         help="the format of --record-dir's recordings: csv (default: the CSV and its frame log) "
                              "or mcap (one MCAP file for Foxglove and PlotJuggler, docs/telemetry.md)")
 

@@ -14,8 +14,7 @@ from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
 from rasidctl.runtime.framelog import SUFFIX, FrameLogError, frames_path_for
-from rasidctl.runtime.mcap_recorder import is_mcap
-from rasidctl.runtime.recorders import open_frame_log
+from rasidctl.runtime.recorders import is_mcap, open_frame_log
 
 
 def add_parser(commands) -> None:

@@ -45,7 +45,8 @@ MAX_RECORD_BYTES = 16 << 20
 MAX_CHUNK_BYTES = 64 << 20
 #: Most messages read from one file (10 minutes at 1 kHz on every channel, and more).
 MAX_MESSAGES = 10_000_000
-#: Most bytes decompressed from one file's chunks (zstd packs a repeated message ~100 times).
+#: Most bytes decompressed from one file's chunks: four times the largest file (a recording of
+#: ours compresses 3.7 : 1, a 55 mm run's chunks measured); a file that claims more is refused.
 MAX_DECOMPRESSED_BYTES = 4 * MAX_RECORDING_BYTES
 _META = "rasidctl.frame_log"
 _SUMMARY = "rasidctl.summary"

@@ -39,26 +39,20 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
-from firmware_protocol import Camera, Fault, FaultCode, HelloAck, Status, describe_code
+from firmware_protocol import Camera, Fault, FaultCode, HelloAck, Status, describe_code, tick_delta
 
 from rasidctl.runtime import channels
 from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, json_number, log_message
 from rasidctl.runtime.framelog import _HEAD, RecordEncoder, header
-from rasidctl.runtime.telemetry import FLUSH_BYTES, Recorder, write_whole
+from rasidctl.runtime.telemetry import FLUSH_BYTES, FrameCounts, Recorder, write_whole
 from rasidctl.safe_files import create_exclusive
 
-SUFFIX = ".mcap"
 #: The MCAP profile (none of the well-known ones: JSON channels of our own schemas).
 PROFILE = ""
 #: Events queued per run beyond which more are not kept (they come at most a few a run).
 MAX_EVENTS = 1000
 _META = "rasidctl.frame_log"
 _SUMMARY = "rasidctl.summary"
-
-
-def is_mcap(path: str | Path) -> bool:
-    """Does ``path`` name an MCAP recording (by its extension)?"""
-    return Path(path).suffix.lower() == SUFFIX
 
 
 class _Stream:
@@ -82,25 +76,6 @@ class _Stream:
     def take(self) -> bytes:
         data, self.data = bytes(self.data), bytearray()
         return data
-
-
-class _FrameCounts:
-    """The frame records' side of the backlog and loss accounting (one file holds both)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.queued = 0
-        self.taken = 0
-        self.stopped: str | None = None
-        self.records = 0
-        self.buffered = 0
-        self.error: str | None = None
-
-    def report(self) -> dict:
-        out = {"path": str(self.path), "records": self.records, "lost_records": self.queued - self.records}
-        if self.error or self.stopped:
-            out["error"] = self.error or self.stopped
-        return out
 
 
 class McapRecorder(Recorder):
@@ -129,7 +104,7 @@ class McapRecorder(Recorder):
         self.path = Path(path)
         header(meta or {})  # the frame log's bound on the metadata (ValueError beyond it)
         self._fd = create_exclusive(self.path) if fd is None else fd
-        self.frames = _FrameCounts(self.path)
+        self.frames = FrameCounts(self.path)
         self._init_queue()
         self.force_limit = force_limit
         self._stream = _Stream()
@@ -278,13 +253,13 @@ class McapRecorder(Recorder):
 
     # ------------------------------------------------------------------ end
 
-    def finish(self, truth: dict | None = None, reference_of=None, summary: dict | None = None) -> str | None:
+    def finish(self, truth: dict | None = None, reference_of=None, summary: dict | None = None) -> None:
+        """Close with the truth and the summary inside the file; a failure writing them is the
+        recording's ``error`` (in :meth:`report`), so there is nothing to return."""
         self._truth, self._reference_of, self._summary = truth, reference_of, summary
         self.close()
-        return self._truth_error
 
     _truth = _reference_of = _summary = None
-    _truth_error: str | None = None
 
     def _finish_files(self) -> None:
         """After the writer thread: the truth, the summary, the MCAP summary section; close."""
@@ -326,7 +301,7 @@ class McapRecorder(Recorder):
                                phase=PHASE_NAMES[phase], scored=int(scored))
             elif self._first is not None:  # before the run: its place on the tick clock all the same
                 first_tick, first_t = self._first
-                t = first_t + (((tick - first_tick + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)) / self._tick_rate
+                t = first_t + tick_delta(tick, first_tick) / self._tick_rate
             else:
                 t = None
             if t is not None and self._anchor is not None:

@@ -5,12 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from rasidctl.runtime.framelog import frames_path_for
-from rasidctl.runtime.mcap_recorder import McapRecorder, is_mcap
 from rasidctl.runtime.telemetry import Recorder
 from rasidctl.safe_files import claim_run_files
 
-#: ``--record-format`` choices.
+#: ``--record-format`` (and a service job's ``record_format``) choices.
 FORMATS = ("csv", "mcap")
+#: The MCAP recording's extension (in any case).
+MCAP_SUFFIX = ".mcap"
+
+
+def is_mcap(path: str | Path) -> bool:
+    """Does ``path`` name an MCAP recording (by its extension)?"""
+    return Path(path).suffix.lower() == MCAP_SUFFIX
 
 
 def _force_limit(meta: dict) -> float | None:
@@ -32,6 +38,8 @@ def open_recorder(path: str | Path, meta: dict, fd: int | None = None, frames_fd
         (exit 2) A file cannot be created; nothing has moved yet.
     """
     if is_mcap(path):
+        from rasidctl.runtime.mcap_recorder import McapRecorder  # (the mcap library only when needed)
+
         return McapRecorder(path, fd, meta, force_limit=_force_limit(meta))
     return Recorder(path, fd, frames=(frames_path_for(path), frames_fd, meta))
 

@@ -93,21 +93,35 @@ def write_whole(fd: int, data: bytes, committed: int) -> str | None:
         return exc.strerror or str(exc)
 
 
-class _FrameSink:
-    """The frame log's file: records encoded into a buffer, written in whole records."""
+class FrameCounts:
+    """The frame-log records' side of the backlog bound and the loss accounting
+    (:meth:`Recorder.put_frames`), whichever file holds them."""
 
-    def __init__(self, path: Path, fd: int, meta: dict) -> None:
+    def __init__(self, path: Path) -> None:
         self.path = path
-        self.fd = fd
-        self.buffer = bytearray(header(meta))
-        self.encode = RecordEncoder().encode
         self.queued = 0  # records handed to the writer (tick thread)
         self.taken = 0  # records the writer has taken off the queue (writer thread)
         self.stopped: str | None = None  # why no more records are taken (tick thread), if so
         self.records = 0  # records in the file
-        self.buffered = 0
-        self.committed = 0
+        self.buffered = 0  # records formatted, not yet written
         self.error: str | None = None
+
+    def report(self) -> dict:
+        out = {"path": str(self.path), "records": self.records, "lost_records": self.queued - self.records}
+        if self.error or self.stopped:
+            out["error"] = self.error or self.stopped
+        return out
+
+
+class _FrameSink(FrameCounts):
+    """The frame log's file: records encoded into a buffer, written in whole records."""
+
+    def __init__(self, path: Path, fd: int, meta: dict) -> None:
+        super().__init__(path)
+        self.fd = fd
+        self.buffer = bytearray(header(meta))
+        self.encode = RecordEncoder().encode
+        self.committed = 0
 
     def flush(self) -> None:
         data, self.buffer = bytes(self.buffer), bytearray()
@@ -128,12 +142,6 @@ class _FrameSink:
         except OSError as exc:
             if self.error is None:
                 self.error = f"frame log not closed: {exc.strerror or exc}"
-
-    def report(self) -> dict:
-        out = {"path": str(self.path), "records": self.records, "lost_records": self.queued - self.records}
-        if self.error or self.stopped:
-            out["error"] = self.error or self.stopped
-        return out
 
 
 class Recorder:

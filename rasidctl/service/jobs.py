@@ -32,6 +32,7 @@ from rasidctl.method.trajectory import resolve
 from rasidctl.motion_check import check_motion, model_reference
 from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.session import check_constants
+from rasidctl.runtime.recorders import FORMATS as RECORD_FORMATS
 from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
 
 #: Longest trajectory text (a preset, ``<N>mm`` or a path) [characters].
@@ -48,8 +49,7 @@ JOB_PARAMS = {
     "record": ((bool,), None),
     "record_format": ((str,), None),
 }
-#: ``record_format`` choices (:data:`rasidctl.runtime.recorders.FORMATS`).
-RECORD_FORMATS = ("csv", "mcap")
+
 
 
 @dataclass(frozen=True)

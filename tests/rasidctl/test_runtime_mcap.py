@@ -414,3 +414,16 @@ def test_a_whole_file_is_read_to_its_footer(small_recording):
         for _ in file.records():
             pass
         assert file.complete and not file.truncated
+
+
+_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 1.0))
+_INT = st.integers(0, (1 << 32) - 1)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.tuples(st.floats(0, 1e5), _INT, st.integers(0, len(channels.PHASE_NAMES) - 1), st.integers(0, 1),
+                 *[_FLOAT] * 8, _FLOAT, st.integers(-(1 << 31), 1 << 31), st.integers(0, 255), _INT, _FLOAT, _FLOAT,
+                 _FLOAT, st.integers(0, 100), _FLOAT, _FLOAT, _FLOAT, _FLOAT),
+       st.one_of(st.none(), st.floats(1.0, 1000.0)))
+def test_the_fast_tick_encoding_is_json_dumps_of_the_tick_message_byte_for_byte(row, force_limit):
+    assert channels.encode_tick(row, force_limit) == channels.encode(channels.tick_message(row, force_limit))
