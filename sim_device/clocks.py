@@ -37,8 +37,10 @@ After tick ``n`` the drive releases the frames due (latency = whole ticks,
 * else it advances on the first *advancing* host frame: a SETPOINT whose
   ``for_tick`` equals the newest SENSOR tick released in this tick, any
   other command (HELLO, ENABLE, DISABLE, CLEAR_FAULT, ESTOP), or any frame
-  at all while the drive is not ENABLED. The next tick gets the frames up
-  to and including that one, in order; later frames wait for the next
+  at all while the drive is not ENABLED -- but never a HELLO repeating the
+  open session while not ENABLED, a handshake retry whose timing is the
+  wall clock's (:mod:`sim_device.hostqueue`). The next tick gets the frames
+  up to and including that one, in order; later frames wait for the next
   decision.
 * or after ``lockstep_timeout`` of wall time with no advancing frame; then
   every frame received so far is handed over.
@@ -557,7 +559,7 @@ class LockstepRunner(Runner):
                 continue
             deadline = clock() + timeout
             while True:
-                taken = queue.take_advancing(awaited, drive.state == ENABLED)
+                taken = queue.take_advancing(awaited, drive.state == ENABLED, drive.session)
                 if taken is not None:
                     consume = taken
                     break

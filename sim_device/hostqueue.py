@@ -6,6 +6,16 @@ whose ``for_tick`` is the newest SENSOR tick released, any other command, or
 any frame while the drive is not ENABLED. The next tick gets the host's
 frames up to and including that one.
 
+One command never advances: a HELLO that repeats the open session while the
+drive is not ENABLED. It is a handshake retry that crossed its HELLO_ACK (a
+host retries every 100 ms, and a loaded machine can read the ACK later than
+that), and for a DISABLED drive it changes nothing but one more HELLO_ACK.
+Whether it is sent at all depends on the wall clock, so were it the answer,
+the host's real answer (the ENABLE) would move one tick later on a loaded
+machine only. It goes to the drive with the next tick's frames. (A HELLO
+while ENABLED stops the drive, and one with another session opens a new
+one: both advance.)
+
 Two queues implement this:
 
 * :class:`HostQueue` -- no host -> drive faults configured: the frames the
@@ -29,17 +39,22 @@ from __future__ import annotations
 
 from collections import deque
 
-from firmware_protocol import Direction, FrameDecoder, Plan, Setpoint
+from firmware_protocol import Direction, FrameDecoder, Hello, Plan, Setpoint
 
 __all__ = ["HostQueue", "FaultedHostQueue", "make_host_queue"]
 
 
-def _advancing(frames, start: int, awaited: int, enabled: bool) -> int:
-    """Index of the first advancing frame at or after ``start``, else -1."""
+def _advancing(frames, start: int, awaited: int, enabled: bool, session: int | None) -> int:
+    """Index of the first advancing frame at or after ``start``, else -1.
+
+    ``session`` is the drive's open session (a HELLO repeating it while not
+    ``enabled`` is a retry, never the answer: see the module docstring)."""
     for i in range(start, len(frames)):
         msg = frames[i].message
         kind = type(msg)
         if kind is Plan and enabled:  # far-ahead targets, sent after the tick's SETPOINT: never the answer
+            continue
+        if kind is Hello and not enabled and msg.session == session:
             continue
         if kind is not Setpoint or not enabled or msg.for_tick == awaited:
             return i
@@ -72,13 +87,15 @@ class HostQueue:
         self.scanned = 0
         return self.pending.popleft()
 
-    def take_advancing(self, awaited: int, enabled: bool) -> list | None:
+    def take_advancing(self, awaited: int, enabled: bool, session: int | None = None) -> list | None:
         """Frames up to and including the first advancing one; None if none yet.
 
-        Call again after :meth:`feed` (frames already scanned are not scanned twice).
+        ``awaited`` is the newest SENSOR tick released, ``enabled`` whether the
+        drive is ENABLED, ``session`` its open session. Call again after
+        :meth:`feed` (frames already scanned are not scanned twice).
         """
         pending = self.pending
-        found = _advancing(pending, self.scanned, awaited, enabled)
+        found = _advancing(pending, self.scanned, awaited, enabled, session)
         if found < 0:
             self.scanned = len(pending)
             return None
@@ -139,9 +156,9 @@ class FaultedHostQueue(HostQueue):
         while intended and (seq - intended[0].seq) & 0xFFFF < 0x8000:
             intended.popleft()
 
-    def take_advancing(self, awaited: int, enabled: bool) -> list | None:
+    def take_advancing(self, awaited: int, enabled: bool, session: int | None = None) -> list | None:
         intended = self.intended
-        found = _advancing(intended, self.scanned, awaited, enabled)
+        found = _advancing(intended, self.scanned, awaited, enabled, session)
         if found < 0:
             self.scanned = len(intended)
             return None

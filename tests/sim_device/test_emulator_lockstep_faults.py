@@ -13,7 +13,7 @@ import sys
 import pytest
 import yaml
 
-from firmware_protocol import Direction, FrameDecoder, FrameEncoder, Setpoint
+from firmware_protocol import Direction, Enable, FrameDecoder, FrameEncoder, Setpoint, make_hello
 
 from sim_device.config import load_config
 from sim_device.faults import FaultInjector
@@ -69,6 +69,27 @@ def test_without_rx_faults_the_plain_queue_is_used_and_waits_for_the_answer():
     q.feed(_frames(Setpoint(for_tick=5, position_counts=0), Setpoint(for_tick=6, position_counts=0)))
     assert [f.message.for_tick for f in q.take_advancing(6, enabled=True)] == [5, 6]
     assert q.take_advancing(7, enabled=True) is None
+
+
+@pytest.mark.parametrize("faulted", [False, True], ids=["plain", "rx-faulted"])
+def test_a_hello_repeating_the_open_session_is_a_retry_not_the_answer(faulted):
+    def queue():
+        if faulted:
+            return FaultedHostQueue(FrameDecoder(direction=Direction.HOST_TO_DRIVE),
+                                    _injector("drop:type=SETPOINT,rate=0,dir=rx"), lambda: 10)
+        return HostQueue(FrameDecoder(direction=Direction.HOST_TO_DRIVE).feed)
+
+    retry_then_enable = _frames(make_hello(0xAB), Enable(session=0xAB))
+    q = queue()
+    q.feed(retry_then_enable)                             # disabled, session 0xAB open
+    assert [type(f.message).__name__ for f in q.take_advancing(3, False, 0xAB)] == ["Hello", "Enable"]
+    q = queue()
+    q.feed(_frames(make_hello(0xAB)))
+    assert q.take_advancing(3, False, 0xAB) is None       # a retry alone: wait for the answer
+    for enabled, session in ((False, 0xCD), (True, 0xAB)):  # a new session; a HELLO that stops
+        q = queue()
+        q.feed(retry_then_enable)
+        assert [type(f.message).__name__ for f in q.take_advancing(3, enabled, session)] == ["Hello"]
 
 
 def _run(sim, host, tmp_path, fault, ticks=1500, seed=4):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from firmware_protocol import ClearFault, DriveState, Enable, FaultCode, FaultFlag, Setpoint
+from firmware_protocol import ClearFault, DriveState, Enable, FaultCode, FaultFlag, Setpoint, make_hello
 
 from sim_device.truth import read_truth
 
@@ -63,11 +63,15 @@ def step_metrics(y: np.ndarray, final: float) -> tuple[float, float]:
     return t90 - t10, (y.max() - final) / final * 100
 
 
-def run_step(sim, host, tmp_path, extra_args=(), ticks=250, config=None):
+def run_step(sim, host, tmp_path, extra_args=(), ticks=250, config=None, hellos=1):
+    """A lockstep step run; ``hellos`` > 1 repeats the HELLO after its ACK, as a
+    host's 100 ms retry does when a loaded machine reads the ACK late."""
     truth = tmp_path / f"truth{len(list(tmp_path.glob('truth*')))}.csv"
     s = sim(["--truth", str(truth), *extra_args], config=config or lockstep())
     h = host(s.pty)
     h.handshake()
+    for _ in range(hellos - 1):
+        h.send(make_hello(h.session))
     seen = h.run(ticks, setpoint=lambda i, _s: STEP_UM if i >= STEP_AT else 0)
     h.close()
     assert s.wait() == 0
@@ -268,3 +272,14 @@ def test_lockstep_runs_are_deterministic(sim, host, tmp_path):
     b, sb, _ = run_step(sim, host, tmp_path, args, ticks=300)
     assert a == b
     assert [x.accel_raw for x in sa] == [x.accel_raw for x in sb]
+
+
+def test_a_hello_retry_crossing_its_ack_does_not_shift_the_lockstep_run(sim, host, tmp_path):
+    # the retry repeats the open session's HELLO while the drive is DISABLED: a no-op
+    # for the drive, so it must not be the frame that advances a tick (it used to be:
+    # the ENABLE then came one tick later, a flaky difference between two runs)
+    one, s1, _ = run_step(sim, host, tmp_path, ticks=150)
+    two, s2, rep = run_step(sim, host, tmp_path, ticks=150, hellos=2)
+    assert one == two
+    assert [x.state for x in s1] == [x.state for x in s2]
+    assert rep["lockstep_timeouts"] == 0
