@@ -37,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from rasidctl.config import Config
 from rasidctl.config.files import shorten
@@ -102,14 +101,32 @@ class DiscreteModel:
 
 
 def discretise(ss: StateSpace, dt: float, method: str) -> DiscreteModel:
-    """Sample ``ss`` at period ``dt`` [s] by ``"foh"`` or ``"zoh"`` (scipy)."""
+    """Sample ``ss`` at period ``dt`` [s] by ``"foh"`` or ``"zoh"``.
+
+    The result is :func:`scipy.signal.cont2discrete`'s to the bit (tested):
+    the same matrix exponential (:func:`scipy.linalg.expm` of the same block
+    matrix) and the same arithmetic after it. FOH:
+    ``Ad = Φ``, ``Bd = Γ1 − Γ2 + Φ Γ2``, ``Cd = C``, ``Dd = D + C Γ2``
+    (:func:`foh_blocks`); ZOH: ``Ad = Φ``, ``Bd = Γ1``, ``Cd = C``, ``Dd = D``.
+    It does not call ``cont2discrete`` because importing :mod:`scipy.signal`
+    (which imports :mod:`scipy.stats`) was 0.6 s of the 1.7 s every daemon
+    took to start (``benchmarks/bench_startup.py``, ``docs/decisions.md``).
+    """
     if method not in ("foh", "zoh"):
         raise DesignError(f"unknown discretisation method {method!r}; expected foh or zoh")
     if not dt > 0.0:
         raise DesignError(f"sample period must be > 0 s, got {dt!r}")
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), dt, method=method)
-    gamma2 = foh_blocks(ss.A, ss.B, dt)[2] if method == "foh" else None
-    return DiscreteModel(Ad=Ad, Bd=Bd, Cd=Cd, Dd=Dd, dt=dt, method=method, gamma2=gamma2)
+    A, B, C, D = ss.A, ss.B, ss.C, ss.D
+    if method == "foh":
+        phi, gamma1, gamma2 = foh_blocks(A, B, dt)
+        return DiscreteModel(Ad=phi, Bd=gamma1 - gamma2 + phi @ gamma2, Cd=C, Dd=D + C @ gamma2,
+                             dt=dt, method=method, gamma2=gamma2)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = A
+    block[:n, n:] = B
+    expm = scipy.linalg.expm(dt * block)[:n, :]
+    return DiscreteModel(Ad=expm[:, :n], Bd=expm[:, n:], Cd=C, Dd=D, dt=dt, method=method)
 
 
 def foh_blocks(A: np.ndarray, B: np.ndarray, dt: float) -> tuple:
@@ -265,6 +282,8 @@ def pole_placement_surface(Ad: np.ndarray, Bd: np.ndarray, poles) -> SlidingSurf
     poles = np.asarray(poles, dtype=complex)
     if poles.shape != (A11.shape[0],):
         raise DesignError(f"need {A11.shape[0]} sliding poles, got {poles.size}")
+    import scipy.signal  # here: the import takes 0.6 s, and only this option needs it (see discretise)
+
     try:
         result = scipy.signal.place_poles(A11, A12, poles)
     except (ValueError, np.linalg.LinAlgError) as exc:

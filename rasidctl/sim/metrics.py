@@ -19,7 +19,6 @@ Definitions (SI inside, reported in mm / N / %):
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 BASE_HIGHPASS_HZ = 10.0
 
@@ -53,6 +52,9 @@ def base_oscillation(x1: np.ndarray, x_d: np.ndarray, rate_hz: float) -> float:
     error = x1 - x_d
     if error.size < 20:
         return float(np.max(np.abs(error - error.mean()))) if error.size else 0.0
+    import scipy.signal  # here, not at the top: the import takes 0.6 s, and the daemon's summary
+    # (tip_scores) never needs it (rasidctl.method.design.discretise)
+
     sos = scipy.signal.butter(2, BASE_HIGHPASS_HZ, btype="highpass", fs=rate_hz, output="sos")
     return float(np.max(np.abs(scipy.signal.sosfiltfilt(sos, error))))
 

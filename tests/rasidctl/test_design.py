@@ -8,6 +8,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
+import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from rasidctl import paper
 from rasidctl.config import load_config
@@ -71,6 +75,33 @@ def test_zoh_and_foh_share_the_state_matrix_but_not_the_input_column(plant, foh)
     np.testing.assert_allclose(zoh.Ad, foh.Ad, rtol=1e-12)
     assert zoh.gamma2 is None
     assert abs(zoh.Bd[3, 0] / foh.Bd[3, 0] - 1) > 0.01
+
+
+def _assert_cont2discrete_bits(ss, dt, method):
+    ours = discretise(ss, dt, method)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), dt, method=method)
+    for name, theirs in (("Ad", Ad), ("Bd", Bd), ("Cd", Cd), ("Dd", Dd)):
+        mine = getattr(ours, name)
+        assert mine.shape == theirs.shape and np.array_equal(mine, theirs), f"{method} {name} differs"
+
+
+@pytest.mark.parametrize("method", ["foh", "zoh"])
+def test_discretise_is_scipy_cont2discrete_to_the_bit_on_the_paper_model(plant, method):
+    _assert_cont2discrete_bits(plant, DT, method)
+    _assert_cont2discrete_bits(plant, DT / 10, method)         # the drive's PD rate
+
+
+_entries = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), n=st.integers(1, 6), m=st.integers(1, 3), p=st.integers(1, 4),
+       dt=st.floats(1e-5, 1e-1), method=st.sampled_from(["foh", "zoh"]))
+def test_discretise_is_scipy_cont2discrete_to_the_bit_on_any_system(data, n, m, p, dt, method):
+    from rasidctl.method.model import StateSpace
+
+    draw = lambda shape: data.draw(arrays(np.float64, shape, elements=_entries))  # noqa: E731
+    _assert_cont2discrete_bits(StateSpace(draw((n, n)), draw((n, m)), draw((p, n)), draw((p, m))), dt, method)
 
 
 def test_unknown_discretisation_is_refused(plant):
