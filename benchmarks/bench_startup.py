@@ -9,11 +9,13 @@ in the same run so that the machine's load hits all rows alike:
 * ``run, no device`` -- ``rasidctl run --device /nonexistent --json``:
   everything a run does before it opens the device (imports, the
   configuration, the law's design and checks), then exit 10;
-* ``same, scipy.signal imported first`` -- the baseline: the same command
-  with :mod:`scipy.signal` imported before it, which is what every start paid
-  while the design called :func:`scipy.signal.cont2discrete`
-  (``rasidctl.method.design.discretise`` now gets the same bits from
-  :func:`scipy.linalg.expm` itself; docs/decisions.md);
+* ``same, scipy.signal and .optimize first`` -- the baseline: the same
+  command with :mod:`scipy.signal` and :mod:`scipy.optimize` imported before
+  it, which is what every start paid while the design called
+  :func:`scipy.signal.cont2discrete` and the shapers and the tuning imported
+  :mod:`scipy.optimize` at the top (``rasidctl.method.design.discretise`` now
+  gets the same bits from :func:`scipy.linalg.expm` itself; the others import
+  where they are called; docs/decisions.md);
 * ``status --help`` -- a service client, which starts without the controller
   (``rasidctl.cli.build_client_parser``);
 * ``python -c pass`` -- the interpreter alone.
@@ -37,10 +39,11 @@ import time
 
 from rasidctl.percentiles import percentile  # nearest rank, as every table of rasidctl
 
+BASELINE = "same, scipy.signal and .optimize first"
 RUN = "from rasidctl.cli import main; raise SystemExit(main(['run', '--device', '/nonexistent', '--json']))"
 CASES = (
     ("run, no device", [sys.executable, "-c", RUN]),
-    ("same, scipy.signal imported first", [sys.executable, "-c", "import scipy.signal; " + RUN]),
+    (BASELINE, [sys.executable, "-c", "import scipy.signal, scipy.optimize; " + RUN]),
     ("status --help", [sys.executable, "-m", "rasidctl", "status", "--help"]),
     ("python -c pass", [sys.executable, "-c", "pass"]),
 )
@@ -64,7 +67,7 @@ def main() -> int:
     for _ in range(args.rounds):
         for name, argv in CASES:
             times[name].append(time_once(argv))
-    base = percentile(times["same, scipy.signal imported first"], 50)
+    base = percentile(times[BASELINE], 50)
     print(f"# start-up time, {args.rounds} rounds (python {platform.python_version()}, "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})\n")
     print("| process | p50 [s] | min [s] | max [s] | p50 ÷ baseline |")

@@ -70,7 +70,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from rasidctl.errors import DesignError
 from rasidctl.method.trajectory import Segments, Trajectory, check_duration
@@ -208,6 +207,8 @@ def ei(frequency: float, damping: float = 0.0, tolerance: float = EI_TOLERANCE) 
         slope = (magnitude(amplitudes, times, omega * (1 + h), zeta)
                  - magnitude(amplitudes, times, omega * (1 - h), zeta)) / (2 * h)
         return [*low, *high, magnitude(amplitudes, times, omega, zeta) - tolerance, slope]
+
+    import scipy.optimize  # here: only EI needs it, and the import is 0.2 s of every run's start
 
     # continuation in ζ from the undamped closed form: each solution starts the next
     solution = [(1 + tolerance) / 4, (1 - tolerance) / 2, 0.5, 1.0, 0.85, 1.15]

@@ -41,7 +41,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from rasidctl.config import Config, config_to_dict, load_config
 from rasidctl.errors import InputError
@@ -251,7 +250,8 @@ def tune(law: str, generations: int = 8, popsize: int = 5, seed: int = 0, execut
     bounds = [p.bounds for p in parameters]
     rng = np.random.default_rng(seed)
     size = max(5, popsize * len(parameters))  # scipy needs more than 4 members
-    from scipy.stats import qmc
+    from scipy.optimize import differential_evolution  # here, not at the top: the import is 0.2 s
+    from scipy.stats import qmc                          # of every rasidctl start otherwise
 
     unit = qmc.LatinHypercube(d=len(parameters), seed=rng).random(size)
     population = np.array([lo + u * (hi - lo) for u, (lo, hi) in zip(unit.T, bounds)]).T
