@@ -1,36 +1,18 @@
-"""deploy/rasidctl-foxglove.service: verifies, is loopback-only and hardened, and runs a valid bridge command."""
+"""deploy/rasidctl-foxglove.service (verify and exposure: test_deploy_unit.py): is loopback-only and hardened, and runs a valid bridge command."""
 
 from __future__ import annotations
 
-import re
-
 import pytest
-from test_deploy_unit import MAX_EXPOSURE, exposure_of, verify_quietly
-from unitfile import DEPLOY, INSTALLED_BINARY, ROOT, exec_start, load_unit, service
+from unitfile import FOXGLOVE_UNIT, INSTALLED_BINARY, exec_start, load_unit, service
 
 from rasidctl.cli import build_parser
 from rasidctl.service.foxglove_bridge import parse_listen
 from rasidctl.service.server import DEFAULT_SOCKET
 
-FOXGLOVE_UNIT = DEPLOY / "rasidctl-foxglove.service"
-TELEMETRY = ROOT / "docs" / "telemetry.md"
-
 
 @pytest.fixture(scope="module")
 def unit():
     return load_unit(FOXGLOVE_UNIT)
-
-
-def test_the_bridge_unit_verifies_without_a_single_warning(tmp_path):
-    proc = verify_quietly(FOXGLOVE_UNIT, tmp_path)
-    assert proc.returncode == 0 and proc.stdout.strip() == "" and proc.stderr.strip() == "", proc.stderr
-
-
-def test_its_exposure_is_at_most_2_and_is_the_one_recorded_in_the_docs():
-    score = exposure_of(FOXGLOVE_UNIT)
-    assert score <= MAX_EXPOSURE
-    recorded = re.findall(r"Overall exposure level for rasidctl-foxglove\.service: ([0-9.]+)", TELEMETRY.read_text())
-    assert recorded == [f"{score:.1f}"]
 
 
 def test_exec_start_subscribes_to_the_services_socket_and_listens_on_loopback_only(unit):

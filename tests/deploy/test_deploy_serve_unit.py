@@ -1,36 +1,19 @@
-"""deploy/rasidctl-serve.service: verifies, is as hardened as the batch unit, and runs a valid serve command."""
+"""deploy/rasidctl-serve.service (verify and exposure: test_deploy_unit.py): is as hardened as the batch unit, and runs a valid serve command."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pytest
-from test_deploy_unit import MAX_EXPOSURE, exposure_of, verify_quietly
-from unitfile import DEPLOY, INSTALLED_BINARY, INSTALLED_CONFIG, ROOT, UNIT, exec_start, load_unit, service
+from unitfile import INSTALLED_BINARY, INSTALLED_CONFIG, SERVE_UNIT, UNIT, exec_start, load_unit, service
 
 from rasidctl.cli import build_parser
 from rasidctl.service.server import DEFAULT_SOCKET
-
-SERVE_UNIT = DEPLOY / "rasidctl-serve.service"
-OPERATIONS = ROOT / "docs" / "operations.md"
 
 
 @pytest.fixture(scope="module")
 def unit():
     return load_unit(SERVE_UNIT)
-
-
-def test_the_service_unit_verifies_without_a_single_warning(tmp_path):
-    proc = verify_quietly(SERVE_UNIT, tmp_path)
-    assert proc.returncode == 0 and proc.stdout.strip() == "" and proc.stderr.strip() == "", proc.stderr
-
-
-def test_its_exposure_is_at_most_2_and_is_the_one_recorded_in_the_docs():
-    score = exposure_of(SERVE_UNIT)
-    assert score <= MAX_EXPOSURE
-    recorded = re.findall(r"Overall exposure level for rasidctl-serve\.service: ([0-9.]+)", OPERATIONS.read_text())
-    assert recorded == [f"{score:.1f}"]
 
 
 def test_it_keeps_every_hardening_line_of_the_batch_unit(unit):

@@ -1,5 +1,5 @@
-"""deploy/: the unit verifies and is hardened (systemd-analyze), and the unit, the
-udev rule, the example configuration and docs/operations.md agree with each other."""
+"""deploy/: every unit verifies and is hardened (systemd-analyze), and the batch unit,
+the udev rule, the example configuration and docs/operations.md agree with each other."""
 
 from __future__ import annotations
 
@@ -14,9 +14,11 @@ from unitfile import (
     EXAMPLE_CONFIG,
     INSTALLED_BINARY,
     INSTALLED_CONFIG,
+    OPERATIONS,
     ROOT,
     RULES,
     UNIT,
+    UNIT_DOCS,
     exec_start,
     load_unit,
     service,
@@ -26,7 +28,6 @@ from rasidctl.errors import ExitCode
 from rasidctl.cli import build_parser
 from rasidctl.config import load_config
 
-OPERATIONS = ROOT / "docs" / "operations.md"
 #: The issue's bound on `systemd-analyze security` (0 = locked down, 10 = exposed).
 MAX_EXPOSURE = 2.0
 
@@ -65,48 +66,38 @@ def exposure_of(unit_path: Path) -> float:
     """``systemd-analyze security --offline``'s overall exposure of a unit."""
     proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(unit_path)],
                           capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
     match = re.search(rf"Overall exposure level for {re.escape(unit_path.name)}: ([0-9.]+)", proc.stdout)
     assert match, proc.stdout[-2000:]
     return float(match.group(1))
 
 
 # ------------------------------------------------------------- systemd-analyze
+# (of every unit: the batch service, the motion service and the Foxglove bridge)
 
-def test_the_unit_verifies_without_a_single_warning(tmp_path):
-    # verify checks that ExecStart's program exists: point it at this
-    # installation, the only change to the file
-    text = UNIT.read_text()
-    assert text.count(f"ExecStart={INSTALLED_BINARY} ") == 1
-    unit = tmp_path / "rasidctl.service"
-    unit.write_text(text.replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} "))
-    proc = subprocess.run([systemd_analyze(), "verify", str(unit)], capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize("unit_path", UNIT_DOCS, ids=lambda path: path.name)
+def test_the_unit_verifies_without_a_single_warning(unit_path, tmp_path):
+    proc = verify_quietly(unit_path, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "" and proc.stderr.strip() == ""
 
 
 def test_verify_would_catch_a_misspelt_option(tmp_path):
     # the test above means something: verify does report mistakes
-    unit = tmp_path / "rasidctl.service"
-    text = UNIT.read_text().replace(f"ExecStart={INSTALLED_BINARY} ", f"ExecStart={installed_binary()} ")
-    unit.write_text(text.replace("ProtectSystem=strict", "ProtectSytem=strict"))
-    proc = subprocess.run([systemd_analyze(), "verify", str(unit)], capture_output=True, text=True, timeout=120)
+    misspelt = tmp_path / "misspelt" / UNIT.name
+    misspelt.parent.mkdir()
+    misspelt.write_text(UNIT.read_text().replace("ProtectSystem=strict", "ProtectSytem=strict"))
+    proc = verify_quietly(misspelt, tmp_path)
     assert "Unknown key" in proc.stderr and "ProtectSytem" in proc.stderr
 
 
-def exposure() -> float:
-    proc = subprocess.run([systemd_analyze(), "security", "--offline=true", "--no-pager", str(UNIT)],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    match = re.search(r"Overall exposure level for rasidctl\.service: ([0-9.]+)", proc.stdout)
-    assert match, proc.stdout[-2000:]
-    return float(match.group(1))
-
-
-def test_the_exposure_score_is_at_most_2_and_is_the_one_recorded_in_the_docs():
-    score = exposure()
+@pytest.mark.parametrize("unit_path", UNIT_DOCS, ids=lambda path: path.name)
+def test_the_exposure_score_is_at_most_2_and_is_the_one_recorded_in_the_docs(unit_path):
+    score = exposure_of(unit_path)
     assert score <= MAX_EXPOSURE
-    recorded = re.findall(r"Overall exposure level for rasidctl\.service: ([0-9.]+)", OPERATIONS.read_text())
-    assert recorded == [f"{score:.1f}"], "docs/operations.md must quote the measured score"
+    doc = UNIT_DOCS[unit_path]
+    recorded = re.findall(rf"Overall exposure level for {re.escape(unit_path.name)}: ([0-9.]+)", doc.read_text())
+    assert recorded == [f"{score:.1f}"], f"{doc.relative_to(ROOT)} must quote the measured score"
 
 
 def test_the_threshold_option_agrees_with_the_score():

@@ -15,6 +15,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 UNIT = DEPLOY / "rasidctl.service"
+SERVE_UNIT = DEPLOY / "rasidctl-serve.service"
+FOXGLOVE_UNIT = DEPLOY / "rasidctl-foxglove.service"
+OPERATIONS = ROOT / "docs" / "operations.md"
+TELEMETRY = ROOT / "docs" / "telemetry.md"
+#: Every unit, and the document that quotes its ``systemd-analyze security`` score.
+UNIT_DOCS = {UNIT: OPERATIONS, SERVE_UNIT: OPERATIONS, FOXGLOVE_UNIT: TELEMETRY}
 RULES = DEPLOY / "99-rasid.rules"
 EXAMPLE_CONFIG = DEPLOY / "rasidctl.yaml"
 #: Where docs/operations.md installs things (the unit refers to them).
