@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def build_client_parser() -> argparse.ArgumentParser:
     """Only the commands that talk to a running service (:data:`CLIENT_COMMANDS`): they
-    start without the controller: 0.26 s against 1.0 s for ``run`` (``benchmarks/bench_startup.py``)."""
+    start without the controller: 0.29 s against 0.87 s for a ``run`` up to its device
+    (``benchmarks/bench_startup.py``)."""
     parser, commands = _root_parser()
     service_client_commands.add_parsers(commands)
     return parser
