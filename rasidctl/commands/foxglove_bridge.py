@@ -24,7 +24,7 @@ def add_parser(commands) -> None:
         "foxglove-bridge",
         help="serve a running service's telemetry live over the Foxglove WebSocket protocol",
         description="Subscribe to 'rasidctl serve' on its socket and serve its ticks and events to Foxglove "
-        "(ws://HOST:PORT, subprotocol foxglove.websocket.v1) on the channels of an MCAP recording "
+        "(ws://HOST:PORT, subprotocol foxglove.sdk.v1 or foxglove.websocket.v1) on the channels of an MCAP recording "
         "(docs/telemetry.md). The service keeps no network listener of its own.",
     )
     parser.add_argument("--socket", metavar="PATH", default=DEFAULT_SOCKET,

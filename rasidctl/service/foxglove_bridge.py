@@ -5,7 +5,7 @@
 systemd: ``deploy/rasidctl-foxglove.service``) subscribes to the service's
 API socket (``subscribe``, docs/api.md) like any viewer and serves what it
 gets with the ``foxglove-sdk`` package's WebSocket server (subprotocol
-``foxglove.websocket.v1``). The control process therefore keeps no network
+``foxglove.sdk.v1`` or ``foxglove.websocket.v1``, below). The control process therefore keeps no network
 listener, and its sandbox (``PrivateNetwork=yes``) stays.
 
 Channels: ``/rasidctl/tick`` and ``/rasidctl/events`` with the schemas of
