@@ -11,7 +11,11 @@ A refactor changes no result (the project's rule). This records, for a tree:
   models, the paper's law at levels 1 and 2: a SHA-256 of the state, force
   and setpoint arrays (their exact bytes) and the metrics;
 * the delay study (``rasidctl.studies.delay``): three laws, three delays,
-  with and without prediction.
+  with and without prediction;
+* an MCAP recording of a lockstep run: a SHA-256 of its tick and truth
+  messages (all but the wall-clock ``reply_latency_us``), and ``rasidctl
+  replay`` of a CSV recording and of that MCAP file (its JSON output);
+* ``rasidctl identify`` in lockstep on a changed beam (its JSON output).
 
 Usage::
 
@@ -79,6 +83,86 @@ def run_daemon(name: str, args: list) -> tuple:
     return name, entry
 
 
+def run_mcap(name: str, args: list) -> tuple:
+    """A lockstep run recorded as MCAP: its tick and truth messages hashed, and its replay."""
+    from mcap.reader import make_reader
+
+    with tempfile.TemporaryDirectory() as tmp:
+        record = os.path.join(tmp, "run.mcap")
+        cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
+               "--record", record, "--json", *args]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        if proc.returncode != 0:
+            return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+        digest = hashlib.sha256()
+        counts: dict = {}
+        with open(record, "rb") as f:
+            for _schema, channel, message in make_reader(f).iter_messages(topics=["/rasidctl/tick",
+                                                                                 "/rasidctl/truth"]):
+                value = json.loads(message.data)
+                for column in WALL_CLOCK_COLUMNS | EXCLUDED_COLUMNS:
+                    value.pop(column, None)
+                digest.update(channel.topic.encode() + json.dumps(value, sort_keys=True).encode())
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        replayed = _replay(record)
+    return name, {"messages_sha256": digest.hexdigest(), "messages": counts, "replay": replayed}
+
+
+def _replay(recording: str) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "rasidctl.cli", "replay", recording, "--json"],
+                          capture_output=True, text=True, timeout=300)
+    try:
+        out = json.loads(proc.stdout)
+    except ValueError:
+        return {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+    out.pop("recording", None)  # a temporary path
+    out.pop("reads", None)  # how the reads chunked the frames: the host's timing, not the loop's result
+    return {"exit_code": proc.returncode, **out}
+
+
+def run_replay_csv(name: str, args: list) -> tuple:
+    """A lockstep run recorded as CSV, replayed from its frame log."""
+    with tempfile.TemporaryDirectory() as tmp:
+        record = os.path.join(tmp, "run.csv")
+        cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
+               "--record", record, "--json", *args]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        if proc.returncode != 0:
+            return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+        return name, _replay(record)
+
+
+def run_identify(name: str, args: list) -> tuple:
+    """``rasidctl identify`` in lockstep: its JSON output."""
+    cmd = [sys.executable, "-m", "rasidctl.cli", "identify", "--emulator", "--clock", "lockstep", "--json", *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    try:
+        out = json.loads(proc.stdout)
+    except ValueError:
+        return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+    return name, {"exit_code": proc.returncode, **_without_paths(out)}
+
+
+def _without_paths(value):
+    """A JSON value with the temporary paths (recordings, sources) left out."""
+    if isinstance(value, dict):
+        return {k: _without_paths(v) for k, v in value.items()
+                if not (isinstance(v, str) and ("/tmp" in v or tempfile.gettempdir() in v))}
+    if isinstance(value, list):
+        return [_without_paths(v) for v in value]
+    return value
+
+
+def recording_cases() -> dict:
+    return {
+        "mcap/vsc": (run_mcap, ["--controller", "vsc"]),
+        "mcap/lqr/realistic": (run_mcap, ["--controller", "lqr", "--sim-profile", "realistic"]),
+        "replay/vsc/corrupt": (run_replay_csv, ["--controller", "vsc", "--sim-fault", "corrupt:rate=0.0005"]),
+        "replay/shaper-ei": (run_replay_csv, ["--controller", "shaper-ei"]),
+        "identify/heavier-softer": (run_identify, ["--true", "m2=2.95", "--true", "k=28000"]),
+    }
+
+
 def offline_cases() -> dict:
     cases = {f"sim/L3/{pd}/{law}": (3, pd, law) for law in LAWS for pd in ("rasid", "paper")}
     cases["sim/L1/vsc-paper"] = (1, "paper", "vsc-paper")
@@ -122,6 +206,10 @@ def pin(jobs: int) -> dict:
         for name, entry in pool.map(lambda item: run_daemon(*item), daemon_cases().items()):
             out[name] = entry
             print(f"{name:28s} {entry.get('tip_mse_mm2', entry.get('error'))}", file=sys.stderr)
+    with ThreadPoolExecutor(jobs) as pool:
+        for name, entry in pool.map(lambda item: item[1][0](item[0], item[1][1]), recording_cases().items()):
+            out[name] = entry
+            print(f"{name:28s} {'error' if 'error' in entry else 'ok'}", file=sys.stderr)
     for name, case in offline_cases().items():
         out[name] = run_offline(name, case)[1]
         print(f"{name:28s} {out[name]['metrics'].get('tip_mse_mm2')}", file=sys.stderr)
