@@ -178,7 +178,12 @@ def _how(data: dict) -> str:
         f"on {meta['cores']} cores ({meta['jobs']} parallel simulation jobs, daemon runs one at a time), "
         f"Python {meta['python']}, rasidctl "
         f"{meta['rasidctl']}. Table 3 grid {g(s['robustness_step_pct'])} %, {len(s['delay_ms'])} loop delays, "
-        f"{len(s['fine_delay_ms'])} un-modelled delays, {s['realtime_runs']} realtime run(s).")
+        f"{len(s['fine_delay_ms'])} un-modelled delays, {s['realtime_runs']} realtime run(s). "
+        f"Computed with numpy {meta['libraries']['numpy']} and scipy {meta['libraries']['scipy']} on "
+        f"{meta['cpu']}: another CPU or another release of those libraries rounds a few operations "
+        "differently, and a fresh run agrees with these numbers within the bands of "
+        "`rasidctl/reproduce/drift.py` (1e-4 relative on a smooth run; on a run at the force limit 15 %, "
+        "and its counts within 25 % or 3). The test environment is pinned by `constraints.txt`.")
     repeated = data["hil"].get("repeated_after_link_loss", 0)
     if repeated:
         text += (f" {repeated} lockstep run(s) were repeated after a lost link (the daemon's 50 ms link timeout: "

@@ -68,8 +68,29 @@ def _write(path: Path, text: str) -> None:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
+def _cpu() -> str:
+    """The CPU's model name (the report's numbers depend on it in their last bits: drift.py)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
+            for line in info:
+                if line.startswith("model name"):
+                    return line.partition(":")[2].strip()[:80]
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _libraries() -> dict:
+    """The numerical libraries the numbers were computed with."""
+    import numpy
+    import scipy
+
+    return {"numpy": numpy.__version__, "scipy": scipy.__version__}
+
+
 def _meta(settings: Settings, started: str, wall: float, steps: dict, load: float | None) -> dict:
     return {
+        "cpu": _cpu(), "libraries": _libraries(),
         "mode": settings.mode, "date": started, "wall_time_s": round(wall, 1), "load_average": load,
         "steps": [{"step": label, "seconds": round(seconds, 1)} for label, seconds in steps.items()],
         "cores": os.cpu_count(), "jobs": settings.jobs, "python": platform.python_version(),

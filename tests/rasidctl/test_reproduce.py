@@ -22,13 +22,10 @@ from PIL import Image
 
 from rasidctl.cli import main
 from rasidctl.method.model import pendulum_state_space
+from rasidctl.reproduce.drift import differences
 from rasidctl.reproduce.fmt import g
 from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.render import SECTIONS, headline, render
-from rasidctl.reproduce.hil_section import render_hil
-from rasidctl.reproduce.laws_section import render_laws
-from rasidctl.reproduce.model_section import render_design, render_model
-from rasidctl.reproduce.offline_section import render_offline
 from rasidctl.sim.delay import DelayedSetpointPD
 from rasidctl.sim.loop import simulate_config
 from rasidctl.sim.plants import SetpointInterpolatingPD
@@ -207,7 +204,10 @@ def test_docs_results_md_is_the_full_report_rendered_from_docs_results_json():
 
 
 def test_docs_results_match_a_fresh_quick_run_in_every_section_the_modes_share(quick):
-    """The committed numbers are what the code gives now (Table 3, delay and realtime differ by mode or run).
+    """The committed numbers are what the code gives now, within the drift a CPU or a
+    library release makes (:mod:`rasidctl.reproduce.drift`: 1e-4 relative on a smooth
+    run, 15 % and counts within 25 % or 3 on a run at the force limit; Table 3, delay
+    and realtime differ by mode or run).
 
     In the loop only the four laws' rows are compared: the force-limited
     ``λ = 1`` variant is the run that a starved CPU can change
@@ -215,12 +215,29 @@ def test_docs_results_match_a_fresh_quick_run_in_every_section_the_modes_share(q
     """
     docs = json.loads((DOCS / "results.json").read_text(encoding="utf-8"))
     hint = "docs/results.md is stale; run `rasidctl reproduce --out docs --report results.md`"
-    for section in (render_model, render_design, render_offline, render_laws):
-        committed, fresh = section(docs).splitlines(), section(quick["data"]).splitlines()
-        stale = [f"- {a}\n+ {b}" for a, b in zip(committed, fresh) if a != b]
-        assert committed == fresh, f"{section.__name__}: {hint}\n" + "\n".join(stale[:5])
-    committed, fresh = tables(render_hil(docs))[0][:-1], tables(render_hil(quick["data"]))[0][:-1]
-    assert committed == fresh, f"render_hil: {hint}"
+    found = []
+    for section in ("model", "design", "offline", "effort", "laws"):
+        found += differences(docs[section], quick["data"][section], section)
+    found += differences(docs["hil"]["laws"], quick["data"]["hil"]["laws"], "hil/laws")
+    assert not found, f"{hint}\n" + "\n".join(found[:8])
+
+
+def test_the_drift_rule_allows_rounding_and_a_clamp_a_tick_apart_and_nothing_more():
+    smooth = {"tip_mse_mm2": 0.0134, "switches": 976, "saturated_ticks": 0}
+    assert differences(smooth, {**smooth, "tip_mse_mm2": 0.0134 * (1 + 1e-6)}) == []
+    assert differences(smooth, {**smooth, "tip_mse_mm2": 0.0134 * (1 + 1e-3)})  # a real change
+    assert differences(smooth, {**smooth, "switches": 975})  # a smooth run's counts are exact
+    limited = {**smooth, "saturated_ticks": 8}
+    assert differences(limited, {**limited, "saturated_ticks": 6, "switches": 966,
+                                 "tip_mse_mm2": 0.0134 * 1.1}) == []  # measured: another CPU
+    assert differences(limited, {**limited, "saturated_ticks": 20})
+    assert differences(limited, {**limited, "tip_mse_mm2": 0.0134 * 1.3})
+    # the limit marks the run it belongs to, not its neighbours
+    assert differences([limited, smooth], [{**limited, "saturated_ticks": 6}, {**smooth, "switches": 975}])
+    # structure, texts and missing values are exact
+    assert differences({"a": 1}, {"b": 1}) and differences([1], [1, 2])
+    assert differences({"exit_reason": "x"}, {"exit_reason": "y"}) and differences({"v": None}, {"v": 0.0})
+    assert differences({"ok": True}, {"ok": 1})
 
 
 def test_docs_bakeoff_has_the_quick_bakeoffs_numbers_in_the_cells_both_ran(quick):
