@@ -15,7 +15,7 @@ from typing import Sequence
 
 from rasidctl import __version__
 from rasidctl.commands import service_client as service_client_commands
-from rasidctl.config.files import shorten
+from yamlconf import shorten
 from rasidctl.errors import ExitCode, RasidctlError
 
 

@@ -104,6 +104,19 @@ class ConfigError(InputError):
         super().__init__(f"{where}: {problem}")
 
 
+class FileRefused(InputError):
+    """A user file cannot be read within bounds; ``problem`` says why (exit 2)."""
+
+    def __init__(self, source: str, problem: str) -> None:
+        self.source = source
+        self.problem = problem
+        super().__init__(f"{source}: {problem}")
+
+
+class RecordingError(InputError):
+    """A recording cannot be written or read (exit 2)."""
+
+
 class DesignError(RasidctlError, ValueError):
     """The controller design cannot be carried out (e.g. no stabilising surface): exit 3."""
 

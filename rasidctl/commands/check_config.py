@@ -3,7 +3,7 @@
 Validates the configuration exactly as ``rasidctl run`` loads it (defaults ←
 FILE ← flags), designs the controller, plans the trajectory and checks the
 whole planned motion with its worst-case stops against the travel, speed,
-acceleration and force limits (:mod:`rasidctl.motion_check`; the drive's
+acceleration and force limits (:mod:`rasidctl.method.motion_check`; the drive's
 absolute travel is checked by ``run`` once the drive reports where it is), and checks
 the device path: it exists, is a character device of the tty class, and
 this user may read and write it.  The device is *not* opened: opening a
@@ -27,7 +27,7 @@ from rasidctl.errors import ExitCode
 from rasidctl.commands.options import load_with_flags
 from rasidctl.errors import DesignError, InputError
 from rasidctl.method.laws import LAWS, build_law
-from rasidctl.motion_check import check_motion, model_reference
+from rasidctl.method.motion_check import check_motion, model_reference
 from rasidctl.method.trajectory import resolve
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]

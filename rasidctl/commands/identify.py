@@ -176,7 +176,7 @@ def identify(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from rasidctl.logs import configure
-    from rasidctl.safe_files import create_exclusive, write_and_close
+    from rasidctl.files.writing import create_exclusive, write_and_close
 
     configure(level=args.log_level)
     if args.validate is not None and args.source is None:

@@ -127,3 +127,36 @@ def add_true_option(parser: argparse.ArgumentParser) -> None:
         "--true", type=true_assignment, action="append", metavar="NAME=VALUE",
         help="a parameter of the true (simulated) plant, e.g. m2=2.95; repeatable",
     )
+
+
+#: The design flags (every command that designs a controller), as configuration layers.
+DESIGN_FLAGS = [
+    ("--q", "q", lambda v: {"design": {"q": v}}),
+    ("--r", "r", lambda v: {"design": {"r": v}}),
+    ("--eps", "eps", lambda v: {"design": {"eps": v}}),
+    ("--method", "method", lambda v: {"design": {"method": v}}),
+    ("--surface", "surface", lambda v: {"design": {"surface": v}}),
+    ("--poles", "poles", lambda v: {"design": {"sliding_poles": v, "surface": "poles"}}),
+]
+
+
+def add_design_options(parser: argparse.ArgumentParser) -> None:
+    """Flags shared by every command that designs a controller."""
+    add_config_option(parser)
+    parser.add_argument("--q", type=float_list, metavar="Q1,Q2,Q3", help="diagonal of Q (order n-1)")
+    parser.add_argument("--r", type=float, metavar="R", help="input weight r")
+    parser.add_argument("--eps", type=float, metavar="EPS", help="Eq. 12 margin epsilon")
+    parser.add_argument("--method", choices=("foh", "zoh"), help="discretisation of the design model")
+    parser.add_argument("--surface", choices=("lqr", "poles"), help="surface design method")
+    parser.add_argument(
+        "--poles", type=complex_list, metavar="P1,P2,P3",
+        help="z-plane sliding poles (implies --surface poles), e.g. 0.9,0.7+0.2j,0.7-0.2j",
+    )
+
+
+def add_trajectory_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trajectory", default="55mm", metavar="NAME",
+        help="preset (55mm), '<N>mm' with the default limits, or a CSV file t,x_d,v_d,a_d",
+    )
+    parser.add_argument("--cycles", type=int, metavar="N", help="number of 0 -> D -> 0 cycles")

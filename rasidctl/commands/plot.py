@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from rasidctl.config.files import shorten
+from yamlconf import shorten
 from rasidctl.runtime.recorders import read_recording
 
 #: Longest figure title drawn [characters].
@@ -38,14 +38,14 @@ def score(data: dict) -> tuple[dict | None, str, int]:
     the trajectory's ticks, as the summary scores them), else every row (a
     simulation). The tip is the ground truth when the recording has it
     (``true_x2``, a daemon run on the emulator), else its ``x2``. One
-    definition of the scores: :func:`rasidctl.sim.metrics.tip_scores`.
+    definition of the scores: :func:`rasidctl.scores.tip_scores`.
 
     Returns
     -------
     scores, source, ticks
         ``scores`` is ``None`` when no scored tick has a value.
     """
-    from rasidctl.sim.metrics import tip_scores
+    from rasidctl.scores import tip_scores
 
     rows = data["scored"] == 1 if "scored" in data else np.ones(len(data["t"]), dtype=bool)
     truth = "true_x2" in data

@@ -7,8 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
-from rasidctl.commands.options import load_with_flags
+from rasidctl.commands.options import DESIGN_FLAGS, add_design_options, load_with_flags
 from rasidctl.config import load_config, tuned_section
 from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS

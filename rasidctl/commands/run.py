@@ -21,17 +21,18 @@ import traceback
 
 from rasidctl import __version__
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
-from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option, load_with_flags
-from rasidctl.commands.simulate import add_trajectory_options
+from rasidctl.commands.options import (add_config_option, add_log_level_option, add_record_format_option,
+                                       add_trajectory_options, load_with_flags)
 from rasidctl.config import config_to_dict
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.method.laws import LAWS, build_law
 from rasidctl.logs import configure, get_logger, log_run_end
-from rasidctl.motion_check import check_motion, model_reference
+from rasidctl.method.motion_check import check_motion, model_reference
 from rasidctl.output.plain import plain
+from rasidctl.output.summary import summary_text
 from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
-from rasidctl.safe_files import write_and_close
+from rasidctl.files.writing import write_and_close
 from rasidctl.method.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
@@ -63,39 +64,6 @@ def add_parser(commands) -> None:
                              "(default: standalone, unless a service answers on the default socket)")
     add_emulator_options(parser, "embedded emulator (no --device)")
     parser.set_defaults(run=run)
-
-
-def summary_text(summary: dict) -> str:
-    lines = [f"exit: {summary.get('exit_reason')} (code {summary.get('exit_code')})"]
-    for key, label, unit in (
-        ("max_tip_error_mm", "max tip error", "mm"), ("rms_tip_error_mm", "RMS tip error", "mm"),
-        ("tip_mse_mm2", "tip MSE", "mm^2"), ("peak_force_N", "peak |force|", "N"),
-        ("ticks", "ticks", ""), ("missed_ticks", "missed ticks", ""), ("delay_ticks", "loop delay", "ticks"),
-        ("reply_latency_us_p50", "reply latency p50", "us"), ("reply_latency_us_p99", "reply latency p99", "us"),
-    ):
-        if summary.get(key) is not None:
-            value = summary[key]
-            text = f"{value:.4g}" if isinstance(value, float) else str(value)
-            lines.append(f"  {label:<22} {text} {unit}".rstrip())
-    if summary.get("force_limit_ticks"):
-        lines.append(f"  {'ticks at force limit':<22} {summary['force_limit_ticks']} (applied)")
-    if summary.get("scored_on"):
-        lines.append(f"  scored on the {summary['scored_on']}")
-    for fault in summary.get("faults", []):
-        lines.append(f"  drive fault: {fault}")
-    for fault in summary.get("cleared_faults", []):
-        lines.append(f"  latched before the start, cleared: {fault}")
-    for sensor, counts in (summary.get("sensors") or {}).items():
-        bad = {k: v for k, v in counts.items() if v}
-        if bad:
-            lines.append(f"  {sensor + ' readings':<22} " + ", ".join(f"{v} {k}" for k, v in bad.items()))
-    telemetry = summary.get("telemetry")
-    if telemetry:
-        lost = f", {telemetry['lost_rows']} lost" if telemetry.get("lost_rows") else ""
-        lines.append(f"  {'recording':<22} {telemetry['path']}: {telemetry['rows']} rows{lost}")
-        if telemetry.get("error"):
-            lines.append(f"  {'':<22} {telemetry['error']}")
-    return "\n".join(lines)
 
 
 def _open_recording(args: argparse.Namespace, meta: dict):

@@ -153,7 +153,7 @@ def submit_to_service(args) -> int | None:
         sys.stderr.write(f"rasidctl run: error: {flag} applies to a standalone run, not with --socket "
                          "(the service owns the drive)\n")
         return ExitCode.USAGE
-    from rasidctl.commands.run import summary_text
+    from rasidctl.output.summary import summary_text
     from rasidctl.config.files import read_yaml_file
     from rasidctl.logs import get_logger
 

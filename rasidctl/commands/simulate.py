@@ -6,8 +6,8 @@ import argparse
 import json
 import sys
 
-from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
-from rasidctl.commands.options import add_true_option, load_with_flags, true_plant
+from rasidctl.commands.options import (DESIGN_FLAGS, add_design_options, add_trajectory_options, add_true_option,
+                                       load_with_flags, true_plant)
 from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
 from rasidctl.output.recording import write_csv
@@ -24,14 +24,6 @@ METRIC_LABELS = (
     ("base_oscillation_mm", "base oscillation", "mm"),
     ("switches", "gain switches", ""),
 )
-
-
-def add_trajectory_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--trajectory", default="55mm", metavar="NAME",
-        help="preset (55mm), '<N>mm' with the default limits, or a CSV file t,x_d,v_d,a_d",
-    )
-    parser.add_argument("--cycles", type=int, metavar="N", help="number of 0 -> D -> 0 cycles")
 
 
 def add_parser(commands) -> None:

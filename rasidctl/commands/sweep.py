@@ -6,10 +6,9 @@ import argparse
 import json
 import sys
 
-from rasidctl import paper
-from rasidctl.commands.design import DESIGN_FLAGS, add_design_options
-from rasidctl.commands.options import MAX_JOBS, float_list, load_with_flags, positive_number, whole_number
-from rasidctl.commands.simulate import add_trajectory_options
+from rasidctl.method import paper
+from rasidctl.commands.options import (DESIGN_FLAGS, MAX_JOBS, add_design_options, add_trajectory_options, float_list,
+                                       load_with_flags, positive_number, whole_number)
 from rasidctl.output.plain import plain
 from rasidctl.sim.loop import PD_MODELS
 from rasidctl.studies.effort import effort_sweep, r_grid

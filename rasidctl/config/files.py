@@ -1,9 +1,9 @@
-"""rasidctl's side of :mod:`yamlconf`: the same bounded reader, rasidctl's errors.
+"""rasidctl's side of :mod:`yamlconf` for configurations: the same bounded YAML reader, rasidctl's error.
 
-Every file rasidctl reads goes through :mod:`yamlconf` (which the emulator
-uses too, so both read YAML identically); here its refusals become
-rasidctl's: a :class:`~rasidctl.errors.ConfigError` for a configuration,
-:class:`FileRefused` (an ``InputError``) for any other file. Both exit 2.
+A configuration is read by :mod:`yamlconf` (which the emulator uses too, so
+both read YAML identically); its refusal becomes a
+:class:`~rasidctl.errors.ConfigError` (exit 2). Other user files are read by
+:mod:`rasidctl.files.reading`.
 """
 
 from __future__ import annotations
@@ -11,29 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import yamlconf
-from yamlconf import MAX_CONFIG_BYTES, MAX_KEY_CHARS, QUOTE_CHARS, brief, lines, shorten
 
-from rasidctl.errors import ConfigError, InputError
-
-__all__ = ["ConfigError", "FileRefused", "MAX_CONFIG_BYTES", "MAX_KEY_CHARS", "QUOTE_CHARS", "brief", "lines",
-           "parse_yaml", "read_text", "read_yaml_file", "shorten"]
-
-
-class FileRefused(InputError):
-    """A user file cannot be read within bounds; ``problem`` says why."""
-
-    def __init__(self, source: str, problem: str) -> None:
-        self.source = source
-        self.problem = problem
-        super().__init__(f"{source}: {problem}")
-
-
-def read_text(path: str | Path, max_bytes: int, expected: str = "a text file") -> str:
-    """:func:`yamlconf.read_text`; a refusal is :class:`FileRefused`."""
-    try:
-        return yamlconf.read_text(path, max_bytes, expected)
-    except yamlconf.FileRefused as exc:
-        raise FileRefused(exc.source, exc.problem) from None
+from rasidctl.errors import ConfigError
 
 
 def parse_yaml(text: str, source: str) -> dict:

@@ -22,7 +22,7 @@ the PD (:class:`rasidctl.identify.tick_model.TickModel`): the base within
 the tip's deflection and the base's and tip's following of the target
 within half of ``runtime.tip_error_limit`` and ``runtime.base_error_limit``.
 The predicted motion is then checked by
-:func:`rasidctl.motion_check.check_motion` like any motion (travel with the
+:func:`rasidctl.method.motion_check.check_motion` like any motion (travel with the
 worst-case stops, speed, acceleration, force) before anything moves, and
 the daemon checks it again against the drive's absolute travel.
 """
@@ -189,10 +189,10 @@ def design_excitation(config: Config, spec: ExcitationSpec) -> Excitation:
     ------
     IdentifyError
         Bad settings.
-    rasidctl.motion_check.MotionError
+    rasidctl.method.motion_check.MotionError
         The scaled motion still breaks a limit (exit 2, naming it).
     """
-    from rasidctl.motion_check import check_motion
+    from rasidctl.method.motion_check import check_motion
 
     spec.check()
     rate = config.rates.control_hz

@@ -34,7 +34,7 @@ from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.excitation import Excitation
 from rasidctl.method.laws import build_law
 from rasidctl.method.trajectory import from_csv
-from rasidctl.safe_files import create_exclusive
+from rasidctl.files.writing import create_exclusive
 
 #: The law an experiment runs: the target straight to the drive's PD.
 EXPERIMENT_LAW = "pd-paper"

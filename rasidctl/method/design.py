@@ -39,7 +39,7 @@ import numpy as np
 import scipy.linalg
 
 from rasidctl.config import Config
-from rasidctl.config.files import shorten
+from yamlconf import shorten
 from rasidctl.errors import DesignError
 from rasidctl.method.model import ModelAnalysis, StateSpace, analyse, pendulum_state_space
 

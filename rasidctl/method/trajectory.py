@@ -49,7 +49,10 @@ from rasidctl.config import (
     MAX_TRAJECTORY_TICKS,
     Config,
 )
-from rasidctl.config.files import FileRefused, brief, lines, read_text, shorten
+from yamlconf import brief, lines, shorten
+
+from rasidctl.errors import FileRefused
+from rasidctl.files.reading import read_text
 from rasidctl.errors import InputError
 
 #: Largest CSV reference file read [bytes] and most data rows in it.

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rasidctl.config.files import shorten
+from yamlconf import shorten
 from rasidctl.errors import InputError
 
 #: File formats a figure may be written in: those matplotlib writes with its

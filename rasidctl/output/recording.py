@@ -16,17 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from rasidctl.config.files import FileRefused, brief, lines, read_text, shorten
-from rasidctl.errors import InputError
+from yamlconf import brief, lines, shorten
+
+from rasidctl.errors import FileRefused, InputError, RecordingError
+from rasidctl.files.reading import read_text
 
 #: Columns every recording has (simulations and daemon alike).
 REQUIRED = ("t", "tick", "x_d", "v_d", "x1", "x2", "v1", "v2", "force")
 #: The simulations' columns (the daemon's are :data:`rasidctl.runtime.telemetry.HEADER`).
 COLUMNS = REQUIRED + ("setpoint",)
-
-
-class RecordingError(InputError):
-    """A recording cannot be written or read."""
 
 
 def open_for_writing(path: str | Path):

@@ -16,7 +16,7 @@ Modules, one job each:
   headline; :mod:`.fmt` — number formats and the cells the sections share;
   :mod:`.figures` — the PNGs;
 * :mod:`.settings` (full vs ``--quick``), :mod:`.progress`,
-  :mod:`.context`; the paper's values are :mod:`rasidctl.paper`.
+  :mod:`.context`; the paper's values are :mod:`rasidctl.method.paper`.
 """
 
 from rasidctl.reproduce.runner import OutputError, reproduce

@@ -10,7 +10,7 @@ from rasidctl.reproduce.progress import Progress
 from rasidctl.reproduce.settings import Settings
 from rasidctl.method.trajectory import Trajectory
 
-#: Scores of a simulation kept in the report's data (see rasidctl.sim.metrics).
+#: Scores of a simulation kept in the report's data (see rasidctl.scores).
 METRIC_KEYS = (
     "max_tip_error_mm", "rms_tip_error_mm", "tip_mse_mm2", "peak_force_N", "saturated_ticks",
     "overshoot_pct", "base_oscillation_mm", "switches", "diverged",

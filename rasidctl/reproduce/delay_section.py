@@ -18,7 +18,7 @@ from rasidctl.reproduce.context import Context, clean
 from rasidctl.reproduce.offline_section import configured
 from rasidctl.studies.delay import BREAK_MM, delay_sweep
 from rasidctl.reproduce.fmt import MISSING, figure, g, span, table
-from rasidctl import paper
+from rasidctl.method import paper
 
 #: (controller, delay predicted over) of the loop-delay sweep.
 LOOP_CURVES = (("vsc-paper", False), ("vsc", True), ("vsc", False), ("pd-paper", False))

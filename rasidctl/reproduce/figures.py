@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.output import plots
 from rasidctl.output.plots import pyplot, save_figure
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.studies.bakeoff import AT_LIMIT_N
 
 #: What a cell shows for a number that does not exist (a diverged or failed run).

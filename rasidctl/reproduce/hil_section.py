@@ -24,7 +24,7 @@ from rasidctl.reproduce.context import Context, clean
 from rasidctl.reproduce.laws_section import LAW_ORDER, tip_masses
 from rasidctl.studies import daemon_runs
 from rasidctl.reproduce.fmt import at_limit, by_name, figure, g, mass_header, ok, ratio_text, ratios, run_cell, span, table
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.reproduce.laws_section import HIL_TEXT
 
 #: Keys of the daemon's ``--json`` summary kept in the report.

@@ -18,7 +18,7 @@ import math
 import tempfile
 from pathlib import Path
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.reproduce.context import Context
 from rasidctl.reproduce.fmt import g, table
 from rasidctl.studies.daemon_runs import daemon_run, lockstep_run

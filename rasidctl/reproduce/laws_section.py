@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from rasidctl.method.laws import LAWS
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.reproduce.context import Context, summary
 from rasidctl.reproduce.offline_section import configured
 from rasidctl.sim.loop import simulate_config

@@ -2,7 +2,7 @@
 
 Everything here is computed from the configuration by the library
 (:func:`rasidctl.method.model.analyse`, :func:`rasidctl.method.design.design_vsc`); the
-paper's side comes from :mod:`rasidctl.paper`.
+paper's side comes from :mod:`rasidctl.method.paper`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.config import Config
 from rasidctl.method.design import design_vsc, lqr_surface, switching_gains
 from rasidctl.output.plain import plain

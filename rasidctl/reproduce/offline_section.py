@@ -14,7 +14,7 @@ from rasidctl.sim.loop import simulate_config
 from rasidctl.studies.effort import effort_sweep, r_grid
 from rasidctl.method.trajectory import SCurve, Trajectory
 from rasidctl.reproduce.fmt import MISSING, cmd, err, figure, fixed, g, table
-from rasidctl import paper
+from rasidctl.method import paper
 
 #: ``Q = diag[0 1 0]``, ``r = 1``: the paper's initial design ("Initial simulations").
 INITIAL_DESIGN = {"design": {"q": [0.0, 1.0, 0.0], "r": 1.0}}
@@ -296,7 +296,7 @@ def _render_fig6(sweep: list) -> str:
     return "\n\n".join([
         "Figure 6's claim, tested: level 2, perfect feedback, the paper's law; the base-velocity weight as a "
         "fraction of `r` (`rasidctl simulate --level 2 --q 0,1,W --r R`; base oscillation: the base error "
-        "high-passed at 10 Hz, `rasidctl/sim/metrics.py`):",
+        "high-passed at 10 Hz, `rasidctl/scores.py`):",
         table(["design", "v1 weight ÷ r", "overshoot", "base oscillation", "max tip error"], rows),
         "With the weight the paper chose the effect is the opposite of its claim: " + "; ".join(verdicts) + ". "
         + last])

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.reproduce.context import Context, clean, summary
 from rasidctl.reproduce.laws_section import tip_masses, true_plant
 from rasidctl.method.design import zoh

@@ -34,7 +34,7 @@ from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import Law
 from rasidctl.logs import get_logger
-from rasidctl.motion_check import MotionError, check_motion
+from rasidctl.method.motion_check import MotionError, check_motion
 from rasidctl.percentiles import percentile
 from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
@@ -76,7 +76,7 @@ class RunOptions:
     #: the telemetry recorder (created, with its file, before anything connects), or ``None``
     recorder: Recorder | None = None
     #: the model-based reference of the move, checked against the drive's travel before ENABLE
-    #: (:mod:`rasidctl.motion_check`); ``None``: not checked
+    #: (:mod:`rasidctl.method.motion_check`); ``None``: not checked
     motion: object | None = None
     live_status: bool = False
     #: sd_notify-like: ``.ready(status)``, ``.status(text)``, ``.watchdog()``, ``.stopping(status)``;

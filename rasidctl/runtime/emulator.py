@@ -30,7 +30,7 @@ import yaml
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.sim.metrics import tip_scores
+from rasidctl.scores import tip_scores
 
 
 #: Watchdog of the embedded emulator in realtime mode [ticks].

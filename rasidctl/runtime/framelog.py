@@ -7,7 +7,7 @@ the loop offered to the wire and how many left whole; and the events that
 reach the loop from outside its frames (a signal's stop request, a link lost
 or silent). Those are all of the loop's inputs, so replaying them through the
 same :class:`rasidctl.runtime.loop.ControlLoop` (and its
-:class:`rasidctl.pipeline.TickPipeline`) gives the same setpoints bit for bit.
+:class:`rasidctl.tick.pipeline.TickPipeline`) gives the same setpoints bit for bit.
 
 Layout::
 
@@ -48,7 +48,7 @@ from typing import Iterator
 from firmware_protocol import Plan, ProtocolError, Setpoint, decode_frame, encode_frame
 from firmware_protocol.framing import FrameEncoder
 
-from rasidctl.output.recording import RecordingError
+from rasidctl.errors import RecordingError
 
 MAGIC = b"RASIDCTL-FRAMES 1\n"
 FORMAT = 1

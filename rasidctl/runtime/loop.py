@@ -58,7 +58,7 @@ from firmware_protocol import (PLAN_ENTRIES, Camera, Fault, Plan, PlanFlag, Sens
 from rasidctl.errors import ExitCode
 from rasidctl.config import Config
 from rasidctl.estimator.pd_predictor import PDPredictor
-from rasidctl.pipeline import TickPipeline
+from rasidctl.tick.pipeline import TickPipeline
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.intake import SensorIntake
 from rasidctl.runtime.safety import OUTLIER_WINDOW, ControlledStop, SafetyMonitors

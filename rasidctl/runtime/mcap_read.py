@@ -9,7 +9,7 @@ bounded before it is used: a regular file of at most
 declaring at most :data:`MAX_CHUNK_BYTES` uncompressed, the zstd frame
 declaring the same; at most :data:`MAX_MESSAGES` messages. Anything the
 library cannot parse, a CRC that does not match, a message that is not the
-JSON its schema says, is a :class:`rasidctl.output.recording.RecordingError`
+JSON its schema says, is a :class:`rasidctl.errors.RecordingError`
 (:class:`rasidctl.runtime.framelog.FrameLogError` for the frame log) in one
 line naming the file — never a traceback.
 """
@@ -32,9 +32,9 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from rasidctl.config.files import shorten
-from rasidctl.output.recording import (MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, MAX_RECORDING_VALUE, RecordingError,
-                                       parse_csv)
+from yamlconf import shorten
+from rasidctl.errors import RecordingError
+from rasidctl.output.recording import MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, MAX_RECORDING_VALUE, parse_csv
 from rasidctl.runtime import channels
 from rasidctl.runtime.framelog import FORMAT, KINDS, MAX_META, MAX_RECORD, FrameLogError
 from rasidctl.runtime.telemetry import HEADER, _repr, write_joined

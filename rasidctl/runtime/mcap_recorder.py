@@ -45,7 +45,7 @@ from rasidctl.runtime import channels
 from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, json_number, log_message
 from rasidctl.runtime.framelog import _HEAD, RecordEncoder, header
 from rasidctl.runtime.telemetry import FLUSH_BYTES, FrameCounts, Recorder, write_whole
-from rasidctl.safe_files import create_exclusive
+from rasidctl.files.writing import create_exclusive
 
 #: The MCAP profile (none of the well-known ones: JSON channels of our own schemas).
 PROFILE = ""

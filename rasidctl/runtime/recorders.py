@@ -6,7 +6,7 @@ from pathlib import Path
 
 from rasidctl.runtime.framelog import frames_path_for
 from rasidctl.runtime.telemetry import Recorder
-from rasidctl.safe_files import claim_run_files
+from rasidctl.files.writing import claim_run_files
 
 #: ``--record-format`` (and a service job's ``record_format``) choices.
 FORMATS = ("csv", "mcap")
@@ -46,7 +46,7 @@ def open_recorder(path: str | Path, meta: dict, fd: int | None = None, frames_fd
 
 def claim_recording(directory: str | Path, stamp: str, fmt: str = "csv") -> tuple:
     """Claim ``DIR/run-<stamp>`` for a recording of ``fmt``: ``((path, fd), (json_path,
-    json_fd), frames_fd or None)`` (:func:`rasidctl.safe_files.claim_run_files`)."""
+    json_fd), frames_fd or None)`` (:func:`rasidctl.files.writing.claim_run_files`)."""
     if fmt == "mcap":
         recording, summary = claim_run_files(directory, stamp, (".mcap", ".json"))
         return recording, summary, None

@@ -5,7 +5,7 @@ reached :class:`rasidctl.runtime.loop.ControlLoop`: every read's frames as
 decoded, in arrival order, the start frames, stop requests and the trips
 that came from outside the frames, and every write's setpoints with how many
 left whole. Replaying feeds them, in order, to a new ``ControlLoop`` built
-from the recorded configuration (its :class:`rasidctl.pipeline.TickPipeline`
+from the recorded configuration (its :class:`rasidctl.tick.pipeline.TickPipeline`
 is the one the simulation runs), with a link that returns each write's
 recorded outcome. Each setpoint it offers is compared with the recorded one
 at the same place: with the recorded law and configuration the difference
@@ -37,7 +37,7 @@ from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.phases import Phase
 from rasidctl.runtime.recorders import open_frame_log
 from rasidctl.runtime.units import DeviceUnits
-from rasidctl.sim.metrics import tip_scores
+from rasidctl.scores import tip_scores
 from rasidctl.method.trajectory import resolve
 
 

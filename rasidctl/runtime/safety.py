@@ -28,7 +28,7 @@ and the law's reference is built from it exactly as the move's was:
 
 So nothing the law sees jumps (whatever the estimate's noise), the law's tip
 feedback keeps damping the beam, and the stop is exactly the one the
-pre-ENABLE check bounded (:mod:`rasidctl.motion_check`, the same planner
+pre-ENABLE check bounded (:mod:`rasidctl.method.motion_check`, the same planner
 from the same reference states); the base's tracking error at the switch is
 within the ``runtime.base_error_limit`` margin that check allowed for. After
 the profile the law holds the end for :data:`HOLD` so the beam settles, then

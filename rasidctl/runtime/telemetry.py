@@ -4,7 +4,7 @@ The control loop only calls :meth:`Recorder.put` (two integer comparisons
 and ``SimpleQueue.put``); a daemon thread formats and writes the rows, so no
 file I/O happens in the tick. The file:
 
-* is created exclusively (:func:`rasidctl.safe_files.create_exclusive`:
+* is created exclusively (:func:`rasidctl.files.writing.create_exclusive`:
   never over an existing file, never through a symlink, mode 0640);
 * is flushed by the writer every :data:`FLUSH_INTERVAL`, so a SIGKILL loses
   at most that much wall time of rows plus the rows still queued
@@ -52,9 +52,9 @@ import threading
 import time
 from pathlib import Path
 
-from rasidctl.output.recording import RecordingError
+from rasidctl.errors import RecordingError
 from rasidctl.runtime.framelog import RecordEncoder, header
-from rasidctl.safe_files import create_exclusive
+from rasidctl.files.writing import create_exclusive
 
 HEADER = (
     "t", "tick", "phase", "scored", "x_d", "v_d", "x1", "x2", "v1", "v2", "force", "force_mean",

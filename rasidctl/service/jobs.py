@@ -29,7 +29,7 @@ from rasidctl.config.schema import MAX_CYCLES
 from rasidctl.errors import RasidctlError
 from rasidctl.method.laws import LAWS, build_law
 from rasidctl.method.trajectory import resolve
-from rasidctl.motion_check import check_motion, model_reference
+from rasidctl.method.motion_check import check_motion, model_reference
 from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.session import check_constants
 from rasidctl.runtime.recorders import FORMATS as RECORD_FORMATS

@@ -52,14 +52,14 @@ from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.framelog import metadata as frame_log_metadata
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.session import FrameQueue, disable_drive
-from rasidctl.safe_files import write_and_close
+from rasidctl.files.writing import write_and_close
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, build_job, check_job, lower_priority
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
-from rasidctl.sim.metrics import tip_scores
+from rasidctl.scores import tip_scores
 
 #: Most jobs waiting in the queue (and most submissions being checked at once).
 MAX_QUEUED = 16

@@ -7,7 +7,7 @@
 
 The same :class:`~rasidctl.method.control.VSCController` the daemon runs closes the
 loop; plants (:mod:`.plants`) and the loop (:mod:`.loop`) are separate from
-it, and :mod:`.metrics` scores a run.
+it, and :mod:`rasidctl.scores` scores a run.
 """
 
 from rasidctl.sim.loop import SimResult, simulate, simulate_config

@@ -10,8 +10,8 @@ from rasidctl.config import Config, PlantParams
 from rasidctl.method.design import VSCDesign, discretise
 from rasidctl.errors import InputError
 from rasidctl.method.model import pendulum_state_space
-from rasidctl.pipeline import TickPipeline
-from rasidctl.sim.metrics import tracking_metrics
+from rasidctl.tick.pipeline import TickPipeline
+from rasidctl.scores import tracking_metrics
 from rasidctl.sim.plants import DesignModelPlant, ForceInterpolatingPD, SetpointInterpolatingPD
 from rasidctl.method.laws import build_law
 from rasidctl.method.reference import Reference
@@ -36,7 +36,7 @@ class SimResult:
     force, setpoint : ndarray, shape (n,)
         Force command ``u(k)`` [N] (after the clamp) and setpoint ``r(k)`` [m].
     metrics : dict
-        See :mod:`rasidctl.sim.metrics`; plus ``peak_force_N``,
+        See :mod:`rasidctl.scores`; plus ``peak_force_N``,
         ``saturated_ticks``, ``switches``, ``diverged``, ``ticks``.
     """
 
@@ -110,7 +110,7 @@ def simulate_estimated(
 ) -> SimResult:
     """Level 3: the controller acts on the estimator's state, not the truth.
 
-    The tick pipeline is the daemon's (:class:`rasidctl.pipeline.TickPipeline`);
+    The tick pipeline is the daemon's (:class:`rasidctl.tick.pipeline.TickPipeline`);
     this loop keeps only the plant and the sensors. Each tick ``k``: the
     sensors observe the true state and the force acting now; the pipeline
     fuses the sample that arrives (``predict_ticks = D`` ticks old, of tick

@@ -67,7 +67,7 @@ def test_a_symlinked_recording_name_is_refused_and_its_target_untouched(daemon, 
 
 
 def test_record_dir_gives_two_runs_in_one_second_two_new_names(tmp_path):
-    from rasidctl.safe_files import claim_run_files
+    from rasidctl.files.writing import claim_run_files
 
     first = claim_run_files(tmp_path, "20261215T000000Z")
     second = claim_run_files(tmp_path, "20261215T000000Z")
@@ -80,7 +80,7 @@ def test_record_dir_gives_two_runs_in_one_second_two_new_names(tmp_path):
 
 
 def test_record_dir_skips_a_name_whose_frame_log_exists_and_leaves_no_partial_claim(tmp_path):
-    from rasidctl.safe_files import claim_run_files
+    from rasidctl.files.writing import claim_run_files
 
     (tmp_path / "run-20261215T000000Z.frames").write_bytes(b"planted")
     claimed = claim_run_files(tmp_path, "20261215T000000Z")

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.cli import main
 
 JSON_KEYS = {"S", "alpha", "beta", "gamma", "SB", "poles", "tip_zeros", "minimum_phase", "sliding_eigenvalues"}

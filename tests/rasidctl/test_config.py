@@ -223,7 +223,7 @@ def test_a_file_that_is_not_regular_is_refused_without_reading_it(tmp_path, spec
 
 
 def test_a_file_larger_than_the_cap_is_refused(tmp_path):
-    from rasidctl.config.files import MAX_CONFIG_BYTES
+    from yamlconf import MAX_CONFIG_BYTES
 
     path = write(tmp_path, "# padding\n" * (MAX_CONFIG_BYTES // 10 + 1))
     with pytest.raises(ConfigError, match=f"larger than {MAX_CONFIG_BYTES} bytes"):
@@ -232,7 +232,8 @@ def test_a_file_larger_than_the_cap_is_refused(tmp_path):
 
 def test_reading_reads_at_most_cap_plus_one_bytes_of_a_growing_file(tmp_path):
     # /proc files report st_size 0 but are regular: the read itself is bounded
-    from rasidctl.config.files import FileRefused, read_text
+    from rasidctl.errors import FileRefused
+    from rasidctl.files.reading import read_text
 
     path = write(tmp_path, "x" * 1000)
     assert read_text(path, 1000) == "x" * 1000

@@ -200,7 +200,7 @@ def test_the_stall_bridge_plans_exactly_the_setpoints_of_a_perfect_run_of_every_
     from rasidctl.method.control import FeedForwardPD, planned_setpoints
     from rasidctl.estimator import build_estimator
     from rasidctl.method.laws import LAWS, build_law
-    from rasidctl.pipeline import TickPipeline
+    from rasidctl.tick.pipeline import TickPipeline
     from rasidctl.method.trajectory import resolve
 
     trajectory = resolve("55mm", default_config, cycles=1)

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.config import load_config
 from rasidctl.method.design import (
     design_vsc,

@@ -10,7 +10,7 @@ from rasidctl.errors import InputError
 from rasidctl.identify.excitation import ExcitationSpec, design_excitation, excitation_lines
 from rasidctl.identify.experiment import write_excitation_csv
 from rasidctl.method.trajectory import from_csv
-from rasidctl.motion_check import MotionError
+from rasidctl.method.motion_check import MotionError
 
 CONFIG = load_config(None)
 

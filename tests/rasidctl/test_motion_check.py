@@ -1,5 +1,5 @@
 """The whole planned motion is checked before ENABLE: travel with worst-case stops,
-speed, acceleration, force and the wire's int32 range (rasidctl.motion_check)."""
+speed, acceleration, force and the wire's int32 range (rasidctl.method.motion_check)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rasidctl.cli import main
-from rasidctl.motion_check import MotionError, check_motion, model_reference
+from rasidctl.method.motion_check import MotionError, check_motion, model_reference
 from rasidctl.method.reference import Reference
 from rasidctl.method.stopping import plan_stop
 from rasidctl.method.trajectory import resolve

@@ -18,7 +18,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 from mcap.records import Chunk, Header
 
-from rasidctl.output.recording import RecordingError
+from rasidctl.errors import RecordingError
 from rasidctl.runtime import channels, mcap_recorder, telemetry
 from rasidctl.runtime.framelog import FrameLogError
 from rasidctl.runtime.mcap_read import McapFrameLog, read_mcap_table, summary_of

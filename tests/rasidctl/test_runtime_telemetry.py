@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from rasidctl.output.recording import RecordingError, read_csv
+from rasidctl.errors import RecordingError
+from rasidctl.output.recording import read_csv
 from rasidctl.runtime import telemetry
 from rasidctl.runtime.telemetry import HEADER, Recorder, join_truth
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rasidctl import paper
+from rasidctl.method import paper
 from rasidctl.config import load_config
 from rasidctl.method.model import pendulum_state_space
 from rasidctl.sim import simulate_config
-from rasidctl.sim.metrics import base_oscillation, move_windows, overshoot_pct
+from rasidctl.scores import base_oscillation, move_windows, overshoot_pct
 from rasidctl.sim.plants import ForceInterpolatingPD, SetpointInterpolatingPD, zoh
 from rasidctl.method.trajectory import repetitive, resolve
 

@@ -16,7 +16,7 @@ import errno
 import os
 from pathlib import Path
 
-from rasidctl.output.recording import RecordingError
+from rasidctl.errors import RecordingError
 
 #: Permission bits of every file the daemon creates (before the umask).
 FILE_MODE = 0o640

@@ -31,7 +31,7 @@ from collections import deque
 
 from firmware_protocol import PLAN_ENTRIES
 
-from rasidctl.schedule import TargetSchedule
+from rasidctl.tick.schedule import TargetSchedule
 
 #: How the estimate is carried over the loop delay (see :class:`TickPipeline`).
 PREDICTIONS = ("pd", "forces")
