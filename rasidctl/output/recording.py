@@ -23,7 +23,7 @@ from rasidctl.files.reading import read_text
 
 #: Columns every recording has (simulations and daemon alike).
 REQUIRED = ("t", "tick", "x_d", "v_d", "x1", "x2", "v1", "v2", "force")
-#: The simulations' columns (the daemon's are :data:`rasidctl.runtime.telemetry.HEADER`).
+#: The simulations' columns (the daemon's are :data:`rasidctl.tick.row.HEADER`).
 COLUMNS = REQUIRED + ("setpoint",)
 
 

@@ -11,11 +11,10 @@ units unless a name says otherwise):
 ================================  ====================  =====================================
 topic                             schema                holds
 ================================  ====================  =====================================
-``/rasidctl/tick``                ``rasidctl.Tick``     one per tick: the recording row
-                                                        (:data:`rasidctl.runtime.telemetry.HEADER`)
+``/rasidctl/tick``                ``rasidctl.Tick``     one per tick: the tick row
+                                                        (:data:`rasidctl.tick.row.COLUMNS`)
                                                         with ``phase`` by name, plus
-                                                        ``tip_error_mm`` = (x2 − x_d)·10³ and
-                                                        ``force_limit`` [N]; live: ``job`` too
+                                                        :data:`DERIVED`; live: ``job`` too
 ``/rasidctl/events``              ``foxglove.Log``      phase changes, faults, trips, stops,
                                                         the run's end (Foxglove's Log panel)
 ``/rasidctl/camera``              ``rasidctl.Camera``   each CAMERA frame as received (file only)
@@ -37,6 +36,7 @@ import json
 import math
 
 from rasidctl.runtime.phases import Phase
+from rasidctl.tick.row import COLUMNS, HEADER, INTEGER, NUMBER, PHASE, TIME, Column
 
 TICK = "/rasidctl/tick"
 EVENTS = "/rasidctl/events"
@@ -65,35 +65,19 @@ def _integer(description: str) -> dict:
     return {**_INTEGER, "description": description}
 
 
-#: The tick message's fields, in the recording's column order (``phase`` a name here).
-TICK_FIELDS = {
-    "t": _number("s since the run's first enabled tick"),
-    "tick": _integer("the drive's tick counter (wraps at 2^32)"),
-    "phase": {"type": "string", "enum": list(PHASE_NAMES), "description": "the run's phase"},
-    "scored": _integer("1 on the ticks the summary scores"),
-    "x_d": _number("m, tip reference"),
-    "v_d": _number("m/s, tip reference velocity"),
-    "x1": _number("m, estimated base position"),
-    "x2": _number("m, estimated tip position"),
-    "v1": _number("m/s, estimated base velocity"),
-    "v2": _number("m/s, estimated tip velocity"),
-    "force": _number("N, force the drive applied at the tick (as reported)"),
-    "force_mean": _number("N, mean force over the tick before"),
-    "encoder": _number("m, base position measured (null: rejected)"),
-    "accel_raw": _integer("LSB, tip accelerometer"),
-    "sensor_flags": _integer("the SENSOR frame's flags"),
-    "cmd_tick": _integer("the tick the command sent at this tick acts"),
-    "cmd_x_d": _number("m, the tip reference the law was given"),
-    "cmd_force": _number("N, the law's force (clamped)"),
-    "cmd_setpoint": _number("m, the PD target sent"),
-    "delay_ticks": _integer("ticks from sample to the command's action"),
-    "reply_latency_us": _number("us from the SENSOR frame's arrival to the setpoint's write"),
-    "nis_encoder": _number("normalised innovation squared of the encoder's last update"),
-    "nis_accel": _number("normalised innovation squared of the accelerometer's last update"),
-    "nis_camera": _number("normalised innovation squared of the last camera frame fused"),
-    "tip_error_mm": _number("mm, estimated tip minus reference"),
-    "force_limit": _number("N, the amplifier's force limit"),
-}
+#: Fields the tick message adds to the row's: the tip error (``(x2 − x_d)·10³``) and the force limit.
+DERIVED = (Column("tip_error_mm", NUMBER, "mm", "estimated tip minus reference"),
+           Column("force_limit", NUMBER, "N", "the amplifier's force limit"))
+
+
+def _field_schema(column: Column) -> dict:
+    if column.kind == PHASE:
+        return {"type": "string", "enum": list(PHASE_NAMES), "description": column.description}
+    return (_integer if column.kind == INTEGER else _number)(column.description)
+
+
+#: The tick message's fields, in the row's column order (``phase`` by name), then :data:`DERIVED`.
+TICK_FIELDS = {column.name: _field_schema(column) for column in COLUMNS + DERIVED}
 #: ... and the live stream's extra member.
 LIVE_FIELDS = {"job": _integer("the service's job id")}
 
@@ -157,49 +141,47 @@ def json_number(v):
     return v if v == v and v not in (math.inf, -math.inf) else None
 
 
-def tick_message(row: tuple, force_limit: float | None = None) -> dict:
-    """A recording row (:data:`rasidctl.runtime.telemetry.HEADER`) as a tick message.
-
-    ``t`` is rounded to the microsecond, as the CSV writes it, so a file read
-    back gives the CSV's numbers exactly.
-    """
-    (t, tick, phase, scored, x_d, v_d, x1, x2, v1, v2, force, force_mean, encoder, accel, flags,
-     cmd_tick, cmd_x_d, cmd_force, cmd_setpoint, delay, latency, nis_e, nis_a, nis_c) = row
-    n = json_number
-    return {"t": float(f"{t:.6f}"), "tick": tick, "phase": PHASE_NAMES[phase], "scored": scored,
-            "x_d": n(x_d), "v_d": n(v_d), "x1": n(x1), "x2": n(x2), "v1": n(v1), "v2": n(v2), "force": n(force),
-            "force_mean": n(force_mean), "encoder": n(encoder), "accel_raw": accel, "sensor_flags": flags,
-            "cmd_tick": cmd_tick, "cmd_x_d": n(cmd_x_d), "cmd_force": n(cmd_force),
-            "cmd_setpoint": n(cmd_setpoint), "delay_ticks": delay, "reply_latency_us": n(latency),
-            "nis_encoder": n(nis_e), "nis_accel": n(nis_a), "nis_camera": n(nis_c),
-            "tip_error_mm": n((x2 - x_d) * 1e3), "force_limit": force_limit}
-
-
-_TICK_TEMPLATE = ('{"t":%r,"tick":%d,"phase":"%s","scored":%d,"x_d":%r,"v_d":%r,"x1":%r,"x2":%r,"v1":%r,'
-                  '"v2":%r,"force":%r,"force_mean":%r,"encoder":%r,"accel_raw":%d,"sensor_flags":%d,'
-                  '"cmd_tick":%d,"cmd_x_d":%r,"cmd_force":%r,"cmd_setpoint":%r,"delay_ticks":%d,'
-                  '"reply_latency_us":%r,"nis_encoder":%r,"nis_accel":%r,"nis_camera":%r,"tip_error_mm":%r,'
-                  '"force_limit":%s}')
-_FLOATS = (4, 5, 6, 7, 8, 9, 10, 11, 12, 16, 17, 18, 20, 21, 22, 23)
-_INTS = (1, 3, 13, 14, 15, 19)
-
-
-def encode_tick(row: tuple, force_limit: float | None = None) -> bytes:
-    """:func:`encode` of :func:`tick_message`, byte for byte, in one format: 12.6 µs
-    against 19.5 µs a tick here (the writer thread's largest item). A row with a
-    non-finite value, or a value of another type, takes the general way."""
-    floats = [row[i] for i in _FLOATS]
-    if (all(type(v) is float and v - v == 0.0 for v in floats) and type(row[0]) is float
-            and all(type(row[i]) is int for i in _INTS)):
-        tip_error = (row[7] - row[4]) * 1e3
-        if tip_error - tip_error == 0.0:
-            (t, tick, phase, scored, x_d, v_d, x1, x2, v1, v2, force, force_mean, encoder, accel, flags,
-             cmd_tick, cmd_x_d, cmd_force, cmd_setpoint, delay, latency, nis_e, nis_a, nis_c) = row
-            return (_TICK_TEMPLATE % (
-                float(f"{t:.6f}"), tick, PHASE_NAMES[phase], scored, x_d, v_d, x1, x2, v1, v2, force, force_mean,
-                encoder, accel, flags, cmd_tick, cmd_x_d, cmd_force, cmd_setpoint, delay, latency, nis_e, nis_a,
-                nis_c, tip_error, "null" if force_limit is None else repr(float(force_limit)))).encode()
-    return encode(tick_message(row, force_limit))
+def _tick_codecs_source() -> str:
+    """The source of :func:`tick_message` and :func:`encode_tick`, written out from :data:`COLUMNS`
+    (no loop, no index per tick: the writer thread and the live stream encode every row)."""
+    names = ", ".join(HEADER)
+    message, template, values, checks = [], [], [], []
+    for column in COLUMNS:
+        name, kind = column.name, column.kind
+        if kind == TIME:
+            message.append(f'"{name}": float(f"{{{name}:.6f}}")')
+            template.append(f'"{name}":%r')
+            values.append(f'float(f"{{{name}:.6f}}")')
+            checks.append(f"type({name}) is float")
+        elif kind == PHASE:
+            message.append(f'"{name}": PHASE_NAMES[{name}]')
+            template.append(f'"{name}":"%s"')
+            values.append(f"PHASE_NAMES[{name}]")
+        elif kind == INTEGER:
+            message.append(f'"{name}": {name}')
+            template.append(f'"{name}":%d')
+            values.append(name)
+            checks.append(f"type({name}) is int")
+        else:
+            message.append(f'"{name}": n({name})')
+            template.append(f'"{name}":%r')
+            values.append(name)
+            checks.append(f"type({name}) is float and {name} - {name} == 0.0")
+    template = "{" + ",".join(template) + ',"tip_error_mm":%r,"force_limit":%s}'
+    return "\n".join([
+        "def tick_message(row, force_limit=None):",
+        f"    {names}, = row",
+        "    n = json_number",
+        "    return {" + ", ".join(message) + ', "tip_error_mm": n((x2 - x_d) * 1e3), "force_limit": force_limit}',
+        "def encode_tick(row, force_limit=None):",
+        f"    {names}, = row",
+        "    if " + " and ".join(checks) + ":",
+        "        tip_error = (x2 - x_d) * 1e3",
+        "        if tip_error - tip_error == 0.0:",
+        f"            return ({template!r} % (",
+        "                " + ", ".join(values) + ', tip_error, "null" if force_limit is None else repr(float(force_limit)))).encode()',
+        "    return encode(tick_message(row, force_limit))",
+    ]) + "\n"
 
 
 def log_message(time_ns: int, level: int, kind: str, message: str, tick: int | None = None) -> dict:
@@ -212,3 +194,15 @@ def log_message(time_ns: int, level: int, kind: str, message: str, tick: int | N
 def encode(message: dict) -> bytes:
     """A message as compact JSON (no NaN: :func:`tick_message` has made them ``null``)."""
     return json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+
+
+_codecs: dict = {"PHASE_NAMES": PHASE_NAMES, "json_number": json_number, "encode": encode}
+exec(compile(_tick_codecs_source(), "<rasidctl.runtime.channels tick codecs>", "exec"), _codecs)  # noqa: S102
+tick_message = _codecs["tick_message"]
+tick_message.__doc__ = """A tick row (:class:`rasidctl.tick.row.TickRow`) as a tick message: every column (``phase`` by
+name, NaN as ``null``, ``t`` rounded to the microsecond as the CSV writes it, so a file read back gives the
+CSV's numbers exactly) and :data:`DERIVED`."""
+encode_tick = _codecs["encode_tick"]
+encode_tick.__doc__ = """:func:`encode` of :func:`tick_message`, byte for byte, in one format: 12.6 µs against
+19.5 µs a tick (the writer thread's largest item). A row with a non-finite value, or a value of another type,
+takes the general way."""

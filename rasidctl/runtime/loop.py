@@ -66,6 +66,7 @@ from rasidctl.runtime.stats import LoopStats
 from rasidctl.runtime.phases import DONE, HOLD, PHASE_CODE, RUN, SETTLE, STOPPING, Phase
 from rasidctl.runtime.sensor_guard import SensorGuard
 from rasidctl.runtime.units import DeviceUnits
+from rasidctl.tick.row import TickRow
 
 #: Limits for a drive that announced none (tests): nothing a 32-bit field holds is refused.
 _NO_LIMITS = SensorLimits(-(1 << 31), (1 << 31) - 1, 1 << 31, 1 << 31, 1 << 31)
@@ -416,11 +417,14 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
             nis = self.estimator.last_nis
             stop = self.stop  # the row is tick k's (the stop's reference once it acts); cmd_* are k + D's
             (_, x2d, _, v2d), _ = stop.reference(k) if stop is not None and k >= stop.tick else self._reference_at(k)
-            self.record((
-                k / self.rate, raw, PHASE_CODE[phase], 1 if self.run_start <= k < self.scored_end else 0,
-                x2d + self.x0, v2d, x[0], x[1], x[2], x[3], self.applied_force, self.mean_force,
-                self.encoder, msg.accel_raw, msg.flags, (raw + D) & 0xFFFFFFFF, ref[1], u, r, D, latency,
-                nis["encoder"], nis["accel"], nis["camera"],
+            self.record(TickRow(
+                t=k / self.rate, tick=raw, phase=PHASE_CODE[phase],
+                scored=1 if self.run_start <= k < self.scored_end else 0, x_d=x2d + self.x0, v_d=v2d,
+                x1=x[0], x2=x[1], v1=x[2], v2=x[3], force=self.applied_force, force_mean=self.mean_force,
+                encoder=self.encoder, accel_raw=msg.accel_raw, sensor_flags=msg.flags,
+                cmd_tick=(raw + D) & 0xFFFFFFFF, cmd_x_d=ref[1], cmd_force=u, cmd_setpoint=r, delay_ticks=D,
+                reply_latency_us=latency, nis_encoder=nis["encoder"], nis_accel=nis["accel"],
+                nis_camera=nis["camera"],
             ))
         self.last_tick_done = t_rx
         if not stopping and self.phase is phase:  # (a link lost in the write has ended the run)

@@ -37,7 +37,8 @@ from rasidctl.errors import RecordingError
 from rasidctl.output.recording import MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, MAX_RECORDING_VALUE, parse_csv
 from rasidctl.runtime import channels
 from rasidctl.runtime.framelog import FORMAT, KINDS, MAX_META, MAX_RECORD, FrameLogError
-from rasidctl.runtime.telemetry import HEADER, _repr, write_joined
+from rasidctl.runtime.truth_join import write_joined
+from rasidctl.tick.row import COLUMNS, HEADER, PHASE, TIME
 
 #: Largest record read [bytes] (a chunk of a 100 ms flush is ~ 10 kB).
 MAX_RECORD_BYTES = 16 << 20
@@ -270,7 +271,8 @@ def summary_of(path: str | Path) -> dict | None:
     return value if isinstance(value, dict) else None
 
 
-_TICK_COLUMNS = HEADER
+#: the shortest round-trip text of a float (the CSV's)
+_repr = float.__repr__
 _TRUTH_FIELDS = ("tick", "x1", "x2", "force")
 
 
@@ -296,7 +298,7 @@ def read_mcap_table(path: str | Path) -> dict:
     """The recording's table, exactly as :func:`rasidctl.output.recording.read_csv` reads
     the CSV of the same run: the ``/rasidctl/tick`` messages in the CSV's columns (``t``
     to the microsecond, ``phase`` by its code), with the ground truth joined by the
-    CSV's rule (:func:`rasidctl.runtime.telemetry.write_joined`). Bounded as the CSV:
+    CSV's rule (:func:`rasidctl.runtime.truth_join.write_joined`). Bounded as the CSV:
     the rows' text at most :data:`rasidctl.output.recording.MAX_RECORDING_BYTES`, at
     most :data:`rasidctl.output.recording.MAX_RECORDING_ROWS` rows with the truth's.
 
@@ -330,33 +332,34 @@ def read_mcap_table(path: str | Path) -> dict:
     rows = (line.split(",") for line in lines)  # (no field of a tick row holds a comma)
     if truth["tick"]:
         try:
-            write_joined(writer, list(_TICK_COLUMNS), rows, truth, references.get, max_rows=MAX_RECORDING_ROWS)
+            write_joined(writer, list(HEADER), rows, truth, references.get, max_rows=MAX_RECORDING_ROWS)
         except ValueError as exc:
             raise RecordingError(f"{name}: {exc}") from None
     else:
-        writer.writerow(_TICK_COLUMNS)
+        writer.writerow(HEADER)
         writer.writerows(rows)
     return parse_csv(name, out.getvalue())
 
 
 def _tick_row(value: dict, file: McapFile) -> list[str]:
+    """A tick message as the CSV's fields, column by column by kind (:data:`rasidctl.tick.row.COLUMNS`)."""
     row = []
-    for column in _TICK_COLUMNS:
-        field = value.get(column)
-        if column == "phase":
+    for column in COLUMNS:
+        name, field = column.name, value.get(column.name)
+        if column.kind == PHASE:
             if not isinstance(field, str) or field not in channels.PHASE_CODES:
-                raise file._fail("a /rasidctl/tick message without a known phase")
+                raise file._fail(f"a /rasidctl/tick message without a known {name}")
             row.append(str(channels.PHASE_CODES[field]))
-        elif column == "t":
-            if _number(field, "/rasidctl/tick t", file) is None:
-                raise file._fail("a /rasidctl/tick message without its time t")
+        elif column.kind == TIME:
+            if _number(field, f"/rasidctl/tick {name}", file) is None:
+                raise file._fail(f"a /rasidctl/tick message without its time {name}")
             row.append(f"{field:.6f}")
-        elif column == "tick":
+        elif name == "tick":
             if isinstance(field, bool) or not isinstance(field, int) or not 0 <= field < 1 << 32:
                 raise file._fail("a /rasidctl/tick message without its tick")
             row.append(str(field))
         else:
-            row.append(_field(field, column, file))
+            row.append(_field(field, name, file))
     return row
 
 

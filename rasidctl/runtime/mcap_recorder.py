@@ -46,6 +46,7 @@ from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, json_num
 from rasidctl.runtime.framelog import _HEAD, RecordEncoder, header
 from rasidctl.runtime.telemetry import FLUSH_BYTES, FrameCounts, Recorder, write_whole
 from rasidctl.files.writing import create_exclusive
+from rasidctl.tick.row import TickRow
 
 #: The MCAP profile (none of the well-known ones: JSON channels of our own schemas).
 PROFILE = ""
@@ -152,8 +153,8 @@ class McapRecorder(Recorder):
     def _event(self, level: int, kind: str, text: str, tick: int | None = None) -> None:
         self._message(channels.EVENTS, log_message(self._now, level, kind, text, tick))
 
-    def _take(self, item: tuple) -> None:
-        if type(item[0]) is not str:  # a tick's row
+    def _take(self, item) -> None:
+        if type(item) is TickRow:
             self.taken += 1
             if self.error is None:
                 self._row(item)
@@ -177,16 +178,16 @@ class McapRecorder(Recorder):
         sink.buffered += 1
         self._decoded(item)
 
-    def _row(self, row: tuple) -> None:
-        t = row[0]
+    def _row(self, row: TickRow) -> None:
+        t = row.t
         if self._anchor is None:
             self._anchor = self._now - int(round(t * 1e9))
-            self._first = (row[1], t)
+            self._first = (row.tick, t)
         self._now = max(self._now, self._anchor + int(round(t * 1e9)))
-        self._last_tick = row[1]
-        if row[2] != self._phase:
-            self._phase = row[2]
-            self._event(channels.INFO, "phase", f"phase {PHASE_NAMES[row[2]]}", row[1])
+        self._last_tick = row.tick
+        if row.phase != self._phase:
+            self._phase = row.phase
+            self._event(channels.INFO, "phase", f"phase {PHASE_NAMES[row.phase]}", row.tick)
         self._message(channels.TICK, encode_tick(row, self.force_limit))
 
     def _decoded(self, item: tuple) -> None:

@@ -39,6 +39,7 @@ from rasidctl.runtime.recorders import open_frame_log
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.scores import tip_scores
 from rasidctl.method.trajectory import resolve
+from rasidctl.tick.row import TickRow
 
 
 @dataclass
@@ -194,9 +195,9 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
         link = ReplayLink(comparison)
         errors = array("d")
 
-        def row(values: tuple) -> None:
-            if values[3]:  # a scored tick: the estimated tip against the reference
-                errors.append(values[7] - values[4])
+        def row(values: TickRow) -> None:
+            if values.scored:  # a scored tick: the estimated tip against the reference
+                errors.append(values.x2 - values.x_d)
 
         loop = None
         units = None

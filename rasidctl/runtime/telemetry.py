@@ -17,24 +17,10 @@ file I/O happens in the tick. The file:
   drops new rows and counts them (a slow disk never grows memory without
   bound). :meth:`close` never raises, and :meth:`report` says what was lost.
 
-Columns (:data:`HEADER`): every value of a row refers to the tick ``tick``
-(the drive's counter) at ``t`` seconds after the first enabled sample,
-except the ``cmd_*`` columns, which refer to ``cmd_tick`` — the tick the
-command sent at ``tick`` acts (``tick + delay_ticks``):
-
-``t, tick, phase, scored`` (1 on the ticks the summary scores: the
-trajectory's, up to where a trip or a signal left it), ``x_d, v_d`` (the tip
-reference at ``tick``; the controlled stop's while stopping), ``x1, x2, v1, v2`` (the estimate at ``tick``),
-``force, force_mean`` (the force the drive applied at ``tick`` and over the
-tick before it, as reported, N), ``encoder`` [m] (NaN if rejected),
-``accel_raw`` [LSB], ``sensor_flags``, ``cmd_tick, cmd_x_d`` (the tip
-reference the law was given), ``cmd_force`` (the law's force, clamped, N),
-``cmd_setpoint`` (the PD target sent, m), ``delay_ticks``,
-``reply_latency_us``, ``nis_encoder, nis_accel, nis_camera`` (the
-estimator's normalised innovation squared ν²/s of each sensor's last
-update: the encoder's and the accelerometer's at ``tick``, the last camera
-frame's; about 1 on average when the filter is consistent); on the emulator, ``true_x1, true_x2, true_force`` at
-``tick`` are joined at the end (:func:`join_truth`).
+Rows are :class:`rasidctl.tick.row.TickRow`; the CSV's columns are
+:data:`rasidctl.tick.row.COLUMNS` in their order (the header their names),
+each written as :func:`csv_fields` formats it; on the emulator the ground
+truth is joined at the end (:mod:`rasidctl.runtime.truth_join`).
 
 With a frame log (:mod:`rasidctl.runtime.framelog`, ``<name>.frames``), the
 same queue and the same writer thread carry its records: the loop's raw
@@ -53,16 +39,11 @@ import time
 from pathlib import Path
 
 from rasidctl.errors import RecordingError
-from rasidctl.runtime.framelog import RecordEncoder, header
 from rasidctl.files.writing import create_exclusive
+from rasidctl.runtime.framelog import RecordEncoder, header
+from rasidctl.runtime.truth_join import join_truth
+from rasidctl.tick.row import COLUMNS, HEADER, TIME, TickRow
 
-HEADER = (
-    "t", "tick", "phase", "scored", "x_d", "v_d", "x1", "x2", "v1", "v2", "force", "force_mean",
-    "encoder", "accel_raw", "sensor_flags", "cmd_tick", "cmd_x_d", "cmd_force", "cmd_setpoint",
-    "delay_ticks", "reply_latency_us", "nis_encoder", "nis_accel", "nis_camera",
-)
-#: Ground-truth columns joined from the emulator's truth file at the end.
-TRUTH_COLUMNS = ("true_x1", "true_x2", "true_force")
 #: The writer flushes to the kernel at least this often while rows arrive [s].
 FLUSH_INTERVAL = 0.1
 #: ... or as soon as this many bytes of rows are formatted.
@@ -74,6 +55,21 @@ MAX_FRAME_BACKLOG = 20_000
 _STOP = object()
 #: the shortest round-trip text of a float, also for numpy's float64 (a float subclass)
 _repr = float.__repr__
+
+
+def _csv_fields_source() -> str:
+    """:func:`csv_fields` written out from the columns: the time to the microsecond, a float as
+    its shortest round-trip text, anything else as the csv module writes it."""
+    fields = [f'f"{{{c.name}:.6f}}"' if c.kind == TIME else f"(_repr({c.name}) if isinstance({c.name}, float) "
+              f"else {c.name})" for c in COLUMNS]
+    return (f"def csv_fields(row):\n    {', '.join(HEADER)}, = row\n"
+            f"    return [{', '.join(fields)}]\n")
+
+
+_generated: dict = {"_repr": _repr}
+exec(compile(_csv_fields_source(), "<rasidctl.runtime.telemetry csv_fields>", "exec"), _generated)  # noqa: S102
+csv_fields = _generated["csv_fields"]
+csv_fields.__doc__ = "A :class:`~rasidctl.tick.row.TickRow` as the CSV's fields (generated from its columns)."
 
 
 def write_whole(fd: int, data: bytes, committed: int) -> str | None:
@@ -205,7 +201,7 @@ class Recorder:
         self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
         self._thread.start()
 
-    def put(self, row: tuple) -> None:
+    def put(self, row: TickRow) -> None:
         """Queue one row (the tick's only telemetry cost)."""
         if self.queued - self.taken >= MAX_BACKLOG:
             self.dropped += 1
@@ -262,20 +258,19 @@ class Recorder:
         if self.frames is not None:
             self.frames.error = self.frames.error or text
 
-    def _take(self, row: tuple) -> None:
-        """Format one queued item (the writer thread)."""
-        if type(row[0]) is str:  # a frame-log record
+    def _take(self, item) -> None:
+        """Format one queued item (the writer thread): a tick row, or a frame-log record."""
+        if type(item) is TickRow:
+            self.taken += 1
+            if self.error is None:
+                self._writer.writerow(csv_fields(item))
+                self._buffered += 1
+        else:
             sink = self.frames
             sink.taken += 1
             if sink.error is None:
-                sink.buffer += sink.encode(row)
+                sink.buffer += sink.encode(item)
                 sink.buffered += 1
-        else:
-            self.taken += 1
-            if self.error is None:
-                self._writer.writerow([f"{row[0]:.6f}", row[1]]
-                                      + [_repr(v) if isinstance(v, float) else v for v in row[2:]])
-                self._buffered += 1
 
     def _full(self) -> bool:
         """Enough formatted to write before the flush interval is up."""
@@ -352,125 +347,3 @@ class Recorder:
         if self.frames is not None:
             out["frame_log"] = self.frames.report()
         return out
-
-
-#: A gap of at most this many ticks between two rows is filled with truth-only rows.
-MAX_FILLED_GAP = 1000
-
-
-def join_truth(path: str | Path, truth: dict, reference_of=None) -> str | None:
-    """Add the emulator's ground truth (``true_x1, true_x2, true_force``) to a recording.
-
-    Each row gets the truth of its own ``tick``. A tick the host never saw
-    (its SENSOR frame was lost, or came in a burst too old to answer), between
-    two rows, before the first one since the run's start, or after the last
-    one while still scored, gets a row of its own: the truth, and from
-    ``reference_of(tick) -> (t, x_d, v_d, phase, scored) or None`` what the
-    run's reference says of that tick (without it: ``t`` interpolated, the
-    neighbours' phase and ``scored``, NaN reference); everything the host
-    would have written is NaN. So the recording covers every tick the
-    summary scores, and ``rasidctl plot`` scores exactly as the summary.
-    The file is replaced atomically (a new file beside it, then
-    ``os.replace``); a failure leaves it as it was. Returns the error text, or
-    ``None``. Bounded: the run's length is bounded before it starts, and a
-    gap is filled only up to :data:`MAX_FILLED_GAP` ticks.
-    """
-    path = Path(path)
-    temp = path.with_name(f".{path.name}.truth-{os.getpid()}")
-    try:
-        with path.open(newline="", encoding="utf-8") as source:
-            reader = csv.reader(source)
-            header = next(reader, None)
-            if header is None or not {"t", "tick", "phase", "scored", "x_d", "v_d"} <= set(header):
-                return "recording has no header"
-            out = io.StringIO()
-            write_joined(csv.writer(out), header, reader, truth, reference_of)
-        fd = create_exclusive(temp, "truth join")
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as handle:
-            handle.write(out.getvalue())
-        os.replace(temp, path)
-        return None
-    except (OSError, ValueError, RecordingError) as exc:
-        try:
-            temp.unlink()
-        except OSError:
-            pass
-        return getattr(exc, "strerror", None) or str(exc)
-
-
-def write_joined(writer, header: list, rows, truth: dict, reference_of, max_rows: int | None = None) -> None:
-    """The rows of a recording (text fields, as the CSV has them) with the truth joined,
-    to a :func:`csv.writer` (:func:`join_truth`'s rule; the MCAP reader's too).
-
-    ``max_rows`` bounds what a file someone else wrote can make of it (each gap
-    fills up to :data:`MAX_FILLED_GAP` rows): beyond it, ``ValueError``.
-    """
-    if max_rows is not None:
-        writer = _BoundedWriter(writer, max_rows)
-    ticks = [int(t) for t in truth["tick"]]
-    by_tick = {t: (x1, x2, f) for t, x1, x2, f in zip(ticks, truth["x1"], truth["x2"], truth["force"])}
-    col = {name: i for i, name in enumerate(header)}
-    writer.writerow(list(header) + list(TRUTH_COLUMNS))
-    previous = None
-    for row in rows:
-        tick = int(row[col["tick"]])
-        if previous is None and reference_of is not None:
-            # ticks of the run before the first row (a burst at the start the loop did not answer)
-            before = sorted((t for t in ticks if 0 < (tick - t) & 0xFFFFFFFF <= MAX_FILLED_GAP),
-                            key=lambda t: (t - tick) & 0xFFFFFFFF)
-            for early in before:
-                if reference_of(early) is not None:
-                    _filler(writer, early, 0.0, row, row, col, by_tick, reference_of, len(header))
-        if previous is not None:
-            first = int(previous[col["tick"]])
-            gap = (tick - first) & 0xFFFFFFFF  # the drive's counter wraps
-            if 1 < gap <= MAX_FILLED_GAP:
-                for i in range(1, gap):
-                    _filler(writer, (first + i) & 0xFFFFFFFF, i / gap, previous, row, col, by_tick,
-                            reference_of, len(header))
-        true = by_tick.get(tick)
-        writer.writerow(row + ([_repr(float(v)) for v in true] if true else ["nan"] * 3))
-        previous = row
-    if previous is not None and reference_of is not None:  # scored ticks after the last row
-        last = int(previous[col["tick"]])
-        after = [t for t in ticks if 0 < (t - last) & 0xFFFFFFFF <= MAX_FILLED_GAP]
-        for tick in after:
-            known = reference_of(tick)
-            if known is None or not known[4]:
-                break
-            _filler(writer, tick, 0.0, previous, previous, col, by_tick, reference_of, len(header))
-
-
-class _BoundedWriter:
-    """A :func:`csv.writer` that refuses more than ``limit`` rows."""
-
-    def __init__(self, writer, limit: int) -> None:
-        self._writer, self._left = writer, limit + 1  # (+1: the header)
-
-    def writerow(self, row) -> None:
-        self._left -= 1
-        if self._left < 0:
-            raise ValueError("the truth's ticks make more rows than a recording may hold")
-        self._writer.writerow(row)
-
-
-def _filler(writer, tick: int, fraction: float, previous: list, row: list, col: dict, by_tick: dict,
-            reference_of, width: int) -> None:
-    """A truth-only row for a tick the host never saw."""
-    true = by_tick.get(tick)
-    if true is None:
-        return
-    filler = ["nan"] * width
-    filler[col["tick"]] = str(tick)
-    known = reference_of(tick) if reference_of is not None else None
-    if known is not None:
-        t, x_d, v_d, phase, scored = known
-        filler[col["t"]] = f"{t:.6f}"
-        filler[col["x_d"]], filler[col["v_d"]] = _repr(float(x_d)), _repr(float(v_d))
-        filler[col["phase"]], filler[col["scored"]] = str(phase), str(scored)
-    else:
-        t0, t1 = float(previous[col["t"]]), float(row[col["t"]])
-        filler[col["t"]] = f"{t0 + (t1 - t0) * fraction:.6f}"
-        filler[col["phase"]] = previous[col["phase"]]
-        filler[col["scored"]] = "1" if previous[col["scored"]] == row[col["scored"]] == "1" else "0"
-    writer.writerow(filler + [_repr(float(v)) for v in true])

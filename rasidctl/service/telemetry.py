@@ -1,7 +1,7 @@
 """Live telemetry and events for the service's subscribers, never in the tick's way.
 
 The tick's only cost is one ``deque.append`` of the row it builds anyway
-(the recording's row, :data:`rasidctl.runtime.telemetry.HEADER`) into a
+(the tick row, :class:`rasidctl.tick.row.TickRow`) into a
 ring of :data:`RING_ROWS`, and on a scored tick one ``array.append`` of the
 estimated tip error (the job is scored on the estimate, as ``replay`` scores); a 10 ms timer of the event loop takes the rows
 out, decimates them per subscriber (``telemetry_hz``, default 100 Hz),
@@ -19,6 +19,7 @@ from array import array
 from rasidctl.runtime.channels import encode_tick, tick_message
 from rasidctl.runtime.phases import Phase
 from rasidctl.service import rpc
+from rasidctl.tick.row import TickRow
 
 #: Rows kept between two flushes (2 s at 1 kHz; older rows are overwritten).
 RING_ROWS = 2000
@@ -60,7 +61,7 @@ class TelemetryHub:
     def __init__(self) -> None:
         self.ring: collections.deque = collections.deque(maxlen=RING_ROWS)
         self.subscribers: dict[int, Subscriber] = {}
-        self.last_row: tuple | None = None
+        self.last_row: TickRow | None = None
         self.job: int | None = None
         self.force_limit: float | None = None
         self.tip_errors = array("d")  # the running job's estimated tip errors [m]
@@ -79,12 +80,12 @@ class TelemetryHub:
         add_error = errors.append
 
         def wrap(put):
-            def record(row: tuple) -> None:
+            def record(row: TickRow) -> None:
                 if put is not None:
                     put(row)
                 append(row)
-                if row[3]:  # a scored tick: the estimated tip against the reference (as replay scores)
-                    add_error(row[7] - row[4])
+                if row.scored:  # a scored tick: the estimated tip against the reference (as replay scores)
+                    add_error(row.x2 - row.x_d)
             return record
         return wrap
 
@@ -128,9 +129,9 @@ class TelemetryHub:
         ring.clear()
         self.last_row = rows[-1]
         for row in rows:
-            if row[2] != self._phase:
-                self._phase = row[2]
-                self.event("phase", {"job": self.job, "phase": _PHASES[row[2]], "tick": row[1]})
+            if row.phase != self._phase:
+                self._phase = row.phase
+                self.event("phase", {"job": self.job, "phase": _PHASES[row.phase], "tick": row.tick})
         if not self.subscribers:
             return
         encoded: dict[int, bytes] = {}  # each row encoded once, whoever wants it
@@ -139,7 +140,7 @@ class TelemetryHub:
                 continue
             every = sub.every
             for index, row in enumerate(rows):
-                if row[1] % every:
+                if row.tick % every:
                     continue
                 data = encoded.get(index)
                 if data is None:
@@ -148,7 +149,7 @@ class TelemetryHub:
                     self.subscribers.pop(key, None)
                     break
 
-    def _notification(self, row: tuple) -> bytes:
+    def _notification(self, row: TickRow) -> bytes:
         """The telemetry notification of a row: the tick message with the job's id in front,
         formatted at once (:func:`rasidctl.runtime.channels.encode_tick`), byte for byte what
         ``rpc.notification`` makes of the message, in 13 µs against 22 µs here."""

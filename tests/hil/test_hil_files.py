@@ -95,11 +95,11 @@ def test_record_dir_skips_a_name_whose_frame_log_exists_and_leaves_no_partial_cl
 _WRITER = textwrap.dedent("""
     import sys, time
     from rasidctl.runtime.recorders import open_recorder
-    from rasidctl.runtime.telemetry import HEADER
+    from rasidctl.tick.row import HEADER, TickRow
     recorder = open_recorder(sys.argv[1], {"format": 1})
     start = time.monotonic()
     for k in range(100000):
-        recorder.put((k / 1000, k, 1) + (0.0,) * (len(HEADER) - 3))
+        recorder.put(TickRow(k / 1000, k, 1, *(0.0,) * (len(HEADER) - 3)))
         if k % 100 == 0:
             print(k, flush=True)
         time.sleep(max(0.0, start + (k + 1) / 1000 - time.monotonic()))  # 1 kHz, like the loop

@@ -20,6 +20,7 @@ from mcap.records import Chunk, Header
 
 from rasidctl.errors import RecordingError
 from rasidctl.runtime import channels, mcap_recorder, telemetry
+from rasidctl.tick.row import COLUMNS, HEADER, INTEGER, NUMBER, PHASE, TIME, TRUTH_COLUMNS, TickRow
 from rasidctl.runtime.framelog import FrameLogError
 from rasidctl.runtime.mcap_read import McapFrameLog, read_mcap_table, summary_of
 from rasidctl.runtime.mcap_recorder import McapRecorder
@@ -73,7 +74,7 @@ def test_every_tick_reads_back_with_the_mcap_librarys_own_reader_on_typed_channe
 
 def test_the_files_table_is_the_csvs_of_the_same_run_to_the_bit(runs):
     mcap_table, csv_table = read_recording(runs["run.mcap"][0]), read_recording(runs["run.csv"][0])
-    assert set(mcap_table) == set(csv_table) == set(telemetry.HEADER) | set(telemetry.TRUTH_COLUMNS)
+    assert set(mcap_table) == set(csv_table) == set(HEADER) | set(TRUTH_COLUMNS)
     differ = [c for c in csv_table if not np.array_equal(mcap_table[c], csv_table[c], equal_nan=True)]
     assert differ == ["reply_latency_us"]  # the wall clock: the one column two runs do not share
     assert np.isfinite(mcap_table["true_x2"]).all()
@@ -140,7 +141,7 @@ def test_a_file_cut_short_reads_to_its_last_whole_chunk_and_says_truncated(runs,
 
 
 def row(k):
-    return (k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, float("nan"), 3, 1, k + 6, 0.0, 2.0,
+    return TickRow(k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, float("nan"), 3, 1, k + 6, 0.0, 2.0,
             1e-6, 6, 50.0, 0.5, 1.0, 2.0)
 
 
@@ -416,14 +417,16 @@ def test_a_whole_file_is_read_to_its_footer(small_recording):
         assert file.complete and not file.truncated
 
 
-_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 1.0))
-_INT = st.integers(0, (1 << 32) - 1)
+_BY_KIND = {
+    TIME: st.floats(0, 1e5),
+    PHASE: st.integers(0, len(channels.PHASE_NAMES) - 1),
+    INTEGER: st.integers(-(1 << 31), (1 << 32) - 1),
+    NUMBER: st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 1.0)),
+}
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.tuples(st.floats(0, 1e5), _INT, st.integers(0, len(channels.PHASE_NAMES) - 1), st.integers(0, 1),
-                 *[_FLOAT] * 8, _FLOAT, st.integers(-(1 << 31), 1 << 31), st.integers(0, 255), _INT, _FLOAT, _FLOAT,
-                 _FLOAT, st.integers(0, 100), _FLOAT, _FLOAT, _FLOAT, _FLOAT),
+@given(st.tuples(*[_BY_KIND[column.kind] for column in COLUMNS]).map(TickRow._make),
        st.one_of(st.none(), st.floats(1.0, 1000.0)))
 def test_the_fast_tick_encoding_is_json_dumps_of_the_tick_message_byte_for_byte(row, force_limit):
     assert channels.encode_tick(row, force_limit) == channels.encode(channels.tick_message(row, force_limit))

@@ -13,6 +13,7 @@ import pytest
 
 from rasidctl.runtime.framelog import MAGIC, FrameLogReader, frames_path_for, header
 from rasidctl.runtime.telemetry import Recorder
+from rasidctl.tick.row import TickRow
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +150,7 @@ def test_a_full_disk_costs_the_frame_log_not_the_run_and_is_reported(tmp_path):
     full = os.open("/dev/full", os.O_WRONLY)
     recorder = Recorder(tmp_path / "run.csv", frames=(tmp_path / "run.frames", full, {"format": 1}))
     recorder.put_frames(("Q", "SIGTERM"))
-    recorder.put((0.0, 1) + (0.0,) * 19)
+    recorder.put(TickRow(0.0, 1, *(0.0,) * 22))
     recorder.close()
     report = recorder.report()
     assert report["rows"] == 1 and report["lost_rows"] == 0  # the CSV is whole

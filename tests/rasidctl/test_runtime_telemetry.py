@@ -12,11 +12,13 @@ import pytest
 from rasidctl.errors import RecordingError
 from rasidctl.output.recording import read_csv
 from rasidctl.runtime import telemetry
-from rasidctl.runtime.telemetry import HEADER, Recorder, join_truth
+from rasidctl.runtime.telemetry import Recorder
+from rasidctl.runtime.truth_join import join_truth
+from rasidctl.tick.row import HEADER, TickRow
 
 
 def row(k):
-    return (k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, k + 6, 0.0, 2.0, 1e-6, 6, 50.0,
+    return TickRow(k / 1000, k, 1, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, k + 6, 0.0, 2.0, 1e-6, 6, 50.0,
             0.5, 1.0, 2.0)
 
 

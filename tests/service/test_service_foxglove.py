@@ -17,6 +17,7 @@ from websockets.sync.client import connect
 
 from rasidctl.errors import InputError
 from rasidctl.runtime import channels
+from rasidctl.tick.row import TickRow
 from rasidctl.service.foxglove_bridge import parse_listen
 
 
@@ -189,7 +190,7 @@ def test_lines_that_are_not_the_services_are_counted_and_the_stream_goes_on(tmp_
     server.bind(path)
     server.listen(1)
     tick = {"jsonrpc": "2.0", "method": "telemetry", "params": {"job": 9, **channels.tick_message(
-        (1.0, 1000, 1, 1, 0.01, 0.0, 0.0, 0.0101, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, 1006, 0.01, 2.0, 1e-6, 6, 50.0,
+        TickRow(1.0, 1000, 1, 1, 0.01, 0.0, 0.0, 0.0101, 0.0, 0.0, 1.5, 1.5, 0.0, 3, 1, 1006, 0.01, 2.0, 1e-6, 6, 50.0,
          0.5, 1.0, 2.0), 100.0)}}
     garbage = [b"[" * 20_000 + b"]" * 20_000, b'{"jsonrpc":"2.0","method":"telemetry","params":{"x":NaN}}',
                b'"a string"', b'{"method":"telemetry","params":5}', b"not json"]
