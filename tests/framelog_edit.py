@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from firmware_protocol import encode_frame
-from rasidctl.runtime.framelog import MAGIC, FrameLogReader, parse_frames, t_rx_of
-from rasidctl.runtime.framelog import _HEAD, _LEN, _T  # the record layout (docs/recording.md)
+from rasidctl.runtime.framelog import MAGIC, FrameLogReader
+from rasidctl.runtime.records import HEAD as _HEAD, parse_frames
+from rasidctl.runtime.records import _LEN, _T  # the record layout (docs/recording.md)
 
 
 def _frames(frames) -> bytes:
@@ -26,7 +27,7 @@ def rewrite(src: Path, dst: Path, edit) -> Path:
                 frames, written = parse_frames(payload, kind), None
                 body = lambda fs, w: _frames(fs)  # noqa: E731
             elif kind == "R":
-                t_rx, rest = t_rx_of(payload, kind)
+                (t_rx,), rest = _T.unpack_from(payload), payload[_T.size:]
                 frames, written = parse_frames(rest, kind), None
                 body = lambda fs, w, t=t_rx: _T.pack(t) + _frames(fs)  # noqa: E731
             elif kind in ("P", "L"):

@@ -12,7 +12,8 @@ from rasidctl.config import load_config, tuned_section
 from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
-from rasidctl.runtime.framelog import SUFFIX, FrameLogError, frames_path_for
+from rasidctl.runtime.framelog import SUFFIX, frames_path_for
+from rasidctl.runtime.records import FrameLogError
 from rasidctl.runtime.recorders import is_mcap, open_frame_log
 
 

@@ -31,8 +31,9 @@ duplicate) is skipped and counted.
 
 Bounds: the frame log's reader bounds every record (1 MiB); the experiment
 holds at most :data:`MAX_TICKS` ticks (100 s at 1 kHz) and as many camera
-frames, and :data:`MAX_TARGETS` setpoints and plan entries (later ones are
-ignored); beyond, the rest of the recording is ignored and the notes say so.
+frames, and :data:`MAX_TARGETS` unscheduled setpoints (later ones are
+ignored); the scheduled setpoints and the plan are rings of the drive's plan
+depth; beyond, the rest of the recording is ignored and the notes say so.
 """
 
 from __future__ import annotations
@@ -42,18 +43,22 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_protocol import Camera, HelloAck, Plan, Sensor, Setpoint, hello_ack_problems, tick_delta
-from firmware_protocol.codes import DriveState, SensorFlag
+from firmware_protocol import (PLAN_ENTRIES, Camera, HelloAck, Plan, Sensor, Setpoint, hello_ack_problems, plan_depth,
+                               tick_delta)
+from firmware_protocol.codes import DriveState, PlanFlag, SensorFlag
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.tick_model import DriveLoop
-from rasidctl.runtime.framelog import FrameLogError, parse_frames, t_rx_of
 from rasidctl.runtime.recorders import open_frame_log
+from rasidctl.runtime.records import DriveAnnounced, FrameLogError, PlanWritten, Read, SetpointsWritten
 from rasidctl.runtime.units import DeviceUnits
+from rasidctl.tick.schedule import TargetSchedule
 
 #: Most ticks an experiment holds (100 s at 1 kHz; an identification experiment is 17 s).
 MAX_TICKS = 100_000
-#: Most setpoint and plan targets remembered each (a bounded map; later ones are ignored).
+#: Most unscheduled setpoints remembered (a bounded map; later ones are ignored).
 MAX_TARGETS = 2 * MAX_TICKS
+#: Most ticks a setpoint is scheduled ahead of the sample it answers (runtime.setpoint_lead's bound).
+MAX_LEAD = 64
 
 
 @dataclass
@@ -132,91 +137,172 @@ class Experiment:
             notes=list(self.notes))
 
 
+class _Reading:
+    """The records of one recording turned into an experiment's samples, in one pass.
+
+    The PD target the drive applied is rebuilt as the drive chooses it
+    (docs/protocol.md §9), from two :class:`rasidctl.tick.schedule.TargetSchedule`
+    rings, the host's own model of the drive's buffer: the SETPOINTs scheduled
+    by tick (the last written wins, as in the drive) and the plan's entries; a
+    PLAN with REPLACE drops both from its first tick on, as the drive does.
+    Each SENSOR frame takes its candidates when it arrives (everything the
+    drive could have applied at its tick was written before it), and a tick
+    whose frame was lost takes its own when the next one arrives. Ticks are
+    counted from the first ENABLED SENSOR frame (``first``).
+    """
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.ack: HelloAck | None = None
+        self.sensors: dict = {}  # offset -> SENSOR frame (a duplicate replaces: the last one stands)
+        self.candidates: dict = {}  # offset -> (scheduled, unscheduled, plan) counts or None, at arrival
+        self.lost: dict = {}  # offset of a missing frame -> (scheduled, plan)
+        self.cameras: list = []
+        self.unscheduled: dict = {}  # for_tick -> counts (apply_tick 0)
+        self.scheduled: TargetSchedule | None = None
+        self.plan: TargetSchedule | None = None
+        self.first: int | None = None
+        self.seen = -1  # the highest offset a frame (or its loss) has been taken for
+        self.ended = self.truncated = False
+        self.stale = 0
+
+    def take(self, record) -> None:
+        kind = type(record)
+        if kind is DriveAnnounced:
+            problems = hello_ack_problems(record.ack)
+            if problems:
+                raise FrameLogError(f"{self.where}: the drive's HELLO_ACK breaks its documented ranges: "
+                                    + "; ".join(problems[:3]))
+            self.ack = record.ack
+            horizon = plan_depth(record.ack) + 2 * PLAN_ENTRIES + MAX_LEAD
+            self.scheduled, self.plan = TargetSchedule(horizon), TargetSchedule(horizon)
+        elif (kind is SetpointsWritten or kind is PlanWritten) and self.first is not None:
+            for values in record.values[:record.written]:  # the frames that left whole reached the drive
+                (self._setpoint if kind is SetpointsWritten else self._plan)(values)
+        elif kind is Read and not self.ended:
+            for frame in record.frames:
+                message = type(frame.message)
+                if message is Sensor:
+                    self._sensor(frame.message)
+                    if self.ended:
+                        return
+                elif message is Camera:
+                    self._camera(frame.message)
+
+    def _offset(self, tick: int) -> int:
+        return tick_delta(tick, self.first)
+
+    def _setpoint(self, values: tuple) -> None:
+        m = Setpoint.from_wire_values(values)
+        if m.apply_tick:
+            self.scheduled.put(self._offset(m.apply_tick), m.position_counts)
+        elif m.for_tick in self.unscheduled or len(self.unscheduled) < MAX_TARGETS:
+            self.unscheduled[m.for_tick] = m.position_counts
+
+    def _plan(self, values: tuple) -> None:
+        m = Plan.from_wire_values(values)
+        first = self._offset(m.first_tick)
+        if m.flags & PlanFlag.REPLACE:  # (bounded by the rings' size)
+            self.plan.forget(first, first + MAX_TICKS)
+            self.scheduled.forget(first, first + MAX_TICKS)
+        for j, counts in enumerate(m.targets()):
+            self.plan.put(first + j, counts)
+
+    def _sensor(self, m: Sensor) -> None:
+        if m.state != DriveState.ENABLED:
+            self.ended = self.first is not None  # the stretch ends at the first tick the drive is not ENABLED
+            return
+        if self.first is None:
+            if self.ack is None:
+                return  # (no HELLO_ACK before it: refused at the end)
+            self.first = m.tick
+        offset = self._offset(m.tick)
+        if offset < 0:  # before the first tick: a stale duplicate
+            self.stale += 1
+            return
+        if offset >= MAX_TICKS:
+            self.truncated = self.ended = True
+            return
+        for lost in range(self.seen + 1, offset):  # the frames that never came (each offset once)
+            self.lost[lost] = (self.scheduled.get(lost, None), self.plan.get(lost, None))
+        self.seen = max(self.seen, offset)
+        self.lost.pop(offset, None)
+        self.sensors[offset] = m
+        self.candidates[offset] = (self.scheduled.get(offset, None), self.unscheduled.get(m.sp_for_tick),
+                                   self.plan.get(offset, None))
+
+    def _camera(self, m: Camera) -> None:
+        if m.quality > 0 and self.first is not None and len(self.cameras) < MAX_TICKS:
+            self.cameras.append(m)
+
+
 def read_experiment(path: str | Path) -> Experiment:
     """Read the experiment of a recording (its CSV, or the frame log itself).
 
     Raises
     ------
-    rasidctl.runtime.framelog.FrameLogError
+    rasidctl.runtime.records.FrameLogError
         (exit 2) No frame log, or a malformed one.
     IdentifyError
         (exit 4) No HELLO_ACK, no ENABLED stretch, or a stretch whose
         targets cannot be rebuilt.
     """
-    path = Path(path)
-    log = open_frame_log(path)  # a missing or malformed file: FrameLogError (exit 2)
-    where = str(log.path)
-    ack = None
-    sensors: dict = {}
-    cameras: list = []
-    scheduled: dict = {}  # apply_tick -> counts (the last written wins, as in the drive)
-    unscheduled: dict = {}  # for_tick -> counts (apply_tick 0)
-    plans: dict = {}
-    first = None
-    ended = False
-    truncated = False
-    stale = 0
+    log = open_frame_log(Path(path))  # a missing or malformed file: FrameLogError (exit 2)
+    reading = _Reading(str(log.path))
     with log:
-        for index, (kind, payload) in enumerate(log.records(), 1):
-            at = f"{where}: record {index}"
-            if kind == "A":
-                messages = [f.message for f in parse_frames(payload, at)]
-                if len(messages) == 1 and isinstance(messages[0], HelloAck):
-                    ack = messages[0]
-                    problems = hello_ack_problems(ack)
-                    if problems:
-                        raise FrameLogError(f"{at}: the drive's HELLO_ACK breaks its documented ranges: "
-                                            + "; ".join(problems[:3]))
-            elif kind in ("P", "L") and payload:
-                for frame in parse_frames(payload[1:], at)[:payload[0]]:  # the frames that left whole
-                    m = frame.message
-                    if isinstance(m, Setpoint):
-                        table, key = (scheduled, m.apply_tick) if m.apply_tick else (unscheduled, m.for_tick)
-                        if key in table or len(table) < MAX_TARGETS:
-                            table[key] = m.position_counts
-                    elif isinstance(m, Plan):
-                        # (a REPLACE needs no deletion here: a tick the drive followed on
-                        # the plan has the entry of the last PLAN that covered it)
-                        for j, counts in enumerate(m.targets()):
-                            tick = (m.first_tick + j) & 0xFFFFFFFF
-                            if tick in plans or len(plans) < MAX_TARGETS:
-                                plans[tick] = counts
-            elif kind == "R" and not ended:
-                _, body = t_rx_of(payload, at)
-                for frame in parse_frames(body, at):
-                    m = frame.message
-                    if isinstance(m, Sensor):
-                        if m.state != DriveState.ENABLED:
-                            if first is not None:
-                                ended = True
-                                break
-                            continue
-                        if first is None:
-                            first = m.tick
-                        offset = tick_delta(m.tick, first)
-                        if offset < 0:  # before the first tick: a stale duplicate
-                            stale += 1
-                            continue
-                        if offset >= MAX_TICKS:
-                            truncated = ended = True
-                            break
-                        sensors[offset] = m
-                    elif isinstance(m, Camera) and m.quality > 0 and first is not None and len(cameras) < MAX_TICKS:
-                        cameras.append(m)
-        truncated = truncated or log.truncated
-    if ack is None:
-        raise IdentifyError(f"{where}: no HELLO_ACK: not the frame log of a run")
-    if not sensors:
-        raise IdentifyError(f"{where}: the drive was never ENABLED in this recording: nothing to fit")
+        for record in log.records():
+            reading.take(record)
+        reading.truncated = reading.truncated or log.truncated
+    if reading.ack is None:
+        raise IdentifyError(f"{reading.where}: no HELLO_ACK: not the frame log of a run")
+    if not reading.sensors:
+        raise IdentifyError(f"{reading.where}: the drive was never ENABLED in this recording: nothing to fit")
+    return _experiment(str(path), reading)
+
+
+def _targets(reading: _Reading, n: int, res: float) -> tuple:
+    """The PD target of every tick [m] (the drive's choice), the target before tick 0, and how many
+    ticks had none that the recording shows (held)."""
+    target = np.full(n, np.nan)
+    sensors = reading.sensors
+    for offset, m in sensors.items():
+        scheduled, unscheduled, planned = reading.candidates[offset]
+        if m.flags & SensorFlag.SETPOINT_VALID and m.sp_applied_tick == m.tick:
+            counts = scheduled if scheduled is not None else unscheduled
+            if counts is not None:
+                target[offset] = counts * res
+        elif m.flags & SensorFlag.ON_PLAN and planned is not None:
+            target[offset] = planned * res
+    target_before = sensors[0].encoder_counts * res  # ENABLE holds the position it finds
+    previous = target_before
+    unknown = 0
+    for offset in range(n):
+        m = sensors.get(offset)
+        if np.isnan(target[offset]):
+            scheduled, planned = reading.lost.get(offset, (None, None))
+            if m is not None and m.flags & SensorFlag.SETPOINT_MISSED:
+                target[offset] = previous  # the drive held its target
+            elif m is None and scheduled is not None:
+                target[offset] = scheduled * res
+            elif m is None and planned is not None:
+                target[offset] = planned * res
+            elif m is not None and not m.flags & SensorFlag.SETPOINT_VALID:
+                target[offset] = previous  # before the first setpoint: the hold of ENABLE
+            else:
+                unknown += 1
+                target[offset] = previous
+        previous = target[offset]
+    return target, target_before, unknown
+
+
+def _experiment(source: str, reading: _Reading) -> Experiment:
+    """The samples in SI units, the targets, the camera frames and the notes."""
+    ack, sensors, first = reading.ack, reading.sensors, reading.first
     units = DeviceUnits.from_hello_ack(ack)
     n = max(sensors) + 1
     res = units.metres_per_count
-    encoder = np.full(n, np.nan)
-    accel = np.full(n, np.nan)
-    force = np.full(n, np.nan)
-    force_mean = np.full(n, np.nan)
+    encoder, accel, force, force_mean = (np.full(n, np.nan) for _ in range(4))
     saturated = np.zeros(n, dtype=bool)
-    target = np.full(n, np.nan)
     clip = units.limits.accel_clip  # the host's own rule (firmware_protocol.SensorLimits)
     clipped = 0
     for offset, m in sensors.items():
@@ -228,42 +314,12 @@ def read_experiment(path: str | Path) -> Experiment:
         force[offset] = m.force_mn * 1e-3
         force_mean[offset] = m.force_mean_mn * 1e-3
         saturated[offset] = bool(m.flags & SensorFlag.FORCE_SATURATED)
-        if m.flags & SensorFlag.SETPOINT_VALID and m.sp_applied_tick == m.tick:
-            counts = scheduled.get(m.tick)
-            if counts is None:
-                counts = unscheduled.get(m.sp_for_tick)
-            if counts is not None:
-                target[offset] = counts * res
-        elif m.flags & SensorFlag.ON_PLAN:
-            planned = plans.get(m.tick)
-            if planned is not None:
-                target[offset] = planned * res
-    first_sensor = sensors[0]
-    target_before = first_sensor.encoder_counts * res  # ENABLE holds the position it finds
-    previous = target_before
-    unknown = 0
-    for offset in range(n):
-        m = sensors.get(offset)
-        if np.isnan(target[offset]):
-            tick = (first + offset) & 0xFFFFFFFF
-            if m is not None and m.flags & SensorFlag.SETPOINT_MISSED:
-                target[offset] = previous  # the drive held its target
-            elif m is None and tick in scheduled:
-                target[offset] = scheduled[tick] * res
-            elif m is None and tick in plans:
-                target[offset] = plans[tick] * res
-            elif m is not None and not m.flags & SensorFlag.SETPOINT_VALID:
-                target[offset] = previous  # before the first setpoint: the hold of ENABLE
-            else:
-                unknown += 1
-                target[offset] = previous
-        previous = target[offset]
+    target, target_before, unknown = _targets(reading, n, res)
     if unknown > 0.01 * n:
-        raise IdentifyError(f"{where}: the PD target of {unknown} of {n} ticks cannot be rebuilt from the "
+        raise IdentifyError(f"{reading.where}: the PD target of {unknown} of {n} ticks cannot be rebuilt from the "
                             "recording (setpoints missing from the frame log)")
-    cam_index = []
-    cam_tip = []
-    for c in cameras:
+    cam_index, cam_tip = [], []
+    for c in reading.cameras:
         offset = tick_delta(c.capture_tick, first)
         if 0 <= offset < n:
             cam_index.append(offset)
@@ -273,13 +329,13 @@ def read_experiment(path: str | Path) -> Experiment:
     notes = []
     if unknown:
         notes.append(f"{unknown} tick(s) with an unknown target (held)")
-    if stale:
-        notes.append(f"{stale} SENSOR frame(s) from before the experiment's first tick skipped")
-    if truncated:
+    if reading.stale:
+        notes.append(f"{reading.stale} SENSOR frame(s) from before the experiment's first tick skipped")
+    if reading.truncated:
         notes.append(f"the recording goes on beyond what was read ({n} ticks; at most {MAX_TICKS}, or it ends "
                      "mid-record): the rest is not in the fit")
-    return Experiment(source=str(path), drive=drive, force_limit=units.force_limit, encoder_resolution=res,
+    return Experiment(source=source, drive=drive, force_limit=units.force_limit, encoder_resolution=res,
                       first_tick=first, encoder=encoder, accel=accel, force=force, force_mean=force_mean,
                       target=target, target_before=target_before, saturated=saturated,
                       camera_index=np.array(cam_index, dtype=int), camera_tip=np.array(cam_tip),
-                      truncated=truncated, lost_frames=n - len(sensors), accel_clipped=clipped, notes=notes)
+                      truncated=reading.truncated, lost_frames=n - len(sensors), accel_clipped=clipped, notes=notes)

@@ -42,6 +42,7 @@ from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.realtime import apply_realtime
+from rasidctl.runtime.records import DriveAnnounced
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
 from rasidctl.runtime.telemetry import Recorder
 from rasidctl.runtime.units import DeviceUnits
@@ -259,7 +260,7 @@ class Daemon:
         control = self.control = ControlLoop(config, options.law, build_estimator(config), units, link,
                                              record, frame_log, plan_depth=plan_depth(ack))
         if frame_log is not None:
-            frame_log(("A", ack))  # the drive's units and limits, for a replay
+            frame_log(DriveAnnounced(ack))  # the drive's units and limits, for a replay
         self.finished = self.loop.create_future()
         control.on_phase = self._on_phase
 

@@ -63,6 +63,7 @@ from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.intake import SensorIntake
 from rasidctl.runtime.safety import OUTLIER_WINDOW, ControlledStop, SafetyMonitors
 from rasidctl.runtime.stats import LoopStats
+from rasidctl.runtime.records import PlanWritten, Read, SetpointsWritten, Started, StopRequested
 from rasidctl.runtime.phases import DONE, HOLD, PHASE_CODE, RUN, SETTLE, STOPPING, Phase
 from rasidctl.runtime.sensor_guard import SensorGuard
 from rasidctl.runtime.units import DeviceUnits
@@ -225,7 +226,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         loop at once (26): nothing is commanded, the daemon disables the drive.
         """
         if self.log_frames is not None:
-            self.log_frames(("S", first, checked))
+            self.log_frames(Started(first, checked))
         self.tick0 = first.tick
         self._raw_tick = first.tick
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
@@ -292,7 +293,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         if self.phase is _DONE:
             return
         if self.log_frames is not None:
-            self.log_frames(("R", t_rx, frames))
+            self.log_frames(Read(t_rx, frames))
         try:
             self._on_frames(frames, t_rx)
         except Exception as exc:  # a bug: never let the reader callback swallow it tick after tick
@@ -398,7 +399,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         if frames:
             written = self.link.send_values(Setpoint, *frames)
             if self.log_frames is not None:
-                self.log_frames(("P", written, frames))
+                self.log_frames(SetpointsWritten(written, frames))
             if written and apply_tick:
                 pipe.sent(k + D, counts * metres_per_count, u)
                 written -= 1
@@ -473,7 +474,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
     def request_stop(self, reason: str) -> None:
         """A signal asked for a controlled stop (exit code 0)."""
         if self.log_frames is not None and self.started and self.phase is not _DONE:
-            self.log_frames(("Q", reason))
+            self.log_frames(StopRequested(reason))
         if self.trip is None and self.stop_reason is None:
             self.stop_reason = reason
         if not self.started:
@@ -533,7 +534,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
             return
         written = self.link.send_values(Plan, *values)
         if self.log_frames is not None:
-            self.log_frames(("L", written, values))
+            self.log_frames(PlanWritten(written, values))
         self.plan_dropped += len(values) - written
         bridged = self.pipeline.bridged
         for first, targets in batches[:written]:
@@ -556,7 +557,7 @@ class ControlLoop(SensorIntake, SafetyMonitors, LoopStats):
         values = Plan.values_of((raw + first - k) & 0xFFFFFFFF, [], flags=PlanFlag.REPLACE)
         written = self.link.send_values(Plan, values)
         if self.log_frames is not None:
-            self.log_frames(("L", written, [values]))
+            self.log_frames(PlanWritten(written, (values,)))
         if written:
             self.plan_truncated = True
             self.pipeline.unplanned(first, max(self.plan_end, first))

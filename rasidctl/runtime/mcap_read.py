@@ -10,7 +10,7 @@ declaring at most :data:`MAX_CHUNK_BYTES` uncompressed, the zstd frame
 declaring the same; at most :data:`MAX_MESSAGES` messages. Anything the
 library cannot parse, a CRC that does not match, a message that is not the
 JSON its schema says, is a :class:`rasidctl.errors.RecordingError`
-(:class:`rasidctl.runtime.framelog.FrameLogError` for the frame log) in one
+(:class:`rasidctl.runtime.records.FrameLogError` for the frame log) in one
 line naming the file — never a traceback.
 """
 
@@ -36,7 +36,8 @@ from yamlconf import shorten
 from rasidctl.errors import RecordingError
 from rasidctl.output.recording import MAX_RECORDING_BYTES, MAX_RECORDING_ROWS, MAX_RECORDING_VALUE, parse_csv
 from rasidctl.runtime import channels
-from rasidctl.runtime.framelog import FORMAT, KINDS, MAX_META, MAX_RECORD, FrameLogError
+from rasidctl.runtime.framelog import FORMAT, MAX_META
+from rasidctl.runtime.records import KIND_BYTES, MAX_RECORD, FrameLogError
 from rasidctl.runtime.truth_join import write_joined
 from rasidctl.tick.row import COLUMNS, HEADER, PHASE, TIME
 
@@ -185,7 +186,8 @@ class McapFile:
 
 class McapFrameLog:
     """The frame log inside an MCAP recording, as :class:`rasidctl.runtime.framelog.FrameLogReader`
-    gives it: :attr:`meta`, :meth:`records` (``(kind, payload)``), :attr:`truncated`.
+    gives it: :attr:`meta`, :meth:`records` (``(kind, payload)``), :attr:`truncated`
+    (:class:`rasidctl.runtime.recorders.FrameLog` makes typed records of them).
 
     Raises
     ------
@@ -231,7 +233,7 @@ class McapFrameLog:
                                     f"(the next is {message.sequence})")
             value = self._file.json_of(message, topic)
             kind, data = value.get("kind"), value.get("data")
-            if not (isinstance(kind, str) and len(kind) == 1 and ord(kind) < 128 and ord(kind) in KINDS):
+            if not (isinstance(kind, str) and len(kind) == 1 and ord(kind) < 128 and ord(kind) in KIND_BYTES):
                 raise FrameLogError(f"{self._file.name}: frame record {expected} has an unknown kind")
             if not isinstance(data, str) or len(data) > (MAX_RECORD * 4) // 3 + 4:
                 raise FrameLogError(f"{self._file.name}: frame record {expected} has no payload, or one "

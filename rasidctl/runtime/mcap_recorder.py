@@ -36,6 +36,7 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from mcap.writer import CompressionType, Writer
 
@@ -43,7 +44,8 @@ from firmware_protocol import Camera, Fault, FaultCode, HelloAck, Status, descri
 
 from rasidctl.runtime import channels
 from rasidctl.runtime.channels import PHASE_NAMES, encode, encode_tick, json_number, log_message
-from rasidctl.runtime.framelog import _HEAD, RecordEncoder, header
+from rasidctl.runtime.framelog import header
+from rasidctl.runtime.records import KIND_OF, DriveAnnounced, EndedFromOutside, Read, RecordEncoder, Started, StopRequested
 from rasidctl.runtime.telemetry import FLUSH_BYTES, FrameCounts, Recorder, write_whole
 from rasidctl.files.writing import create_exclusive
 from rasidctl.tick.row import TickRow
@@ -54,6 +56,15 @@ PROFILE = ""
 MAX_EVENTS = 1000
 _META = "rasidctl.frame_log"
 _SUMMARY = "rasidctl.summary"
+
+
+class Event(NamedTuple):
+    """An event of the run for ``/rasidctl/events`` (a stop's reason, from outside the tick)."""
+
+    kind: str
+    level: int
+    text: str
+    tick: int | None
 
 
 class _Stream:
@@ -118,7 +129,7 @@ class McapRecorder(Recorder):
                                                    data=channels.schema_bytes(topic))
             self._channel[topic] = self._mcap.register_channel(topic=topic, message_encoding="json",
                                                                schema_id=schema_id)
-        self._encode_record = RecordEncoder().encode
+        self._record_payload = RecordEncoder().payload
         self._sequence = {topic: 0 for topic in self._channel}
         self._wall0 = time.time_ns()
         self._mono0 = time.monotonic()
@@ -139,7 +150,7 @@ class McapRecorder(Recorder):
         if self.events >= MAX_EVENTS or self.closed:
             return
         self.events += 1
-        self._put(("E", kind, level, text, tick))
+        self._put(Event(kind, level, text, tick))
 
     # ---------------------------------------------------------- writer thread
 
@@ -154,26 +165,27 @@ class McapRecorder(Recorder):
         self._message(channels.EVENTS, log_message(self._now, level, kind, text, tick))
 
     def _take(self, item) -> None:
-        if type(item) is TickRow:
+        kind = type(item)
+        if kind is TickRow:
             self.taken += 1
             if self.error is None:
                 self._row(item)
                 self._buffered += 1
             return
-        kind = item[0]
-        if kind == "E":
+        if kind is Event:
             if self.error is None:
-                self._event(item[2], item[1], item[3], item[4])
+                self._event(item.level, item.kind, item.text, item.tick)
             return
         sink = self.frames
         sink.taken += 1
         if self.error is not None:
             return
-        if kind == "R" and self._anchor is None:
-            self._now = max(self._now, self._wall0 + int((item[1] - self._mono0) * 1e9))
-        payload = self._encode_record(item)[_HEAD.size:]
-        # {"kind": "R", "data": "<base64>"}: the text at once (kind is one of KINDS, base64 needs no escape)
-        self._message(channels.FRAMES, b'{"kind":"' + kind.encode() + b'","data":"' + base64.b64encode(payload)
+        if kind is Read and self._anchor is None:
+            self._now = max(self._now, self._wall0 + int((item.t_rx - self._mono0) * 1e9))
+        letter = KIND_OF[kind]
+        payload = self._record_payload(item)
+        # {"kind": "R", "data": "<base64>"}: the text at once (a kind letter and base64 need no escape)
+        self._message(channels.FRAMES, b'{"kind":"' + letter.encode() + b'","data":"' + base64.b64encode(payload)
                       + b'"}')
         sink.buffered += 1
         self._decoded(item)
@@ -190,11 +202,11 @@ class McapRecorder(Recorder):
             self._event(channels.INFO, "phase", f"phase {PHASE_NAMES[row.phase]}", row.tick)
         self._message(channels.TICK, encode_tick(row, self.force_limit))
 
-    def _decoded(self, item: tuple) -> None:
+    def _decoded(self, item) -> None:
         """What the viewers get from a frame-log record besides its bytes."""
-        kind = item[0]
-        if kind == "R":
-            for frame in item[2]:
+        kind = type(item)
+        if kind is Read:
+            for frame in item.frames:
                 message = frame.message
                 if isinstance(message, Camera):
                     self._message(channels.CAMERA, {
@@ -209,17 +221,17 @@ class McapRecorder(Recorder):
                     detail = message.detail.rstrip("\0") if isinstance(message.detail, str) else ""
                     self._event(channels.ERROR, "fault", f"drive fault {describe_code(FaultCode, message.code)}"
                                 + (f": {detail}" if detail else ""), message.tick)
-        elif kind == "A" and isinstance(item[1], HelloAck):
-            ack = item[1]
+        elif kind is DriveAnnounced and isinstance(item.ack, HelloAck):
+            ack = item.ack
             self._tick_rate = float(ack.tick_rate_hz) or 1000.0
             self._event(channels.INFO, "drive", f"drive {ack.device_name} (serial {ack.device_serial}), "
                         f"protocol {ack.version_major}.{ack.version_minor}, {ack.tick_rate_hz} Hz")
-        elif kind == "S":
+        elif kind is Started:
             self._event(channels.INFO, "enabled", "drive enabled: the run starts")
-        elif kind == "Q":
-            self._event(channels.WARNING, "signal", f"stop requested by {item[1]}")
-        elif kind == "X":
-            self._event(channels.ERROR, "trip", f"{item[1]}: {item[3]}")
+        elif kind is StopRequested:
+            self._event(channels.WARNING, "signal", f"stop requested by {item.reason}")
+        elif kind is EndedFromOutside:
+            self._event(channels.ERROR, "trip", f"{item.cause}: {item.detail}")
 
     def _pending(self) -> int:
         return self._buffered or self.frames.buffered or self._pending_bytes

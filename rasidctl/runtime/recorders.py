@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterator
 
 from rasidctl.runtime.framelog import frames_path_for
+from rasidctl.runtime.records import FrameLogError, decode
 from rasidctl.runtime.telemetry import Recorder
 from rasidctl.files.writing import claim_run_files
 
@@ -61,30 +63,69 @@ def open_claimed(directory: str | Path, stamp: str, meta: dict, fmt: str = "csv"
     return open_recorder(path, meta, fd, frames_fd), json_path, json_fd
 
 
-def open_frame_log(path: str | Path):
+class FrameLog:
+    """A recording's frame log as typed records (:mod:`rasidctl.runtime.records`), whichever file holds it.
+
+    Attributes
+    ----------
+    path : Path
+        The file read (the ``.frames`` file, or the MCAP recording).
+    meta : dict
+        The frame log's metadata (:func:`rasidctl.runtime.framelog.metadata`).
+    where : str
+        ``"<path>: record N"`` of the last record :meth:`records` gave, for messages.
+    """
+
+    def __init__(self, reader) -> None:
+        self._reader = reader
+        self.path = Path(reader.path)
+        self.meta = reader.meta
+        self.where = str(self.path)
+
+    @property
+    def truncated(self) -> bool:
+        """The file ends inside a record (a run killed mid-write): what came before it was read."""
+        return self._reader.truncated
+
+    def records(self) -> Iterator:
+        """Every complete record, in order, decoded and checked (:func:`rasidctl.runtime.records.decode`)."""
+        for index, (kind, payload) in enumerate(self._reader.records(), 1):
+            self.where = f"{self.path}: record {index}"
+            yield decode(kind, payload, self.where)
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def __enter__(self) -> "FrameLog":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_frame_log(path: str | Path) -> FrameLog:
     """The frame log of a recording: an ``.mcap`` file's ``/rasidctl/frames``, a
-    ``.frames`` file, or the ``.frames`` beside a CSV. Either reader gives
-    ``meta``, ``records()`` and ``truncated``.
+    ``.frames`` file, or the ``.frames`` beside a CSV, read as typed records.
 
     Raises
     ------
     FrameLogError
         (exit 2) No frame log, or a malformed one.
     """
-    from rasidctl.runtime.framelog import SUFFIX, FrameLogError, FrameLogReader
+    from rasidctl.runtime.framelog import SUFFIX, FrameLogReader
 
     path = Path(path)
     if is_mcap(path):
         from rasidctl.runtime.mcap_read import McapFrameLog
 
-        return McapFrameLog(path)
+        return FrameLog(McapFrameLog(path))
     if path.suffix == SUFFIX:
-        return FrameLogReader(path)
+        return FrameLog(FrameLogReader(path))
     beside = frames_path_for(path)
     if not beside.exists():
         raise FrameLogError(f"{path}: no frame log {beside.name} beside it (recorded by rasidctl run "
                             "--record or --record-dir since the frame log exists)")
-    return FrameLogReader(beside)
+    return FrameLog(FrameLogReader(beside))
 
 
 def read_recording(path: str | Path) -> dict:

@@ -23,19 +23,18 @@ from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import json
-
 import numpy as np
-from firmware_protocol import HelloAck, Plan, Sensor, Setpoint, plan_depth
+from firmware_protocol import Plan, Setpoint, plan_depth
 
 from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import build_law
 from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.runtime.framelog import FrameLogError, parse_frames, t_rx_of
 from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.phases import Phase
 from rasidctl.runtime.recorders import open_frame_log
+from rasidctl.runtime.records import (KIND_OF, WRITTEN_CLASS, DriveAnnounced, EndedFromOutside, FrameLogError,
+                                      PlanWritten, Read, SetpointsWritten, Started, StopRequested)
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.scores import tip_scores
 from rasidctl.method.trajectory import resolve
@@ -57,37 +56,37 @@ class SetpointComparison:
     plans_differing: int = 0
     first_difference: str | None = None
 
-    def compare(self, offered: tuple, recorded: list) -> None:
+    def compare(self, offered: tuple, recorded: tuple) -> None:
+        """A write of SETPOINT frames (wire values) against the run's, frame by frame."""
         for index in range(max(len(offered), len(recorded))):
             if index >= len(offered) or index >= len(recorded):
                 self.differing += 1
                 self._note(f"write of {len(offered)} setpoints where the run wrote {len(recorded)}")
                 continue
-            for_tick, counts, force_mn, apply_tick = offered[index]
-            rec = recorded[index]
+            mine, rec = Setpoint.from_wire_values(offered[index]), Setpoint.from_wire_values(recorded[index])
             self.compared += 1
-            if (for_tick, apply_tick) != (rec.for_tick, rec.apply_tick):
+            if (mine.for_tick, mine.apply_tick) != (rec.for_tick, rec.apply_tick):
                 self.misplaced += 1
                 self.differing += 1
-                self._note(f"a setpoint for tick {apply_tick} (from {for_tick}) where the run sent one for "
-                           f"{rec.apply_tick} (from {rec.for_tick})")
+                self._note(f"a setpoint for tick {mine.apply_tick} (from {mine.for_tick}) where the run sent one "
+                           f"for {rec.apply_tick} (from {rec.for_tick})")
                 continue
-            dp, df = abs(counts - rec.position_counts), abs(force_mn - rec.force_ff_mn)
+            dp, df = abs(mine.position_counts - rec.position_counts), abs(mine.force_ff_mn - rec.force_ff_mn)
             if dp or df:
                 self.differing += 1
-                self._note(f"tick {apply_tick}: {counts} counts / {force_mn} mN where the run sent "
-                           f"{rec.position_counts} / {rec.force_ff_mn}")
+                self._note(f"tick {mine.apply_tick}: {mine.position_counts} counts / {mine.force_ff_mn} mN where "
+                           f"the run sent {rec.position_counts} / {rec.force_ff_mn}")
             self.max_position_counts = max(self.max_position_counts, dp)
             self.max_force_mn = max(self.max_force_mn, df)
 
-    def compare_plans(self, offered: tuple, recorded: list) -> None:
-        """A write of PLAN frames against the run's (equal, or one difference counted)."""
-        offered = [Plan.from_wire_values(v) for v in offered]
+    def compare_plans(self, offered: tuple, recorded: tuple) -> None:
+        """A write of PLAN frames (wire values) against the run's (equal, or one difference counted)."""
         self.plans_compared += 1
-        if offered != recorded:
+        if tuple(offered) != tuple(recorded):
             self.plans_differing += 1
-            self._note(f"a plan write of {len(offered)} frame(s) from tick {offered[0].first_tick if offered else '-'} "
-                       f"where the run wrote {[type(m).__name__ for m in recorded]}")
+            first = Plan.from_wire_values(offered[0]).first_tick if offered else "-"
+            self._note(f"a plan write of {len(offered)} frame(s) from tick {first} where the run wrote "
+                       f"{len(recorded)}")
 
     def _note(self, text: str) -> None:
         if self.first_difference is None:
@@ -102,26 +101,29 @@ class ReplayLink:
 
     def __init__(self, comparison: SetpointComparison) -> None:
         self.comparison = comparison
-        self.recorded: list = []  # (written, [Setpoint]) of the read being replayed, in order
+        #: the write records of the read being replayed, in order
+        self.recorded: list[SetpointsWritten | PlanWritten] = []
 
     def send_values(self, cls, *values) -> int:
         if cls is not Setpoint and cls is not Plan:  # pragma: no cover - the loop writes nothing else
             raise TypeError(f"the loop wrote a {cls.__name__}")
         if not self.recorded:
             self.comparison.extra_writes += 1
-            what = f"tick {values[0][3]}" if cls is Setpoint else f"a plan from tick {values[0][0]}"
+            first = cls.from_wire_values(values[0])
+            what = f"tick {first.apply_tick}" if cls is Setpoint else f"a plan from tick {first.first_tick}"
             self.comparison._note(f"a write for {what} the run did not make")
             return len(values)
-        written, frames = self.recorded.pop(0)
-        if frames and type(frames[0]) is not cls:
+        record = self.recorded.pop(0)
+        written = min(record.written, len(values))
+        recorded_class = WRITTEN_CLASS[type(record)]
+        if recorded_class is not cls:
             self.comparison.differing += 1
-            self.comparison._note(f"a {cls.NAME} write where the run wrote {type(frames[0]).NAME}")
-            return min(written, len(values))
-        if cls is Plan:
-            self.comparison.compare_plans(values, frames)
+            self.comparison._note(f"a {cls.NAME} write where the run wrote {recorded_class.NAME}")
+        elif cls is Plan:
+            self.comparison.compare_plans(values, record.values)
         else:
-            self.comparison.compare(values, frames)
-        return min(written, len(values))
+            self.comparison.compare(values, record.values)
+        return written
 
     def stats(self) -> dict:
         return {}
@@ -165,6 +167,106 @@ def recorded_config(meta: dict, where: str) -> Config:
     return load_config(overrides=[(f"{where} (recorded configuration)", document)])
 
 
+def _law_of(meta: dict, where: str, controller: str | None, config: Config | None):
+    """The law to replay (the recorded one unless another is given), its configuration, and
+    whether that is open loop (another law or configuration than the run's)."""
+    recorded_law = meta.get("controller")
+    if not isinstance(recorded_law, str):
+        raise FrameLogError(f"{where}: the metadata names no controller")
+    run_config = recorded_config(meta, where)
+    config = run_config if config is None else config
+    controller = recorded_law if controller is None else controller
+    trajectory_name, cycles = meta.get("trajectory"), meta.get("cycles")
+    if not isinstance(trajectory_name, str) or not (cycles is None or isinstance(cycles, int)):
+        raise FrameLogError(f"{where}: the metadata's trajectory or cycles is malformed")
+    law = build_law(config, controller, resolve(trajectory_name, config, cycles=cycles))
+    return law, config, controller != recorded_law or config != run_config
+
+
+class _Replay:
+    """A new control loop fed a frame log's records in order (one method per record type)."""
+
+    def __init__(self, where: str, law, config: Config, open_loop: bool) -> None:
+        self.where, self.law, self.config = where, law, config
+        self.comparison = SetpointComparison()
+        self.link = ReplayLink(self.comparison)
+        self.result = ReplayResult(where, law.name, open_loop, self.comparison, 0.0)
+        self.errors = array("d")  # the estimated tip error of every scored tick [m]
+        self.loop: ControlLoop | None = None
+        self.start: Started | None = None
+        self.pending: Read | None = None  # the read waiting for its writes' records
+        self._take = {DriveAnnounced: self._announced, Started: self._started, Read: self._read,
+                      StopRequested: self._stop, EndedFromOutside: self._ended}
+
+    def take(self, record, at: str) -> None:
+        kind = type(record)
+        if kind is SetpointsWritten or kind is PlanWritten:
+            if self.pending is None:
+                what = "setpoint" if kind is SetpointsWritten else "plan"
+                raise FrameLogError(f"{at}: a {what} record without its read")
+            self.link.recorded.append(record)
+            return
+        if self.pending is not None:
+            self._feed(self.pending)
+            self.pending = None
+        if kind is not DriveAnnounced and self.loop is None:
+            raise FrameLogError(f"{at}: a {KIND_OF[kind]!r} record before the drive's HELLO_ACK")
+        self._take[kind](record, at)
+
+    def _row(self, row: TickRow) -> None:
+        if row.scored:  # a scored tick: the estimated tip against the reference
+            self.errors.append(row.x2 - row.x_d)
+
+    def _announced(self, record: DriveAnnounced, at: str) -> None:
+        units = DeviceUnits.from_hello_ack(record.ack)
+        self.result.metres_per_count = units.metres_per_count
+        self.loop = ControlLoop(self.config, self.law, build_estimator(self.config), units, self.link, self._row,
+                                plan_depth=plan_depth(record.ack))
+
+    def _started(self, record: Started, at: str) -> None:
+        self.start = record
+
+    def _read(self, record: Read, at: str) -> None:
+        self.pending = record
+
+    def _stop(self, record: StopRequested, at: str) -> None:
+        self.loop.request_stop(record.reason)
+
+    def _ended(self, record: EndedFromOutside, at: str) -> None:
+        self.loop.trip_now(RuntimeStop(record.cause, record.code, record.detail), can_command=False)
+
+    def _feed(self, read: Read) -> None:
+        loop = self.loop
+        if not loop.started:
+            if self.start is None:
+                raise FrameLogError(f"{self.where}: a read before the start record")
+            loop.start(self.start.first, self.start.checked)
+        loop.on_frames(read.frames, read.t_rx)
+        comparison, left = self.comparison, self.link.recorded
+        comparison.missing_writes += len(left)
+        if left:
+            comparison._note(f"{len(left)} write(s) of the run the replay did not make")
+        self.link.recorded = []
+        self.result.reads += 1
+
+    def finish(self, truncated: bool) -> ReplayResult:
+        """The end of the records (``truncated``: the file ends inside one)."""
+        result = self.result
+        result.truncated = truncated
+        if self.pending is not None and not truncated:
+            self._feed(self.pending)  # (cut short, the last read's writes are unknown: it is not replayed)
+        loop = self.loop
+        if loop is None or not loop.started:
+            raise FrameLogError(f"{self.where}: the run never started (no HELLO_ACK and start records)")
+        result.ticks = loop.ticks
+        result.exit_reason = (f"{loop.trip.cause}: {loop.trip.detail}" if loop.trip is not None
+                              else f"stopped by {loop.stop_reason}" if loop.stop_reason is not None
+                              else "trajectory complete" if loop.phase is Phase.DONE else "the recording ends")
+        if self.errors:
+            result.scores = {**tip_scores(np.frombuffer(self.errors, dtype=float)), "scored_ticks": len(self.errors)}
+        return result
+
+
 def replay(path: str | Path, controller: str | None = None, config: Config | None = None) -> ReplayResult:
     """Run a frame log's inputs through a new control loop.
 
@@ -179,101 +281,8 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
     """
     where = str(path)
     with open_frame_log(path) as log:
-        meta = log.meta
-        recorded_law = meta.get("controller")
-        if not isinstance(recorded_law, str):
-            raise FrameLogError(f"{where}: the metadata names no controller")
-        run_config = recorded_config(meta, where)
-        config = run_config if config is None else config
-        controller = recorded_law if controller is None else controller
-        open_loop = controller != recorded_law or config != run_config
-        trajectory_name, cycles = meta.get("trajectory"), meta.get("cycles")
-        if not isinstance(trajectory_name, str) or not (cycles is None or isinstance(cycles, int)):
-            raise FrameLogError(f"{where}: the metadata's trajectory or cycles is malformed")
-        law = build_law(config, controller, resolve(trajectory_name, config, cycles=cycles))
-        comparison = SetpointComparison()
-        link = ReplayLink(comparison)
-        errors = array("d")
-
-        def row(values: TickRow) -> None:
-            if values.scored:  # a scored tick: the estimated tip against the reference
-                errors.append(values.x2 - values.x_d)
-
-        loop = None
-        units = None
-        start = None
-        pending = None  # the read waiting for its writes' records
-        records = log.records()
-        result = ReplayResult(where, controller, open_loop, comparison, 0.0)
-
-        def feed(read) -> None:
-            t_rx, frames = read
-            if not loop.started:
-                if start is None:
-                    raise FrameLogError(f"{where}: a read before the start record")
-                loop.start(start[0], start[1])
-            loop.on_frames(frames, t_rx)
-            comparison.missing_writes += len(link.recorded)
-            if link.recorded:
-                comparison._note(f"{len(link.recorded)} write(s) of the run the replay did not make")
-            link.recorded = []
-            result.reads += 1
-
-        for index, (kind, payload) in enumerate(records, 1):
-            at = f"{where}: record {index}"
-            if kind == "P" or kind == "L":
-                if pending is None or not payload:
-                    raise FrameLogError(f"{at}: a {'setpoint' if kind == 'P' else 'plan'} record without its read")
-                link.recorded.append((payload[0], [f.message for f in parse_frames(payload[1:], at)]))
-                continue
-            if pending is not None:
-                feed(pending)
-                pending = None
-            if kind == "A":
-                frames = parse_frames(payload, at)
-                if len(frames) != 1 or not isinstance(frames[0].message, HelloAck):
-                    raise FrameLogError(f"{at}: expected the drive's HELLO_ACK")
-                units = DeviceUnits.from_hello_ack(frames[0].message)
-                result.metres_per_count = units.metres_per_count
-                estimator = build_estimator(config)
-                loop = ControlLoop(config, law, estimator, units, link, row,
-                                   plan_depth=plan_depth(frames[0].message))
-            elif loop is None:
-                raise FrameLogError(f"{at}: a {kind!r} record before the drive's HELLO_ACK")
-            elif kind == "S":
-                messages = [f.message for f in parse_frames(payload, at)]
-                if not 1 <= len(messages) <= 2 or not all(isinstance(m, Sensor) for m in messages):
-                    raise FrameLogError(f"{at}: the start record holds {len(messages)} frames, not 1 or 2 SENSOR")
-                start = (messages[0], messages[1] if len(messages) == 2 else None)
-            elif kind == "R":
-                t_rx, body = t_rx_of(payload, at)
-                pending = (t_rx, parse_frames(body, at))
-            elif kind == "Q":
-                loop.request_stop(payload.decode("utf-8", "replace")[:200])
-            elif kind == "X":
-                cause, code, detail = _external_trip(payload, at)
-                loop.trip_now(RuntimeStop(cause, code, detail), can_command=False)
-        result.truncated = log.truncated
-        if pending is not None and not log.truncated:
-            feed(pending)  # (cut short, the last read's writes are unknown: it is not replayed)
-    if loop is None or not loop.started:
-        raise FrameLogError(f"{where}: the run never started (no HELLO_ACK and start records)")
-    result.ticks = loop.ticks
-    result.exit_reason = (f"{loop.trip.cause}: {loop.trip.detail}" if loop.trip is not None
-                          else f"stopped by {loop.stop_reason}" if loop.stop_reason is not None
-                          else "trajectory complete" if loop.phase is Phase.DONE else "the recording ends")
-    if errors:
-        result.scores = {**tip_scores(np.frombuffer(errors, dtype=float)), "scored_ticks": len(errors)}
-    return result
-
-
-def _external_trip(payload: bytes, where: str) -> tuple:
-    try:
-        value = json.loads(payload)
-        cause, code, detail = value["cause"], int(value["code"]), value["detail"]
-    except (ValueError, KeyError, TypeError):
-        raise FrameLogError(f"{where}: a malformed trip record") from None
-    if not (isinstance(cause, str) and isinstance(detail, str) and 0 <= code < 256):
-        raise FrameLogError(f"{where}: a malformed trip record")
-    return cause[:80], code, detail[:500]
-
+        law, config, open_loop = _law_of(log.meta, where, controller, config)
+        run = _Replay(where, law, config, open_loop)
+        for record in log.records():
+            run.take(record, log.where)
+        return run.finish(log.truncated)

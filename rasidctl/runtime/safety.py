@@ -58,6 +58,7 @@ from rasidctl.errors import ExitCode
 from rasidctl.method.reference import FlatFilter, Reference
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.phases import RUN, Phase
+from rasidctl.runtime.records import EndedFromOutside
 from rasidctl.method.stopping import plan_stop
 
 #: Window of ticks over which the estimator's outlier rate is judged.
@@ -170,7 +171,7 @@ class SafetyMonitors:
         """A trip that comes from no frame (a silent or vanished link): it ends the
         loop at once, and the frame log records it (a replay ends there too)."""
         if self.log_frames is not None and self.started and self.phase is not Phase.DONE:
-            self.log_frames(("X", stop.cause, stop.code, stop.detail))
+            self.log_frames(EndedFromOutside(stop.cause, stop.code, stop.detail))
         self.trip_now(stop, can_command=False)
 
 

@@ -40,7 +40,8 @@ from pathlib import Path
 
 from rasidctl.errors import RecordingError
 from rasidctl.files.writing import create_exclusive
-from rasidctl.runtime.framelog import RecordEncoder, header
+from rasidctl.runtime.framelog import header
+from rasidctl.runtime.records import RecordEncoder
 from rasidctl.runtime.truth_join import join_truth
 from rasidctl.tick.row import COLUMNS, HEADER, TIME, TickRow
 
@@ -209,8 +210,8 @@ class Recorder:
         self.queued += 1
         self._put(row)
 
-    def put_frames(self, record: tuple) -> None:
-        """Queue one frame-log record (``(kind, …)``, :class:`rasidctl.runtime.framelog.RecordEncoder`).
+    def put_frames(self, record) -> None:
+        """Queue one frame-log record (:mod:`rasidctl.runtime.records`).
 
         A writer :data:`MAX_FRAME_BACKLOG` records behind ends the frame log
         there (a log with a hole would replay wrongly; what is in the file

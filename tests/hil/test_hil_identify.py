@@ -124,7 +124,8 @@ def test_a_normal_runs_recording_identifies_the_beam_too(tmp_path):
 def test_a_held_out_recording_without_camera_frames_is_refused(identified, tmp_path):
     name, _, _, work, _ = identified
     if name == "five-changed":  # its MCAP holds the frame log exactly: written out, it is edited the same way
-        from rasidctl.runtime.framelog import _HEAD, header
+        from rasidctl.runtime.framelog import header
+        from rasidctl.runtime.records import HEAD as _HEAD
         from rasidctl.runtime.mcap_read import McapFrameLog
 
         estimation = next(work.glob("identify-*-estimation.mcap"))

@@ -13,7 +13,7 @@ from rasidctl.identify.data import read_experiment
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.excitation import ExcitationSpec, design_excitation
 from rasidctl.identify.experiment import run_experiment
-from rasidctl.runtime.framelog import FrameLogError
+from rasidctl.runtime.records import FrameLogError
 
 from framelog_edit import rewrite
 

@@ -21,7 +21,7 @@ from mcap.records import Chunk, Header
 from rasidctl.errors import RecordingError
 from rasidctl.runtime import channels, mcap_recorder, telemetry
 from rasidctl.tick.row import COLUMNS, HEADER, INTEGER, NUMBER, PHASE, TIME, TRUTH_COLUMNS, TickRow
-from rasidctl.runtime.framelog import FrameLogError
+from rasidctl.runtime.records import FrameLogError, Read, StopRequested
 from rasidctl.runtime.mcap_read import McapFrameLog, read_mcap_table, summary_of
 from rasidctl.runtime.mcap_recorder import McapRecorder
 from rasidctl.runtime.recorders import open_frame_log, read_recording
@@ -150,7 +150,7 @@ def test_rows_and_records_reach_the_file_within_the_flush_interval_before_close(
     recorder = McapRecorder(path, meta={"format": 1})
     for k in range(50):
         recorder.put(row(k))
-    recorder.put_frames(("Q", "SIGTERM"))
+    recorder.put_frames(StopRequested("SIGTERM"))
     deadline = __import__("time").monotonic() + 10 * telemetry.FLUSH_INTERVAL + 5.0
     while __import__("time").monotonic() < deadline and recorder.rows < 50:
         __import__("time").sleep(0.01)
@@ -165,7 +165,7 @@ def test_a_failing_disk_ends_the_writing_never_the_run_and_counts_what_was_lost(
     recorder = McapRecorder(tmp_path / "full.mcap", fd=full, meta={"format": 1})
     for k in range(3000):
         recorder.put(row(k))  # never raises
-        recorder.put_frames(("Q", "SIGTERM"))
+        recorder.put_frames(StopRequested("SIGTERM"))
     recorder.finish(None, None, {"exit_code": 0})  # never raises either
     report = recorder.report()
     assert "space" in report["error"] and "space" in report["frame_log"]["error"]
@@ -268,7 +268,7 @@ def small_recording(tmp_path_factory):
                     late_setpoints=0, missed_setpoints=0, watchdog_trips=0, rejected_commands=0, faults_total=0)
     for k in range(300):
         frames = [Frame(k, Camera(capture_tick=k, tip_um=k, quality=200, frame_index=k))] if k % 40 == 0 else []
-        recorder.put_frames(("R", float(k), frames + ([Frame(k, status)] if k % 100 == 0 else [])))
+        recorder.put_frames(Read(float(k), frames + ([Frame(k, status)] if k % 100 == 0 else [])))
         recorder.put(row(k))
     recorder.finish({"tick": list(range(300)), "x1": [0.0] * 300, "x2": [0.0] * 300, "force": [0.0] * 300},
                     lambda tick: (tick / 1000, 0.0, 0.0, 1, 1), {"exit_code": 0, "exit_reason": "test"})

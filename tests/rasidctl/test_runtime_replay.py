@@ -13,6 +13,7 @@ import pytest
 
 from rasidctl.runtime.framelog import MAGIC, FrameLogReader, frames_path_for, header
 from rasidctl.runtime.telemetry import Recorder
+from rasidctl.runtime.records import StopRequested
 from rasidctl.tick.row import TickRow
 
 
@@ -149,7 +150,7 @@ def test_a_log_with_no_start_is_refused(tmp_path, recorded):
 def test_a_full_disk_costs_the_frame_log_not_the_run_and_is_reported(tmp_path):
     full = os.open("/dev/full", os.O_WRONLY)
     recorder = Recorder(tmp_path / "run.csv", frames=(tmp_path / "run.frames", full, {"format": 1}))
-    recorder.put_frames(("Q", "SIGTERM"))
+    recorder.put_frames(StopRequested("SIGTERM"))
     recorder.put(TickRow(0.0, 1, *(0.0,) * 22))
     recorder.close()
     report = recorder.report()
@@ -170,7 +171,7 @@ def test_a_writer_that_falls_behind_ends_the_frame_log_and_says_so_memory_stays_
     stalled = recorder.frames
     stalled.taken = -5  # as if the writer were five records behind: the next put finds the bound reached
     for _ in range(100):
-        recorder.put_frames(("Q", "SIGTERM"))
+        recorder.put_frames(StopRequested("SIGTERM"))
     assert stalled.queued == 0 and "fell 5 records behind" in stalled.stopped  # none queued: bounded
     recorder.close()
     assert "fell 5 records behind" in recorder.report()["frame_log"]["error"]
