@@ -4,7 +4,7 @@
 1. **Tick compute cost** -- the pure per-tick work of
    :class:`rasidctl.runtime.loop.ControlLoop` for one read's frames, through
    its public entry ``ControlLoop.on_frames`` (the checks of each frame, the
-   tick pipeline :class:`rasidctl.pipeline.TickPipeline`: estimator step,
+   tick pipeline :class:`rasidctl.tick.pipeline.TickPipeline`: estimator step,
    PD-loop prediction over the loop delay, control law, Eq. 13; SETPOINT
    build + encode + "send"; the monitors), in-process, no I/O.  The SENSOR/CAMERA/STATUS frames are model-consistent:
    they come from the emulator's own pure drive (:class:`sim_device.drive.Drive`,

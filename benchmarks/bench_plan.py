@@ -88,7 +88,7 @@ def one_round(config, version, ticks: int) -> dict:
     times.sort()
     return {"p50": times[len(times) // 2] / 1e3, "p99": times[int(0.99 * len(times))] / 1e3,
             "out_per_tick": link.bytes_out / answered, "in_per_tick": bytes_in / answered,
-            "plan_frames": control.plan_frames, "phase": control.phase.value}
+            "plan_frames": control.plan.frames, "phase": control.phase.value}
 
 
 def main(argv=None) -> int:

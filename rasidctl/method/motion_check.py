@@ -19,7 +19,7 @@ What is checked, at every tick ``j`` of the move (``T`` the tick period,
   position is known, absolute against the drive's announced limits (which
   also keeps every setpoint inside the wire's int32): the base reference
   itself, and the excursion of the worst-case controlled stop from that tick
-  — the stop is planned on the tip reference (:mod:`rasidctl.runtime.safety`),
+  — the stop is planned on the tip reference (:mod:`rasidctl.runtime.controlled_stop`),
   so from ``(ẋ_d, ẍ_d)``:
 
   .. math::  [\,x_d(j) + \min(0,\ ẋ_d (D+1) T) + s_{lo} - δ - e_b,\;

@@ -106,7 +106,7 @@ def _smoothstep_down(s: float) -> tuple[float, float]:
 class OnTimeContinuation:
     """Continues an on-time reference along another tip trajectory (the controlled stop).
 
-    The stop (:class:`rasidctl.runtime.safety.ControlledStop`) calls
+    The stop (:class:`rasidctl.runtime.controlled_stop.ControlledStop`) calls
     :meth:`continued` once, then per tick ``row(x, ẋ, ẍ)`` of its tip profile
     and ``advance`` over the tick. The row of ``t + L`` is needed from the
     state of ``t``: the profile is carried over the lead by its Taylor

@@ -46,7 +46,7 @@ class Reference:
     end the last value holds. ``tip_accel`` is the trajectory's ``ẍ_d`` at
     each tick [m/s²]; ``flat`` the reference's continuation, from which it
     can be continued along another tip trajectory from any tick (the
-    controlled stop, :mod:`rasidctl.runtime.safety`): the model reference's
+    controlled stop, :mod:`rasidctl.runtime.controlled_stop`): the model reference's
     :class:`FlatFilter`, or for the references of the laws that act through
     the drive's PD alone :class:`rasidctl.method.pd_reference.OnTimeContinuation`
     (the same ``continued`` / ``row`` / ``advance`` interface); ``None`` for

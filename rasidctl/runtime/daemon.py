@@ -35,7 +35,6 @@ from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import Law
 from rasidctl.logs import get_logger
 from rasidctl.method.motion_check import MotionError, check_motion
-from rasidctl.percentiles import percentile
 from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.link import SerialLink
@@ -43,6 +42,7 @@ from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.realtime import apply_realtime
 from rasidctl.runtime.records import DriveAnnounced
+from rasidctl.runtime.stats import run_summary
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
 from rasidctl.runtime.telemetry import Recorder
 from rasidctl.runtime.units import DeviceUnits
@@ -342,7 +342,7 @@ class Daemon:
         control = self.control
         return (control.trip is None and control.stop_reason is None
                 and control.phase in (Phase.SETTLE, Phase.RUN, Phase.HOLD)
-                and time.monotonic() - control.last_tick_done < self.config.runtime.link_timeout)
+                and time.monotonic() - control.watch.last_tick_done < self.config.runtime.link_timeout)
 
     def _timers(self) -> None:
         if self.finished.done():
@@ -413,35 +413,7 @@ class Daemon:
             code, reason = ExitCode.OK, f"stopped by {control.stop_reason}"
         else:
             code, reason = ExitCode.OK, "trajectory complete"
-        control.take_stats()
-        if control._on_plan_run:
-            control.end_of_stall()  # the run ended on the plan
-        latencies = control.latency_all
-        summary.update(
-            exit_reason=reason,
-            exit_code=code,
-            ticks=control.ticks,
-            # ticks the host did not answer: SENSOR frames that never came
-            # plus those of a burst too old to answer in time
-            missed_ticks=control.missed_ticks + control.skipped_frames,
-            sensor_gaps=control.missed_ticks,
-            skipped_frames=control.skipped_frames,
-            delay_ticks=control.delay,
-            reply_latency_us_p50=round(percentile(latencies, 50), 1),
-            reply_latency_us_p99=round(percentile(latencies, 99), 1),
-            peak_force_N=round(control.max_abs_force, 3),
-            force_limit_ticks=control.force_limit_ticks,
-            cmd_saturated_ticks=control.controller.saturated_ticks,
-            stale_sensor_frames=control.stale_sensors,
-            sensors=control.guard.summary(),
-            stop=({**control.stop.describe(), "abandoned": control.stop_abandoned}
-                  if control.stop is not None else None),
-            faults=control.faults,
-            estimator={k: v for k, v in control.estimator.stats.items() if v},
-            link=link.stats(),
-            host_freezes=control.host_freezes,
-            plan=control.plan_report(),
-        )
+        summary.update(exit_reason=reason, exit_code=code, **run_summary(control))
         truth = None
         if self.emulator is not None:
             link.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from rasidctl.errors import ExitCode
 from rasidctl.errors import RasidctlError
 
@@ -22,3 +24,16 @@ class RuntimeStop(RasidctlError):
 
 def device_error(detail: str) -> RuntimeStop:
     return RuntimeStop("device", ExitCode.DEVICE, detail)
+
+
+class Trip(NamedTuple):
+    """A reason to stop found by a part of the loop, handed to the loop that ends the run.
+
+    ``can_command``: whether the loop may still command a controlled stop
+    (a following error, a limit); ``False`` when nothing it computes can be
+    trusted (the drive's own state, a failed sensor, the estimator, a tick
+    gap, the link): the loop ends at once and the drive stops itself.
+    """
+
+    stop: RuntimeStop
+    can_command: bool

@@ -1,23 +1,28 @@
 """The loop's intake: each frame from the drive checked before it is believed.
 
-Part of :class:`rasidctl.runtime.loop.ControlLoop` (a mixin, so the 1 kHz
-path stays plain attribute access): SENSOR frames are checked for the
-drive's state, a tick that advances by 1 … ``max_sensor_gap + 1`` and
-plausible values (:mod:`rasidctl.runtime.sensor_guard`), then fused;
+:class:`Intake` is one part of :class:`rasidctl.runtime.loop.ControlLoop`
+with its own state: a SENSOR frame is checked for the drive's state, a
+tick that advances by 1 … ``max_sensor_gap + 1`` and plausible values
+(:mod:`rasidctl.runtime.sensor_guard`), then fused into the tick pipeline;
 CAMERA, FAULT and STATUS frames are checked and handled. Every outcome that
-is not "fused" is counted or trips with its documented exit code
-(docs/reliability.md).
+is not "fused" is counted (:class:`IntakeCounts`) or leaves a
+:class:`rasidctl.runtime.errors.Trip` for the loop (:meth:`Intake.take_trip`),
+with its documented exit code (docs/reliability.md). The plan's flags of a
+fused frame go to the plan keeper (:class:`rasidctl.runtime.plan_keeper.PlanKeeper`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
-from firmware_protocol import Camera, DriveState, Fault, FaultCode, FaultFlag, Sensor, SensorFlag, Status, describe_code, tick_delta
+from firmware_protocol import (Camera, DriveState, Fault, FaultCode, FaultFlag, Sensor, SensorFlag, SensorLimits, Status,
+                               describe_code, tick_delta)
 
 from rasidctl.errors import ExitCode
-from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.runtime.phases import SETTLE
+from rasidctl.runtime.errors import RuntimeStop, Trip
+from rasidctl.runtime.sensor_guard import SensorGuard
+from rasidctl.runtime.units import DeviceUnits
 
 #: SensorFlag bits as plain ints (IntFlag arithmetic costs ~1 µs per tick)
 _SETPOINT_VALID = int(SensorFlag.SETPOINT_VALID)
@@ -25,7 +30,13 @@ _SETPOINT_MISSED = int(SensorFlag.SETPOINT_MISSED)
 _FORCE_SATURATED = int(SensorFlag.FORCE_SATURATED)
 _ON_PLAN = int(SensorFlag.ON_PLAN)
 _ENABLED = int(DriveState.ENABLED)
-_SETTLE = SETTLE
+_NEWTON_PER_MN = DeviceUnits.NEWTON_PER_MN
+#: Limits for a drive that announced none (tests): nothing a 32-bit field holds is refused.
+NO_LIMITS = SensorLimits(-(1 << 31), (1 << 31) - 1, 1 << 31, 1 << 31, 1 << 31)
+#: No linear stage of this kind moves faster [m/s]: an encoder reading that
+#: implies more is a sensor fault, not motion (a real overspeed, far below it,
+#: is the speed monitor's: runtime.speed_limit).
+PLAUSIBLE_SPEED = 10.0
 
 
 def _printable(text) -> str:
@@ -34,138 +45,225 @@ def _printable(text) -> str:
     return "".join(c if c.isprintable() else "?" for c in text.strip())[:64]
 
 
-class SensorIntake:
-    """Frames from the drive → fused samples, counts and trips (mixin of ControlLoop)."""
+@dataclass(slots=True)
+class IntakeCounts:
+    """What the intake saw of the drive's frames, for the statistics and the summary."""
 
-    def _fuse_sensor(self, msg: Sensor, t_rx: float) -> bool:
-        """Check, unwrap the tick, convert to SI (:mod:`rasidctl.runtime.units`' factors) and fuse.
+    ticks: int = 0  #: SENSOR frames fused
+    missed_ticks: int = 0  #: ticks the drive's counter skipped between two fused frames
+    stale_sensors: int = 0  #: SENSOR frames whose tick was not newer than the last one
+    setpoints_missed: int = 0  #: ticks the drive reports without a new setpoint (after the settle phase)
+    force_limit_ticks: int = 0  #: SENSOR frames whose force was clamped at the amplifier limit
+    max_abs_force: float = 0.0  #: the largest force the drive reported [N]
+    measured_delay: int = 0  #: ticks from a setpoint's sample to its action, as the drive reports them
+    camera_quality_zero: int = 0  #: CAMERA frames without a detection
+    camera_rejected: int = 0  #: CAMERA frames farther from the base than the beam is long
+    faults: list = field(default_factory=list)  #: the drive's faults, as reported
 
-        The drive's own state comes first: anything but ENABLED with no fault
-        flag, while the host runs, is a trip (21). Then the tick: it must
-        advance by 1 … ``max_sensor_gap + 1`` (a repeated or reordered frame
-        is counted and ignored; a jump or a run backwards is a trip, 29, so the
-        work per frame never depends on the gap). Then each value's
-        plausibility (:mod:`rasidctl.runtime.sensor_guard`).
 
-        Returns
-        -------
-        bool
-            Whether the sample was fused (only a fused sample is answered).
+class Intake:
+    """Frames from the drive → fused samples, counts and trips.
+
+    A SENSOR frame (:meth:`sensor`): the drive's own state comes first:
+    anything but ENABLED with no fault flag, while the host runs, is a trip
+    (21). Then the tick: it must advance by 1 … ``max_sensor_gap + 1`` (a
+    repeated or reordered frame is counted and ignored; a jump or a run
+    backwards is a trip, 29, so the work per frame never depends on the gap).
+    Then each value's plausibility (:mod:`rasidctl.runtime.sensor_guard`): a
+    rejected one is not fused (NaN), a sensor that keeps failing trips 26.
+
+    Parameters
+    ----------
+    config : Config
+    units : DeviceUnits
+        The drive's units and plausible values (HELLO_ACK).
+    pipeline : rasidctl.tick.pipeline.TickPipeline
+        Fused into (:meth:`~rasidctl.tick.pipeline.TickPipeline.fuse`,
+        :meth:`~rasidctl.tick.pipeline.TickPipeline.fuse_camera`).
+    plan_flags : callable, optional
+        ``plan_flags(tick, raw, msg)`` for every fused frame while the drive
+        holds a plan (:meth:`rasidctl.runtime.plan_keeper.PlanKeeper.sensor_flags`).
+    """
+
+    __slots__ = ("guard", "counts", "trip", "tick", "raw_tick", "encoder", "force", "force_mean", "last_camera_tick",
+                 "last_status", "status_faults", "_bounds", "_fuse", "_fuse_camera", "_plan_flags", "_units",
+                 "_beam_length", "_stale_run", "_enc_good", "_force_good", "_force_mean_good")
+
+    def __init__(self, config, units: DeviceUnits, pipeline, plan_flags=None) -> None:
+        rt = config.runtime
+        limits = units.limits or NO_LIMITS
+        encoder_step = math.ceil(PLAUSIBLE_SPEED / config.rates.control_hz / units.metres_per_count) + 10
+        self.guard = SensorGuard(limits, rt.sensor_reject_limit, encoder_step)
+        self.counts = IntakeCounts()
+        self.trip: Trip | None = None  # the first trip since the loop last took one
+        # the hot path's constants, unpacked at once (one attribute, not eleven)
+        self._bounds = (limits.encoder_lo, limits.encoder_hi, encoder_step, limits.accel_clip,
+                        limits.accel_implausible, limits.force_max_mn, units.metres_per_count, units.accel_per_lsb,
+                        rt.max_sensor_gap, rt.max_sensor_gap + 1)
+        self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuse, pipeline.fuse_camera, plan_flags
+        self._units, self._beam_length = units, config.plant.L
+        self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
+        self.raw_tick = 0
+        self._stale_run = 0
+        self._enc_good = 0
+        self._force_good = self._force_mean_good = 0.0
+        self.encoder = self.force = self.force_mean = 0.0  # the newest fused sample [m, N, N]
+        self.last_camera_tick = 0
+        self.last_status: Status | None = None
+        self.status_faults: int | None = None  # STATUS.faults_total when first seen
+
+    # --------------------------------------------------------------- start
+
+    def start(self, first: Sensor, checked: Sensor | None) -> tuple[str | None, int, float]:
+        """Begin at the first ENABLED SENSOR frame (the loop's tick -1 is the one before it).
+
+        Returns ``(problem, counts, force)``: why the frame cannot be a start
+        (or ``None``), and the encoder [counts] and force [N] to start from
+        (the motion check's frame's position if the first is implausible).
         """
+        problem = self._implausible_start(first, checked)
+        counts = first.encoder_counts if problem is None else (checked.encoder_counts if checked else 0)
+        force = DeviceUnits.force(first.force_mn) if problem is None else 0.0
+        self.raw_tick = (first.tick - 1) & 0xFFFFFFFF
+        self.tick = -1
+        self._enc_good = counts
+        self._force_good = self._force_mean_good = force
+        self.last_camera_tick = 0
+        return problem, counts, force
+
+    def _implausible_start(self, first: Sensor, checked: Sensor | None) -> str | None:
+        """Why the hand-over frame cannot be a start, or ``None``."""
+        enc_lo, enc_hi, enc_step, _, _, fmax, *_ = self._bounds
+        counts = first.encoder_counts
+        if not enc_lo <= counts <= enc_hi:
+            return f"encoder {counts} counts, {self.guard.valid_range('encoder')}"
+        if not (-fmax <= first.force_mn <= fmax and -fmax <= first.force_mean_mn <= fmax):
+            return f"force {first.force_mn} / {first.force_mean_mn} mN, {self.guard.valid_range('force')}"
+        if checked is not None:
+            ticks = (first.tick - checked.tick) & 0xFFFFFFFF
+            moved = counts - checked.encoder_counts
+            if ticks >= 0x80000000 or abs(moved) > enc_step * (min(ticks, 1000) + 1):
+                return (f"the base is at {counts} counts, {moved:+d} from the {checked.encoder_counts} the "
+                        f"motion check planned from {ticks} ticks before")
+        return None
+
+    def take_trip(self) -> Trip:
+        """The trip this part found (the first since the last call), handed over once."""
+        trip, self.trip = self.trip, None
+        return trip
+
+    def _trip(self, stop: RuntimeStop) -> None:
+        if self.trip is None:
+            self.trip = Trip(stop, False)  # nothing the intake doubts may steer a stop
+
+    # ---------------------------------------------------------------- tick
+
+    def sensor(self, msg: Sensor, settling: bool) -> bool:
+        """Check, unwrap the tick, convert to SI and fuse one SENSOR frame (the order of the
+        checks: the class's docstring); ``settling``: the run is in its settle phase (the drive's
+        missed setpoints are not counted before the first). Whether the sample was fused (only a
+        fused sample is answered)."""
+        enc_lo, enc_hi, enc_step, accel_clip, accel_implausible, fmax, to_metres, to_accel, max_gap, max_step = \
+            self._bounds
         raw = msg.tick
-        step = (raw - self._raw_tick) & 0xFFFFFFFF  # tick_delta, inlined (uint32 wrap)
+        step = (raw - self.raw_tick) & 0xFFFFFFFF  # tick_delta, inlined (uint32 wrap)
         if step >= 0x80000000:
             step -= 0x100000000
-        if -self._max_gap <= step <= 0 and self._stale_run < self._max_gap:
-            self.stale_sensors += 1  # a repeated or reordered frame (of any state): nothing new in it
+        counts = self.counts
+        if -max_gap <= step <= 0 and self._stale_run < max_gap:
+            counts.stale_sensors += 1  # a repeated or reordered frame (of any state): nothing new in it
             self._stale_run += 1
             return False
         if msg.state != _ENABLED or msg.fault_flags:
             self._drive_state(msg)
             return False
-        if step < 1 or step > self._max_step:
+        if step < 1 or step > max_step:
             self._odd_tick(raw, step)
             return False
         self._stale_run = 0
-        self._raw_tick = raw
+        self.raw_tick = raw
         if step > 1:
-            self.missed_ticks += step - 1
+            counts.missed_ticks += step - 1
         tick = self.tick = self.tick + step
-        counts = msg.encoder_counts
-        moved = counts - self._enc_good
-        limit = self._enc_step * step
-        if self._enc_lo <= counts <= self._enc_hi and -limit <= moved <= limit:
-            x1 = counts * self._metres_per_count
-            self._enc_good = counts
+        encoder = msg.encoder_counts
+        moved = encoder - self._enc_good
+        limit = enc_step * step
+        if enc_lo <= encoder <= enc_hi and -limit <= moved <= limit:
+            x1 = encoder * to_metres
+            self._enc_good = encoder
         else:
             x1 = math.nan
-            self._reject("encoder", tick, counts)
+            self._reject("encoder", tick, encoder)
         accel = msg.accel_raw
-        clip = self._accel_clip
-        if -clip < accel < clip:
-            accel *= self._accel_per_lsb
+        if -accel_clip < accel < accel_clip:
+            accel *= to_accel
         else:
-            self._reject("accelerometer", tick, accel, clipped=-self._accel_implausible <= accel <= self._accel_implausible)
+            self._reject("accelerometer", tick, accel, clipped=-accel_implausible <= accel <= accel_implausible)
             accel = math.nan
-        to_newton = self._newton_per_mn
-        fmax = self._force_max_mn
         f = msg.force_mn
         if -fmax <= f <= fmax:
-            force = self._force_good = f * to_newton
+            force = self._force_good = f * _NEWTON_PER_MN
         else:
             force = self._force_good
             self._reject("force", tick, f)
         f = msg.force_mean_mn
         if -fmax <= f <= fmax:
-            force_mean = self._force_mean_good = f * to_newton
+            force_mean = self._force_mean_good = f * _NEWTON_PER_MN
         else:
             force_mean = self._force_mean_good
             self._reject("force", tick, f)
-        self.pipeline.fuse(tick, x1, accel, force, force_mean)
-        self.encoder = x1
-        self.applied_force = force
-        self.mean_force = force_mean
-        if force > self.max_abs_force or -force > self.max_abs_force:
-            self.max_abs_force = abs(force)
+        self._fuse(tick, x1, accel, force, force_mean)
+        self.encoder, self.force, self.force_mean = x1, force, force_mean
+        if force > counts.max_abs_force or -force > counts.max_abs_force:
+            counts.max_abs_force = abs(force)
         flags = msg.flags
         if flags & _SETPOINT_VALID:
             delay = (msg.sp_applied_tick - msg.sp_for_tick) & 0xFFFFFFFF
-            self.measured_delay = delay - 0x100000000 if delay >= 0x80000000 else delay
-        if flags & _SETPOINT_MISSED and self.phase is not _SETTLE:
-            self.setpoints_missed += 1
+            counts.measured_delay = delay - 0x100000000 if delay >= 0x80000000 else delay
+        if flags & _SETPOINT_MISSED and not settling:
+            counts.setpoints_missed += 1
         if flags & _FORCE_SATURATED:
-            self.force_limit_ticks += 1
-        if flags & _ON_PLAN and self.plan_ticks:  # (1.0: an unknown bit, ignored)
-            if msg.sp_applied_tick == raw:  # "a setpoint applied at this tick" and "on the plan": a lie
-                self.contradictory_flags += 1
-            else:  # the drive followed the plan: this process (or its link) stalled
-                self.ticks_on_plan += 1
-                self._on_plan_run += 1
-                # what acted at this tick was the plan's entry, not a setpoint that came late:
-                # the predictor's schedule says so from now on
-                self.pipeline.bridged(tick, self.plan_target(tick))
-        elif self._on_plan_run:
-            self.end_of_stall()
-        self.ticks += 1
-        self.last_sensor_time = t_rx
+            counts.force_limit_ticks += 1
+        plan_flags = self._plan_flags
+        if plan_flags is not None:  # (1.0: ON_PLAN is an unknown bit, ignored)
+            plan_flags(tick, raw, msg)
+        counts.ticks += 1
         return True
-
-    def end_of_stall(self) -> None:
-        """A run of ON_PLAN ticks ended (or the run did): one stall, of that many ticks."""
-        self.stalls += 1
-        self.longest_stall = max(self.longest_stall, self._on_plan_run)
-        self._on_plan_run = 0
 
     def _reject(self, sensor: str, tick: int, value, clipped: bool = False) -> None:
         """One implausible reading: counted; a sensor that keeps failing trips 26."""
         failed = self.guard.bad(sensor, tick, value, clipped)
         if failed is not None:
-            self.trip_now(RuntimeStop("estimator", ExitCode.ESTIMATOR, failed), can_command=False)
+            self._trip(RuntimeStop("estimator", ExitCode.ESTIMATOR, failed))
 
     def _odd_tick(self, raw: int, step: int) -> None:
         """A SENSOR frame whose tick does not advance by 1 … max_sensor_gap + 1 (and is
         not one of up to max_sensor_gap repeated or reordered frames in a row): trip 29."""
-        if -self._max_gap <= step <= 0:
-            what = f"did not advance for {self._stale_run + 1} frames (last {self._raw_tick}, now {raw})"
+        max_gap = self._bounds[8]
+        if -max_gap <= step <= 0:
+            what = f"did not advance for {self._stale_run + 1} frames (last {self.raw_tick}, now {raw})"
         elif step > 0:
-            what = f"jumped forward by {step} ticks, from {self._raw_tick} to {raw}"
+            what = f"jumped forward by {step} ticks, from {self.raw_tick} to {raw}"
         else:
-            what = f"ran backwards by {-step} ticks, from {self._raw_tick} to {raw}"
-        self.trip_now(RuntimeStop("sensor gap", ExitCode.SENSOR_GAP,
-                                  f"the drive's tick {what} (runtime.max_sensor_gap is {self._max_gap}); "
-                                  "nothing more is sent, the drive is disabled"), can_command=False)
+            what = f"ran backwards by {-step} ticks, from {self.raw_tick} to {raw}"
+        self._trip(RuntimeStop("sensor gap", ExitCode.SENSOR_GAP,
+                               f"the drive's tick {what} (runtime.max_sensor_gap is {max_gap}); "
+                               "nothing more is sent, the drive is disabled"))
 
     def _drive_state(self, msg: Sensor) -> None:
         """A SENSOR frame says the drive is not ENABLED, or has a fault latched: trip 21 now."""
         state = describe_code(DriveState, msg.state)
         flags = describe_code(FaultFlag, msg.fault_flags)
-        if msg.fault_flags and not self.faults:
-            self.faults.append(f"{flags}: in SENSOR (state {state}); no FAULT frame received")
-        self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
-                                  f"the drive reports state {state}, fault flags {flags} at tick {msg.tick} "
-                                  "while the host expects ENABLED"), can_command=False)
+        faults = self.counts.faults
+        if msg.fault_flags and not faults:
+            faults.append(f"{flags}: in SENSOR (state {state}); no FAULT frame received")
+        self._trip(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
+                               f"the drive reports state {state}, fault flags {flags} at tick {msg.tick} "
+                               "while the host expects ENABLED"))
 
-    def _status(self, msg: Status) -> None:
+    # ------------------------------------------------------- other frames
+
+    def status(self, msg: Status) -> None:
         """STATUS: kept for the stats; a fault the drive counted but did not report trips 21."""
         self.last_status = msg
         if self.status_faults is None:
@@ -173,30 +271,33 @@ class SensorIntake:
             return
         new = (msg.faults_total - self.status_faults) & 0xFFFF
         if new:
-            self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
-                                      f"the drive counted {new} new fault(s) (STATUS.faults_total "
-                                      f"{self.status_faults} -> {msg.faults_total}) without a FAULT frame or "
-                                      "FAULT state"), can_command=False)
+            self._trip(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT,
+                                   f"the drive counted {new} new fault(s) (STATUS.faults_total "
+                                   f"{self.status_faults} -> {msg.faults_total}) without a FAULT frame or "
+                                   "FAULT state"))
 
-    def _camera(self, msg: Camera) -> None:
+    def camera(self, msg: Camera) -> None:
+        """CAMERA: fused at its capture tick, unless it shows nothing or a tip farther from the base
+        than the beam is long."""
+        counts = self.counts
         if msg.quality == 0:
-            self.camera_quality_zero += 1
+            counts.camera_quality_zero += 1
             return
-        tip = self.units.tip_position(msg.tip_um)
-        if not -self._beam_length <= tip - self._enc_good * self._metres_per_count <= self._beam_length:
-            self.camera_rejected += 1  # farther from the base than the beam is long
+        tip = self._units.tip_position(msg.tip_um)
+        if not -self._beam_length <= tip - self._enc_good * self._bounds[6] <= self._beam_length:
+            counts.camera_rejected += 1
             self.guard.counts["camera"]["rejected"] += 1
             return
-        capture = self.tick + tick_delta(msg.capture_tick, self._raw_tick)
-        self.pipeline.fuse_camera(capture, tip)
+        capture = self.tick + tick_delta(msg.capture_tick, self.raw_tick)
+        self._fuse_camera(capture, tip)
         self.last_camera_tick = self.tick
-        self.camera_stale_warned = False
 
-    def _drive_fault(self, msg: Fault) -> None:
+    def fault(self, msg: Fault) -> None:
+        """FAULT: named and kept; trip 21."""
         try:
             name = FaultCode(msg.code).name
         except ValueError:
             name = f"code {msg.code}"
         detail = _printable(msg.detail)
-        self.faults.append(f"{name}: {detail}")
-        self.trip_now(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT, f"{name} — {detail}"), can_command=False)
+        self.counts.faults.append(f"{name}: {detail}")
+        self._trip(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT, f"{name} — {detail}"))

@@ -30,7 +30,7 @@ def test_the_55mm_move_passes_and_its_envelope_contains_every_worst_case_stop(de
     assert rt.travel[0] < report.low < 0.0 and 0.055 < report.high < rt.travel[1]
     assert report.peak_speed == pytest.approx(0.414, abs=0.01) and report.peak_force < 100.0
     # brute force: the tip stop planned from every 25th tick, as the daemon plans it
-    # (rasidctl.runtime.safety), stays inside the envelope with the base's offset
+    # (rasidctl.runtime.controlled_stop), stays inside the envelope with the base's offset
     x1, x2, _, v2 = ref.state.T
     offset = np.max(np.abs(x1 - x2))
     for j in range(0, len(v2), 25):

@@ -69,7 +69,7 @@ def test_the_bridge_carries_the_planned_setpoint_of_its_tick(loop):
         feed(loop, sensor(tick))
     bridge = [m for m in loop.link.sent if isinstance(m, Setpoint)][-1]
     k = 399  # our tick of the last sample
-    expected = loop.pipeline.planned_setpoint(k + loop.delay + loop.bridge_ticks, loop.x0)
+    expected = loop.pipeline.planned_setpoint(k + loop.delay + loop.pipeline.bridge_ticks, loop.x0)
     assert bridge.position_counts == round(expected / 1e-6)
 
 
@@ -77,7 +77,7 @@ def test_only_the_newest_frames_of_a_burst_are_answered(loop):
     feed(loop, *[sensor(t) for t in range(1000, 1010)])
     answered = {m.for_tick for m in loop.link.sent if isinstance(m, Setpoint)}
     assert answered == set(range(1010 - (loop.delay - 3), 1010))
-    assert loop.skipped_frames == 10 - len(answered)
+    assert loop.counters.skipped_frames == 10 - len(answered)
 
 
 def _loop_with(config, **runtime):
@@ -100,7 +100,7 @@ def test_a_following_error_starts_the_controlled_stop_which_sends_no_bridge(defa
         if loop.trip is not None:
             break
     assert loop.trip.code == ExitCode.FOLLOWING_ERROR
-    assert loop.guard.counts["encoder"]["rejected"] == 0  # plausible values: none rejected
+    assert loop.intake.guard.counts["encoder"]["rejected"] == 0  # plausible values: none rejected
     assert loop.phase == Phase.STOPPING
     before = len(loop.link.sent)
     feed(loop, sensor(tick + 1, counts=50 * (tick - 1008)))
@@ -153,11 +153,11 @@ def test_an_encoder_jump_beyond_the_speed_bound_is_rejected_and_counted_not_fuse
     for tick in range(1000, 1010):
         feed(loop, sensor(tick))
     feed(loop, sensor(1010, counts=20000))  # 20 mm in one tick: 20 m/s, no stage moves that fast
-    assert loop.guard.counts["encoder"]["rejected"] == 1
+    assert loop.intake.guard.counts["encoder"]["rejected"] == 1
     assert loop.trip is None
     assert loop.estimator.state[0] == pytest.approx(0.0, abs=1e-5)  # not pulled to 20 mm
     feed(loop, sensor(1011))  # back where it was: accepted again
-    assert loop.guard.counts["encoder"]["rejected"] == 1
+    assert loop.intake.guard.counts["encoder"]["rejected"] == 1
 
 
 def test_a_stuck_implausible_encoder_trips_26_naming_the_encoder(loop):
@@ -180,7 +180,7 @@ def test_one_absurd_force_reading_is_replaced_by_the_last_good_one(loop):
     bad = Sensor(tick=1010, encoder_counts=0, accel_raw=0, state=DriveState.ENABLED, flags=SensorFlag.SETPOINT_VALID,
                  fault_flags=0, sp_applied_tick=0, sp_for_tick=0, force_mn=0, force_mean_mn=-(1 << 31))
     feed(loop, bad)
-    assert loop.guard.counts["force"]["rejected"] == 1 and loop.trip is None
+    assert loop.intake.guard.counts["force"]["rejected"] == 1 and loop.trip is None
     assert abs(loop.estimator.state[0] - before[0]) < 1e-6  # no -2.1 MN kick in the model
 
 
@@ -189,7 +189,7 @@ def test_an_accelerometer_at_full_scale_is_clipped_and_one_beyond_is_rejected(lo
         feed(loop, Sensor(tick=tick, encoder_counts=0, accel_raw=raw, state=DriveState.ENABLED,
                           flags=SensorFlag.SETPOINT_VALID, fault_flags=0, sp_applied_tick=0, sp_for_tick=0,
                           force_mn=0, force_mean_mn=0))
-    assert loop.guard.counts["accelerometer"] == {"clipped": 2, "rejected": 1}
+    assert loop.intake.guard.counts["accelerometer"] == {"clipped": 2, "rejected": 1}
 
 
 @pytest.mark.parametrize("state, flags, named", [
@@ -219,7 +219,7 @@ def test_a_tick_jump_or_run_backwards_trips_29_without_filling_the_gap(loop, jum
 def test_a_gap_within_max_sensor_gap_is_predicted_through_and_counted(loop):
     feed(loop, sensor(1000))
     feed(loop, sensor(1021))  # 20 ticks missing = runtime.max_sensor_gap
-    assert loop.trip is None and loop.missed_ticks == 20
+    assert loop.trip is None and loop.intake.counts.missed_ticks == 20
 
 
 def test_a_repeated_or_older_sensor_frame_is_counted_not_fused_or_answered(loop):
@@ -228,7 +228,7 @@ def test_a_repeated_or_older_sensor_frame_is_counted_not_fused_or_answered(loop)
     sent = len(loop.link.sent)
     feed(loop, sensor(1001))
     feed(loop, sensor(1000))
-    assert loop.stale_sensors == 2 and loop.trip is None and len(loop.link.sent) == sent
+    assert loop.intake.counts.stale_sensors == 2 and loop.trip is None and len(loop.link.sent) == sent
     feed(loop, sensor(1002))
     assert loop.ticks == 3
 
@@ -260,7 +260,7 @@ def test_a_camera_frame_farther_from_the_base_than_the_beam_is_rejected(loop):
 
     feed(loop, sensor(1000))
     feed(loop, Camera(capture_tick=999, tip_um=-(1 << 31), quality=255, frame_index=1))
-    assert loop.camera_rejected == 1 and loop.guard.counts["camera"]["rejected"] == 1
+    assert loop.intake.counts.camera_rejected == 1 and loop.intake.guard.counts["camera"]["rejected"] == 1
 
 
 def test_a_drive_fault_frame_ends_the_loop_without_commanding(loop):
@@ -284,7 +284,7 @@ def test_after_bursts_the_schedule_holds_exactly_the_targets_last_sent(loop):
     sent = {}
     for m in loop.link.sent:  # later setpoints for a tick replace earlier ones, as on the drive
         sent[m.apply_tick - 1000] = m.position_counts * 1e-6
-    for tick in range(k - 1, k + loop.delay + loop.bridge_ticks + 1):
+    for tick in range(k - 1, k + loop.delay + loop.pipeline.bridge_ticks + 1):
         assert loop.schedule.get(tick, -1.0) == pytest.approx(sent.get(tick, -1.0), abs=1e-12)
 
 
@@ -340,7 +340,7 @@ def test_the_estimator_health_check_sees_nan_and_a_non_positive_variance(loop):
 
 def test_an_exception_inside_the_tick_trips_internal_and_stops_the_health_signal(loop):
     feed(loop, sensor(1000))
-    done_before = loop.last_tick_done
+    done_before = loop.watch.last_tick_done
 
     def broken(*args):
         raise ZeroDivisionError("a bug")
@@ -350,7 +350,7 @@ def test_an_exception_inside_the_tick_trips_internal_and_stops_the_health_signal
     assert loop.trip is not None and loop.trip.code == ExitCode.INTERNAL
     assert "ZeroDivisionError" in loop.trip.detail and "Traceback" in loop.internal_error
     assert loop.phase == Phase.DONE
-    assert loop.last_tick_done == done_before  # the daemon's watchdog pings stop
+    assert loop.watch.last_tick_done == done_before  # the daemon's watchdog pings stop
     feed(loop, sensor(1002))  # later frames are ignored, not re-raised
     assert loop.ticks == 2
 
@@ -379,7 +379,7 @@ def test_only_whole_frames_of_a_partial_write_enter_the_schedule(loop):
     feed(loop, sensor(1000))
     k = loop.tick
     assert loop.schedule.get(k + loop.delay, -1.0) != -1.0
-    assert loop.schedule.get(k + loop.delay + loop.bridge_ticks, -1.0) == -1.0
+    assert loop.schedule.get(k + loop.delay + loop.pipeline.bridge_ticks, -1.0) == -1.0
 
 
 def test_a_link_lost_during_a_signalled_stop_is_reported_not_hidden(loop):
@@ -443,7 +443,7 @@ def test_a_repeated_frame_is_stale_whatever_state_it_reports(loop):
     feed(loop, sensor(1000))
     feed(loop, sensor(1001))
     feed(loop, sensor(1000, state=DriveState.DISABLED))  # an old frame from before ENABLE, reordered
-    assert loop.trip is None and loop.stale_sensors == 1
+    assert loop.trip is None and loop.intake.counts.stale_sensors == 1
 
 
 @pytest.mark.parametrize("law, cancels", [("vsc", True), ("lqr", True), ("vsc-paper", False), ("pd", False)])

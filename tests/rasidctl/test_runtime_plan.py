@@ -54,14 +54,14 @@ def loop(default_config):
 
 def test_a_1_1_drive_gets_a_plan_of_plan_ticks_beyond_the_lead_and_no_bridge(loop, default_config):
     feed(loop, sensor(1000))
-    assert loop.plan_ticks == default_config.runtime.plan_ticks == 300 and loop.bridge_ticks == 0
+    assert loop.plan.plan_ticks == default_config.runtime.plan_ticks == 300 and loop.pipeline.bridge_ticks == 0
     assert [m.apply_tick for m in loop.link.sent if isinstance(m, Setpoint)] == [1000 + loop.delay]
     for t in range(1001, 1010):
         feed(loop, sensor(t))
     covered = [p.first_tick + j for p in plans(loop) for j in range(p.count)]
     # contiguous from the tick after the first closed-loop setpoint, at most two frames a tick
     assert covered == list(range(1000 + loop.delay + 1, 1000 + loop.delay + 1 + len(covered)))
-    assert len(covered) >= loop.plan_ticks - PLAN_ENTRIES and all(p.count == PLAN_ENTRIES for p in plans(loop))
+    assert len(covered) >= loop.plan.plan_ticks - PLAN_ENTRIES and all(p.count == PLAN_ENTRIES for p in plans(loop))
 
 
 def test_the_plan_holds_the_laws_planned_setpoints_on_the_wire_grid(loop):
@@ -70,7 +70,7 @@ def test_the_plan_holds_the_laws_planned_setpoints_on_the_wire_grid(loop):
     for p in plans(loop)[-3:]:
         for j, counts in enumerate(p.targets()):
             k = p.first_tick + j - 1000  # our tick
-            assert counts * 1e-6 == pytest.approx(loop.plan_target(k), abs=1e-12)
+            assert counts * 1e-6 == pytest.approx(loop.plan.target(k), abs=1e-12)
 
 
 def test_once_full_the_plan_costs_one_72_byte_frame_every_28_ticks_less_than_the_bridge(default_config):
@@ -100,7 +100,7 @@ def test_a_stop_truncates_the_plan_beyond_its_first_setpoint_once(loop):
         feed(loop, sensor(t))
     (cut,) = plans(loop)[before:]
     assert cut.flags == PlanFlag.REPLACE and cut.count == 0
-    assert cut.first_tick == 1500 + loop.delay + 1 and loop.plan_truncated
+    assert cut.first_tick == 1500 + loop.delay + 1 and loop.plan.truncated
     # beyond the stop's own setpoints, the plan's targets are forgotten
     assert loop.pipeline.schedule.get(1510 - 1000 + loop.delay + 5, -1.0) == -1.0
 
@@ -111,7 +111,7 @@ def test_a_tick_reported_on_the_plan_enters_the_schedule_as_the_plans_target(loo
     k = 100
     loop.pipeline.schedule.put(k, 0.123)  # as if a setpoint had been sent for it that came late
     feed(loop, sensor(1000 + k, VALID | ON_PLAN))
-    assert loop.pipeline.schedule.get(k, None) == loop.plan_target(k) and loop.ticks_on_plan == 1
+    assert loop.pipeline.schedule.get(k, None) == loop.plan.target(k) and loop.plan.ticks_on_plan == 1
 
 
 def test_a_stalls_backlog_on_the_plan_is_fused_but_not_answered_and_then_the_newest_is(loop):
@@ -119,13 +119,13 @@ def test_a_stalls_backlog_on_the_plan_is_fused_but_not_answered_and_then_the_new
         feed(loop, sensor(t))
     sent = len(loop.link.sent)
     feed(loop, *[sensor(t, VALID | ON_PLAN) for t in range(1100, 1150)])
-    assert len(loop.link.sent) == sent and loop.catch_up_reads == 1 and loop.tick == 149
+    assert len(loop.link.sent) == sent and loop.plan.catch_up_reads == 1 and loop.tick == 149
     feed(loop, sensor(1150, VALID | ON_PLAN))
     (answer,) = [m for m in loop.link.sent[sent:] if isinstance(m, Setpoint)]
     assert answer.for_tick == 1150
-    assert loop.stalls == 0 and loop.ticks_on_plan == 51
+    assert loop.plan.stalls == 0 and loop.plan.ticks_on_plan == 51
     feed(loop, sensor(1151))
-    assert loop.stalls == 1 and loop.longest_stall == 51
+    assert loop.plan.stalls == 1 and loop.plan.longest_stall == 51
 
 
 def test_a_short_late_read_on_the_plan_is_still_answered(loop):
@@ -133,7 +133,7 @@ def test_a_short_late_read_on_the_plan_is_still_answered(loop):
         feed(loop, sensor(t))
     sent = len(loop.link.sent)
     feed(loop, *[sensor(t, VALID | ON_PLAN) for t in range(1100, 1103)])
-    assert any(isinstance(m, Setpoint) for m in loop.link.sent[sent:]) and loop.catch_up_reads == 0
+    assert any(isinstance(m, Setpoint) for m in loop.link.sent[sent:]) and loop.plan.catch_up_reads == 0
 
 
 @pytest.mark.parametrize("law", ["vsc", "lqr", "ff"])
@@ -150,7 +150,7 @@ def test_after_a_gap_eq13s_history_is_the_scheduled_target_and_the_predicted_bas
     feed(control, on_track(control, 1740, VALID | ON_PLAN))
     k = 740
     ((r_prev, x1_prev, _),) = calls
-    assert r_prev == control.plan_target(k + D - 1) and pipe.reanchored == 1
+    assert r_prev == control.plan.target(k + D - 1) and pipe.reanchored == 1
     held, targets = pipe.schedule.upcoming(k, D, pipe.held_target)
     assert targets[-1] == r_prev
     est = control.estimator
@@ -171,7 +171,7 @@ def test_on_plan_with_a_setpoint_applied_at_the_same_tick_is_a_contradiction_ign
     lie = dataclasses.replace(sensor(1100, VALID | ON_PLAN), sp_applied_tick=1100, sp_for_tick=1094)
     before = loop.pipeline.schedule.get(100, None)
     feed(loop, lie)
-    assert loop.contradictory_flags == 1 and loop.ticks_on_plan == 0
+    assert loop.plan.contradictory_flags == 1 and loop.plan.ticks_on_plan == 0
     assert loop.pipeline.schedule.get(100, None) == before
 
 
@@ -179,7 +179,7 @@ def test_a_1_0_drive_never_has_its_bit_3_read_as_on_the_plan(default_config):
     control = make_loop(default_config, ACK_1_0)
     for t in range(1000, 1100):
         feed(control, sensor(t, VALID | ON_PLAN))
-    assert control.ticks_on_plan == 0 and control.catch_up_reads == 0 and control.plan_ticks == 0
+    assert control.plan.ticks_on_plan == 0 and control.plan.catch_up_reads == 0 and control.plan.plan_ticks == 0
 
 
 def test_across_the_counter_wrap_every_sample_is_answered_once_and_the_plan_covers_tick_zero(default_config):

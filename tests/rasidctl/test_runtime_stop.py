@@ -68,7 +68,7 @@ def test_a_stop_mid_move_brings_base_and_tip_to_rest_smoothly_without_leaving_th
     stop_at = run.k
     while run.loop.phase is not Phase.DONE and run.k < stop_at + 2000:
         run.step()
-    assert run.loop.phase is Phase.DONE and run.loop.stop_abandoned is None and run.loop.trip is None
+    assert run.loop.phase is Phase.DONE and run.loop.steering.abandoned is None and run.loop.trip is None
     truth = np.array([t[:6] for t in run.truth], dtype=float)
     after = truth[truth[:, 0] >= stop_at]
     x1, x2, v1, v2, force = after[:, 1], after[:, 2], after[:, 3], after[:, 4], after[:, 5]
@@ -112,7 +112,7 @@ def test_a_base_that_leaves_the_stop_profile_abandons_it_and_commands_nothing_mo
         run.step()
         if run.loop.phase is Phase.DONE:
             break
-    assert run.loop.phase is Phase.DONE and "left the controlled stop" in run.loop.stop_abandoned
+    assert run.loop.phase is Phase.DONE and "left the controlled stop" in run.loop.steering.abandoned
     # a trip, even after a signal: exit 0 would hide that the stop failed
     assert run.loop.trip.code == ExitCode.FOLLOWING_ERROR and run.loop.stop_reason == "SIGTERM"
     assert len(run.loop.link.sent) - sent < 30  # it stopped commanding

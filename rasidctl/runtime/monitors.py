@@ -1,0 +1,177 @@
+"""The daemon's safety monitors: each tick's estimate and command checked against the limits.
+
+:class:`Monitors` is one part of :class:`rasidctl.runtime.loop.ControlLoop`
+with its own state: after each tick's setpoint is written, :meth:`Monitors.check`
+compares the estimate with the following error, travel and speed limits,
+the force with the saturation time, the camera's silence with
+``runtime.camera_stale`` and the estimator's health with its outlier rate
+over :data:`OUTLIER_WINDOW` ticks, and returns the first
+:class:`rasidctl.runtime.errors.Trip` found (or ``None``); every trip names
+its cause and its exit code. :class:`LinkWatch` is the link-loss check,
+in wall time, from the daemon's 5 ms timer.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rasidctl.errors import ExitCode
+from rasidctl.runtime.errors import RuntimeStop, Trip
+from rasidctl.runtime.phases import RUN
+
+#: Window of ticks over which the estimator's outlier rate is judged.
+OUTLIER_WINDOW = 100
+#: After a freeze of this process, how long since the last SENSOR frame the
+#: link-loss check pretends it has been [s].
+TIMER_GRACE = 0.005
+_RUN = RUN
+
+
+class Monitors:
+    """Trips on following error, travel, speed, saturation, camera and estimator.
+
+    Parameters
+    ----------
+    config : Config
+    estimator : MultirateEstimator
+        Its estimate, statistics and health are checked.
+    reference_at : callable
+        The run's reference row of a tick (:meth:`rasidctl.tick.pipeline.TickPipeline.reference_at`).
+    """
+
+    __slots__ = ("warnings", "_limits", "_estimator", "_reference_at", "_x0", "_travel", "_saturated_run",
+                 "_outlier_flags", "_outlier_sum", "_outlier_index", "_last_outliers", "_camera_warned_at",
+                 "_runtime", "_rate")
+
+    def __init__(self, config, estimator, reference_at) -> None:
+        rt = config.runtime
+        rate = config.rates.control_hz
+        self._runtime, self._rate = rt, rate
+        # the tick's constants, unpacked at once
+        self._limits = (rt.tip_error_limit, rt.base_error_limit, rt.speed_limit, config.actuator.force_limit,
+                        rt.saturation_limit * rate, rt.camera_stale * rate, rt.outlier_limit * OUTLIER_WINDOW)
+        self._estimator, self._reference_at = estimator, reference_at
+        self._x0 = 0.0
+        self._travel = (0.0, 0.0)
+        self._saturated_run = 0
+        self._outlier_flags: list = [0] * OUTLIER_WINDOW
+        self._outlier_sum = 0
+        self._outlier_index = 0
+        self._last_outliers = 0
+        self._camera_warned_at: int | None = None  # the camera tick the last silence was warned of
+        self.warnings: list = []  # for the once-a-second log (the daemon takes them)
+
+    def start(self, x0: float, travel: tuple) -> None:
+        """The run starts at the base position ``x0`` [m], within ``travel`` (absolute) [m]."""
+        self._x0, self._travel = x0, travel
+
+    def check(self, k: int, u: float, phase, camera_tick: int) -> Trip | None:
+        """Tick ``k``'s estimate against its reference and the limits, the force ``u`` [N] the law
+        commanded, the camera's last fused tick: the first trip, or ``None``."""
+        tip_limit, base_limit, speed_limit, force_limit, saturation_ticks, stale_ticks, outlier_limit = \
+            self._limits
+        estimator = self._estimator
+        x = estimator.state
+        x0 = self._x0
+        # compare the estimate at tick k with the reference of tick k
+        (x1d, x2d, _, _), _ = self._reference_at(k)
+        tip_error = x[1] - (x2d + x0)
+        base_error = x[0] - (x1d + x0)
+        lo, hi = self._travel
+        if not (-tip_limit <= tip_error <= tip_limit and -base_limit <= base_error <= base_limit
+                and lo <= x[0] <= hi and -speed_limit <= x[2] <= speed_limit):
+            trip = self._state_trip(x, tip_error, base_error)
+            if trip is not None:
+                return trip
+        # the camera's silence in device time (the device is the clock)
+        if phase is _RUN and k - camera_tick > stale_ticks and self._camera_warned_at != camera_tick:
+            self._camera_warned_at = camera_tick
+            silent = (k - camera_tick) / self._rate
+            if self._runtime.camera_stale_policy == "trip":
+                return Trip(RuntimeStop("camera stale", ExitCode.CAMERA_STALE, f"no camera frame for {silent:.3f} s"),
+                            True)
+            self.warnings.append(f"no camera frame for {silent:.3f} s; continuing on encoder and accelerometer")
+        if u >= force_limit or -u >= force_limit:
+            self._saturated_run += 1
+            if self._saturated_run > saturation_ticks:
+                return Trip(RuntimeStop("force saturation", ExitCode.SATURATION,
+                                        f"force at the {force_limit:g} N limit for "
+                                        f"{self._saturated_run / self._rate:.3f} s"), True)
+        else:
+            self._saturated_run = 0
+        stats = estimator.stats
+        outliers = stats["encoder_outliers"] + stats["accel_outliers"]
+        flag = 1 if outliers != self._last_outliers else 0
+        self._last_outliers = outliers
+        i = self._outlier_index
+        self._outlier_sum += flag - self._outlier_flags[i]
+        self._outlier_flags[i] = flag
+        self._outlier_index = i + 1 if i + 1 < OUTLIER_WINDOW else 0
+        # an estimate that cannot be trusted cannot steer a stop either: the drive stops itself (DISABLE)
+        if not estimator.healthy:
+            return Trip(RuntimeStop("estimator", ExitCode.ESTIMATOR, "the estimate or its covariance is not finite"),
+                        False)
+        if self._outlier_sum > outlier_limit:
+            return Trip(RuntimeStop("estimator", ExitCode.ESTIMATOR,
+                                    f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
+                                    f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"), False)
+        return None
+
+    def _state_trip(self, x, tip_error: float, base_error: float) -> Trip | None:
+        """The state left its bounds (following error, travel, speed): the trip naming the
+        first bound broken. (NaN breaks none: the estimator's health check names it.)"""
+        rt = self._runtime
+        if abs(tip_error) > rt.tip_error_limit:
+            stop = RuntimeStop("following error", ExitCode.FOLLOWING_ERROR,
+                               f"tip error {1e3 * tip_error:+.3f} mm beyond ±{1e3 * rt.tip_error_limit:g} mm")
+        elif abs(base_error) > rt.base_error_limit:
+            stop = RuntimeStop("following error", ExitCode.FOLLOWING_ERROR,
+                               f"base error {1e3 * base_error:+.3f} mm beyond ±{1e3 * rt.base_error_limit:g} mm")
+        elif not self._travel[0] <= x[0] <= self._travel[1]:
+            stop = RuntimeStop("travel limit", ExitCode.TRAVEL_LIMIT,
+                               f"base at {1e3 * (x[0] - self._x0):+.2f} mm from the start, outside "
+                               f"[{1e3 * rt.travel[0]:g}, {1e3 * rt.travel[1]:g}] mm")
+        elif abs(x[2]) > rt.speed_limit:
+            stop = RuntimeStop("speed limit", ExitCode.SPEED_LIMIT,
+                               f"base speed {x[2]:+.3f} m/s beyond ±{rt.speed_limit:g} m/s")
+        else:
+            return None
+        return Trip(stop, True)
+
+
+class LinkWatch:
+    """Link loss in wall time: no SENSOR frame within ``runtime.link_timeout`` (checked from a timer).
+
+    A freeze of this process (or of the VM) is not the link's silence: a
+    check that comes more than half the timeout late counts a host freeze and
+    grants the link :data:`TIMER_GRACE` from now (the frames queued meanwhile
+    arrive in a burst).
+    """
+
+    __slots__ = ("last_sensor_time", "last_tick_done", "host_freezes", "_last_check", "_timeout")
+
+    def __init__(self, link_timeout: float) -> None:
+        self._timeout = link_timeout
+        self.start()
+        self.host_freezes = 0
+
+    def start(self) -> None:
+        now = time.monotonic()
+        self.last_sensor_time = now  #: the arrival of the last fused SENSOR frame [s, monotonic]
+        self.last_tick_done = now  #: the arrival of the last SENSOR frame whose tick completed
+        self._last_check = now
+
+    def check(self) -> RuntimeStop | None:
+        """The link-loss trip, or ``None``."""
+        now = time.monotonic()
+        late = now - self._last_check
+        self._last_check = now
+        if late > 0.5 * self._timeout:
+            self.host_freezes += 1
+            self.last_sensor_time = max(self.last_sensor_time, now - TIMER_GRACE)
+            return None
+        silent = now - self.last_sensor_time
+        if silent > self._timeout:
+            return RuntimeStop("link lost", ExitCode.LINK_LOST,
+                               f"no SENSOR frame for {1e3 * silent:.0f} ms (limit {1e3 * self._timeout:g} ms)")
+        return None

@@ -1,0 +1,194 @@
+"""The drive's plan, kept by the host: future Eq. 13 setpoints the drive follows while the host is silent.
+
+Protocol 1.1 (a drive that announced a plan): :class:`PlanKeeper` keeps
+``runtime.plan_ticks`` of the law's planned setpoints beyond the loop's lead
+in the drive, topped up a PLAN frame (28 ticks) at a time once it is a frame
+short, as Klipper's ``toolhead`` keeps its moves between a low and a high
+buffer time ahead of the MCU; it truncates the plan when the loop stops,
+enters the ticks the drive reports ON_PLAN into the schedule the predictor
+reads, and counts the stalls they make up (docs/reliability.md §12). A 1.0
+drive has no plan: the loop bridges with one provisional setpoint a tick
+(``runtime.bridge_ticks``) instead, and this part only says so.
+"""
+
+from __future__ import annotations
+
+from firmware_protocol import PLAN_ENTRIES, Plan, PlanFlag, Sensor, SensorFlag
+
+from rasidctl.runtime.records import PlanWritten
+
+_ON_PLAN = int(SensorFlag.ON_PLAN)
+
+
+class PlanKeeper:
+    """The plan's counters, its top-up and its truncation.
+
+    Parameters
+    ----------
+    plan_ticks : int
+        How far beyond the lead the plan is kept [ticks] (0: no plan, a 1.0 drive).
+    delay : int
+        The loop's lead ``D`` [ticks].
+    depth : int
+        The drive's plan depth in this session [ticks] (0: a 1.0 drive).
+    rate : float
+        The tick rate [Hz] (for the report).
+    pipeline : rasidctl.tick.pipeline.TickPipeline
+        Its planned setpoints (the bridge's Eq. 13 along the reference) and
+        its schedule (what the drive will apply).
+    link
+        ``send_values(Plan, *values) -> frames written whole``.
+    metres_per_count : float
+        The wire's position unit [m].
+    travel : tuple of int
+        The drive's plausible encoder range [counts]: no entry is planned beyond it.
+    log_frames : callable, optional
+        The frame log's writer (:class:`rasidctl.runtime.records.PlanWritten`).
+    """
+
+    __slots__ = ("plan_ticks", "depth", "end", "truncated", "frames", "dropped", "ticks_on_plan", "stalls",
+                 "longest_stall", "catch_up_reads", "contradictory_flags", "_on_plan_run", "_delay", "_rate", "_x0",
+                 "_metres_per_count", "_travel", "_pipeline", "_send", "_log")
+
+    def __init__(self, plan_ticks: int, delay: int, depth: int, rate: float, pipeline, link, metres_per_count: float,
+                 travel: tuple, log_frames=None) -> None:
+        self.plan_ticks, self.depth, self._delay, self._rate = plan_ticks, depth, delay, rate
+        self._pipeline, self._send, self._log = pipeline, link.send_values, log_frames
+        self._metres_per_count, self._travel = metres_per_count, travel
+        self._x0 = 0.0
+        self.end = 0  #: the last tick the plan has been sent for (unwrapped)
+        self.truncated = False
+        self.frames = 0  #: PLAN frames that left whole
+        self.dropped = 0  #: PLAN frames a write could not take
+        self.ticks_on_plan = 0  #: SENSOR frames flagged ON_PLAN: the drive followed the plan
+        self.stalls = 0  #: runs of such ticks
+        self.longest_stall = 0  #: [ticks]
+        self.catch_up_reads = 0  #: reads of a stall's backlog, fused and not answered
+        self.contradictory_flags = 0  #: ON_PLAN on a frame that also reports a setpoint applied at its tick
+        self._on_plan_run = 0
+
+    @staticmethod
+    def ticks_for(plan_ticks: int, depth: int, delay: int) -> int:
+        """The plan kept beyond the lead [ticks]: ``runtime.plan_ticks`` within what the drive holds
+        (the drive is a few ticks ahead of the newest sample the host holds)."""
+        return max(0, min(plan_ticks, depth - delay - PLAN_ENTRIES))
+
+    def start(self, x0: float) -> None:
+        """The run starts at the base position ``x0`` [m] (the planned setpoints are offset to it)."""
+        self._x0 = x0
+
+    # ---------------------------------------------------------------- the tick
+
+    def sensor_flags(self, tick: int, raw: int, msg: Sensor) -> None:
+        """A fused SENSOR frame's word on the plan: ON_PLAN (the drive followed the plan at
+        ``tick``: this process, or its link, stalled) or not (a stall, if any, ended)."""
+        if msg.flags & _ON_PLAN:
+            if msg.sp_applied_tick == raw:  # "a setpoint applied at this tick" and "on the plan": a lie
+                self.contradictory_flags += 1
+            else:
+                self.ticks_on_plan += 1
+                self._on_plan_run += 1
+                # what acted at this tick was the plan's entry, not a setpoint that came late:
+                # the predictor's schedule says so from now on
+                self._pipeline.bridged(tick, self.target(tick))
+        elif self._on_plan_run:
+            self.end_of_stall()
+
+    def end_of_stall(self) -> None:
+        """A run of ON_PLAN ticks ended (or the run did): one stall, of that many ticks."""
+        if not self._on_plan_run:
+            return
+        self.stalls += 1
+        self.longest_stall = max(self.longest_stall, self._on_plan_run)
+        self._on_plan_run = 0
+
+    def target(self, tick: int) -> float:
+        """The plan's target for ``tick`` [m], as it was sent (on the wire's grid): what
+        the drive applied at a tick it reports ON_PLAN."""
+        metres_per_count = self._metres_per_count
+        return round(self._pipeline.planned_setpoint(tick, self._x0) / metres_per_count) * metres_per_count
+
+    def top_up(self, k: int, raw: int) -> None:
+        """Keep the drive's plan ``plan_ticks`` beyond the lead after the sample of tick ``k``
+        (device tick ``raw``).
+
+        The plan's targets are the law's Eq. 13 along the planned reference
+        (:meth:`TickPipeline.planned_setpoint`, the bridge's), sent in full
+        frames of 28 once the plan is a frame short (one frame every 28
+        ticks), at most two frames a tick after a stall or at the start; the
+        closed-loop setpoint of each tick replaces its entry in time. Only
+        frames that left whole enter the schedule the predictor reads.
+        """
+        D = self._delay
+        want = k + D + self.plan_ticks
+        end = max(self.end, k + D)
+        if want - end < PLAN_ENTRIES:
+            return
+        planned, x0, metres_per_count = self._pipeline.planned_setpoints, self._x0, self._metres_per_count
+        lo, hi = self._travel
+        batches, values = [], []
+        while len(batches) < 2 and want - end >= PLAN_ENTRIES:
+            first = end + 1
+            targets = [round(r / metres_per_count) for r in planned(first, PLAN_ENTRIES, x0)]
+            base = targets[0]
+            if min(targets) < lo or max(targets) > hi or max(targets) - base > 32767 or base - min(targets) > 32767:
+                # (the motion check keeps the plan inside the travel; a fast move: a shorter frame)
+                n = 0
+                while n < PLAN_ENTRIES and lo <= targets[n] <= hi and -32767 <= targets[n] - base <= 32767:
+                    n += 1
+                targets = targets[:n]
+                if not targets:
+                    break
+            batches.append((first, targets))
+            values.append(Plan.values_of((raw + first - k) & 0xFFFFFFFF, targets))  # flat: no message object
+            end = first + len(targets) - 1
+        if not values:
+            return
+        written = self._send(Plan, *values)
+        if self._log is not None:
+            self._log(PlanWritten(written, values))
+        self.dropped += len(values) - written
+        bridged = self._pipeline.bridged
+        for first, targets in batches[:written]:
+            for j, counts in enumerate(targets):
+                bridged(first + j, counts * metres_per_count)
+            self.end = first + len(targets) - 1
+            self.frames += 1
+
+    def truncate(self, k: int, raw: int) -> None:
+        """Stopping: drop the plan beyond this tick's setpoint (PLAN REPLACE, no entries),
+        so a host that dies in its controlled stop leaves the drive no trajectory to
+        follow: the drive's own watchdog stops it. Sent until it leaves whole."""
+        first = k + self._delay + 1
+        values = Plan.values_of((raw + first - k) & 0xFFFFFFFF, [], flags=PlanFlag.REPLACE)
+        written = self._send(Plan, values)
+        if self._log is not None:
+            self._log(PlanWritten(written, (values,)))
+        if written:
+            self.truncated = True
+            self._pipeline.unplanned(first, max(self.end, first))
+            self.end = first - 1
+        else:
+            self.dropped += 1
+
+    # -------------------------------------------------------------- the report
+
+    def report(self) -> dict:
+        """The drive's plan in this run (protocol 1.1; the summary's ``plan``).
+
+        ``stalls`` are the runs of ticks the drive followed the plan (no
+        closed-loop setpoint had arrived for them: this process, or its link,
+        stalled); ``longest_stall_ms`` the longest, in the drive's ticks.
+        """
+        ms_per_tick = 1000.0 / self._rate
+        return {
+            "drive_depth_ticks": self.depth,
+            "ahead_ticks": self.plan_ticks,
+            "frames": self.frames,
+            "frames_dropped": self.dropped,
+            "ticks_on_plan": self.ticks_on_plan,
+            "stalls": self.stalls,
+            "longest_stall_ms": round(self.longest_stall * ms_per_tick, 3),
+            "catch_up_reads": self.catch_up_reads,
+            "contradictory_flags": self.contradictory_flags,
+        }
