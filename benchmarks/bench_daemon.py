@@ -267,7 +267,7 @@ def bench_compute(args) -> str:
     est2 = control2.estimator
     pipe2 = control2.pipeline
     est_reset, est_step, est_cam = est2.reset, est2.step, est2.add_camera
-    pred = pipe2.predictor.predict
+    pred = pipe2._predict_d  # the prediction over D the pipeline bound (rasidctl.estimator.pd_predictor)
     law_step = pipe2.controller.step
     tick_index = [0]
 
@@ -283,9 +283,9 @@ def bench_compute(args) -> str:
         rec["camera"].append((tick_index[0], a))
         return est_cam(*a)
 
-    def rec_predict(state, targets, r_prev, disturbance=0.0):
-        rec["predict"].append((state, list(targets), r_prev, disturbance))
-        return pred(state, targets, r_prev, disturbance)
+    def rec_predict(*args):  # (x̂, targets, r_prev): the pipeline's bound prediction over D
+        rec["predict"].append(args)
+        return pred(*args)
 
     def rec_law(*a):
         rec["law"].append(a)
@@ -295,8 +295,8 @@ def bench_compute(args) -> str:
         rec["setpoint" if cls is Setpoint else "plan"].extend(values)
         return len(values)
 
-    est2.reset, est2.step, est2.add_camera = rec_reset, rec_step, rec_cam
-    pipe2.predictor.predict = rec_predict
+    est2.reset, est2.add_camera = rec_reset, rec_cam
+    pipe2._step, pipe2._predict_d = rec_step, rec_predict  # (the pipeline binds both at its construction)
     pipe2.controller.step = rec_law
     link2.send_values = rec_send
     control2.start(stream[0][0])
@@ -347,9 +347,9 @@ def bench_compute(args) -> str:
                 t0 = clock()
                 est3.add_camera(*ca)
                 cam_alone.append((clock() - t0) / 1e3)
-        for state, targets, r_prev, disturbance in rec["predict"]:
+        for args in rec["predict"]:
             t0 = clock()
-            predict_alone(state, targets, r_prev, disturbance)
+            predict_alone(*args)
             pred_alone.append((clock() - t0) / 1e3)
         for la in rec["law"]:
             t0 = clock()
@@ -397,7 +397,7 @@ def bench_compute(args) -> str:
     row("  the closed loop's ticks with a camera frame", camera_cost)
     row("  estimator alone: `MultirateEstimator.step`", est_alone)
     row("  estimator alone: `add_camera` (arrival ticks, extra)", cam_alone)
-    row(f"  PD-loop prediction alone: `PDPredictor.predict` over D = {D} ticks", pred_alone)
+    row(f"  PD-loop prediction alone: `PDPredictor.horizon({D})` (written out)", pred_alone)
     row(f"  law alone: `{type(ctl3).__name__}.step` (law + Eq. 13)", law_alone)
     per_tick = len(rec["setpoint"]) / max(1, len(rec["step"]))
     row(f"  SETPOINT `FrameEncoder.encode_values` alone (per frame; {per_tick:.2f} frames per tick)", enc_alone)

@@ -180,7 +180,135 @@ def _source(n: int) -> str:
     emit("    return s - s == 0.0")
     emit("def positive_diagonal(P):")
     emit("    return " + " and ".join(f"P[{sym[i][i]}] > 0.0" for i in idx))
+    emit("def healthy(x, P):  # all_finite(x, P) and positive_diagonal(P), in one call (asked every tick)")
+    emit(f"    {', '.join(f'x{i}' for i in idx)}, = x")
+    emit(f"    {', '.join(p)}, = P")
+    emit(f"    s = {_sum([f'x{i}' for i in idx] + p)}")
+    emit("    return s - s == 0.0 and " + " and ".join(f"{pij(i, i)} > 0.0" for i in idx))
     return "\n".join(lines) + "\n"
+
+
+def _term(coefficient: float, name: str) -> str | None:
+    """``coefficient * name`` as source, ``None`` for an exact zero, the name alone for an exact one.
+
+    Dropping ``0.0 * v`` from a sum and writing ``v`` for ``1.0 * v`` changes no
+    result of finite operands (``a + 0.0 == a``, ``1.0 * v == v``); a literal is
+    the float itself (``repr`` round-trips)."""
+    if coefficient == 0.0:
+        return None
+    if coefficient == 1.0:
+        return name
+    return f"{coefficient!r} * {name}"
+
+
+def _sum_of(terms) -> str:
+    """A sum in the order given, exact zeros left out; ``0.0`` if nothing is left."""
+    kept = [t for t in terms if t is not None]
+    return " + ".join(kept) if kept else "0.0"
+
+
+def _model_source(phi, q, g0, g1, h=None, r: float = 0.0) -> str:
+    """Predict kernels for one model, its matrices written into the code as literals.
+
+    The same sums in the same order as :func:`kernels`'s generic ``Kalman``
+    (so the results are the same to the last bit), without the terms whose
+    coefficient is an exact zero (the disturbance state's row of Φ, the zeros
+    of Q and of the input columns) and without unpacking the matrices."""
+    n = len(phi)
+    sym = symmetric_index(n)
+    idx = range(n)
+    p = [f"p{i}{j}" for i in idx for j in range(i, n)]
+    qs = pack(q)
+    lines = ["class ModelKalman:",
+             "    def predict(self, x, P, f0, f1):",
+             "        return self.predict_state(x, f0, f1), self.predict_covariance(P)",
+             "    def predict_mean(self, x, P, f_mean):",
+             "        return self.predict(x, P, f_mean, f_mean)",
+             "    def predict_state(self, x, f0, f1):",
+             f"        {', '.join(f'x{i}' for i in idx)}, = x"]
+    rows = [_sum_of([_term(phi[i][j], f"x{j}") for j in idx] + [_term(g0[i], "f0"), _term(g1[i], "f1")])
+            for i in idx]
+    lines.append(f"        return {_tuple(rows)}")
+    lines += ["    def predict_covariance(self, P):", f"        {', '.join(p)}, = P"]
+    for i in idx:
+        for j in idx:
+            lines.append(f"        a{i}{j} = " + _sum_of(_term(phi[i][m], p[sym[m][j]]) for m in idx))
+    entries = []
+    for i in idx:
+        for j in range(i, n):
+            q_ij = qs[sym[i][j]]
+            entries.append(_sum_of([_term(phi[j][m], f"a{i}{m}") for m in idx]
+                                   + [None if q_ij == 0.0 else repr(q_ij)]))
+    lines.append(f"        return {_tuple(entries)}")
+    lines += ["    def propagate(self, v):", f"        {', '.join(f'v{i}' for i in idx)}, = v",
+              f"        return {_tuple(_sum_of(_term(phi[i][j], f'v{j}') for j in idx) for i in idx)}"]
+    if h is not None:
+        lines += _row_update_source(h, r, p, sym)
+        lines += _carry_source(phi, h)
+    return "\n".join(lines) + "\n"
+
+
+def _carry_source(phi, h) -> list:
+    """``carry(v, k_first, k_row)``: one tick of a pending camera correction ``v`` in one call:
+    ``propagate`` (``Φ v``), then ``remove_along(v, k_first, v[0])`` (the first state's scalar
+    update, if its gain is not ``None``), then ``remove_along(v, k_row, dot(h, v))`` (the row's),
+    the same products and sums in the same order as those three kernels."""
+    n = len(h)
+    idx = range(n)
+    hs = [repr(float(v)) for v in h]
+    ws = ", ".join(f"w{i}" for i in idx)
+    out = ["    def carry(self, v, k_first, k_row):", f"        {', '.join(f'v{i}' for i in idx)}, = v"]
+    out += [f"        w{i} = " + _sum_of(_term(phi[i][j], f"v{j}") for j in idx) for i in idx]
+    out += ["        if k_first is not None:", f"            {', '.join(f'k{i}' for i in idx)}, = k_first",
+            "            c = w0",
+            f"            {ws} = {', '.join(f'w{i} - k{i} * c' for i in idx)}",
+            "        if k_row is not None:", f"            {', '.join(f'k{i}' for i in idx)}, = k_row",
+            "            c = " + " + ".join(f"{hs[i]} * w{i}" for i in idx),
+            f"            {ws} = {', '.join(f'w{i} - k{i} * c' for i in idx)}",
+            f"        return ({ws},)"]
+    return out
+
+
+def _row_update_source(h, r: float, p: list, sym) -> list:
+    """``update_row(x, P, z, gate_sq)`` for the model's one dense row ``h`` and variance ``r``,
+    soft-gated: the generic ``update_row(x, P, h, z, r, gate_sq, soft=True)`` written out (the
+    same products and sums in the same order, ``_fuse`` and ``downdate`` inlined)."""
+    n = len(h)
+    idx = range(n)
+    hs = [repr(float(v)) for v in h]
+    out = ["    def update_row(self, x, P, z, gate_sq):", f"        {', '.join(p)}, = P",
+           f"        {', '.join(f'x{i}' for i in idx)}, = x"]
+    for i in idx:
+        out.append(f"        c{i} = " + " + ".join(f"{p[sym[i][j]]} * {hs[j]}" for j in idx))
+    out += ["        s = " + " + ".join(f"c{i} * {hs[i]}" for i in idx) + f" + {float(r)!r}",
+            "        innovation = z - (" + " + ".join(f"{hs[i]} * x{i}" for i in idx) + ")",
+            "        if not s > 0.0 or not math.isfinite(innovation):",
+            "            return x, P, None, math.inf",
+            "        nis = innovation * innovation / s",
+            "        if nis > gate_sq:",
+            "            s = innovation * innovation / gate_sq",
+            "        inv = 1.0 / s",
+            f"        {', '.join(f'k{i}' for i in idx)} = {', '.join(f'c{i} * inv' for i in idx)}",
+            f"        x = {_tuple(f'x{i} + k{i} * innovation' for i in idx)}",
+            f"        P = {_tuple(f'{p[sym[i][j]]} - k{i} * c{j}' for i in idx for j in range(i, n))}",
+            f"        return x, P, {_tuple(f'k{i}' for i in idx)}, nis"]
+    return out
+
+
+def model_kernel(phi, q, g0, g1, h=None, r: float = 0.0):
+    """The predict kernels of one model: ``predict``, ``predict_state``, ``predict_covariance``,
+    ``propagate`` and ``predict_mean``, and with a measurement row ``h`` of variance ``r`` its
+    soft-gated ``update_row(x, P, z, gate_sq)``, as the generic kernels of :func:`kernels`
+    compute them, bit for bit (for finite operands), with the model's matrices in the code
+    (:func:`_model_source`): the daemon's filter predicts and fuses every tick."""
+    phi = tuple(tuple(float(v) for v in row) for row in np.asarray(phi, dtype=float))
+    namespace: dict = {"math": math}
+    source = _model_source(phi, q, [float(v) for v in g0], [float(v) for v in g1],
+                           None if h is None else [float(v) for v in h], float(r))
+    exec(compile(source, f"<rasidctl.estimator.kalman model kernel({len(phi)})>", "exec"), namespace)  # noqa: S102
+    kernel = namespace["ModelKalman"]()
+    kernel.phi, kernel.q = phi, pack(q)
+    return kernel
 
 
 @functools.lru_cache(maxsize=None)

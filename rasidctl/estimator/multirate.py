@@ -48,11 +48,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 from enum import Enum
 
 import numpy as np
 
-from rasidctl.estimator.kalman import kernels, pack, unpack
+from rasidctl.estimator.kalman import kernels, model_kernel, pack, unpack
 from rasidctl.estimator.model import FilterModel
 
 #: State indices.
@@ -137,9 +138,8 @@ class _Pending:
     nu: float | None = None  # accepted innovation once resolved
 
 
-@dataclass(eq=False)
-class _Record:
-    """One tick of history: inputs and the (uncorrected) posterior."""
+class _Record(NamedTuple):
+    """One tick of history: inputs and the (uncorrected) posterior (immutable: a tuple's cost)."""
 
     tick: int
     encoder: float
@@ -204,7 +204,8 @@ class MultirateEstimator:
         self._h_accel = tuple(float(v) for v in model.h_accel)
         self.n = model.n
         self._k = kernels(self.n)
-        self._kernel = self._k.Kalman(model.phi, model.q, model.g0, model.g1)
+        # the model in the code: its prediction and its accelerometer update
+        self._kernel = model_kernel(model.phi, model.q, model.g0, model.g1, self._h_accel, model.r_accel)
         self.reset(np.zeros(4))
 
     # ------------------------------------------------------------------ state
@@ -263,8 +264,7 @@ class MultirateEstimator:
         """Finite estimate and a covariance with a positive diagonal."""
         # a sum is NaN or ±inf if any term is, and then ``s - s`` is NaN
         # (checked per tick: unrolled kernels, no generators)
-        k = self._k
-        return k.all_finite(self.x, self.P) and k.positive_diagonal(self.P)
+        return self._k.healthy(self.x, self.P)
 
     # ----------------------------------------------------------------- 1 kHz
 
@@ -299,7 +299,9 @@ class MultirateEstimator:
                 self._advance(self.tick + 1, math.nan, math.nan, start + (force - start) * i / gap, tick)
         self._advance(tick, float(encoder), float(accel), float(force), tick, force_mean)
         self.stats["ticks"] += 1
-        self._expire()
+        pending = self._pending
+        if pending and tick - pending[0].tick > self.expiry:  # (:meth:`_expire`'s test, without its call)
+            self._expire()
 
     def _advance(
         self, tick: int, encoder: float, accel: float, force: float, now: int, force_mean: float | None = None
@@ -319,30 +321,24 @@ class MultirateEstimator:
         else:
             P = kernel.predict_covariance(self.P)
         pending = self._pending
-        propagate = self._kernel.propagate
-        for p in pending:
-            p.v = propagate(p.v)
+        k_encoder = k_accel = None
         if encoder == encoder:  # not NaN
-            x, P, k, nis = kk.update_first_soft(x, P, encoder, m.r_encoder, gate_sq)
+            x, P, k_encoder, nis = kk.update_first_soft(x, P, encoder, m.r_encoder, gate_sq)
             self.last_nis["encoder"] = nis
             if nis > gate_sq:
                 self.stats["encoder_outliers"] += 1
-            if k is not None:
-                for p in pending:
-                    p.v = remove_along(p.v, k, p.v[_X1])
         if accel == accel:
             if abs(accel) >= self.accel_range:
                 self.stats["accel_clipped"] += 1
             else:
-                h = self._h_accel
-                x, P, k, nis = kk.update_row(x, P, h, accel - m.d_accel * force, m.r_accel, gate_sq, soft=True)
+                x, P, k_accel, nis = kernel.update_row(x, P, accel - m.d_accel * force, gate_sq)  # soft-gated, h and r
                 self.last_nis["accel"] = nis
                 if nis > gate_sq:
                     self.stats["accel_outliers"] += 1
-                if k is not None:
-                    for p in pending:
-                        v = p.v
-                        p.v = remove_along(v, k, kk.dot(h, v))
+        if pending:  # each pending correction through this tick: Φ, then the two updates' (I − k h)
+            carry = kernel.carry
+            for p in pending:
+                p.v = carry(p.v, k_encoder, k_accel)
         frame = self._frames.get(tick)
         if frame is not None and frame[1] != CameraOutcome.GATED:
             x, P, k, nis = kk.update_state(x, P, _X2, frame[0], m.r_camera, gate_sq)
@@ -366,7 +362,7 @@ class MultirateEstimator:
             pending.append(_Pending(tick, x[_X2], variance, k, offsets))
         self.x, self.P, self.force, self.tick = x, P, force, tick
         self.history.append(
-            _Record(tick, encoder, accel, force, x, P, tuple((p, p.v) for p in pending) if pending else (), force_mean)
+            _Record(tick, encoder, accel, force, x, P, tuple([(p, p.v) for p in pending]) if pending else (), force_mean)
         )
 
     def _reinitialise(self, tick: int, encoder: float, force: float) -> None:

@@ -21,8 +21,6 @@ instead of 0.002 mm² without delay); see ``docs/results.md``.
 
 from __future__ import annotations
 
-from operator import mul
-
 import numpy as np
 
 from rasidctl.config import PDGains, PlantParams
@@ -54,6 +52,7 @@ class PDPredictor:
         M, _ = lifted_tick(phi, gamma, kp, kd, substeps)  # 5 x 7
         self._rows = tuple(tuple(float(v) for v in row) for row in M)
         self._horizons: dict = {}
+        self._predictors: dict = {}  # horizon [ticks] -> predict written out (:meth:`_written_out`)
         # the response to a unit disturbance force on the base over one tick (all else 0)
         x, x1_prev, r_last = np.zeros(4), 0.0, 0.0
         for j in range(1, substeps + 1):
@@ -103,14 +102,42 @@ class PDPredictor:
         ``r_prev`` the target of the tick before it; ``disturbance`` [N] a force
         on the base the drive does not apply, held (the estimator's ``d̂``).
         The whole horizon is one precomputed 4 × (6 + n) map (the recursion is
-        linear), plus 4 coefficients of the disturbance.
+        linear), plus 4 coefficients of the disturbance, written out for each
+        horizon as code with its coefficients (:meth:`_written_out`).
         """
-        x1, x2, v1, v2 = state
-        u = (x1, x2, v1, v2, x1 - v1 * self.fine_period, r_prev, *targets)
-        h0, h1, h2, h3 = self._horizon(len(targets))
-        x = (sum(map(mul, h0, u)), sum(map(mul, h1, u)), sum(map(mul, h2, u)), sum(map(mul, h3, u)))
-        if disturbance:
-            c0, c1, c2, c3 = self._disturbance_horizon(len(targets))
-            x = (x[0] + c0 * disturbance, x[1] + c1 * disturbance, x[2] + c2 * disturbance,
-                 x[3] + c3 * disturbance)
-        return x
+        return self.horizon(len(targets))(state, targets, r_prev, disturbance)
+
+    def horizon(self, ticks: int, estimate: bool = False):
+        """:meth:`predict` over ``ticks`` targets as one function (the tick pipeline binds the one of
+        its loop delay): ``predict(state, targets, r_prev, disturbance)``; with ``estimate``,
+        ``predict(x, targets, r_prev)`` of the 5-state estimate ``x = (x1, x2, ẋ1, ẋ2, d)`` itself."""
+        predict = self._predictors.get((ticks, estimate))
+        if predict is None:
+            predict = self._predictors[ticks, estimate] = self._written_out(ticks, estimate)
+        return predict
+
+    def _written_out(self, ticks: int, estimate: bool = False):
+        """``predict`` over ``ticks`` targets as one function of plain floats, its map's
+        coefficients literals: each row the sum ``0 + h_0 u_0 + h_1 u_1 + …`` of
+        ``u = [x1, x2, ẋ1, ẋ2, x1 − ẋ1 T_f, r_prev, r_1 … r_n]`` left to right, as
+        ``sum(map(mul, h, u))`` added on CPython 3.11, before it was written out (the same
+        to the last bit there; and no longer dependent on how ``sum`` adds: 3.12's compensates)."""
+        u = ["x1", "x2", "v1", "v2", "u4", "r_prev"] + [f"t{i}" for i in range(ticks)]
+        rows = self._horizon(ticks)
+        c = self._disturbance_horizon(ticks)
+        sums = ["0.0 + " + " + ".join(f"{h!r} * {name}" for h, name in zip(row, u)) for row in rows]
+        targets = "".join(f"t{i}, " for i in range(ticks))
+        head = (["def predict(x, targets, r_prev):", "    x1, x2, v1, v2, disturbance = x"] if estimate else
+                ["def predict(state, targets, r_prev, disturbance=0.0):", "    x1, x2, v1, v2 = state"])
+        source = "\n".join([
+            *head,
+            f"    {targets} = targets" if ticks else "    pass",
+            f"    u4 = x1 - v1 * {self.fine_period!r}",
+            *(f"    y{i} = {total}" for i, total in enumerate(sums)),
+            "    if disturbance:",
+            "        return (" + ", ".join(f"y{i} + {c[i]!r} * disturbance" for i in range(4)) + ")",
+            "    return (y0, y1, y2, y3)",
+        ]) + "\n"
+        namespace: dict = {}
+        exec(compile(source, f"<rasidctl.estimator.pd_predictor horizon {ticks}>", "exec"), namespace)  # noqa: S102
+        return namespace["predict"]

@@ -87,7 +87,7 @@ class Intake:
 
     __slots__ = ("guard", "counts", "trip", "tick", "raw_tick", "encoder", "force", "force_mean", "last_camera_tick",
                  "last_status", "status_faults", "_bounds", "_fuse", "_fuse_camera", "_plan_flags", "_units",
-                 "_beam_length", "_stale_run", "_enc_good", "_force_good", "_force_mean_good")
+                 "_beam_length", "_stale_run", "_enc_good", "_force_good", "_force_mean_good", "_on_plan")
 
     def __init__(self, config, units: DeviceUnits, pipeline, plan_flags=None) -> None:
         rt = config.runtime
@@ -105,6 +105,7 @@ class Intake:
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
         self.raw_tick = 0
         self._stale_run = 0
+        self._on_plan = False  # the last fused frame was on the plan
         self._enc_good = 0
         self._force_good = self._force_mean_good = 0.0
         self.encoder = self.force = self.force_mean = 0.0  # the newest fused sample [m, N, N]
@@ -225,8 +226,9 @@ class Intake:
         if flags & _FORCE_SATURATED:
             counts.force_limit_ticks += 1
         plan_flags = self._plan_flags
-        if plan_flags is not None:  # (1.0: ON_PLAN is an unknown bit, ignored)
-            plan_flags(tick, raw, msg)
+        if plan_flags is not None and (flags & _ON_PLAN or self._on_plan):  # (1.0: an unknown bit, ignored)
+            self._on_plan = bool(flags & _ON_PLAN)
+            plan_flags(tick, raw, msg)  # on the plan, or the first frame after a stretch on it
         counts.ticks += 1
         return True
 

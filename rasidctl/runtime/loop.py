@@ -267,8 +267,18 @@ class ControlLoop:
         if self.log_frames is not None:
             self.log_frames(Read(t_rx, frames))
         try:
-            if len(frames) == 1 and type(frames[0].message) is Sensor:  # the read of every tick
-                self._sensor(frames[0].message, t_rx, True)
+            message = frames[0].message if len(frames) == 1 else None
+            if type(message) is Sensor:  # the read of every tick: one SENSOR frame (_sensor, inlined)
+                intake = self.intake
+                fused = intake.sensor(message, self.phase is _SETTLE)
+                if intake.trip is not None:
+                    self._take_trip(intake.take_trip())
+                if fused:
+                    self.watch.last_sensor_time = t_rx
+                    if self.phase is not _DONE:
+                        self._control(message, t_rx)
+                        return
+                self.counters.skipped_frames += 1
             else:
                 self._read(frames, t_rx)
         except Exception as exc:  # a bug: never let the reader callback swallow it tick after tick
@@ -364,10 +374,12 @@ class ControlLoop:
             return
         self._write(k, raw, counts, force_mn, u, stopping)
         if plan_ticks:
+            plan = self.plan
             if not stopping:
-                self.plan.top_up(k, raw)
-            elif not self.plan.truncated:
-                self.plan.truncate(k, raw)
+                if k >= plan.due:
+                    plan.top_up(k, raw)
+            elif not plan.truncated:
+                plan.truncate(k, raw)
         latency = (_monotonic() - t_rx) * 1e6
         self.counters.latencies_us.append(latency)
         pipe.prepare_next()  # the next prior covariance, now that the setpoint is out
@@ -396,6 +408,14 @@ class ControlLoop:
         # apply_tick 0 means "unscheduled" on the wire: the one tick in 2^32
         # whose number is 0 gets no setpoint, the drive holds the previous
         # target there (and the schedule knows it)
+        if apply_tick and not bridge_ticks:  # the tick's one setpoint (with the drive's plan)
+            values = (raw, counts, force_mn, apply_tick)
+            written = self.link.send_values(Setpoint, values)
+            if self.log_frames is not None:
+                self.log_frames(SetpointsWritten(written, (values,)))
+            if written:
+                pipe.sent(k + D, counts * metres_per_count, u)
+            return
         frames = [(raw, counts, force_mn, apply_tick)] if apply_tick else []
         ahead = 0
         if not apply_tick and plan_ticks:

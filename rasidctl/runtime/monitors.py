@@ -71,7 +71,7 @@ class Monitors:
         tip_limit, base_limit, speed_limit, force_limit, saturation_ticks, stale_ticks, outlier_limit = \
             self._limits
         estimator = self._estimator
-        x = estimator.state
+        x = estimator.x  # (the state, and the disturbance after it: only x1, x2, v1 are read)
         x0 = self._x0
         # compare the estimate at tick k with the reference of tick k
         (x1d, x2d, _, _), _ = self._reference_at(k)

@@ -13,6 +13,8 @@ drive has no plan: the loop bridges with one provisional setpoint a tick
 
 from __future__ import annotations
 
+from array import array
+
 from firmware_protocol import PLAN_ENTRIES, Plan, PlanFlag, Sensor, SensorFlag
 
 from rasidctl.runtime.records import PlanWritten
@@ -46,9 +48,9 @@ class PlanKeeper:
         The frame log's writer (:class:`rasidctl.runtime.records.PlanWritten`).
     """
 
-    __slots__ = ("plan_ticks", "depth", "end", "truncated", "frames", "dropped", "ticks_on_plan", "stalls",
+    __slots__ = ("plan_ticks", "depth", "end", "due", "truncated", "frames", "dropped", "ticks_on_plan", "stalls",
                  "longest_stall", "catch_up_reads", "contradictory_flags", "_on_plan_run", "_delay", "_rate", "_x0",
-                 "_metres_per_count", "_travel", "_pipeline", "_send", "_log")
+                 "_metres_per_count", "_travel", "_pipeline", "_send", "_log", "_counts", "_on_grid", "_clean")
 
     def __init__(self, plan_ticks: int, delay: int, depth: int, rate: float, pipeline, link, metres_per_count: float,
                  travel: tuple, log_frames=None) -> None:
@@ -56,7 +58,12 @@ class PlanKeeper:
         self._pipeline, self._send, self._log = pipeline, link.send_values, log_frames
         self._metres_per_count, self._travel = metres_per_count, travel
         self._x0 = 0.0
+        self._counts, self._on_grid = array("q"), array("d")  # the plan's targets [counts], and [m]
+        self._clean = False  # every frame sliced from them fits the travel and PLAN's deltas
         self.end = 0  #: the last tick the plan has been sent for (unwrapped)
+        #: the first tick whose sample may find the plan a frame short (:meth:`top_up` does
+        #: nothing before it: the loop calls it from then on)
+        self.due = PLAN_ENTRIES - delay - plan_ticks
         self.truncated = False
         self.frames = 0  #: PLAN frames that left whole
         self.dropped = 0  #: PLAN frames a write could not take
@@ -74,8 +81,18 @@ class PlanKeeper:
         return max(0, min(plan_ticks, depth - delay - PLAN_ENTRIES))
 
     def start(self, x0: float) -> None:
-        """The run starts at the base position ``x0`` [m] (the planned setpoints are offset to it)."""
+        """The run starts at the base position ``x0`` [m] (the planned setpoints are offset to it):
+        every planned setpoint on the wire's grid, once (a frame then slices them)."""
         self._x0 = x0
+        if self.plan_ticks:
+            metres_per_count = self._metres_per_count
+            counts = [round(r / metres_per_count) for r in self._pipeline.plan]
+            lo, hi = self._travel
+            step = max((abs(b - a) for a, b in zip(counts, counts[1:])), default=0)
+            # (a frame spans PLAN_ENTRIES − 1 steps: within ±32767 of its first entry if each step is small)
+            self._clean = bool(counts) and lo <= min(counts) and max(counts) <= hi and (PLAN_ENTRIES - 1) * step <= 32767
+            self._counts = array("q", counts)
+            self._on_grid = array("d", [c * metres_per_count for c in counts])
 
     # ---------------------------------------------------------------- the tick
 
@@ -117,29 +134,30 @@ class PlanKeeper:
         frames of 28 once the plan is a frame short (one frame every 28
         ticks), at most two frames a tick after a stall or at the start; the
         closed-loop setpoint of each tick replaces its entry in time. Only
-        frames that left whole enter the schedule the predictor reads.
+        frames that left whole enter the schedule the predictor reads. Nothing
+        to do before :attr:`due` (``want − end ≥ 28`` needs ``k ≥ end + 28 − D − plan_ticks``).
         """
         D = self._delay
         want = k + D + self.plan_ticks
         end = max(self.end, k + D)
         if want - end < PLAN_ENTRIES:
             return
-        planned, x0, metres_per_count = self._pipeline.planned_setpoints, self._x0, self._metres_per_count
         lo, hi = self._travel
         batches, values = [], []
         while len(batches) < 2 and want - end >= PLAN_ENTRIES:
             first = end + 1
-            targets = [round(r / metres_per_count) for r in planned(first, PLAN_ENTRIES, x0)]
+            targets, on_grid, clean = self._targets(first)
             base = targets[0]
-            if min(targets) < lo or max(targets) > hi or max(targets) - base > 32767 or base - min(targets) > 32767:
+            if not clean and (min(targets) < lo or max(targets) > hi or max(targets) - base > 32767
+                              or base - min(targets) > 32767):
                 # (the motion check keeps the plan inside the travel; a fast move: a shorter frame)
                 n = 0
                 while n < PLAN_ENTRIES and lo <= targets[n] <= hi and -32767 <= targets[n] - base <= 32767:
                     n += 1
-                targets = targets[:n]
+                targets, on_grid = targets[:n], on_grid[:n]
                 if not targets:
                     break
-            batches.append((first, targets))
+            batches.append((first, targets, on_grid))
             values.append(Plan.values_of((raw + first - k) & 0xFFFFFFFF, targets))  # flat: no message object
             end = first + len(targets) - 1
         if not values:
@@ -148,12 +166,24 @@ class PlanKeeper:
         if self._log is not None:
             self._log(PlanWritten(written, values))
         self.dropped += len(values) - written
-        bridged = self._pipeline.bridged
-        for first, targets in batches[:written]:
-            for j, counts in enumerate(targets):
-                bridged(first + j, counts * metres_per_count)
+        bridged = self._pipeline.bridged_run
+        for first, targets, on_grid in batches[:written]:
+            bridged(first, on_grid)
             self.end = first + len(targets) - 1
             self.frames += 1
+        self.due = self.end + PLAN_ENTRIES - D - self.plan_ticks
+
+    def _targets(self, first: int) -> tuple:
+        """The plan's targets of the frame from ``first`` [counts], on the wire's grid [m], and whether
+        they are known to fit (the travel, PLAN's deltas): sliced from those :meth:`start` computed,
+        or (before the run, after its end) computed."""
+        lo = first - self._pipeline.run_start
+        counts = self._counts
+        if lo >= 0 and lo + PLAN_ENTRIES <= len(counts):
+            return counts[lo:lo + PLAN_ENTRIES], self._on_grid[lo:lo + PLAN_ENTRIES], self._clean
+        metres_per_count = self._metres_per_count
+        targets = [round(r / metres_per_count) for r in self._pipeline.planned_setpoints(first, PLAN_ENTRIES, self._x0)]
+        return targets, [c * metres_per_count for c in targets], False
 
     def truncate(self, k: int, raw: int) -> None:
         """Stopping: drop the plan beyond this tick's setpoint (PLAN REPLACE, no entries),
@@ -168,6 +198,7 @@ class PlanKeeper:
             self.truncated = True
             self._pipeline.unplanned(first, max(self.end, first))
             self.end = first - 1
+            self.due = self.end + PLAN_ENTRIES - self._delay - self.plan_ticks
         else:
             self.dropped += 1
 

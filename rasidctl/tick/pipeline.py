@@ -68,7 +68,7 @@ class TickPipeline:
 
     __slots__ = ("law", "controller", "estimator", "delay", "predictor", "rejects_disturbance", "schedule",
                  "held_target", "encoder", "run_start", "reference", "bridge_ticks", "plan_ticks", "_forces", "_plan",
-                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored")
+                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored", "_predict_d", "_step", "_upcoming")
 
     def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0,
                  plan_ticks: int = 0) -> None:
@@ -77,12 +77,18 @@ class TickPipeline:
         self.estimator = estimator
         self.delay = int(delay)
         self.predictor = predictor
+        #: the prediction over D ticks, bound once (the tick asks for it every time): of the estimate
+        #: itself when it has the disturbance state (``x̂ = (x1, x2, ẋ1, ẋ2, d̂)``)
+        self._predict_d = (predictor.horizon(self.delay, estimate=estimator.n == 5)
+                           if predictor is not None and self.delay else None)
+        self._step = estimator.step
         # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
         self.rejects_disturbance = law.rejects_disturbance and estimator.n == 5
         self.bridge_ticks = bridge_ticks
         self.plan_ticks = plan_ticks
         # a plan is topped up a frame at a time: up to two frames beyond its depth
         self.schedule = TargetSchedule(self.delay + max(bridge_ticks, plan_ticks + 2 * PLAN_ENTRIES))
+        self._upcoming = self.schedule.upcoming_for(self.delay)  # the targets of the D ticks ahead, bound once
         self.reference = law.reference.rows()
         self.run_start = run_start
         self._forces: deque = deque(maxlen=max(self.delay, 1))
@@ -119,7 +125,7 @@ class TickPipeline:
 
     def fuse(self, tick: int, encoder: float, accel: float, force: float, force_mean: float | None = None) -> None:
         """Fuse the SENSOR sample of ``tick`` (SI units; NaN: the reading was rejected)."""
-        self.estimator.step(tick, encoder, accel, force, force_mean)
+        self._step(tick, encoder, accel, force, force_mean)
         self.encoder = encoder
 
     def fuse_camera(self, capture_tick: int, tip: float):
@@ -142,9 +148,10 @@ class TickPipeline:
             self._x1_drive = self.encoder
             return est.state
         if self.predictor is not None:
-            r_prev, targets = self.schedule.upcoming(tick, D, self.held_target)
+            r_prev, targets = self._upcoming(tick, self.held_target)
             self.held_target = r_prev
-            state = self.predictor.predict(est.state, targets, r_prev, est.disturbance)
+            state = (self._predict_d(est.x, targets, r_prev) if est.n == 5 else
+                     self._predict_d(est.state, targets, r_prev, est.disturbance))
             last = self._last_command
             if last is not None and last != tick + D - 1:
                 # a gap: the last command was not for the tick before this one
@@ -164,8 +171,8 @@ class TickPipeline:
         the drive's force then makes the base's total the law's. Eq. 13 acts
         on the predicted base position (on the encoder reading with ``D = 0``).
         """
-        if self.rejects_disturbance:
-            f_ff -= self.estimator.disturbance
+        if self.rejects_disturbance:  # (the estimator has the disturbance state: d̂ = x̂[4])
+            f_ff -= self.estimator.x[4]
         self._last_command = self._next_command
         anchor = self._anchor
         if anchor is not None:
@@ -192,6 +199,11 @@ class TickPipeline:
         the closed-loop setpoint for that tick replaces it in time)."""
         self.schedule.put(tick, target)
 
+    def bridged_run(self, first: int, targets) -> None:
+        """Provisional PD targets [m] for the ticks ``first``, ``first + 1``, … (a plan frame
+        that left whole: :meth:`bridged` of each)."""
+        self.schedule.put_run(first, targets)
+
     def unplanned(self, first: int, last: int) -> None:
         """The plan's targets for ticks ``first … last`` were dropped (a truncated plan:
         the drive holds the last target it has there)."""
@@ -214,6 +226,12 @@ class TickPipeline:
         if index >= len(reference):
             return reference[-1]
         return reference[index]
+
+    @property
+    def plan(self) -> list:
+        """The planned setpoints [m], one per reference row from :attr:`run_start` on (the plan's
+        or the bridge's; empty in a simulation)."""
+        return self._plan
 
     def planned_setpoints(self, first: int, count: int, start: float) -> list:
         """The plan's setpoints for ticks ``first … first + count − 1`` [m] (as

@@ -33,7 +33,7 @@ class TargetSchedule:
         tick can still be asked for.
     """
 
-    __slots__ = ("_mask", "_targets", "_ticks")
+    __slots__ = ("_mask", "_targets", "_ticks")  # (lists changed in place: :meth:`upcoming_for` binds them)
 
     def __init__(self, horizon: int) -> None:
         size = 64
@@ -53,6 +53,16 @@ class TargetSchedule:
         i = tick & self._mask
         self._targets[i] = target
         self._ticks[i] = tick
+
+    def put_run(self, first: int, targets) -> None:
+        """``targets`` [m] for the ticks ``first``, ``first + 1``, … (a plan frame's entries, at once)."""
+        mask, values, ticks = self._mask, self._targets, self._ticks
+        tick = first
+        for target in targets:
+            i = tick & mask
+            values[i] = target
+            ticks[i] = tick
+            tick += 1
 
     def forget(self, first: int, last: int) -> None:
         """Forget the targets of ticks ``first … last`` (a truncated plan; at most
@@ -89,14 +99,18 @@ class TargetSchedule:
             Target of each interval ``k … k + count − 1`` [m]; a tick with
             none scheduled holds the one before.
         """
-        mask, values, ticks = self._mask, self._targets, self._ticks
-        i = (k - 1) & mask
-        current = values[i] if ticks[i] == k - 1 else held
-        r_prev = current
-        targets = []
-        for j in range(k, k + count):
-            i = j & mask
-            if ticks[i] == j:
-                current = values[i]
-            targets.append(current)
-        return r_prev, targets
+        return self.upcoming_for(count)(k, held)
+
+    def upcoming_for(self, count: int):
+        """:meth:`upcoming` over ``count`` ticks as one function ``(k, held) -> (r_prev, targets)``,
+        written out (no loop: the tick pipeline binds the one of its loop delay)."""
+        source = ["def upcoming(k, held):", "    i = (k - 1) & mask",
+                  "    current = values[i] if ticks[i] == k - 1 else held", "    r_prev = current"]
+        for j in range(count):
+            source += [f"    i = (k + {j}) & mask", f"    if ticks[i] == k + {j}:", "        current = values[i]",
+                       f"    t{j} = current"]
+        source.append(f"    return r_prev, [{', '.join(f't{j}' for j in range(count))}]")
+        namespace = {"mask": self._mask, "values": self._targets, "ticks": self._ticks}  # (the ring's own lists)
+        exec(compile("\n".join(source) + "\n", f"<rasidctl.tick.schedule upcoming {count}>", "exec"),  # noqa: S102
+             namespace)
+        return namespace["upcoming"]

@@ -93,3 +93,45 @@ def test_the_kernels_refuse_a_size_they_are_not_generated_for():
     for n in (0, MAX_STATES + 1):
         with pytest.raises(ValueError, match="kernels exist for 1 to"):
             kernels(n)
+
+
+def test_a_models_written_out_kernels_equal_the_generic_kernels_bit_for_bit():
+    """``model_kernel`` (the model's matrices as literals, exact zeros and ones dropped) against the
+    generic kernels of the same size: the same floats, compared with ``==``, on random models with
+    zeros and ones in Φ, Q and the inputs like the disturbance state's."""
+    from hypothesis import given, settings, strategies as st
+
+    from rasidctl.estimator.kalman import kernels, model_kernel, pack
+
+    @settings(max_examples=80, deadline=None)
+    @given(n=st.integers(2, 6), seed=st.integers(0, 2**32 - 1))
+    def check(n, seed):
+        rng = np.random.default_rng(seed)
+        k = kernels(n)
+        phi = rng.normal(size=(n, n))
+        phi[-1] = 0.0
+        phi[-1, -1] = 1.0  # a held state (the disturbance force's row)
+        phi[0, 1] = 0.0
+        g0, g1, h = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+        g0[-1] = g1[-1] = 0.0
+        B = rng.normal(size=(n, n))
+        Q = B @ B.T
+        Q[-1, :-1] = Q[:-1, -1] = 0.0
+        generic, written = k.Kalman(phi, Q, g0, g1), model_kernel(phi, Q, g0, g1, h, 0.25)
+        A = rng.normal(size=(n, n))
+        P, x, v = pack(A @ A.T + 1e-3 * np.eye(n)), tuple(rng.normal(size=n)), tuple(rng.normal(size=n))
+        assert written.predict_covariance(P) == generic.predict_covariance(P)
+        assert written.predict_state(x, 1.5, -2.0) == generic.predict_state(x, 1.5, -2.0)
+        assert written.propagate(v) == generic.propagate(v)
+        for z, gate in ((float(rng.normal()), 25.0), (1e6, 4.0)):  # accepted, and soft-gated
+            assert written.update_row(x, P, z, gate) == k.update_row(x, P, tuple(h), z, 0.25, gate, soft=True)
+        k_first, k_row = tuple(rng.normal(size=n)), tuple(rng.normal(size=n))
+        w = generic.propagate(v)
+        w = k.remove_along(w, k_first, w[0])
+        w = k.remove_along(w, k_row, k.dot(tuple(h), w))
+        assert written.carry(v, k_first, k_row) == w
+        assert written.carry(v, None, None) == generic.propagate(v)
+        assert k.healthy(x, P) == (k.all_finite(x, P) and k.positive_diagonal(P))
+        assert not k.healthy(x, P[:-1] + (math.nan,)) and not k.healthy(x, (-1.0,) + P[1:])
+
+    check()

@@ -57,3 +57,32 @@ def test_a_held_disturbance_force_adds_the_pd_loops_response_to_it(default_confi
     without = predictor.predict(x0, targets, r_prev)
     assert predictor.predict(x0, targets, r_prev, disturbance=0.0) == without  # d = 0: the same bits
     assert not np.allclose(predicted, without, rtol=1e-6, atol=0.0)  # d moves the prediction
+
+
+def test_the_written_out_horizons_equal_the_sum_of_the_map_bit_for_bit(default_config):
+    """Each horizon's function (literals, summed left to right) against the map itself, and the
+    estimate's variant (``x̂`` with its disturbance) against the state's."""
+    import numpy as np
+
+    def total(h, u):  # left to right, from 0 (what CPython 3.11's sum does; 3.12's compensates)
+        acc = 0.0
+        for a, b in zip(h, u):
+            acc = acc + a * b
+        return acc
+
+    from rasidctl.estimator.pd_predictor import PDPredictor
+
+    c = default_config
+    p = PDPredictor(c.plant, c.pd, c.rates.control_period, c.rates.pd_substeps)
+    rng = np.random.default_rng(4)
+    for n in range(0, 9):
+        rows, d = p._horizon(n), p._disturbance_horizon(n)
+        for _ in range(50):
+            x = tuple(float(v) for v in rng.normal(size=5) * 1e-2)
+            targets = [float(v) for v in rng.normal(size=n) * 1e-2]
+            r_prev = float(rng.normal() * 1e-2)
+            u = (x[0], x[1], x[2], x[3], x[0] - x[2] * p.fine_period, r_prev, *targets)
+            expected = tuple(total(h, u) + c_i * x[4] for h, c_i in zip(rows, d))
+            assert p.horizon(n)(x[:4], targets, r_prev, x[4]) == expected
+            assert p.horizon(n, estimate=True)(x, targets, r_prev) == expected
+            assert p.predict(x[:4], targets, r_prev) == tuple(total(h, u) for h in rows)

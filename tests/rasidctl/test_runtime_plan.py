@@ -207,3 +207,26 @@ def test_the_stats_line_carries_the_drives_plan_fill_from_status(loop):
     feed(loop, status)
     stats = loop.take_stats()
     assert stats["drive_plan_fill"] == 301 and stats["ticks_on_plan"] == 0
+
+
+def test_the_schedules_written_out_lookahead_is_its_loop():
+    """``upcoming_for(D)`` (no loop) against the rule: the target of each tick, or the one before held."""
+    import random
+
+    from rasidctl.tick.schedule import TargetSchedule
+
+    rng = random.Random(5)
+    schedule = TargetSchedule(400)
+    for tick in range(2000):
+        if rng.random() < 0.8:
+            schedule.put(tick, rng.random())
+    for count in (0, 1, 6, 16):
+        upcoming = schedule.upcoming_for(count)
+        for k in range(1, 1990):
+            held = -1.0
+            current = schedule.get(k - 1, held)
+            expected = []
+            for j in range(k, k + count):
+                current = schedule.get(j, current)
+                expected.append(current)
+            assert upcoming(k, held) == (schedule.get(k - 1, held), expected)
