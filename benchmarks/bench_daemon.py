@@ -347,9 +347,9 @@ def bench_compute(args) -> str:
                 t0 = clock()
                 est3.add_camera(*ca)
                 cam_alone.append((clock() - t0) / 1e3)
-        for args in rec["predict"]:
+        for call in rec["predict"]:
             t0 = clock()
-            predict_alone(*args)
+            predict_alone(*call)
             pred_alone.append((clock() - t0) / 1e3)
         for la in rec["law"]:
             t0 = clock()
