@@ -15,8 +15,10 @@
    bytes.  The recorded inputs are then replayed through each stage alone
    (estimator, PD prediction, law, SETPOINT encode) so the table shows where
    the time goes.  Baseline in the same run: filterpy 2.0.0 ``KalmanFilter``
-   predict + update (dim_x=4, dim_z=2) plus a numpy dot-product law per tick,
-   on the same measurements.  gc is frozen and disabled while timing, as in
+   predict + update (dim_x=5 with the disturbance state, dim_z=2) plus a numpy
+   dot-product law per tick, on the same measurements, timed in blocks of 500
+   ticks interleaved with the loop's warm replay (so that a drift of the
+   machine's speed falls on both alike).  gc is frozen and disabled while timing, as in
    the daemon (which collects generation 0 once a second, as here).
 2. **Reply latency seen by the drive** -- this process plays the drive on a
    pty master (both ends raw): :class:`sim_device.drive.Drive` ticked at
@@ -111,14 +113,24 @@ class FakeLink:
         return True
 
     def send_values(self, cls, *values) -> int:
+        """As :meth:`rasidctl.runtime.link.SerialLink.send_values`, but the ``os.write``: the frames
+        encoded (one, or joined), the write kept once (as the link's post-mortem ring keeps it)."""
         encode = self.encoder.encode_values
-        b"".join([encode(cls, v) for v in values])
-        self.pending.extend((cls, v) for v in values)  # built into messages outside the timed region
+        if len(values) == 1:
+            encode(cls, values[0])
+        else:
+            b"".join([encode(cls, v) for v in values])
+        self.pending.append((cls, values))  # built into messages outside the timed region
         return len(values)
 
     def take(self) -> list:
         """The messages sent since the last call (for the drive)."""
-        out = [m if not isinstance(m, tuple) else m[0].from_wire_values(m[1]) for m in self.pending]
+        out = []
+        for m in self.pending:
+            if isinstance(m, tuple):
+                out.extend(m[0].from_wire_values(v) for v in m[1])
+            else:
+                out.append(m)
         self.pending.clear()
         return out
 
@@ -230,36 +242,6 @@ def bench_compute(args) -> str:
 
     sent_closed_loop.extend(link.take())
 
-    # ---- pass 1b: the same ticks replayed back to back (warm caches, as the baseline) --
-    # The loop is deterministic: fed the same frames it sends the same
-    # setpoints (checked), so this is the same work without the drive's
-    # simulation running on this core between ticks.
-    link_warm = FakeLink()
-    control_warm = _control_loop(config, args.controller, cycles, units, link_warm, plan_depth(ack))
-    control_warm.start(stream[0][0])
-    warm: list = []
-    warm_camera: list = []
-    sent_warm: list = []
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
-        for i, (sensor, frames, camera) in enumerate(stream):
-            t_rx = time.monotonic()
-            t0 = clock()
-            control_warm.on_frames(frames, t_rx)
-            t1 = clock()
-            (warm_camera if camera else warm).append((t1 - t0) / 1e3)
-            sent_warm.extend(link_warm.take())
-            if i % 1000 == 999:
-                control_warm.take_stats()
-                gc.collect(0)
-    finally:
-        gc.enable()
-        gc.unfreeze()
-    if sent_warm != sent_closed_loop:
-        raise SystemExit("bench_daemon: the replay sent other setpoints than the closed loop (not the same work)")
-
     # ---- pass 2 (untimed): replay the same frames, record every stage's inputs -------
     link2 = FakeLink()
     control2 = _control_loop(config, args.controller, cycles, units, link2, plan_depth(ack))
@@ -296,7 +278,8 @@ def bench_compute(args) -> str:
         return len(values)
 
     est2.reset, est2.add_camera = rec_reset, rec_cam
-    pipe2._step, pipe2._predict_d = rec_step, rec_predict  # (the pipeline binds both at its construction)
+    # (the intake binds the estimator's step, the pipeline its prediction over D, at their construction)
+    control2.intake._fuse, pipe2._predict_d = rec_step, rec_predict
     pipe2.controller.step = rec_law
     link2.send_values = rec_send
     control2.start(stream[0][0])
@@ -364,23 +347,61 @@ def bench_compute(args) -> str:
             t0 = clock()
             encode_values(Plan, values)
             plan_alone.append((clock() - t0) / 1e3)
-        for sa, la in zip(rec["step"], rec["law"]):
-            _tick, x1, accel, force, _mean = sa
-            state, ref, f_ff = la[0], la[1], la[2]
-            z = np.array([x1, accel - model.d_accel * force])
-            u_in = np.array([prev_force, force])
-            r = np.array(ref)
-            t0 = clock()
-            kf.predict(u=u_in)
-            kf.update(z)
-            u = float(np.clip(f_ff - K @ (kf.x[:4] - r), -limit, limit))
-            t1 = clock()
-            base.append((t1 - t0) / 1e3)
-            base_u.append(u)
-            prev_force = force
     finally:
         gc.enable()
         gc.unfreeze()
+
+    # ---- pass 4: the tick replayed back to back (warm caches, as the baseline), in blocks
+    # interleaved with the baseline's, so that a drift of this shared machine's speed
+    # falls on both alike. The loop is deterministic: fed the same frames it sends the
+    # same setpoints (checked), so this is the same work as pass 1 without the drive's
+    # simulation running on this core between ticks.
+    baseline_inputs = list(zip(rec["step"], rec["law"]))
+    link_warm = FakeLink()
+    control_warm = _control_loop(config, args.controller, cycles, units, link_warm, plan_depth(ack))
+    control_warm.start(stream[0][0])
+    warm: list = []
+    warm_camera: list = []
+    sent_warm: list = []
+    block = 500
+    done_baseline = 0
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        for first in range(0, len(stream), block):
+            for i in range(first, min(first + block, len(stream))):
+                sensor, frames, camera = stream[i]
+                t_rx = time.monotonic()
+                t0 = clock()
+                control_warm.on_frames(frames, t_rx)
+                t1 = clock()
+                (warm_camera if camera else warm).append((t1 - t0) / 1e3)
+                sent_warm.extend(link_warm.take())
+                if i % 1000 == 999:
+                    control_warm.take_stats()
+                    gc.collect(0)
+            upto = len(baseline_inputs) * min(first + block, len(stream)) // len(stream)
+            for sa, la in baseline_inputs[done_baseline:upto]:
+                _tick, x1, accel, force, _mean = sa
+                state, ref, f_ff = la[0], la[1], la[2]
+                z = np.array([x1, accel - model.d_accel * force])
+                u_in = np.array([prev_force, force])
+                r = np.array(ref)
+                t0 = clock()
+                kf.predict(u=u_in)
+                kf.update(z)
+                u = float(np.clip(f_ff - K @ (kf.x[:4] - r), -limit, limit))
+                t1 = clock()
+                base.append((t1 - t0) / 1e3)
+                base_u.append(u)
+                prev_force = force
+            done_baseline = upto
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    if sent_warm != sent_closed_loop:
+        raise SystemExit("bench_daemon: the replay sent other setpoints than the closed loop (not the same work)")
 
     D = control.delay
     rows = []

@@ -126,7 +126,7 @@ class CameraSchedule:
         return math.ceil(phase + m * period - 1e-9) == tick
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Pending:
     """A predicted capture whose covariance update is done, state update not."""
 
@@ -282,9 +282,9 @@ class MultirateEstimator:
         if tick <= self.tick:
             self.stats["stale_sensor"] += 1
             return
-        if not math.isfinite(force):
+        if force - force != 0.0:  # (math.isfinite, without the call: NaN or ±inf)
             force = self.force
-        if force_mean is not None and not math.isfinite(force_mean):
+        if force_mean is not None and force_mean - force_mean != 0.0:
             force_mean = None
         gap = tick - self.tick
         if gap >= self.window - 1:
@@ -354,7 +354,7 @@ class MultirateEstimator:
             ph = kk.covariance_column(P, _X2)
             variance = ph[_X2] + m.r_camera
             inv = 1.0 / variance
-            k = tuple(c * inv for c in ph)
+            k = tuple([c * inv for c in ph])
             P = kk.downdate(P, ph, variance)
             offsets = {q.tick: q.v[_X2] for q in pending}
             for q in pending:

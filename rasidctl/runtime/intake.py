@@ -100,7 +100,7 @@ class Intake:
         self._bounds = (limits.encoder_lo, limits.encoder_hi, encoder_step, limits.accel_clip,
                         limits.accel_implausible, limits.force_max_mn, units.metres_per_count, units.accel_per_lsb,
                         rt.max_sensor_gap, rt.max_sensor_gap + 1)
-        self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuse, pipeline.fuse_camera, plan_flags
+        self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuser, pipeline.fuse_camera, plan_flags
         self._units, self._beam_length = units, config.plant.L
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
         self.raw_tick = 0

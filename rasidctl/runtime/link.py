@@ -31,7 +31,7 @@ from firmware_protocol import Direction, FrameDecoder, FrameEncoder
 from rasidctl.runtime.device_holders import other_holders
 from rasidctl.runtime.errors import device_error
 
-#: Frames kept per direction for the post-mortem dump.
+#: Frames (received) and writes (sent: a tick's setpoints are one) kept for the post-mortem dump.
 RING_FRAMES = 64
 
 
@@ -199,11 +199,12 @@ class SerialLink:
         if self._fd is None or self.lost_reason is not None:
             return 0
         encode = self.encoder.encode_values
-        whole = self._write(b"".join([encode(cls, v) for v in values]), len(values))
-        now = time.monotonic()
-        ring = self.tx_ring
-        for v in values[:whole]:
-            ring.append((now, (cls, v)))  # decoded only for the post-mortem
+        if len(values) == 1:  # the tick's one setpoint (with the drive's plan)
+            whole = self._write(encode(cls, values[0]), 1)
+        else:
+            whole = self._write(b"".join([encode(cls, v) for v in values]), len(values))
+        if whole:
+            self.tx_ring.append((time.monotonic(), (cls, values[:whole])))  # decoded only for the post-mortem
         return whole
 
     def _write(self, data: bytes, frames: int) -> int:
@@ -239,8 +240,9 @@ class SerialLink:
         for t, frame in self.rx_ring:
             lines.append(f"{t:.6f} rx seq={frame.seq} {frame.message.describe()}")
         for t, message in self.tx_ring:
-            if isinstance(message, tuple):  # (cls, wire values) from send_values
-                cls, values = message
-                message = cls.from_wire_values(values)
-            lines.append(f"{t:.6f} tx {message.describe()}")
+            if isinstance(message, tuple):  # (cls, the wire values of one write) from send_values
+                cls, written = message
+                lines += [f"{t:.6f} tx {cls.from_wire_values(v).describe()}" for v in written]
+            else:
+                lines.append(f"{t:.6f} tx {message.describe()}")
         return sorted(lines)

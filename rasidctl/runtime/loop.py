@@ -118,7 +118,7 @@ class ControlLoop:
     __slots__ = ("pipeline", "intake", "monitors", "plan", "steering", "watch", "counters", "link", "record",
                  "log_frames", "delay", "rate", "run_start", "run_end", "end", "x0", "tick0", "travel", "trip",
                  "stop_reason", "left_at", "phase", "on_phase", "on_done", "started", "internal_error", "_wire",
-                 "_travel_limits", "_reference_at")
+                 "_travel_limits", "_rows")
 
     def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
                  log_frames=None, plan_depth: int = 0) -> None:
@@ -139,16 +139,22 @@ class ControlLoop:
         limits = units.limits or NO_LIMITS
         self.plan = PlanKeeper(plan_ticks, delay, plan_depth, rate, pipeline, link, units.metres_per_count,
                                (limits.encoder_lo, limits.encoder_hi), log_frames)
+        if plan_ticks:  # what the drive has for a tick no closed-loop setpoint reached: the plan's entry
+            pipeline.schedule.fallback = self.plan.planned
         self.intake = Intake(config, units, pipeline, self.plan.sensor_flags if plan_ticks else None)
-        self.monitors = Monitors(config, estimator, pipeline.reference_at)
+        self.monitors = Monitors(config, estimator, pipeline.reference_at, pipeline.rows_by_tick(self.end + 1))
         self.steering = StopSteering(config, law.reference, pipeline, delay)
         self.watch = LinkWatch(rt.link_timeout)
         self.counters = LoopCounters()
         self.link, self.record, self.log_frames = link, record, log_frames
-        # the wire's constants, unpacked at once in the tick
-        self._wire = (units.metres_per_count, limits.encoder_lo, limits.encoder_hi, bridge_ticks, plan_ticks)
+        # the tick's calls and the wire's constants, bound once and unpacked at once in the tick
+        calls = pipeline.calls()
+        self._wire = (calls.predict, calls.command, calls.sent, calls.prepare_next, self.monitors.check,
+                      units.metres_per_count, limits.encoder_lo, limits.encoder_hi, bridge_ticks, plan_ticks)
         self._travel_limits = rt.travel
-        self._reference_at = pipeline.reference_at  # bound once: the tick and the row call it
+        #: the reference rows by tick to the end of the hold and the lead beyond (the tick indexes
+        #: them; :meth:`_reference_at` beyond)
+        self._rows = pipeline.rows_by_tick(self.end + delay + 1)
         self.x0 = 0.0  # the start position [m]
         self.tick0 = 0  # the drive's tick of the first frame
         self.travel = (0.0, 0.0)  # the travel in machine coordinates [m], from the start
@@ -162,6 +168,11 @@ class ControlLoop:
         self.internal_error: str | None = None  # traceback of an exception inside the tick
 
     # ------------------------------------------------------ the parts' faces
+
+    def _reference_at(self, tick: int) -> tuple:
+        """The reference row of ``tick`` (:meth:`rasidctl.tick.pipeline.TickPipeline.reference_at`)."""
+        rows = self._rows
+        return rows[tick] if 0 <= tick < len(rows) else self.pipeline.reference_at(tick)
 
     @property
     def estimator(self):
@@ -226,7 +237,7 @@ class ControlLoop:
             self.log_frames(Started(first, checked))
         self.tick0 = first.tick
         problem, counts, force = self.intake.start(first, checked)
-        x0 = self.x0 = counts * self._wire[0]  # (DeviceUnits.base_position)
+        x0 = self.x0 = counts * self._wire[5]  # (DeviceUnits.base_position: the wire's metres per count)
         self.pipeline.reset((x0, x0, 0.0, 0.0), tick=-1, force=force)
         lo, hi = self._travel_limits
         self.travel = (x0 + lo, x0 + hi)
@@ -336,26 +347,29 @@ class ControlLoop:
         self.counters.skipped_frames += 1
 
     def _control(self, msg: Sensor, t_rx: float) -> None:
+        predict, command, sent, prepare_next, check, metres_per_count, enc_lo, enc_hi, bridge_ticks, plan_ticks = \
+            self._wire
         k = self.intake.tick
         D = self.delay
-        pipe = self.pipeline
         # x̂(k + D | k): through the drive's PD with the targets of intervals
         # k … k+D−1 (scheduled earlier; a tick without one holds the previous)
-        state = pipe.predict(k)
+        state = predict(k)
         phase = self.phase
         stopping = phase is _STOPPING
         x0 = self.x0
         if stopping:
-            command = self.steering.command(k + D, state, x0, self.run_start, self.travel)
-            if command is None:  # the stop ended (at rest, or abandoned): nothing more is sent
+            stop_command = self.steering.command(k + D, state, x0, self.run_start, self.travel)
+            if stop_command is None:  # the stop ended (at rest, or abandoned): nothing more is sent
                 self._stop_ended()
                 return
-            u, r, ref = command
+            u, r, ref = stop_command
         else:
-            (x1d, x2d, v1d, v2d), f_ff = self._reference_at(k + D)
+            try:
+                (x1d, x2d, v1d, v2d), f_ff = self._rows[k + D]
+            except IndexError:  # (beyond the hold)
+                (x1d, x2d, v1d, v2d), f_ff = self.pipeline.reference_at(k + D)
             ref = (x1d + x0, x2d + x0, v1d, v2d)
-            u, r = pipe.command(state, ref, f_ff)
-        metres_per_count, enc_lo, enc_hi, bridge_ticks, plan_ticks = self._wire
+            u, r = command(state, ref, f_ff)
         raw = msg.tick
         try:
             counts = round(r / metres_per_count)
@@ -372,22 +386,33 @@ class ControlLoop:
                                       f"travel ({self.intake.guard.valid_range('encoder').split(',')[0]}); nothing "
                                       "more is sent"), can_command=False)
             return
-        self._write(k, raw, counts, force_mn, u, stopping)
+        apply_tick = (raw + D) & _U32
+        if apply_tick and not bridge_ticks:  # the tick's one setpoint (with the drive's plan)
+            values = (raw, counts, force_mn, apply_tick)
+            written = self.link.send_values(Setpoint, values)
+            if self.log_frames is not None:
+                self.log_frames(SetpointsWritten(written, (values,)))
+            if written:  # the schedule records only a frame that left whole
+                sent(k + D, counts * metres_per_count, u)
+        else:
+            self._write(k, raw, counts, force_mn, u, stopping)
         if plan_ticks:
             plan = self.plan
             if not stopping:
                 if k >= plan.due:
                     plan.top_up(k, raw)
+                elif k == plan.prepare_at:
+                    plan.prepare(k, raw)
             elif not plan.truncated:
                 plan.truncate(k, raw)
         latency = (_monotonic() - t_rx) * 1e6
         self.counters.latencies_us.append(latency)
-        pipe.prepare_next()  # the next prior covariance, now that the setpoint is out
+        prepare_next()  # the next prior covariance, now that the setpoint is out
         if self.record is not None:
             self._record_row(k, msg, phase, ref, u, r, latency)
         self.watch.last_tick_done = t_rx
         if not stopping and self.phase is phase:  # (a link lost in the write has ended the run)
-            trip = self.monitors.check(k, u, phase, self.intake.last_camera_tick)
+            trip = check(k, u, phase, self.intake.last_camera_tick)
             if trip is not None:  # a monitor tripped: the stop owns the phase now
                 self._take_trip(trip)
             elif k >= self.end:
@@ -399,23 +424,16 @@ class ControlLoop:
                 self._set_phase(_RUN)
 
     def _write(self, k: int, raw: int, counts: int, force_mn: int, u: float, stopping: bool) -> None:
-        """The tick's SETPOINT (and the 1.0 bridge's) in one write; the schedule records only
-        the frames that left whole, in order (a dropped write leaves the drive on what it had)."""
+        """The tick's SETPOINT and the 1.0 bridge's in one write (or the tick whose number is 0);
+        the schedule records only the frames that left whole, in order (a dropped write leaves the
+        drive on what it had). (The tick's one setpoint with the drive's plan: :meth:`_control`.)"""
         D = self.delay
-        metres_per_count, _, _, bridge_ticks, plan_ticks = self._wire
+        *_, metres_per_count, _, _, bridge_ticks, plan_ticks = self._wire
         pipe = self.pipeline
         apply_tick = (raw + D) & _U32
         # apply_tick 0 means "unscheduled" on the wire: the one tick in 2^32
         # whose number is 0 gets no setpoint, the drive holds the previous
         # target there (and the schedule knows it)
-        if apply_tick and not bridge_ticks:  # the tick's one setpoint (with the drive's plan)
-            values = (raw, counts, force_mn, apply_tick)
-            written = self.link.send_values(Setpoint, values)
-            if self.log_frames is not None:
-                self.log_frames(SetpointsWritten(written, (values,)))
-            if written:
-                pipe.sent(k + D, counts * metres_per_count, u)
-            return
         frames = [(raw, counts, force_mn, apply_tick)] if apply_tick else []
         ahead = 0
         if not apply_tick and plan_ticks:

@@ -14,6 +14,7 @@ in wall time, from the daemon's 5 ms timer.
 from __future__ import annotations
 
 import time
+from collections import deque
 
 from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop, Trip
@@ -37,26 +38,27 @@ class Monitors:
         Its estimate, statistics and health are checked.
     reference_at : callable
         The run's reference row of a tick (:meth:`rasidctl.tick.pipeline.TickPipeline.reference_at`).
+    rows : list, optional
+        The same rows by tick, as far as the run's ticks go
+        (:meth:`rasidctl.tick.pipeline.TickPipeline.rows_by_tick`; ``reference_at`` beyond).
     """
 
-    __slots__ = ("warnings", "_limits", "_estimator", "_reference_at", "_x0", "_travel", "_saturated_run",
-                 "_outlier_flags", "_outlier_sum", "_outlier_index", "_last_outliers", "_camera_warned_at",
-                 "_runtime", "_rate")
+    __slots__ = ("warnings", "_limits", "_estimator", "_reference_at", "_rows", "_x0", "_travel", "_saturated_run",
+                 "_checks", "_outlier_checks", "_last_outliers", "_camera_warned_at", "_runtime", "_rate")
 
-    def __init__(self, config, estimator, reference_at) -> None:
+    def __init__(self, config, estimator, reference_at, rows: list | None = None) -> None:
         rt = config.runtime
         rate = config.rates.control_hz
         self._runtime, self._rate = rt, rate
         # the tick's constants, unpacked at once
         self._limits = (rt.tip_error_limit, rt.base_error_limit, rt.speed_limit, config.actuator.force_limit,
                         rt.saturation_limit * rate, rt.camera_stale * rate, rt.outlier_limit * OUTLIER_WINDOW)
-        self._estimator, self._reference_at = estimator, reference_at
+        self._estimator, self._reference_at, self._rows = estimator, reference_at, rows or []
         self._x0 = 0.0
         self._travel = (0.0, 0.0)
         self._saturated_run = 0
-        self._outlier_flags: list = [0] * OUTLIER_WINDOW
-        self._outlier_sum = 0
-        self._outlier_index = 0
+        self._checks = 0  # checks so far (the outlier window counts checks, not the drive's ticks)
+        self._outlier_checks: deque = deque()  # the checks of the window that saw a new outlier
         self._last_outliers = 0
         self._camera_warned_at: int | None = None  # the camera tick the last silence was warned of
         self.warnings: list = []  # for the once-a-second log (the daemon takes them)
@@ -74,7 +76,10 @@ class Monitors:
         x = estimator.x  # (the state, and the disturbance after it: only x1, x2, v1 are read)
         x0 = self._x0
         # compare the estimate at tick k with the reference of tick k
-        (x1d, x2d, _, _), _ = self._reference_at(k)
+        try:
+            (x1d, x2d, _, _), _ = self._rows[k]
+        except IndexError:
+            (x1d, x2d, _, _), _ = self._reference_at(k)
         tip_error = x[1] - (x2d + x0)
         base_error = x[0] - (x1d + x0)
         lo, hi = self._travel
@@ -99,21 +104,22 @@ class Monitors:
                                         f"{self._saturated_run / self._rate:.3f} s"), True)
         else:
             self._saturated_run = 0
+        n = self._checks = self._checks + 1
         stats = estimator.stats
         outliers = stats["encoder_outliers"] + stats["accel_outliers"]
-        flag = 1 if outliers != self._last_outliers else 0
-        self._last_outliers = outliers
-        i = self._outlier_index
-        self._outlier_sum += flag - self._outlier_flags[i]
-        self._outlier_flags[i] = flag
-        self._outlier_index = i + 1 if i + 1 < OUTLIER_WINDOW else 0
+        window = self._outlier_checks
+        if outliers != self._last_outliers:
+            self._last_outliers = outliers
+            window.append(n)
+        if window and window[0] <= n - OUTLIER_WINDOW:  # (at most one leaves per check)
+            window.popleft()
         # an estimate that cannot be trusted cannot steer a stop either: the drive stops itself (DISABLE)
         if not estimator.healthy:
             return Trip(RuntimeStop("estimator", ExitCode.ESTIMATOR, "the estimate or its covariance is not finite"),
                         False)
-        if self._outlier_sum > outlier_limit:
+        if len(window) > outlier_limit:
             return Trip(RuntimeStop("estimator", ExitCode.ESTIMATOR,
-                                    f"encoder/accelerometer outliers on {self._outlier_sum} of the last "
+                                    f"encoder/accelerometer outliers on {len(window)} of the last "
                                     f"{OUTLIER_WINDOW} ticks (model and sensors disagree)"), False)
         return None
 

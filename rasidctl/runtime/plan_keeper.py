@@ -50,7 +50,8 @@ class PlanKeeper:
 
     __slots__ = ("plan_ticks", "depth", "end", "due", "truncated", "frames", "dropped", "ticks_on_plan", "stalls",
                  "longest_stall", "catch_up_reads", "contradictory_flags", "_on_plan_run", "_delay", "_rate", "_x0",
-                 "_metres_per_count", "_travel", "_pipeline", "_send", "_log", "_counts", "_on_grid", "_clean")
+                 "_metres_per_count", "_travel", "_pipeline", "_send", "_log", "_counts", "_on_grid", "_clean",
+                 "_first", "_ready", "prepare_at")
 
     def __init__(self, plan_ticks: int, delay: int, depth: int, rate: float, pipeline, link, metres_per_count: float,
                  travel: tuple, log_frames=None) -> None:
@@ -60,6 +61,11 @@ class PlanKeeper:
         self._x0 = 0.0
         self._counts, self._on_grid = array("q"), array("d")  # the plan's targets [counts], and [m]
         self._clean = False  # every frame sliced from them fits the travel and PLAN's deltas
+        self._first: int | None = None  # the first tick a frame that left whole is for
+        self._ready: tuple | None = None  # the next frame, prepared: (first, entries, wire values)
+        #: the tick after a top-up, when the next frame is prepared (:meth:`prepare`: half the work
+        #: of a frame on another tick than its send)
+        self.prepare_at = -1
         self.end = 0  #: the last tick the plan has been sent for (unwrapped)
         #: the first tick whose sample may find the plan a frame short (:meth:`top_up` does
         #: nothing before it: the loop calls it from then on)
@@ -119,9 +125,22 @@ class PlanKeeper:
         self.longest_stall = max(self.longest_stall, self._on_plan_run)
         self._on_plan_run = 0
 
+    def planned(self, tick: int) -> float | None:
+        """The plan's entry the drive has for ``tick`` [m] (:meth:`target`), if a frame that left
+        whole covers it and the plan was not truncated before it; else ``None``. The schedule's
+        fallback (:attr:`rasidctl.tick.schedule.TargetSchedule.fallback`): what the drive applies
+        at a tick no closed-loop setpoint reached."""
+        first = self._first
+        if first is None or not first <= tick <= self.end:
+            return None
+        return self.target(tick)
+
     def target(self, tick: int) -> float:
         """The plan's target for ``tick`` [m], as it was sent (on the wire's grid): what
         the drive applied at a tick it reports ON_PLAN."""
+        lo = tick - self._pipeline.run_start
+        if 0 <= lo < len(self._on_grid):
+            return self._on_grid[lo]  # (computed once, the same numbers)
         metres_per_count = self._metres_per_count
         return round(self._pipeline.planned_setpoint(tick, self._x0) / metres_per_count) * metres_per_count
 
@@ -134,7 +153,8 @@ class PlanKeeper:
         frames of 28 once the plan is a frame short (one frame every 28
         ticks), at most two frames a tick after a stall or at the start; the
         closed-loop setpoint of each tick replaces its entry in time. Only
-        frames that left whole enter the schedule the predictor reads. Nothing
+        frames that left whole are what the schedule the predictor reads
+        answers with (:meth:`planned`, its fallback). Nothing
         to do before :attr:`due` (``want − end ≥ 28`` needs ``k ≥ end + 28 − D − plan_ticks``).
         """
         D = self._delay
@@ -142,48 +162,65 @@ class PlanKeeper:
         end = max(self.end, k + D)
         if want - end < PLAN_ENTRIES:
             return
-        lo, hi = self._travel
         batches, values = [], []
         while len(batches) < 2 and want - end >= PLAN_ENTRIES:
             first = end + 1
-            targets, on_grid, clean = self._targets(first)
-            base = targets[0]
-            if not clean and (min(targets) < lo or max(targets) > hi or max(targets) - base > 32767
-                              or base - min(targets) > 32767):
-                # (the motion check keeps the plan inside the travel; a fast move: a shorter frame)
-                n = 0
-                while n < PLAN_ENTRIES and lo <= targets[n] <= hi and -32767 <= targets[n] - base <= 32767:
-                    n += 1
-                targets, on_grid = targets[:n], on_grid[:n]
-                if not targets:
-                    break
-            batches.append((first, targets, on_grid))
-            values.append(Plan.values_of((raw + first - k) & 0xFFFFFFFF, targets))  # flat: no message object
-            end = first + len(targets) - 1
+            ready = self._ready
+            frame = ready[1:] if ready is not None and ready[0] == first else self._frame(first, k, raw)
+            if frame is None:
+                break
+            batches.append((first, frame[0]))
+            values.append(frame[1])
+            end = first + frame[0] - 1
+        self._ready = None
         if not values:
             return
         written = self._send(Plan, *values)
         if self._log is not None:
             self._log(PlanWritten(written, values))
         self.dropped += len(values) - written
-        bridged = self._pipeline.bridged_run
-        for first, targets, on_grid in batches[:written]:
-            bridged(first, on_grid)
-            self.end = first + len(targets) - 1
+        for first, entries in batches[:written]:  # (the schedule asks :meth:`planned` for them)
+            if self._first is None:
+                self._first = first
+            self.end = first + entries - 1
             self.frames += 1
         self.due = self.end + PLAN_ENTRIES - D - self.plan_ticks
+        self.prepare_at = k + 1
+
+    def prepare(self, k: int, raw: int) -> None:
+        """The next frame's entries and wire values, ahead of its send (the tick after a top-up)."""
+        first = self.end + 1
+        frame = self._frame(first, k, raw)
+        self._ready = None if frame is None else (first, *frame)
+
+    def _frame(self, first: int, k: int, raw: int) -> tuple | None:
+        """The frame from ``first`` (tick ``k``'s sample at device tick ``raw`` gives the wire's tick):
+        ``(entries, wire values)``, or ``None`` if not one entry fits."""
+        targets, clean = self._targets(first)
+        base = targets[0]
+        if not clean:
+            lo, hi = self._travel
+            if min(targets) < lo or max(targets) > hi or max(targets) - base > 32767 or base - min(targets) > 32767:
+                # (the motion check keeps the plan inside the travel; a fast move: a shorter frame)
+                n = 0
+                while n < PLAN_ENTRIES and lo <= targets[n] <= hi and -32767 <= targets[n] - base <= 32767:
+                    n += 1
+                targets = targets[:n]
+                if not targets:
+                    return None
+        return len(targets), Plan.values_of((raw + first - k) & 0xFFFFFFFF, targets)  # flat: no message object
 
     def _targets(self, first: int) -> tuple:
-        """The plan's targets of the frame from ``first`` [counts], on the wire's grid [m], and whether
-        they are known to fit (the travel, PLAN's deltas): sliced from those :meth:`start` computed,
-        or (before the run, after its end) computed."""
+        """The plan's targets of the frame from ``first`` [counts], and whether they are known to fit
+        (the travel, PLAN's deltas): sliced from those :meth:`start` computed, or (before the run,
+        after its end) computed."""
         lo = first - self._pipeline.run_start
         counts = self._counts
         if lo >= 0 and lo + PLAN_ENTRIES <= len(counts):
-            return counts[lo:lo + PLAN_ENTRIES], self._on_grid[lo:lo + PLAN_ENTRIES], self._clean
+            return counts[lo:lo + PLAN_ENTRIES], self._clean
         metres_per_count = self._metres_per_count
-        targets = [round(r / metres_per_count) for r in self._pipeline.planned_setpoints(first, PLAN_ENTRIES, self._x0)]
-        return targets, [c * metres_per_count for c in targets], False
+        planned = self._pipeline.planned_setpoints(first, PLAN_ENTRIES, self._x0)
+        return [round(r / metres_per_count) for r in planned], False
 
     def truncate(self, k: int, raw: int) -> None:
         """Stopping: drop the plan beyond this tick's setpoint (PLAN REPLACE, no entries),

@@ -28,6 +28,7 @@ Nothing here does I/O, logs, or allocates beyond a few tuples per tick.
 from __future__ import annotations
 
 from collections import deque
+from typing import Callable, NamedTuple
 
 from firmware_protocol import PLAN_ENTRIES
 
@@ -35,6 +36,17 @@ from rasidctl.tick.schedule import TargetSchedule
 
 #: How the estimate is carried over the loop delay (see :class:`TickPipeline`).
 PREDICTIONS = ("pd", "forces")
+
+
+class Calls(NamedTuple):
+    """The pipeline's calls of one tick, as a caller that runs every tick binds them once
+    (:meth:`TickPipeline.calls`): each does what the method of its name does."""
+
+    fuse: Callable
+    predict: Callable
+    command: Callable
+    sent: Callable
+    prepare_next: Callable
 
 
 class TickPipeline:
@@ -68,7 +80,7 @@ class TickPipeline:
 
     __slots__ = ("law", "controller", "estimator", "delay", "predictor", "rejects_disturbance", "schedule",
                  "held_target", "encoder", "run_start", "reference", "bridge_ticks", "plan_ticks", "_forces", "_plan",
-                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored", "_predict_d", "_step", "_upcoming")
+                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored", "_predict_d", "_step", "_upcoming", "fuser")
 
     def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0,
                  plan_ticks: int = 0) -> None:
@@ -82,6 +94,9 @@ class TickPipeline:
         self._predict_d = (predictor.horizon(self.delay, estimate=estimator.n == 5)
                            if predictor is not None and self.delay else None)
         self._step = estimator.step
+        #: what a caller fusing every tick's sample calls, bound once: :meth:`fuse` itself, or with a
+        #: loop delay (whose prediction never reads the raw encoder) the estimator's step directly
+        self.fuser = estimator.step if self.delay else self.fuse
         # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
         self.rejects_disturbance = law.rejects_disturbance and estimator.n == 5
         self.bridge_ticks = bridge_ticks
@@ -199,15 +214,15 @@ class TickPipeline:
         the closed-loop setpoint for that tick replaces it in time)."""
         self.schedule.put(tick, target)
 
-    def bridged_run(self, first: int, targets) -> None:
-        """Provisional PD targets [m] for the ticks ``first``, ``first + 1``, … (a plan frame
-        that left whole: :meth:`bridged` of each)."""
-        self.schedule.put_run(first, targets)
-
     def unplanned(self, first: int, last: int) -> None:
         """The plan's targets for ticks ``first … last`` were dropped (a truncated plan:
         the drive holds the last target it has there)."""
         self.schedule.forget(first, last)
+
+    def calls(self) -> Calls:
+        """The tick's calls, each the quickest that does what its method does: the estimator's own
+        where the method only forwards to it (``fuse`` with a loop delay, ``prepare_next``)."""
+        return Calls(self.fuser, self.predict, self.command, self.sent, self.estimator.prepare_next)
 
     def prepare_next(self) -> None:
         """Work that needs no measurement, done after the write (the next prior covariance)."""
@@ -226,6 +241,15 @@ class TickPipeline:
         if index >= len(reference):
             return reference[-1]
         return reference[index]
+
+    def rows_by_tick(self, ticks: int) -> list:
+        """The reference rows of ticks ``0 … ticks − 1`` as one list indexed by the tick
+        (:meth:`reference_at` of each, the same tuples): the first row repeated before
+        :attr:`run_start`, the last after the trajectory. A caller indexes it directly and
+        asks :meth:`reference_at` beyond it (an ``IndexError``)."""
+        reference = self.reference
+        before = [reference[0]] * max(self.run_start, 0)
+        return (before + reference)[:ticks] + [reference[-1]] * max(0, ticks - len(before) - len(reference))
 
     @property
     def plan(self) -> list:

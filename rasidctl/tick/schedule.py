@@ -12,7 +12,11 @@ the moment its own setpoint takes effect.
 
 It is a ring indexed by ``tick mod size``, each slot tagged with its tick,
 so writing, looking up and forgetting old ticks cost nothing per tick (no
-dictionary growth, no pruning loop in the 1 kHz path).
+dictionary growth, no pruning loop in the 1 kHz path). A tick the ring has
+nothing for is asked of its :attr:`~TargetSchedule.fallback`, when there is
+one: the drive's plan (:meth:`rasidctl.runtime.plan_keeper.PlanKeeper.planned`),
+which keeps its own entries rather than copying 28 of them into the ring with
+every frame.
 """
 
 from __future__ import annotations
@@ -33,13 +37,16 @@ class TargetSchedule:
         tick can still be asked for.
     """
 
-    __slots__ = ("_mask", "_targets", "_ticks")  # (lists changed in place: :meth:`upcoming_for` binds them)
+    __slots__ = ("fallback", "_mask", "_targets", "_ticks")  # (lists changed in place: :meth:`upcoming_for` binds them)
 
     def __init__(self, horizon: int) -> None:
         size = 64
         while size < 2 * (horizon + 2):
             size *= 2
         self._mask = size - 1
+        #: ``fallback(tick) -> target or None``: what the drive has for a tick nothing was put for
+        #: (the plan's entry), asked before the held target
+        self.fallback = None
         self._targets = [0.0] * size
         self._ticks = [_EMPTY] * size
 
@@ -54,16 +61,6 @@ class TargetSchedule:
         self._targets[i] = target
         self._ticks[i] = tick
 
-    def put_run(self, first: int, targets) -> None:
-        """``targets`` [m] for the ticks ``first``, ``first + 1``, … (a plan frame's entries, at once)."""
-        mask, values, ticks = self._mask, self._targets, self._ticks
-        tick = first
-        for target in targets:
-            i = tick & mask
-            values[i] = target
-            ticks[i] = tick
-            tick += 1
-
     def forget(self, first: int, last: int) -> None:
         """Forget the targets of ticks ``first … last`` (a truncated plan; at most
         the ring's size of work)."""
@@ -76,7 +73,14 @@ class TargetSchedule:
         """The target scheduled for ``tick``, else ``held`` (none scheduled:
         the drive keeps its previous target)."""
         i = tick & self._mask
-        return self._targets[i] if self._ticks[i] == tick else held
+        if self._ticks[i] == tick:
+            return self._targets[i]
+        fallback = self.fallback
+        if fallback is not None:
+            target = fallback(tick)
+            if target is not None:
+                return target
+        return held
 
     def upcoming(self, k: int, count: int, held: float) -> tuple[float, list]:
         """The target in force at tick ``k − 1`` and those of ticks
@@ -97,7 +101,7 @@ class TargetSchedule:
             Target of the interval of tick ``k − 1`` [m].
         targets : list of float
             Target of each interval ``k … k + count − 1`` [m]; a tick with
-            none scheduled holds the one before.
+            none scheduled takes its :attr:`fallback`'s, or holds the one before.
         """
         return self.upcoming_for(count)(k, held)
 
@@ -105,12 +109,13 @@ class TargetSchedule:
         """:meth:`upcoming` over ``count`` ticks as one function ``(k, held) -> (r_prev, targets)``,
         written out (no loop: the tick pipeline binds the one of its loop delay)."""
         source = ["def upcoming(k, held):", "    i = (k - 1) & mask",
-                  "    current = values[i] if ticks[i] == k - 1 else held", "    r_prev = current"]
+                  "    current = values[i] if ticks[i] == k - 1 else get(k - 1, held)", "    r_prev = current"]
         for j in range(count):
             source += [f"    i = (k + {j}) & mask", f"    if ticks[i] == k + {j}:", "        current = values[i]",
-                       f"    t{j} = current"]
+                       "    else:", f"        current = get(k + {j}, current)", f"    t{j} = current"]
         source.append(f"    return r_prev, [{', '.join(f't{j}' for j in range(count))}]")
-        namespace = {"mask": self._mask, "values": self._targets, "ticks": self._ticks}  # (the ring's own lists)
+        # (the ring's own lists; a tick without a target asks :meth:`get`, with its fallback)
+        namespace = {"mask": self._mask, "values": self._targets, "ticks": self._ticks, "get": self.get}
         exec(compile("\n".join(source) + "\n", f"<rasidctl.tick.schedule upcoming {count}>", "exec"),  # noqa: S102
              namespace)
         return namespace["upcoming"]
