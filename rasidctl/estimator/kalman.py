@@ -207,7 +207,7 @@ def _sum_of(terms) -> str:
     return " + ".join(kept) if kept else "0.0"
 
 
-def _model_source(phi, q, g0, g1, h=None, r: float = 0.0) -> str:
+def _model_source(phi, q, g0, g1, h=None, r: float = 0.0, r_first: float | None = None) -> str:
     """Predict kernels for one model, its matrices written into the code as literals.
 
     The same sums in the same order as :func:`kernels`'s generic ``Kalman``
@@ -245,7 +245,50 @@ def _model_source(phi, q, g0, g1, h=None, r: float = 0.0) -> str:
     if h is not None:
         lines += _row_update_source(h, r, p, sym)
         lines += _carry_source(phi, h)
+        if r_first is not None:
+            lines += _measure_source(h, r, r_first, p, sym)
     return "\n".join(lines) + "\n"
+
+
+def _measure_source(h, r: float, r_first: float, p: list, sym) -> list:
+    """``measure(x, P, z_first, z_row, gate_sq)``: both scalar updates of a tick in one call, the
+    first state's (``update_first_soft`` with variance ``r_first``) then the row's
+    (``update_row`` with ``h`` and ``r``), soft-gated, written out with the same products and sums
+    in the same order; ``(x, P, k_first, nis_first, k_row, nis_row)``."""
+    n = len(h)
+    idx = range(n)
+    hs = [repr(float(v)) for v in h]
+    xs = [f"x{i}" for i in idx]
+    out = ["    def measure(self, x, P, z_first, z_row, gate_sq):", f"        {', '.join(p)}, = P",
+           f"        {', '.join(xs)}, = x",
+           f"        s = {p[sym[0][0]]} + {float(r_first)!r}",
+           "        innovation = z_first - x0",
+           "        if not s > 0.0 or innovation - innovation != 0.0:",
+           "            k_first, nis_first = None, math.inf",
+           "        else:",
+           "            nis_first = innovation * innovation / s",
+           "            if nis_first > gate_sq:",
+           "                s = innovation * innovation / gate_sq",
+           "            inv = 1.0 / s",
+           f"            {', '.join(f'k{i}' for i in idx)} = {', '.join(f'{p[sym[0][i]]} * inv' for i in idx)}",
+           f"            {', '.join(xs)} = {', '.join(f'x{i} + k{i} * innovation' for i in idx)}",
+           f"            {', '.join(p)} = " + ", ".join(f"{p[sym[i][j]]} - k{i} * {p[sym[0][j]]}"
+                                                   for i in idx for j in range(i, n)),
+           f"            k_first = {_tuple(f'k{i}' for i in idx)}"]
+    out += [f"        c{i} = " + " + ".join(f"{p[sym[i][j]]} * {hs[j]}" for j in idx) for i in idx]
+    out += ["        s = " + " + ".join(f"c{i} * {hs[i]}" for i in idx) + f" + {float(r)!r}",
+            "        innovation = z_row - (" + " + ".join(f"{hs[i]} * x{i}" for i in idx) + ")",
+            "        if not s > 0.0 or not math.isfinite(innovation):",
+            f"            return {_tuple(xs)}, {_tuple(p)}, k_first, nis_first, None, math.inf",
+            "        nis = innovation * innovation / s",
+            "        if nis > gate_sq:",
+            "            s = innovation * innovation / gate_sq",
+            "        inv = 1.0 / s",
+            f"        {', '.join(f'k{i}' for i in idx)} = {', '.join(f'c{i} * inv' for i in idx)}",
+            f"        x = {_tuple(f'x{i} + k{i} * innovation' for i in idx)}",
+            f"        P = {_tuple(f'{p[sym[i][j]]} - k{i} * c{j}' for i in idx for j in range(i, n))}",
+            f"        return x, P, k_first, nis_first, {_tuple(f'k{i}' for i in idx)}, nis"]
+    return out
 
 
 def _carry_source(phi, h) -> list:
@@ -295,16 +338,17 @@ def _row_update_source(h, r: float, p: list, sym) -> list:
     return out
 
 
-def model_kernel(phi, q, g0, g1, h=None, r: float = 0.0):
+def model_kernel(phi, q, g0, g1, h=None, r: float = 0.0, r_first: float | None = None):
     """The predict kernels of one model: ``predict``, ``predict_state``, ``predict_covariance``,
     ``propagate`` and ``predict_mean``, and with a measurement row ``h`` of variance ``r`` its
-    soft-gated ``update_row(x, P, z, gate_sq)``, as the generic kernels of :func:`kernels`
+    soft-gated ``update_row(x, P, z, gate_sq)`` and ``carry``, and with the first state's variance
+    ``r_first`` too ``measure`` (both updates in one call), as the generic kernels of :func:`kernels`
     compute them, bit for bit (for finite operands), with the model's matrices in the code
     (:func:`_model_source`): the daemon's filter predicts and fuses every tick."""
     phi = tuple(tuple(float(v) for v in row) for row in np.asarray(phi, dtype=float))
     namespace: dict = {"math": math}
     source = _model_source(phi, q, [float(v) for v in g0], [float(v) for v in g1],
-                           None if h is None else [float(v) for v in h], float(r))
+                           None if h is None else [float(v) for v in h], float(r), r_first)
     exec(compile(source, f"<rasidctl.estimator.kalman model kernel({len(phi)})>", "exec"), namespace)  # noqa: S102
     kernel = namespace["ModelKalman"]()
     kernel.phi, kernel.q = phi, pack(q)

@@ -205,7 +205,8 @@ class MultirateEstimator:
         self.n = model.n
         self._k = kernels(self.n)
         # the model in the code: its prediction and its accelerometer update
-        self._kernel = model_kernel(model.phi, model.q, model.g0, model.g1, self._h_accel, model.r_accel)
+        self._kernel = model_kernel(model.phi, model.q, model.g0, model.g1, self._h_accel, model.r_accel,
+                                    model.r_encoder)
         self.reset(np.zeros(4))
 
     # ------------------------------------------------------------------ state
@@ -322,19 +323,30 @@ class MultirateEstimator:
             P = kernel.predict_covariance(self.P)
         pending = self._pending
         k_encoder = k_accel = None
-        if encoder == encoder:  # not NaN
-            x, P, k_encoder, nis = kk.update_first_soft(x, P, encoder, m.r_encoder, gate_sq)
-            self.last_nis["encoder"] = nis
-            if nis > gate_sq:
+        if encoder == encoder and accel == accel and -self.accel_range < accel < self.accel_range:
+            # both fused (every tick): the two updates in one kernel call, as below, one after the other
+            x, P, k_encoder, nis_encoder, k_accel, nis_accel = kernel.measure(
+                x, P, encoder, accel - m.d_accel * force, gate_sq)
+            last_nis = self.last_nis
+            last_nis["encoder"], last_nis["accel"] = nis_encoder, nis_accel
+            if nis_encoder > gate_sq:
                 self.stats["encoder_outliers"] += 1
-        if accel == accel:
-            if abs(accel) >= self.accel_range:
-                self.stats["accel_clipped"] += 1
-            else:
-                x, P, k_accel, nis = kernel.update_row(x, P, accel - m.d_accel * force, gate_sq)  # soft-gated, h and r
-                self.last_nis["accel"] = nis
+            if nis_accel > gate_sq:
+                self.stats["accel_outliers"] += 1
+        else:
+            if encoder == encoder:  # not NaN
+                x, P, k_encoder, nis = kk.update_first_soft(x, P, encoder, m.r_encoder, gate_sq)
+                self.last_nis["encoder"] = nis
                 if nis > gate_sq:
-                    self.stats["accel_outliers"] += 1
+                    self.stats["encoder_outliers"] += 1
+            if accel == accel:
+                if abs(accel) >= self.accel_range:
+                    self.stats["accel_clipped"] += 1
+                else:
+                    x, P, k_accel, nis = kernel.update_row(x, P, accel - m.d_accel * force, gate_sq)  # soft, h and r
+                    self.last_nis["accel"] = nis
+                    if nis > gate_sq:
+                        self.stats["accel_outliers"] += 1
         if pending:  # each pending correction through this tick: Φ, then the two updates' (I − k h)
             carry = kernel.carry
             for p in pending:

@@ -192,7 +192,13 @@ class VSCController:
                 self.switches += 1
             self._pattern = pattern
         self.sigma = sigma
-        return self._clamp(u)
+        self.force_unclamped = u  # (_clamp, inlined: every tick)
+        self.ticks += 1
+        limit = self.force_limit
+        if u > limit or u < -limit:
+            self.saturated_ticks += 1
+            u = math.copysign(limit, u)
+        return u
 
     def _clamp(self, u: float) -> float:
         self.force_unclamped = u

@@ -51,8 +51,10 @@ class Monitors:
         rate = config.rates.control_hz
         self._runtime, self._rate = rt, rate
         # the tick's constants, unpacked at once
+        # (and the start position and the travel: :meth:`start`)
         self._limits = (rt.tip_error_limit, rt.base_error_limit, rt.speed_limit, config.actuator.force_limit,
-                        rt.saturation_limit * rate, rt.camera_stale * rate, rt.outlier_limit * OUTLIER_WINDOW)
+                        rt.saturation_limit * rate, rt.camera_stale * rate, rt.outlier_limit * OUTLIER_WINDOW,
+                        0.0, 0.0, 0.0)
         self._estimator, self._reference_at, self._rows = estimator, reference_at, rows or []
         self._x0 = 0.0
         self._travel = (0.0, 0.0)
@@ -66,15 +68,15 @@ class Monitors:
     def start(self, x0: float, travel: tuple) -> None:
         """The run starts at the base position ``x0`` [m], within ``travel`` (absolute) [m]."""
         self._x0, self._travel = x0, travel
+        self._limits = self._limits[:7] + (x0, *travel)  # (unpacked with the rest in the tick)
 
     def check(self, k: int, u: float, phase, camera_tick: int) -> Trip | None:
         """Tick ``k``'s estimate against its reference and the limits, the force ``u`` [N] the law
         commanded, the camera's last fused tick: the first trip, or ``None``."""
-        tip_limit, base_limit, speed_limit, force_limit, saturation_ticks, stale_ticks, outlier_limit = \
+        tip_limit, base_limit, speed_limit, force_limit, saturation_ticks, stale_ticks, outlier_limit, x0, lo, hi = \
             self._limits
         estimator = self._estimator
         x = estimator.x  # (the state, and the disturbance after it: only x1, x2, v1 are read)
-        x0 = self._x0
         # compare the estimate at tick k with the reference of tick k
         try:
             (x1d, x2d, _, _), _ = self._rows[k]
@@ -82,7 +84,6 @@ class Monitors:
             (x1d, x2d, _, _), _ = self._reference_at(k)
         tip_error = x[1] - (x2d + x0)
         base_error = x[0] - (x1d + x0)
-        lo, hi = self._travel
         if not (-tip_limit <= tip_error <= tip_limit and -base_limit <= base_error <= base_limit
                 and lo <= x[0] <= hi and -speed_limit <= x[2] <= speed_limit):
             trip = self._state_trip(x, tip_error, base_error)

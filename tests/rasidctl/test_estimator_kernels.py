@@ -135,3 +135,24 @@ def test_a_models_written_out_kernels_equal_the_generic_kernels_bit_for_bit():
         assert not k.healthy(x, P[:-1] + (math.nan,)) and not k.healthy(x, (-1.0,) + P[1:])
 
     check()
+
+
+def test_both_updates_in_one_call_equal_the_two_kernels_one_after_the_other():
+    """``measure`` (the tick's encoder and accelerometer updates together) against
+    ``update_first_soft`` then ``update_row``: accepted, soft-gated and refused (a NaN) alike."""
+    from rasidctl.estimator.kalman import kernels, model_kernel, pack
+
+    rng = np.random.default_rng(11)
+    for n in (4, 5):
+        k = kernels(n)
+        phi, g = rng.normal(size=(n, n)), rng.normal(size=n)
+        h = tuple(float(v) for v in rng.normal(size=n))
+        written = model_kernel(phi, np.eye(n), g, g, h, 0.25, 1e-4)
+        for trial in range(300):
+            A = rng.normal(size=(n, n))
+            P, x = pack(A @ A.T + 1e-3 * np.eye(n)), tuple(rng.normal(size=n))
+            z_first = float(rng.normal() * (1e3 if trial % 4 == 0 else 1.0))
+            z_row = math.nan if trial % 7 == 0 else float(rng.normal() * (1e3 if trial % 5 == 0 else 1.0))
+            x1, P1, k1, nis1 = k.update_first_soft(x, P, z_first, 1e-4, 9.0)
+            x2, P2, k2, nis2 = k.update_row(x1, P1, h, z_row, 0.25, 9.0, soft=True)
+            assert written.measure(x, P, z_first, z_row, 9.0) == (x2, P2, k1, nis1, k2, nis2)
