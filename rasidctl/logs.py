@@ -67,6 +67,7 @@ def configure(json_output: bool | None = None, level: str = "info", journal: boo
         renderer = _with_priority(renderer)
     structlog.configure(
         processors=[
+            structlog.contextvars.merge_contextvars,  # a job's id (bound around the job: the service)
             structlog.processors.add_log_level,
             structlog.processors.TimeStamper(fmt="iso", utc=True),
             renderer,

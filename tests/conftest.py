@@ -20,7 +20,7 @@ SLOW_FOLDERS = ("hil", "deploy", "service")
 SLOW_MODULES = {
     "test_reproduce.py", "test_fuzz_files.py", "test_tuning.py", "test_studies.py", "test_hostile_files.py",
     "test_runtime_replay.py", "test_emulator_pty.py", "test_emulator_cli.py", "test_emulator_stop.py",
-    "test_emulator_lockstep_faults.py", "test_cli_simulate.py", "test_logs.py",
+    "test_emulator_lockstep_faults.py", "test_cli_simulate.py", "test_logs.py", "test_runtime_job.py",
 }
 
 

@@ -26,9 +26,7 @@ import sys
 from rasidctl.errors import ExitCode
 from rasidctl.commands.options import load_with_flags
 from rasidctl.errors import DesignError, InputError
-from rasidctl.method.laws import LAWS, build_law
-from rasidctl.method.motion_check import check_motion, model_reference
-from rasidctl.method.trajectory import resolve
+from rasidctl.method.laws import LAWS
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
 
@@ -115,16 +113,16 @@ def check_device(path: str) -> str:
 def run(args: argparse.Namespace) -> int:
     from rasidctl.runtime.realtime import realtime_permitted
 
+    from rasidctl.runtime.job import plan_job
+
     args.config = args.file
     config = load_with_flags(args, FLAGS)
-    if args.cycles is not None and args.cycles < 1:
-        raise InputError("--cycles must be >= 1")
-    trajectory = resolve(args.trajectory, config, cycles=args.cycles)
-    try:
-        law = build_law(config, args.controller, trajectory)
+    try:  # the job as run would plan it, relative to the start (the drive's absolute travel: at run)
+        planned = plan_job(config, args.trajectory, args.controller, cycles=args.cycles,
+                           embedded=config.runtime.device is None)
     except DesignError as exc:
         raise InputError(f"{args.file or 'defaults'}: design: {exc}") from None
-    motion = check_motion(config, model_reference(config, law.commanded, law.reference))  # a shaper: the shaped command
+    trajectory, motion = planned.trajectory, planned.report
     device = config.runtime.device
     where = check_device(device) if device is not None else "none configured, the built-in emulator would be used"
     for problem in realtime_permitted(config.runtime.realtime):

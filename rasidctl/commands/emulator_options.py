@@ -14,6 +14,7 @@ import argparse
 from rasidctl.commands.options import add_true_option, true_plant, whole_number
 from rasidctl.config import Config
 from rasidctl.errors import InputError
+from rasidctl.runtime.connection import Emulated
 
 
 def add_emulator_options(parser: argparse.ArgumentParser, title: str) -> None:
@@ -38,9 +39,9 @@ def check_device_choice(args: argparse.Namespace) -> None:
         raise InputError("--emulator and --device exclude each other")
 
 
-def emulator_settings(args: argparse.Namespace, config: Config, device: str | None) -> dict:
-    """The emulator's settings (``clock``, ``true_params``, ``sim_faults``, ``sim_profile``),
-    every flag checked; with a ``device``, a refusal if any of them was given."""
+def emulator_settings(args: argparse.Namespace, config: Config, device: str | None) -> Emulated:
+    """The emulator's settings (:class:`rasidctl.runtime.connection.Emulated`), every flag
+    checked; with a ``device``, a refusal if any of them was given."""
     if device is not None and (args.true or args.sim_fault or args.clock != "realtime"
                                or args.sim_profile is not None or args.sim_seed is not None):
         raise InputError("--clock, --true, --sim-fault, --sim-profile and --sim-seed apply to the emulator only, "
@@ -50,9 +51,8 @@ def emulator_settings(args: argparse.Namespace, config: Config, device: str | No
         plant = true_plant(args, config)  # validates names and values
         true_params = [(name, getattr(plant, name)) for name, _ in args.true]
     _check_faults(args.sim_fault)
-    return {"clock": args.clock, "true_params": true_params, "sim_faults": list(args.sim_fault),
-            "sim_seed": args.sim_seed,
-            "sim_profile": _profile(args.sim_profile)}
+    return Emulated(clock=args.clock, true_params=tuple(true_params), faults=tuple(args.sim_fault),
+                    profile=_profile(args.sim_profile), seed=args.sim_seed)
 
 
 def _profile(text: str | None) -> str:

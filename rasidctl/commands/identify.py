@@ -13,6 +13,7 @@ it is), ``--json`` and ``--plot F.png``. docs/identification.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
@@ -26,6 +27,7 @@ from rasidctl.commands.options import add_config_option, add_log_level_option, a
 from rasidctl.config import PDGains
 from rasidctl.errors import InputError
 from rasidctl.output.plain import plain
+from rasidctl.runtime.connection import Device
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
 #: The share of a single recording held out when no --validate is given.
@@ -64,14 +66,17 @@ def add_parser(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def _sim_seed(emulator: dict, role: str) -> int:
-    """The emulator's seed of an experiment: ``--sim-seed`` (default 1) for the fit's, the next for the
-    held-out one, so the two have their own noise, as two experiments on a machine have."""
-    seed = emulator["sim_seed"] if emulator["sim_seed"] is not None else 1
-    return seed if role == "estimation" else seed + 1
+def _connection(device: str | None, emulator, role: str):
+    """The drive of an experiment: the device, or the emulator with its seed: ``--sim-seed``
+    (default 1) for the fit's experiment, the next for the held-out one, so the two have their
+    own noise, as two experiments on a machine have."""
+    if device is not None:
+        return Device(device)
+    seed = emulator.seed if emulator.seed is not None else 1
+    return dataclasses.replace(emulator, seed=seed if role == "estimation" else seed + 1)
 
 
-def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tuple:
+def _experiments(args, config, device, emulator, record_dir: Path) -> tuple:
     from rasidctl.identify.data import read_experiment
     from rasidctl.identify.excitation import ExcitationSpec, design_excitation
     from rasidctl.identify.experiment import run_experiment
@@ -92,9 +97,7 @@ def _experiments(args, config, device, emulator: dict, record_dir: Path) -> tupl
                                "amplitude_mm": 1e3 * excitation.scale, "limited_by": excitation.limited_by,
                                "duration_s": spec.duration, "seeds": [first_seed, first_seed + 1]}
         recording = record_dir / f"identify-{stamp}-{role}.{args.record_format}"
-        run = run_experiment(config, excitation, recording, device=device, clock=emulator["clock"],
-                             true_params=emulator["true_params"], sim_profile=emulator["sim_profile"],
-                             sim_faults=emulator["sim_faults"], sim_seed=_sim_seed(emulator, role))
+        run = run_experiment(config, excitation, recording, connection=_connection(device, emulator, role))
         out.append(read_experiment(run.recording))
     return out[0], out[1], excitation_info
 

@@ -17,23 +17,14 @@ import dataclasses
 import json
 import sys
 import time
-import traceback
 
-from rasidctl import __version__
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
 from rasidctl.commands.options import (add_config_option, add_log_level_option, add_record_format_option,
                                        add_trajectory_options, load_with_flags)
-from rasidctl.config import config_to_dict
-from rasidctl.errors import ExitCode, RasidctlError
-from rasidctl.method.laws import LAWS, build_law
-from rasidctl.logs import configure, get_logger, log_run_end
-from rasidctl.method.motion_check import check_motion, model_reference
+from rasidctl.logs import configure, get_logger
+from rasidctl.method.laws import LAWS
 from rasidctl.output.plain import plain
 from rasidctl.output.summary import summary_text
-from rasidctl.runtime.emulator import with_embedded_link_timeout
-from rasidctl.runtime.framelog import metadata as frame_log_metadata
-from rasidctl.files.writing import write_and_close
-from rasidctl.method.trajectory import resolve
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
 
@@ -66,28 +57,13 @@ def add_parser(commands) -> None:
     parser.set_defaults(run=run)
 
 
-def _open_recording(args: argparse.Namespace, meta: dict):
-    """The recorder (its CSV and frame log created exclusively, before anything
-    connects) and the claimed summary file of ``--record-dir``:
-    ``(recorder, json_path, json_fd)``. ``meta`` is the frame log's metadata."""
-    from rasidctl.runtime.recorders import open_claimed, open_recorder
-
-    if args.record_dir is not None:
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        return open_claimed(args.record_dir, stamp, meta, args.record_format)
-    if args.record is not None:
-        return open_recorder(args.record, meta), None, None
-    return None, None, None
-
-
 def run(args: argparse.Namespace) -> int:
-    from rasidctl.runtime.daemon import RunOptions, summary_defaults
-    from rasidctl.runtime.daemon import run as run_daemon
+    from rasidctl.commands.service_client import submit_to_service
+    from rasidctl.runtime.connection import Device
+    from rasidctl.runtime.job import RunHooks, execute, open_recording, plan_job
     from rasidctl.runtime.notify import notifier_from_environment
 
     configure(level=args.log_level)
-    from rasidctl.commands.service_client import submit_to_service
-
     submitted = submit_to_service(args)
     if submitted is not None:
         return submitted
@@ -96,58 +72,19 @@ def run(args: argparse.Namespace) -> int:
     if args.emulator:
         config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, device=None))
     device = config.runtime.device
-    emulator = emulator_settings(args, config, device)
-    if args.cycles is not None and args.cycles < 1:
-        sys.stderr.write("rasidctl run: error: --cycles must be >= 1\n")
-        return ExitCode.USAGE
-    sim_profile = emulator["sim_profile"]
-    if device is None:
-        config = with_embedded_link_timeout(config)
-    trajectory = resolve(args.trajectory, config, cycles=args.cycles)
-    law = build_law(config, args.controller, trajectory)
-    motion = model_reference(config, law.commanded, law.reference)  # a shaper: the shaped command
-    check_motion(config, motion)  # relative to the start; absolute once the drive reports its position
-    meta = frame_log_metadata(__version__, law.name, args.trajectory, args.cycles, config_to_dict(config))
-    recorder, json_path, json_fd = _open_recording(args, meta)
+    emulated = emulator_settings(args, config, device)  # (every emulator flag checked; refused with a device)
+    connection = Device(device) if device is not None else emulated
+    planned = plan_job(config, args.trajectory, args.controller, cycles=args.cycles, embedded=device is None)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    recording = open_recording(planned, args.record, args.record_dir, args.record_format, stamp)
     notifier = notifier_from_environment()
     if notifier.enabled or notifier.problem:
         get_logger().info("systemd notify", **notifier.describe())
-    options = RunOptions(
-        config=config, law=law, trajectory_name=trajectory.name, device=device, clock=emulator["clock"],
-        true_params=emulator["true_params"], sim_faults=emulator["sim_faults"], sim_profile=sim_profile,
-        sim_seed=emulator["sim_seed"],
-        recorder=recorder,
-        motion=motion,
-        live_status=sys.stderr.isatty() and not args.json, notifier=notifier,
-    )
-    try:
-        result = run_daemon(options)
-        code, summary = result.code, summary_defaults(result.summary)
-    except RasidctlError as exc:  # a deliberate refusal that escaped the run: its exit code
-        code = exc.code
-        summary = summary_defaults({"exit_reason": f"error: {exc}", "exit_code": code})
-        sys.stderr.write(f"rasidctl run: error: {exc}\n")
-    except Exception as exc:  # noqa: BLE001 - a bug: one line, the details in the log, still a summary
-        code = ExitCode.INTERNAL
-        summary = summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}", "exit_code": code})
-        get_logger().error("internal error", traceback=traceback.format_exc())
-        sys.stderr.write(f"rasidctl run: internal error (a bug, please report it): {type(exc).__name__}: {exc}\n")
-    finally:
-        if recorder is not None:
-            recorder.close()  # normally closed already; never raises
-    if device is None:
-        summary["sim_profile"] = sim_profile
-    if recorder is not None:
-        summary.setdefault("telemetry", recorder.report())
-        summary["record"] = str(recorder.path)
-    if json_fd is not None:
-        failed = write_and_close(json_fd, (json.dumps(plain(summary)) + "\n").encode())
-        if failed:
-            get_logger().warning("summary not written", path=str(json_path), detail=failed)
-    log_run_end(get_logger(), summary)
+    hooks = RunHooks(notifier=notifier, live_status=sys.stderr.isatty() and not args.json)
+    outcome = execute(planned, connection, recording, hooks)
     if args.json:
-        json.dump(plain(summary), sys.stdout)
+        json.dump(plain(outcome.summary), sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(summary_text(summary))
-    return code
+        print(summary_text(outcome.summary))
+    return outcome.code

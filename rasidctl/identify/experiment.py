@@ -27,12 +27,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from rasidctl import __version__
-from rasidctl.config import Config, config_to_dict
+from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.excitation import Excitation
-from rasidctl.method.laws import build_law
 from rasidctl.method.trajectory import from_csv
 from rasidctl.files.writing import create_exclusive
 
@@ -64,10 +62,9 @@ def write_excitation_csv(excitation: Excitation, path: Path) -> Path:
     return path
 
 
-def run_experiment(config: Config, excitation: Excitation, recording: Path, *, device: str | None,
-                   clock: str = "realtime", true_params=(), sim_profile: str = "ideal",
-                   sim_faults=(), sim_seed: int | None = None) -> ExperimentRun:
-    """Run ``excitation`` on the drive (or the embedded emulator when ``device`` is ``None``).
+def run_experiment(config: Config, excitation: Excitation, recording: Path, *, connection) -> ExperimentRun:
+    """Run ``excitation`` on the drive (a :mod:`rasidctl.runtime.connection`: a device or the
+    embedded emulator), recorded in ``recording`` (its frame log beside it).
 
     Raises
     ------
@@ -75,31 +72,20 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, d
         The run did not complete (a trip, a refused motion, no drive): the
         message carries the run's exit reason; ``code`` is the run's exit code.
     """
-    from rasidctl.runtime.daemon import RunOptions, run as run_daemon
-    from rasidctl.runtime.emulator import with_embedded_link_timeout
-    from rasidctl.runtime.framelog import metadata
-    from rasidctl.runtime.recorders import open_recorder
+    from rasidctl.runtime.connection import Emulated
+    from rasidctl.runtime.job import execute, open_recording, plan_job
 
     recording = Path(recording)
     config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, outlier_limit=1.0))
     csv_path = write_excitation_csv(excitation, recording.with_name(recording.stem + ".excitation.csv"))
     trajectory = from_csv(csv_path, rate_hz=config.rates.control_hz)
-    if device is None:
-        config = with_embedded_link_timeout(config)
-    law = build_law(config, EXPERIMENT_LAW, trajectory)
-    meta = metadata(__version__, law.name, str(csv_path), None, config_to_dict(config))
-    recorder = open_recorder(recording, meta)
-    options = RunOptions(config=config, law=law, trajectory_name=trajectory.name, device=device, clock=clock,
-                         true_params=list(true_params), sim_faults=list(sim_faults), sim_profile=sim_profile,
-                         sim_seed=sim_seed, recorder=recorder, motion=excitation.motion)
-    try:
-        result = run_daemon(options)
-    finally:
-        recorder.close()
-    summary = result.summary
-    if result.code != ExitCode.OK or summary.get("exit_reason") != "trajectory complete":
+    planned = plan_job(config, trajectory, EXPERIMENT_LAW, embedded=isinstance(connection, Emulated),
+                       motion=excitation.motion, trajectory_text=str(csv_path))
+    outcome = execute(planned, connection, open_recording(planned, str(recording)))
+    summary = outcome.summary
+    if outcome.code != ExitCode.OK or summary.get("exit_reason") != "trajectory complete":
         error = IdentifyError(f"the experiment did not complete: {summary.get('exit_reason')} "
-                              f"(code {result.code}); its recording is {recording}")
-        error.code = result.code if result.code != ExitCode.OK else ExitCode.IDENTIFY
+                              f"(code {outcome.code}); its recording is {recording}")
+        error.code = outcome.code if outcome.code != ExitCode.OK else ExitCode.IDENTIFY
         raise error
     return ExperimentRun(recording=recording, summary=summary)

@@ -6,6 +6,8 @@ complex numbers ``[re, im]`` pairs, so ``json.dumps`` works on any result.
 
 from __future__ import annotations
 
+import json
+import math
 from typing import Any
 
 import numpy as np
@@ -28,3 +30,23 @@ def plain(value: Any) -> Any:
     if isinstance(value, (float, np.floating)):
         return float(value)
     return value
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN or infinity: ``None`` instead."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def strict_json(value: Any) -> str:
+    """``value`` as one line of strict JSON: numpy values as builtins, a non-finite float as
+    ``null``, anything else JSON cannot hold as its ``str``."""
+    try:
+        return json.dumps(value, allow_nan=False, separators=(",", ":"), default=str)
+    except ValueError:  # a NaN or an infinity somewhere (rare: done only then)
+        return json.dumps(_finite(plain(value)), allow_nan=False, separators=(",", ":"), default=str)

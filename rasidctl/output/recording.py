@@ -18,7 +18,7 @@ import numpy as np
 
 from yamlconf import brief, lines, shorten
 
-from rasidctl.errors import FileRefused, InputError, RecordingError
+from rasidctl.errors import FileRefused, RecordingError
 from rasidctl.files.reading import read_text
 
 #: Columns every recording has (simulations and daemon alike).

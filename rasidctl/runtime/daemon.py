@@ -20,31 +20,27 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import math
 import signal
 import sys
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from firmware_protocol import Disable, DriveState, FaultFlag, describe_code, plan_depth
 
-from rasidctl.config import Config
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
-from rasidctl.method.laws import Law
 from rasidctl.logs import get_logger
 from rasidctl.method.motion_check import MotionError, check_motion
+from rasidctl.runtime.connection import Device, Emulated
 from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.loop import ControlLoop, Phase
-from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.realtime import apply_realtime
 from rasidctl.runtime.records import DriveAnnounced
 from rasidctl.runtime.stats import run_summary
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
-from rasidctl.runtime.telemetry import Recorder
 from rasidctl.runtime.units import DeviceUnits
 
 #: How often the link-loss and camera timers are checked [s].
@@ -62,65 +58,35 @@ _PHASE_TEXT = {
 
 
 @dataclass
-class RunOptions:
-    config: Config
-    law: Law
-    trajectory_name: str
-    device: str | None = None
-    clock: str = "realtime"
-    true_params: list = field(default_factory=list)
-    sim_faults: list = field(default_factory=list)
-    #: the embedded emulator's drive profile (``rasid-sim --profile``)
-    sim_profile: str = "ideal"
-    #: the embedded emulator's master seed (``rasid-sim --seed``); ``None``: its default
-    sim_seed: int | None = None
-    #: the telemetry recorder (created, with its file, before anything connects), or ``None``
-    recorder: Recorder | None = None
-    #: the model-based reference of the move, checked against the drive's travel before ENABLE
-    #: (:mod:`rasidctl.method.motion_check`); ``None``: not checked
-    motion: object | None = None
-    live_status: bool = False
-    #: sd_notify-like: ``.ready(status)``, ``.status(text)``, ``.watchdog()``, ``.stopping(status)``;
-    #: ``None``: no notifications (:class:`rasidctl.runtime.notify.Notifier`)
-    notifier: object | None = None
-    #: a drive connected and handshaken by someone else (``rasidctl serve``:
-    #: :class:`rasidctl.service.drive.DriveConnection`, with ``link``, ``ack``,
-    #: ``device``): the run neither opens nor closes it, and starts no emulator
-    connection: object | None = None
-    #: SIGTERM / SIGINT stop the run (standalone); ``False``: the owner calls
-    #: :meth:`Daemon.request_stop` (the service)
-    handle_signals: bool = True
-    #: clear a fault the drive has latched before the start (and report it), as a
-    #: person's ``rasidctl run`` does; ``False`` (the service): a latched fault ends
-    #: the start (exit 21), only an explicit ``clear_fault`` clears it
-    clear_faults: bool = True
-    #: ``tap(put) -> record``: wraps the per-tick row callback (``put``: the
-    #: recorder's, or ``None``) so the service sees the rows too; ``None``: none
-    tap: object | None = None
-
-
-@dataclass
 class RunResult:
     code: int
     summary: dict
 
 
 class Daemon:
-    """One run of ``rasidctl run``: :meth:`start`, :meth:`enable`, :meth:`supervise`,
+    """One run of a planned job: :meth:`start`, :meth:`enable`, :meth:`supervise`,
     :meth:`shutdown`, :meth:`summarise` (or :meth:`refuse`, when it cannot run).
 
     Everything it creates (the emulator, the link, the control loop) it ends
     in :meth:`close`, whatever happened; the drive is disabled whenever
-    ENABLE went out.
+    ENABLE went out. (:class:`rasidctl.runtime.job.Execution` runs it.)
+
+    Parameters
+    ----------
+    planned : rasidctl.runtime.job.PlannedJob
+    connection : Device, Emulated or DriveLink (:mod:`rasidctl.runtime.connection`)
+    recorder : Recorder, optional
+        The telemetry recorder (created, with its file, before anything connects).
+    hooks : rasidctl.runtime.job.RunHooks
     """
 
-    def __init__(self, options: RunOptions) -> None:
-        self.options = options
-        self.config = options.config
+    def __init__(self, planned, connection, recorder, hooks) -> None:
+        self.planned, self.connection, self.hooks = planned, connection, hooks
+        self.config = planned.config
         self.log = get_logger()
-        self.notifier = options.notifier if options.notifier is not None else Notifier()
-        self.summary: dict = {"controller": options.law.name, "trajectory": options.trajectory_name, "faults": []}
-        self.recorder = options.recorder
+        self.notifier = hooks.notifier
+        self.summary: dict = {"controller": planned.law.name, "trajectory": planned.trajectory.name, "faults": []}
+        self.recorder = recorder
         self.emulator: EmbeddedEmulator | None = None
         self.link: SerialLink | None = None
         self.control: ControlLoop | None = None
@@ -145,7 +111,7 @@ class Daemon:
             # the writer thread must not hold the GIL for the default 5 ms while
             # a SENSOR frame waits
             sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
-        if self.options.handle_signals:
+        if self.hooks.handle_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self.loop.add_signal_handler(sig, self._on_signal, sig.name)
         try:
@@ -197,67 +163,70 @@ class Daemon:
 
     # -------------------------------------------------------------- start
 
-    async def start(self) -> None:
-        """The drive (or the emulator) connected, checked, and the loop built — nothing sent that moves."""
-        options, config, notifier, log = self.options, self.config, self.notifier, self.log
-        if self.aborted is not None:
-            raise self.aborted
-        if options.connection is not None:
+    async def _connect(self) -> str:
+        """The drive's link and its HELLO_ACK: a borrowed drive's, or a tty's opened and
+        handshaken (the built-in emulator started on a pty first); the device's name."""
+        connection, config, notifier, log = self.connection, self.config, self.notifier, self.log
+        if not isinstance(connection, (Device, Emulated)):  # a DriveLink
             # the service's drive: connected and handshaken already, disabled
-            connection = options.connection
-            device, link, ack = connection.device, connection.link, connection.ack
-            self.link, self.ack = link, ack
+            link, self.ack = connection.link, connection.ack
+            self.link = link
             self.frames = FrameQueue()
             link.route(self.frames.on_frame, self.frames.on_lost)
             if connection.lockstep:
                 # an idle lockstep emulator waits (up to its timeout) for an answer
                 # to its last frame: a DISABLE (idempotent) lets it tick again
                 link.send(Disable())
+            return connection.device
+        if isinstance(connection, Emulated):
+            notifier.status("starting the built-in emulator")
+            self.emulator = connection.emulator((config.pd.kp, config.pd.kd))
+            device = await self.loop.run_in_executor(None, self.emulator.start)
+            log.info("emulator started", pty=device, clock=connection.clock, true=dict(connection.true_params) or None)
         else:
-            device = options.device or config.runtime.device
-            if device is None:
-                notifier.status("starting the built-in emulator")
-                self.emulator = EmbeddedEmulator(options.clock, options.true_params, options.sim_faults,
-                                                 profile=options.sim_profile,
-                                                 drive_gains=(config.pd.kp, config.pd.kd), seed=options.sim_seed)
-                device = await self.loop.run_in_executor(None, self.emulator.start)
-                log.info("emulator started", pty=device, clock=options.clock,
-                         true=dict(options.true_params) or None)
-            notifier.status(f"connecting to {device}")
-            link = self.link = SerialLink(device)
-            link.open()
-            self.frames = FrameQueue()
-            link.attach(self.loop, self.frames.on_frame, self.frames.on_lost)
-            notifier.status(f"handshake with {device}")
-            ack = self.ack = await self._until_stopped(handshake(link, self.frames,
-                                                                 config.runtime.handshake_timeout))
+            device = connection.path
+        notifier.status(f"connecting to {device}")
+        link = self.link = SerialLink(device)
+        link.open()
+        self.frames = FrameQueue()
+        link.attach(self.loop, self.frames.on_frame, self.frames.on_lost)
+        notifier.status(f"handshake with {device}")
+        self.ack = await self._until_stopped(handshake(link, self.frames, config.runtime.handshake_timeout))
+        return device
+
+    async def start(self) -> None:
+        """The drive (or the emulator) connected, checked, and the loop built — nothing sent that moves."""
+        config, log = self.config, self.log
+        if self.aborted is not None:
+            raise self.aborted
+        device = await self._connect()
+        ack = self.ack
         check_constants(ack, config)
         units = DeviceUnits.from_hello_ack(ack)
-        if options.motion is not None:
-            # where the base is, before anything moves: the whole move and its
-            # worst-case stops must fit the drive's own travel from there
-            self.checked = first = await self._until_stopped(first_sensor(self.frames, config.runtime.enable_timeout))
-            if not options.clear_faults and first.state != DriveState.DISABLED:
-                state = describe_code(DriveState, first.state)
-                flags = describe_code(FaultFlag, first.fault_flags) if first.fault_flags else "none"
-                raise RuntimeStop("drive fault" if first.state == DriveState.FAULT else "drive state",
-                                  ExitCode.DRIVE_FAULT if first.state == DriveState.FAULT else ExitCode.DRIVE_STATE,
-                                  f"the drive is {state} (faults: {flags}) before the start; nothing was sent")
-            start = units.base_position(first.encoder_counts)
-            try:
-                check_motion(config, options.motion, start, (units.travel_min, units.travel_max),
-                             watchdog_ticks=ack.watchdog_ticks)
-            except MotionError as exc:
-                raise RuntimeStop("motion refused", ExitCode.USAGE, str(exc)) from None
+        # where the base is, before anything moves: the whole move and its
+        # worst-case stops must fit the drive's own travel from there
+        self.checked = first = await self._until_stopped(first_sensor(self.frames, config.runtime.enable_timeout))
+        if not self.hooks.clear_faults and first.state != DriveState.DISABLED:
+            state = describe_code(DriveState, first.state)
+            flags = describe_code(FaultFlag, first.fault_flags) if first.fault_flags else "none"
+            raise RuntimeStop("drive fault" if first.state == DriveState.FAULT else "drive state",
+                              ExitCode.DRIVE_FAULT if first.state == DriveState.FAULT else ExitCode.DRIVE_STATE,
+                              f"the drive is {state} (faults: {flags}) before the start; nothing was sent")
+        start = units.base_position(first.encoder_counts)
+        try:
+            check_motion(config, self.planned.motion, start, (units.travel_min, units.travel_max),
+                         watchdog_ticks=ack.watchdog_ticks)
+        except MotionError as exc:
+            raise RuntimeStop("motion refused", ExitCode.USAGE, str(exc)) from None
         log.info("drive connected", device=device, name=ack.device_name, serial=ack.device_serial,
                  protocol=f"{ack.version_major}.{ack.version_minor}", tick_rate_hz=ack.tick_rate_hz)
         # everything the tick needs exists before ENABLE is sent
         recorder = self.recorder
         frame_log = recorder.put_frames if recorder is not None and recorder.frames is not None else None
         record = recorder.put if recorder else None
-        if options.tap is not None:
-            record = options.tap(record)
-        control = self.control = ControlLoop(config, options.law, build_estimator(config), units, link,
+        if self.hooks.tap is not None:
+            record = self.hooks.tap(record)
+        control = self.control = ControlLoop(config, self.planned.law, build_estimator(config), units, self.link,
                                              record, frame_log, plan_depth=plan_depth(ack))
         if frame_log is not None:
             frame_log(DriveAnnounced(ack))  # the drive's units and limits, for a replay
@@ -322,15 +291,15 @@ class Daemon:
         # controlled stop from the hold, and the drive is disabled
         self.enable_sent = True
         cleared = await enable(self.link, self.frames, ack, config.runtime.enable_timeout, self._on_enabled,
-                               clear_faults=self.options.clear_faults)
+                               clear_faults=self.hooks.clear_faults)
         if self.aborted is not None and not control.started:
             raise self.aborted
         if cleared:
             self.summary["cleared_faults"] = cleared
             log.warning("cleared a fault latched before the start", faults=cleared)
         notifier.ready(f"phase settle: {_PHASE_TEXT[Phase.SETTLE]}")
-        log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=self.options.law.name,
-                 trajectory=self.options.trajectory_name, ticks=control.end)
+        log.info("enabled", start_position_mm=round(1e3 * control.x0, 3), controller=self.planned.law.name,
+                 trajectory=self.planned.trajectory.name, ticks=control.end)
         if self.signalled:
             control.request_stop(self.signalled[0])
 
@@ -358,7 +327,7 @@ class Daemon:
         control = self.control
         line = self.last_stats = control.take_stats()
         gc.collect(0)  # idle time between ticks; gen 0 only
-        if self.options.live_status:
+        if self.hooks.live_status:
             sys.stderr.write(
                 f"\r{line['phase']:<8} tick {line['ticks']:>7}  x2 {line['x2_mm']:+9.4f} mm  "
                 f"delay {line['delay_ticks']}  latency p99 {line['reply_latency_us_p99']:7.1f} us  "
@@ -378,7 +347,7 @@ class Daemon:
         self.loop.call_later(self.config.runtime.stats_interval, self._stats)
         await self.finished
         gc.enable()
-        if self.options.live_status:
+        if self.hooks.live_status:
             sys.stderr.write("\n")
 
     # ----------------------------------------------------------- shutdown
@@ -462,7 +431,7 @@ class Daemon:
     def close(self) -> None:
         """Everything the run created, ended; safe after any failure."""
         sys.setswitchinterval(self._switch_interval)
-        if self.options.handle_signals:
+        if self.hooks.handle_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self.loop.remove_signal_handler(sig)
         if gc.isenabled() is False:
@@ -470,42 +439,8 @@ class Daemon:
         gc.unfreeze()  # a service runs many jobs: what this one froze is collectable again
         if self.recorder is not None:
             self.recorder.close()
-        if self.link is not None and self.options.connection is None:
+        if self.link is not None and isinstance(self.connection, (Device, Emulated)):  # (not a borrowed drive)
             self.link.close()
         if self.emulator is not None:
             self.emulator.stop()
             self.emulator.cleanup()
-
-
-def run(options: RunOptions) -> RunResult:
-    """Run the daemon to completion in a fresh event loop.
-
-    The last notification is ``STATUS=exit: <reason> (code N)``, which
-    ``systemctl status`` shows after the exit (until the next start),
-    followed by a barrier so that it is not lost.
-    """
-    notifier = options.notifier if options.notifier is not None else Notifier()
-    try:
-        result = asyncio.run(Daemon(options).run())
-    except RasidctlError as exc:  # e.g. an unwritable --record file: the CLI reports it
-        notifier.stopping(f"exit: error: {exc}")
-        notifier.barrier()
-        raise
-    notifier.stopping(f"exit: {result.summary.get('exit_reason', 'unknown')} (code {result.code})")
-    notifier.barrier()  # the exit status line must reach systemd before we are gone
-    return result
-
-
-def summary_defaults(summary: dict) -> dict:
-    """The documented ``--json`` keys, present even when a run ended early."""
-    keys = ("max_tip_error_mm", "tip_mse_mm2", "peak_force_N", "ticks", "missed_ticks",
-            "reply_latency_us_p50", "reply_latency_us_p99")
-    out = dict(summary)
-    for key in keys:
-        out.setdefault(key, None)
-    out.setdefault("faults", [])
-    out.setdefault("exit_reason", "unknown")
-    for key, value in list(out.items()):
-        if isinstance(value, float) and math.isnan(value):
-            out[key] = None
-    return out

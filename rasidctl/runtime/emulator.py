@@ -10,7 +10,7 @@ model, or ``realistic``, a drive with model error -- friction, cogging, a
 second beam mode, sensor errors; docs/emulator.md) is passed on its command
 line and nowhere else: the host's model is not told about it, and HELLO_ACK
 is the same under every profile. ``rasidctl run --sim-profile`` sets it
-(``RunOptions.sim_profile``).
+(:class:`rasidctl.runtime.connection.Emulated`'s ``profile``).
 """
 
 from __future__ import annotations

@@ -38,7 +38,6 @@ import threading
 import time
 from pathlib import Path
 
-from rasidctl.errors import RecordingError
 from rasidctl.files.writing import create_exclusive
 from rasidctl.runtime.framelog import header
 from rasidctl.runtime.records import RecordEncoder

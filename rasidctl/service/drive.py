@@ -21,6 +21,7 @@ import time
 from firmware_protocol import DriveState, Fault, FaultFlag, Sensor, describe_code
 
 from rasidctl.config import Config
+from rasidctl.runtime.connection import Emulated
 from rasidctl.runtime.emulator import EmbeddedEmulator
 from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.session import FrameQueue, check_constants, handshake
@@ -32,13 +33,14 @@ class DriveConnection:
     Parameters
     ----------
     device : str or None
-        The drive's tty; ``None``: the built-in emulator (started once, with
-        ``emulator`` = ``dict(clock=…, true_params=…, sim_faults=…, sim_profile=…)``).
+        The drive's tty; ``None``: the built-in emulator, started once as ``emulator`` says.
+    emulator : Emulated, optional
+        The built-in emulator's settings (default: :class:`Emulated`'s, the ideal drive in real time).
     """
 
-    def __init__(self, device: str | None, emulator: dict | None = None) -> None:
+    def __init__(self, device: str | None, emulator: Emulated | None = None) -> None:
         self.configured_device = device
-        self.emulator_options = emulator or {}
+        self.emulated = emulator if emulator is not None else Emulated()
         self.emulator: EmbeddedEmulator | None = None
         self.device: str | None = device
         self.link: SerialLink | None = None
@@ -54,7 +56,7 @@ class DriveConnection:
     @property
     def lockstep(self) -> bool:
         """The embedded emulator on its lockstep clock (it ticks on the host's answers)."""
-        return self.configured_device is None and self.emulator_options.get("clock") == "lockstep"
+        return self.configured_device is None and self.emulated.clock == "lockstep"
 
     @property
     def connected(self) -> bool:
@@ -81,11 +83,7 @@ class DriveConnection:
                 if self.emulator is not None:
                     self.emulator.stop()
                     self.emulator.cleanup()
-                opts = self.emulator_options
-                self.emulator = EmbeddedEmulator(opts.get("clock", "realtime"), opts.get("true_params", []),
-                                                 opts.get("sim_faults", []), profile=opts.get("sim_profile", "ideal"),
-                                                 drive_gains=(config.pd.kp, config.pd.kd), truth=False,
-                                                 seed=opts.get("sim_seed"))
+                self.emulator = self.emulated.emulator((config.pd.kp, config.pd.kd), truth=False)
                 self.device = await loop.run_in_executor(None, self.emulator.start)
         link = SerialLink(self.device)
         link.open()

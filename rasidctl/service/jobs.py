@@ -23,15 +23,13 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from rasidctl.config import load_config
 from rasidctl.config.schema import MAX_CYCLES
 from rasidctl.errors import RasidctlError
-from rasidctl.method.laws import LAWS, build_law
-from rasidctl.method.trajectory import resolve
-from rasidctl.method.motion_check import check_motion, model_reference
-from rasidctl.runtime.emulator import with_embedded_link_timeout
-from rasidctl.runtime.session import check_constants
+from rasidctl.method.laws import LAWS
+from rasidctl.runtime.job import PlannedJob, plan_job
 from rasidctl.runtime.recorders import FORMATS as RECORD_FORMATS
 from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
 
@@ -113,42 +111,57 @@ def _build(params: dict, base: ConfigBase, embedded: bool, ack=None):
     try:
         config = load_config(base.source, [("request (config)", overrides)] if overrides else [], law=law_name,
                              document=base.document)
-        if embedded:
-            config = with_embedded_link_timeout(config)
-        plan = resolve(trajectory, config, cycles=cycles)
-        if plan.duration > MAX_JOB_DURATION:
-            raise RpcError(INVALID_PARAMS, f"invalid params: the move takes {plan.duration:.1f} s, a job at most "
-                                           f"{MAX_JOB_DURATION:g} s: queue it as several jobs")
-        if ack is not None:  # a device: its constants (PD gains, rates, limits) must be this job's
-            check_constants(ack, config)
-        law = build_law(config, law_name, plan)
-        motion = model_reference(config, law.commanded, law.reference)
-        check_motion(config, motion)
+        # with a device, its constants (PD gains, rates, limits) must be this job's
+        planned = plan_job(config, trajectory, law_name, cycles=cycles, embedded=embedded,
+                           max_duration=MAX_JOB_DURATION, drive=ack)
     except RasidctlError as exc:
         raise RpcError(INVALID_PARAMS, f"invalid params: {exc}", {"exit_code": int(exc.code)}) from None
-    return request, config, law, plan, motion
+    return request, planned
 
 
-def check_job(params: dict, base: ConfigBase, embedded: bool, ack=None) -> tuple:
-    """(In the worker process.) ``("ok", request, law, trajectory name, duration [s])``
-    or ``("error", code, message, data)``. With ``ack`` (a device's HELLO_ACK) the
-    job's configuration is checked against the drive's constants as the start
-    will check it (``data.exit_code`` 12)."""
+class Refused(NamedTuple):
+    """A request the worker refused: the JSON-RPC error's code, message and data
+    (``data.exit_code``: the exit code ``rasidctl run`` would give)."""
+
+    code: int
+    message: str
+    data: dict | None = None
+
+
+class Checked(NamedTuple):
+    """A request that passed every check: as taken (defaults filled in), and what the queue shows."""
+
+    request: dict
+    controller: str
+    trajectory_name: str
+    duration: float
+
+
+class Built(NamedTuple):
+    """A job built at its start: planned (:class:`rasidctl.runtime.job.PlannedJob`)."""
+
+    planned: PlannedJob
+
+
+def check_job(params: dict, base: ConfigBase, embedded: bool, ack=None) -> Checked | Refused:
+    """(In the worker process.) The request checked as its start will check it. With ``ack``
+    (a device's HELLO_ACK) the job's configuration is checked against the drive's
+    constants too (``data.exit_code`` 12)."""
     try:
-        request, _, law, plan, _ = _build(params, base, embedded, ack)
+        request, planned = _build(params, base, embedded, ack)
     except RpcError as exc:
-        return ("error", exc.code, exc.message, exc.data)
-    return ("ok", request, law.name, plan.name, plan.duration)
+        return Refused(exc.code, exc.message, exc.data)
+    return Checked(request, planned.law.name, planned.trajectory.name, planned.trajectory.duration)
 
 
-def build_job(request: dict, base: ConfigBase, embedded: bool) -> tuple:
-    """(In the worker process, at the job's start.) ``("ok", config, law, motion, trajectory name)``
-    or ``("error", code, message, data)`` (e.g. its CSV file changed since)."""
+def build_job(request: dict, base: ConfigBase, embedded: bool) -> Built | Refused:
+    """(In the worker process, at the job's start.) The job planned, or refused (e.g. its
+    CSV file changed since it was checked)."""
     try:
-        _, config, law, plan, motion = _build(request, base, embedded)
+        _, planned = _build(request, base, embedded)
     except RpcError as exc:
-        return ("error", exc.code, exc.message, exc.data)
-    return ("ok", config, law, motion, plan.name)
+        return Refused(exc.code, exc.message, exc.data)
+    return Built(planned)
 
 
 def lower_priority() -> None:

@@ -12,8 +12,9 @@ Batches are not supported (refused with -32600).
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
+
+from rasidctl.output.plain import strict_json
 
 #: The API's version (``status``'s ``api``): major.minor; a minor adds, a major breaks.
 API_VERSION = "1.1"
@@ -112,24 +113,9 @@ def notification(method: str, params: Any) -> bytes:
     return encode({"jsonrpc": "2.0", "method": method, "params": params})
 
 
-def _clean(value: Any) -> Any:
-    """JSON has no NaN or infinity: ``None`` instead."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    return value
-
-
 def encode(message: dict) -> bytes:
-    """One line of strict JSON (non-finite floats as ``null``)."""
-    try:
-        text = json.dumps(message, allow_nan=False, separators=(",", ":"), default=str)
-    except ValueError:
-        text = json.dumps(_clean(message), allow_nan=False, separators=(",", ":"), default=str)
-    return text.encode() + b"\n"
+    """One line of strict JSON (non-finite floats as ``null``: :func:`rasidctl.output.plain.strict_json`)."""
+    return strict_json(message).encode() + b"\n"
 
 
 # ------------------------------------------------------------ parameters

@@ -6,7 +6,7 @@ when the drive comes back. Jobs arrive on the local API
 (:mod:`rasidctl.service.server`, ``docs/api.md``), are checked up front and
 built at their start in a worker process (:mod:`rasidctl.service.jobs`: the
 event loop, where the tick runs, never plans a move), and run one at a
-time, each as a :class:`rasidctl.runtime.daemon.Daemon` run on the service's
+time, each as a :class:`rasidctl.runtime.job.Execution` on the service's
 connection: the same tick, the same monitors, the same summary and exit code
 as ``rasidctl run``.
 
@@ -39,27 +39,25 @@ import signal
 import time
 from pathlib import Path
 
-import numpy as np
+import structlog
 from firmware_protocol import ClearFault, Disable, DriveState, Estop, Sensor
 
 from rasidctl import __version__
-from rasidctl.config import config_to_dict, load_config
+from rasidctl.config import load_config
 from rasidctl.config.files import read_yaml_file
 from rasidctl.errors import ExitCode, RasidctlError
-from rasidctl.logs import get_logger, log_run_end
-from rasidctl.runtime.daemon import Daemon, RunOptions, summary_defaults
+from rasidctl.logs import get_logger
+from rasidctl.runtime.connection import Emulated
 from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.runtime.framelog import metadata as frame_log_metadata
+from rasidctl.runtime.job import Execution, Outcome, Recording, RunHooks, open_recording, unstarted
 from rasidctl.runtime.notify import Notifier
-from rasidctl.runtime.session import FrameQueue, disable_drive
-from rasidctl.files.writing import write_and_close
+from rasidctl.runtime.session import FrameQueue
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
-from rasidctl.service.jobs import ConfigBase, Job, build_job, check_job, lower_priority
+from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, lower_priority
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
-from rasidctl.scores import tip_scores
 
 #: Most jobs waiting in the queue (and most submissions being checked at once).
 MAX_QUEUED = 16
@@ -88,7 +86,7 @@ def _read_base(path: str | None) -> ConfigBase:
 class MotionService:
     """The service: the drive, the queue, the history, the latch, the subscribers."""
 
-    def __init__(self, config_path: str | None, device: str | None, emulator: dict | None,
+    def __init__(self, config_path: str | None, device: str | None, emulator: Emulated | None,
                  record_dir: str | None, notifier: Notifier | None = None, record_format: str = "csv") -> None:
         self.base = _read_base(config_path)  # checked by the caller first: errors exit 2
         self.config = load_config(self.base.source, document=self.base.document)
@@ -101,7 +99,7 @@ class MotionService:
         self.jobs: collections.OrderedDict[int, Job] = collections.OrderedDict()
         self.queue: collections.deque[Job] = collections.deque()
         self.current: Job | None = None
-        self.daemon: Daemon | None = None
+        self.execution: Execution | None = None  # the running job's
         self.estops = 0
         self.checking = 0  # submissions being checked in the worker
         self.next_id = 1
@@ -161,8 +159,8 @@ class MotionService:
     def _on_signal(self, name: str) -> None:
         self.log.info("signal", signal=name, job=self.current.id if self.current else None)
         self.stopping = True
-        if self.daemon is not None:
-            self.daemon.request_stop(name)
+        if self.execution is not None:
+            self.execution.request_stop(name)
         self.wakeup.set()
 
     def _ping(self, loop) -> None:
@@ -224,14 +222,14 @@ class MotionService:
                 1, mp_context=multiprocessing.get_context("spawn"), initializer=lower_priority)
         return self._pool
 
-    async def _in_worker(self, function, *args) -> tuple:
-        """``function(*args)`` in the worker process; a dead worker is replaced (-32603)."""
+    async def _in_worker(self, function, *args):
+        """``function(*args)`` in the worker process; a dead worker is replaced (refused: -32603)."""
         loop = asyncio.get_running_loop()
         try:
             return await loop.run_in_executor(self._worker(), function, *args)
         except concurrent.futures.process.BrokenProcessPool:
             self._pool = None
-            return ("error", rpc.INTERNAL_ERROR, "internal error: the job checker died (it is restarted)", None)
+            return Refused(rpc.INTERNAL_ERROR, "internal error: the job checker died (it is restarted)")
 
     def _next_job(self) -> Job | None:
         drive = self.drive
@@ -241,61 +239,52 @@ class MotionService:
         return self.queue.popleft()
 
     async def _run_job(self, job: Job) -> None:
+        """One job, built in the worker, run on the service's drive, finished (under its id in the log)."""
         self.current = job
         job.state, job.started = "running", time.time()
         self.hub.event("job", {"job": job.id, "state": "running"})
-        daemon = None
-        code, summary = ExitCode.INTERNAL, None
-        recorder = json_fd = json_path = None
+        with structlog.contextvars.bound_contextvars(job=job.id):
+            try:
+                outcome = await self._job_outcome(job)
+            finally:
+                enabled = self.execution is not None and self.execution.enable_sent
+                self.execution = None
+                self.current = None
+                self.hub.flush()  # the job's last rows go out under its id
+            self._finish(job, outcome, enabled)
+
+    async def _job_outcome(self, job: Job) -> Outcome:
+        """The job's outcome: ended before its start (an estop or a stop while it was built, a
+        refusal, no drive) or its run's (:class:`rasidctl.runtime.job.Execution`)."""
+        extra = {"job": job.id}
         estops = self.estops
         try:
             built = await self._in_worker(build_job, job.request, self.base, self.drive.configured_device is None)
             if self.estops != estops:  # while it was being built: it never starts
-                code = ExitCode.DRIVE_FAULT
-                summary = summary_defaults({"exit_reason": "estop: estop request before the start; nothing moved",
-                                            "exit_code": code})
-            elif job.stop_requested:
-                code = ExitCode.OK
-                summary = summary_defaults({"exit_reason": "stopped by stop request before the start; nothing moved",
-                                            "exit_code": code})
-            elif built[0] != "ok":
-                data = built[3] if isinstance(built[3], dict) else {}
-                code = data.get("exit_code", ExitCode.INTERNAL if built[1] == rpc.INTERNAL_ERROR else ExitCode.USAGE)
-                summary = summary_defaults({"exit_reason": f"refused at the start: {built[2]}", "exit_code": code})
-            else:
-                _, config, law, motion, trajectory_name = built
-                if self.drive.emulator_gains_differ((config.pd.kp, config.pd.kd)):
-                    # the emulated drive set up for this law's gains, as a standalone run does
-                    await self._try_connect(config)
-                    await self._await_disabled()
-                if not self.drive.connected:
-                    raise RuntimeStop("emulator", ExitCode.EMULATOR,
-                                      f"the drive is not connected ({self.drive.lost}); nothing moved")
-                recorder, json_fd, json_path = self._recording(job, config, law)
-                options = RunOptions(config=config, law=law, trajectory_name=trajectory_name, recorder=recorder,
-                                     motion=motion, notifier=JobNotifier(self.notifier, job.id),
-                                     connection=self.drive, handle_signals=False, tap=self.hub.tap(job.id, config.actuator.force_limit),
-                                     clear_faults=False)
-                daemon = self.daemon = Daemon(options)
-                result = await daemon.run()
-                code, summary = result.code, summary_defaults(result.summary)
-        except RuntimeStop as stop:  # the job could not start; nothing was enabled
-            code = stop.code
-            summary = summary_defaults({"exit_reason": f"{stop.cause}: {stop.detail}", "exit_code": code})
-        except Exception as exc:  # noqa: BLE001 - a bug: the job fails, the drive is disabled, the service stays
-            code = ExitCode.INTERNAL
-            summary = summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}",
-                                        "exit_code": code})
-            self.log.error("internal error in a job", job=job.id, detail=summary["exit_reason"])
-            link = self.drive.link
-            if daemon is not None and daemon.enable_sent and link is not None and link.is_open:
-                await disable_drive(link)
-        finally:
-            self.daemon = None
-            self.current = None
-            self.hub.flush()  # the job's last rows go out under its id
-        self._finish(job, code, summary, recorder, json_fd, json_path,
-                     enabled=daemon is not None and daemon.enable_sent)
+                return unstarted(ExitCode.DRIVE_FAULT, "estop: estop request before the start; nothing moved", extra)
+            if job.stop_requested:
+                return unstarted(ExitCode.OK, "stopped by stop request before the start; nothing moved", extra)
+            if isinstance(built, Refused):
+                data = built.data if isinstance(built.data, dict) else {}
+                code = data.get("exit_code", ExitCode.INTERNAL if built.code == rpc.INTERNAL_ERROR else ExitCode.USAGE)
+                return unstarted(code, f"refused at the start: {built.message}", extra)
+            planned = built.planned
+            config = planned.config
+            if self.drive.emulator_gains_differ((config.pd.kp, config.pd.kd)):
+                # the emulated drive set up for this law's gains, as a standalone run does
+                await self._try_connect(config)
+                await self._await_disabled()
+            if not self.drive.connected:
+                return unstarted(ExitCode.EMULATOR, f"emulator: the drive is not connected ({self.drive.lost}); "
+                                 "nothing moved", extra)
+            tap = self.hub.tap(job.id, config.actuator.force_limit)  # (a new tip-error array for the job)
+            hooks = RunHooks(notifier=JobNotifier(self.notifier, job.id), handle_signals=False,
+                             clear_faults=False, tap=tap, estimate_errors=self.hub.tip_errors)
+            self.execution = Execution(planned, self.drive, self._recording(job, planned), hooks, extra)
+            return await self.execution.run()  # (never raises)
+        except Exception as exc:  # noqa: BLE001 - a bug before the run: the job fails, nothing moved
+            self.log.error("internal error in a job", detail=f"{type(exc).__name__}: {exc}")
+            return unstarted(ExitCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}", extra)
 
     async def _await_disabled(self, timeout: float = 3.0) -> None:
         deadline = time.monotonic() + timeout
@@ -303,24 +292,11 @@ class MotionService:
             await self._supervise()
             await asyncio.sleep(0.02)
 
-    def _finish(self, job: Job, code: int, summary: dict, recorder, json_fd, json_path, enabled: bool) -> None:
-        if recorder is not None:
-            recorder.close()
-            summary["record"] = str(recorder.path)
-            job.record = str(recorder.path)
-        summary["job"] = job.id
-        if summary.get("tip_mse_mm2") is None and len(self.hub.tip_errors) and enabled:
-            # no ground truth on a drive: scored on the estimate, exactly as replay scores the frame log
-            errors = np.frombuffer(self.hub.tip_errors, dtype=float)
-            summary.update(tip_scores(errors), scored_on="estimate", scored_ticks=len(errors))
-        if json_fd is not None:
-            failed = write_and_close(json_fd, rpc.encode(summary))
-            if failed:
-                self.log.warning("summary not written", path=str(json_path), detail=failed)
-        job.summary, job.exit_code = summary, int(code)
-        job.exit_reason = summary.get("exit_reason")
-        job.state, job.ended = ("done" if code == ExitCode.OK else "failed"), time.time()
-        log_run_end(self.log, summary, job=job.id)
+    def _finish(self, job: Job, outcome: Outcome, enabled: bool) -> None:
+        """The job's history entry and event, the drive watched again, a trip latched."""
+        job.summary, job.exit_code, job.record = outcome.summary, outcome.code, outcome.record
+        job.exit_reason = outcome.summary.get("exit_reason")
+        job.state, job.ended = ("done" if outcome.code == ExitCode.OK else "failed"), time.time()
         self.hub.event("job", {"job": job.id, "state": job.state, "exit_code": job.exit_code,
                                "exit_reason": job.exit_reason})
         drive = self.drive
@@ -330,26 +306,22 @@ class MotionService:
         elif link is not None and link.is_open:
             drive.state = None  # until a SENSOR frame after the job says what the drive is now
             drive.watch()
-        if code != ExitCode.OK and enabled:
+        if outcome.code != ExitCode.OK and enabled:
             self._latch(f"job {job.id}: {job.exit_reason}")
         self.notifier.status(self._status_line())
 
-    def _recording(self, job: Job, config, law):
-        """The job's recorder and summary file in ``--record-dir`` (or nothing)."""
+    def _recording(self, job: Job, planned) -> Recording | None:
+        """The job's recorder and summary file in ``--record-dir`` (or nothing: none asked
+        for, or its files cannot be created — the job runs unrecorded, said in the log)."""
         if self.record_dir is None or job.request.get("record") is False:
-            return None, None, None
-        from rasidctl.runtime.recorders import open_claimed
-
+            return None
         stamp = f"job{job.id}-" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        meta = frame_log_metadata(__version__, law.name, job.request["trajectory"], job.request["cycles"],
-                                  config_to_dict(config))
-        fmt = job.request.get("record_format") or self.record_format
         try:
-            recorder, json_path, json_fd = open_claimed(self.record_dir, stamp, meta, fmt)
+            return open_recording(planned, record_dir=str(self.record_dir),
+                                  fmt=job.request.get("record_format") or self.record_format, stamp=stamp)
         except RasidctlError as exc:
-            self.log.warning("job not recorded", job=job.id, detail=str(exc))
-            return None, None, None
-        return recorder, json_fd, json_path
+            self.log.warning("job not recorded", detail=str(exc))
+            return None
 
     # --------------------------------------------------------------- latch
 
@@ -406,20 +378,19 @@ class MotionService:
                                             device_ack)
         finally:
             self.checking -= 1
-        if checked[0] != "ok":
-            raise rpc.RpcError(checked[1], checked[2], checked[3])
-        _, request, controller, trajectory_name, duration = checked
+        if isinstance(checked, Refused):
+            raise rpc.RpcError(checked.code, checked.message, checked.data)
         refusal = self._refusal(now)  # what changed while the worker checked
         if refusal is None and self.latch.count != latches:
             refusal = rpc.RpcError(rpc.FAULT_LATCHED, "refused: a fault latched while the job was checked")
         if refusal is not None:
             raise refusal
-        job = Job(self.next_id, request, controller, trajectory_name, duration)
+        job = Job(self.next_id, checked.request, checked.controller, checked.trajectory_name, checked.duration)
         self.next_id += 1
         self.jobs[job.id] = job
         self._forget_old_jobs()
         self.queue.append(job)
-        self.log.info("job queued", job=job.id, controller=controller, trajectory=trajectory_name)
+        self.log.info("job queued", job=job.id, controller=job.controller, trajectory=job.trajectory_name)
         self.hub.event("job", {"job": job.id, "state": "queued"})
         self.wakeup.set()
         return {"job": job.id, "state": job.state, "position": len(self.queue)}
@@ -442,8 +413,8 @@ class MotionService:
             return {"job": wanted, "state": "cancelled"}
         if self.current is None or (wanted is not None and wanted != self.current.id):
             return {"job": None, "state": "nothing running"}
-        if self.daemon is not None:
-            self.daemon.request_stop("stop request")
+        if self.execution is not None:
+            self.execution.request_stop("stop request")
         else:  # still being built: it ends before it enables anything
             self.current.stop_requested = True
         return {"job": self.current.id, "state": "stopping"}
@@ -456,8 +427,8 @@ class MotionService:
         if self.drive.link is not None and self.drive.link.is_open:
             sent = self.drive.link.send(Estop())
         job = self.current.id if self.current is not None else None
-        if self.daemon is not None:
-            self.daemon.abort(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"))
+        if self.execution is not None:
+            self.execution.abort(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"))
         self._latch("estop request")
         return {"sent": bool(sent), "job": job}
 
@@ -532,9 +503,9 @@ class MotionService:
 
     def status(self) -> dict:
         current = self.current
-        control = self.daemon.control if self.daemon is not None else None
+        execution = self.execution
         drive = self.drive.describe()
-        if control is not None and control.started and control.phase.value != "done":
+        if execution is not None and execution.moving:
             drive["state"] = "ENABLED"  # the loop trips on any other state: the job's frames say so
             drive["in_job"] = True
         return {
@@ -546,12 +517,12 @@ class MotionService:
                       else "disconnected" if not self.drive.connected else "idle"),
             "latched_fault": self.latch.reason,
             "job": current.describe() if current is not None else None,
-            "phase": control.phase.value if control is not None else None,
+            "phase": execution.phase if execution is not None else None,
             "queue": [job.id for job in self.queue],
             "checking": self.checking,
             "drive": drive,
             "tick": self.hub.latest(),
-            "timing": self.daemon.last_stats if self.daemon is not None else None,
+            "timing": execution.last_stats if execution is not None else None,
             "subscribers": self.hub.describe(),
         }
 

@@ -70,7 +70,7 @@ class TelemetryHub:
         self._loop = None
 
     def tap(self, job_id: int, force_limit: float | None = None):
-        """``tap(put) -> record`` for :class:`rasidctl.runtime.daemon.RunOptions`:
+        """``tap(put) -> record`` for :class:`rasidctl.runtime.job.RunHooks`:
         the recorder's ``put`` (or none) plus one append to the ring."""
         self.job = job_id
         self.force_limit = force_limit

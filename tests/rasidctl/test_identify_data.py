@@ -13,6 +13,7 @@ from rasidctl.identify.data import read_experiment
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.excitation import ExcitationSpec, design_excitation
 from rasidctl.identify.experiment import run_experiment
+from rasidctl.runtime.connection import Emulated
 from rasidctl.runtime.records import FrameLogError
 
 from framelog_edit import rewrite
@@ -27,8 +28,8 @@ def _experiment(tmp_path_factory, name: str, runtime: dict):
     config = dataclasses.replace(config, runtime=dataclasses.replace(config.runtime, **runtime))
     excitation = design_excitation(config, SPEC)
     work = tmp_path_factory.mktemp(name)
-    run = run_experiment(config, excitation, work / "e.csv", device=None, clock="lockstep",
-                         true_params=[("m2", 2.9)])
+    run = run_experiment(config, excitation, work / "e.csv",
+                         connection=Emulated(clock="lockstep", true_params=(("m2", 2.9),)))
     return run.recording, excitation
 
 

@@ -43,6 +43,12 @@ def test_a_job_through_the_service_prints_the_summary_and_exit_code_of_a_standal
     # one canonical final line per job, with its cause and code
     ends = s.events("run end")
     assert len(ends) == 1 and ends[0]["exit_code"] == 0 and ends[0]["cause"] == "trajectory complete"
+    # every line the run logs carries the job's id (bound in structlog's context, not passed by hand)
+    lines = [json.loads(line) for line in s.stderr().splitlines() if line.startswith("{")]
+    events = [line["event"] for line in lines]
+    during = lines[events.index("job queued") + 1:events.index("run end") + 1]
+    assert "enabled" in [line["event"] for line in during]
+    assert {line.get("job") for line in during} == {summary["job"]}
 
 
 def test_nothing_moves_without_a_run_request(service):

@@ -1,0 +1,124 @@
+"""The one job runner: planned before anything connects, refused with its exit code, run to its outcome."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+
+from rasidctl.errors import ExitCode, RasidctlError
+from rasidctl.runtime.connection import Emulated
+from rasidctl.runtime.job import (SUMMARY_KEYS, Execution, RunHooks, execute, open_recording, plan_job,
+                                  summary_defaults, unstarted)
+from tests.rasidctl.test_runtime_loop import ACK
+
+
+class SilentNotifier:
+    """No systemd here: what a run notifies, kept."""
+
+    def __init__(self):
+        self.lines = []
+
+    def ready(self, status=""):
+        self.lines.append(("ready", status))
+
+    def status(self, text):
+        self.lines.append(("status", text))
+
+    def watchdog(self):
+        pass
+
+    def stopping(self, status=None):
+        self.lines.append(("stopping", status))
+
+    def barrier(self):
+        self.lines.append(("barrier", None))
+
+
+def test_plan_job_designs_the_law_and_checks_the_whole_motion_before_anything_connects(default_config):
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1)
+    assert planned.law.name == "vsc" and planned.trajectory_text == "55mm" and planned.cycles == 1
+    assert planned.report is not None and planned.motion is not None
+    assert planned.metadata()["controller"] == "vsc" and planned.metadata()["trajectory"] == "55mm"
+
+
+def test_plan_job_refuses_a_move_longer_than_a_job_may_take_with_exit_2(default_config):
+    with pytest.raises(RasidctlError) as refused:
+        plan_job(default_config, "55mm", "vsc", cycles=10, max_duration=1.0)
+    assert refused.value.code == ExitCode.USAGE and "queue it as several jobs" in str(refused.value)
+
+
+def test_plan_job_refuses_zero_cycles_and_a_drive_whose_constants_differ(default_config):
+    with pytest.raises(RasidctlError) as cycles:
+        plan_job(default_config, "55mm", "vsc", cycles=0)
+    assert cycles.value.code == ExitCode.USAGE
+    other_gains = dataclasses.replace(ACK, kp_n_per_m=ACK.kp_n_per_m * 2)
+    with pytest.raises(RasidctlError) as drive:
+        plan_job(default_config, "55mm", "vsc", cycles=1, drive=other_gains)
+    assert drive.value.code == ExitCode.INCOMPATIBLE and "kp" in str(drive.value)
+
+
+def test_plan_job_with_the_embedded_emulator_gives_it_its_link_timeout(default_config):
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1, embedded=True)
+    assert planned.config != default_config  # with_embedded_link_timeout's
+    assert plan_job(default_config, "55mm", "vsc", cycles=1).config == default_config
+
+
+def test_summary_defaults_has_every_documented_key_and_no_nan():
+    summary = summary_defaults({"tip_mse_mm2": math.nan, "exit_code": 0})
+    assert all(key in summary for key in SUMMARY_KEYS)
+    assert summary["tip_mse_mm2"] is None and summary["faults"] == [] and summary["exit_reason"] == "unknown"
+
+
+def test_a_job_that_never_started_has_the_documented_summary_and_its_extra_keys():
+    outcome = unstarted(ExitCode.DRIVE_FAULT, "estop: before the start; nothing moved", {"job": 7})
+    assert outcome.code == ExitCode.DRIVE_FAULT and outcome.record is None
+    assert outcome.summary["job"] == 7 and outcome.summary["exit_code"] == ExitCode.DRIVE_FAULT
+    assert all(key in outcome.summary for key in SUMMARY_KEYS)
+
+
+def test_open_recording_claims_a_new_name_in_the_directory_and_refuses_to_overwrite(default_config, tmp_path):
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1)
+    first = open_recording(planned, record_dir=str(tmp_path), stamp="same")
+    first.recorder.close()
+    assert first.json_path.parent == tmp_path and first.json_fd is not None
+    with pytest.raises(RasidctlError) as taken:
+        open_recording(planned, record=str(first.recorder.path))
+    assert taken.value.code == ExitCode.USAGE
+    assert open_recording(planned) is None
+
+
+def test_execute_runs_a_planned_job_on_the_emulator_and_writes_its_summary_beside_the_recording(
+        default_config, tmp_path):
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1, embedded=True)
+    recording = open_recording(planned, record_dir=str(tmp_path), stamp="job")
+    notifier = SilentNotifier()
+    outcome = execute(planned, Emulated(clock="lockstep"), recording,
+                      RunHooks(notifier=notifier, handle_signals=False))
+    assert outcome.code == ExitCode.OK, outcome.summary["exit_reason"]
+    assert outcome.summary["exit_reason"] == "trajectory complete"
+    assert outcome.summary["scored_on"] == "emulator ground truth" and outcome.summary["sim_profile"] == "ideal"
+    written = json.loads(recording.json_path.read_text())
+    assert written["ticks"] == outcome.summary["ticks"] > 1500 and written["record"] == outcome.record
+    assert notifier.lines[-2] == ("stopping", "exit: trajectory complete (code 0)")
+    assert notifier.lines[-1] == ("barrier", None)
+
+
+def test_a_stop_requested_before_the_start_ends_the_run_with_exit_0_and_nothing_enabled(default_config):
+    import asyncio
+
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1, embedded=True)
+    execution = Execution(planned, Emulated(clock="lockstep"), None,
+                          RunHooks(notifier=SilentNotifier(), handle_signals=False), extra={"job": 3})
+
+    async def stopped_at_once():
+        task = asyncio.ensure_future(execution.run())
+        await asyncio.sleep(0)  # the run has begun its start
+        execution.request_stop("stop request")
+        return await task
+
+    outcome = asyncio.run(stopped_at_once())
+    assert outcome.code == ExitCode.OK and not execution.enable_sent
+    assert "nothing moved" in outcome.summary["exit_reason"] and outcome.summary["job"] == 3
