@@ -52,7 +52,7 @@ from sim_device.link import FrameWriter
 from sim_device.pd import pd_force
 from sim_device.plant import TABLE1
 from sim_device.reference import NumpyRK4Plant
-from sim_device.truth import _FMT
+from sim_device.truth import _FMT, TruthRow
 
 from firmware_protocol import Hello
 
@@ -101,8 +101,8 @@ def bench_tick(ticks: int, **changes) -> list[int]:
 
 
 def bench_truth_row(ticks: int) -> list[int]:
-    row = (12345, 12.345, 0.0123456789012, 0.0123987654321, 0.123456789, 0.12398765,
-           1.23456789e-4, -12.3456789, 1, 0.0123450001)
+    row = TruthRow(12345, 12.345, 0.0123456789012, 0.0123987654321, 0.123456789, 0.12398765,
+                   1.23456789e-4, -12.3456789, 1, 0.0123450001, 0)
     clock = time.perf_counter_ns
     times = []
     for _ in range(ticks):
@@ -226,14 +226,15 @@ def main() -> int:
         ("Drive.tick + framing (default: nonlinear, 1 plant step / PD step)", bench_tick(ticks)),
         ("  same, plant.substeps = 2 (20 kHz)", bench_tick(ticks, plant={"substeps": 2})),
         ("  same, small_angle = true", bench_tick(ticks, plant={"small_angle": True})),
+        ("  same, profile realistic (friction, cogging, k_f, mode 2, filter)", bench_tick(ticks, profile="realistic")),
         ("truth CSV row formatting (per tick, extra)", bench_truth_row(ticks)),
         ("baseline: numpy RK4 plant x2 + PD, 10 sub-steps", bench_numpy_baseline(ticks // 5)),
     ]
     for name, ns in rows:
         print(stats_row(name, ns))
-    base = pct(rows[4][1], 50)
-    print(f"\nDefault tick p99 {pct(rows[0][1], 99) / 1000:.1f} us vs goal 20 us; "
-          f"numpy baseline is {base / pct(rows[0][1], 50):.0f}x slower at the median.\n")
+    default, baseline = rows[0][1], rows[-1][1]
+    print(f"\nDefault tick p99 {pct(default, 99) / 1000:.1f} us vs goal 20 us; "
+          f"numpy baseline is {pct(baseline, 50) / pct(default, 50):.0f}x slower at the median.\n")
 
     print(f"## Realtime tick-start lateness ({seconds:g} s emulator, then cyclictest) [us]\n")
     rep = run_realtime(seconds)

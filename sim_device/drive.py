@@ -52,10 +52,10 @@ import random
 
 from firmware_protocol import (PLAN_BLOCK, PROTOCOL_VERSION, Camera as CameraMsg, ClearFault, Disable,
                                DriveState, Enable, Estop, Fault, FaultCode, FaultFlag, Hello, HelloAck,
-                               Plan, SensorFlag, Sensor, Setpoint, Status, answer_hello, plan_depth,
-                               tick_delta)
+                               Plan, SensorFlag, Sensor, Setpoint, Status, answer_hello, plan_depth)
 
 from .config import SimConfig
+from .drive_counts import DriveCounts
 from .flexplant import Effects, FlexPlant
 from .flexservo import FlexServo
 from .pd import Servo
@@ -65,6 +65,9 @@ from .profile import EFFECTS, effect_values
 from .sensor_errors import BiasedAccelerometer, JitterCamera
 from .sensors import Accelerometer, Camera, Encoder
 from .stop import RING, Estimator, SafeStop
+from .targets import Targets
+from .truth import TruthRow
+from .watchdog import Watchdog
 
 _RMASK = RING - 1
 
@@ -81,12 +84,72 @@ F_ON_PLAN = int(SensorFlag.ON_PLAN)
 LIMIT_BIT = int(FaultFlag.LIMIT)
 _U32 = 0xFFFFFFFF
 _U16 = 0xFFFF
+_truth_row = tuple.__new__  # TruthRow from a tuple: the tick's row without NamedTuple's call
 
 
+def plant_and_servo(cfg: SimConfig, effects: Effects):
+    """The true plant and the drive's PD servo on it: the paper's pendulum
+    (:class:`sim_device.plant.Plant`) unless the profile's effects move the plant
+    (then :class:`sim_device.flexplant.FlexPlant` and its fused servo)."""
+    d, pc = cfg.drive, cfg.plant
+    period = 1.0 / d.tick_rate
+    if effects.moves_the_plant():
+        plant = FlexPlant(pc.params, effects, period / d.pd_substeps, pc.substeps,
+                          pc.small_angle, x1=pc.x1_0, theta=pc.theta_0)
+        servo_cls = FlexServo
+    else:
+        plant = Plant(pc.params, period / d.pd_substeps, pc.substeps, pc.small_angle, x1=pc.x1_0,
+                      theta=pc.theta_0)
+        servo_cls = Servo
+    servo = servo_cls(d.kp, d.kd, d.force_limit, d.pd_substeps, period, d.encoder_resolution)
+    servo.reset_reading(plant)
+    return plant, servo
 
-#: Scheduled setpoints kept at most, and how far ahead one may be (ticks).
-MAX_SCHEDULED = 16
-MAX_SCHEDULE_AHEAD = 16
+
+def sensors(cfg: SimConfig, effects: Effects, rng: random.Random):
+    """The accelerometer and the camera, each with its noise stream drawn from ``rng``
+    in a fixed order (a profile's camera jitter takes a stream of its own, drawn last:
+    the others stay as they were)."""
+    a, c, d = cfg.accelerometer, cfg.camera, cfg.drive
+    accel_rng = random.Random(rng.getrandbits(64))
+    if effects.bias:
+        accel = BiasedAccelerometer(a.noise_std, a.range_g, a.bits, accel_rng, effects.bias)
+    else:
+        accel = Accelerometer(a.noise_std, a.range_g, a.bits, accel_rng)
+    camera_rng = random.Random(rng.getrandbits(64))
+    if effects.camera_jitter_ticks:
+        camera = JitterCamera(c.rate, d.tick_rate, cfg.camera_delay_ticks, c.noise_std, camera_rng,
+                              effects.camera_jitter_ticks, random.Random(rng.getrandbits(64)))
+    else:
+        camera = Camera(c.rate, d.tick_rate, cfg.camera_delay_ticks, c.noise_std, camera_rng)
+    return accel, camera
+
+
+def hello_template(cfg: SimConfig, tmin: int, tmax: int, accel, camera) -> HelloAck:
+    """The drive's HELLO_ACK before a session (its constants, docs/protocol.md §11)."""
+    d = cfg.drive
+    return HelloAck(
+        version_major=PROTOCOL_VERSION.major, version_minor=PROTOCOL_VERSION.minor,
+        accepted=0, session=0, device_serial=d.device_serial,
+        device_name=d.device_name, tick_rate_hz=d.tick_rate,
+        pd_rate_hz=d.tick_rate * d.pd_substeps,
+        encoder_nm_per_count=Encoder(d.encoder_resolution).nm_per_count,
+        accel_ng_per_lsb=accel.ng_per_lsb, accel_range_mg=accel.range_mg,
+        watchdog_ticks=d.watchdog_ticks, force_limit_mn=int(round(d.force_limit * 1000)),
+        kp_n_per_m=float(d.kp), kd_ns_per_m=float(d.kd),
+        travel_min_counts=tmin, travel_max_counts=tmax,
+        camera_rate_mhz=camera.rate_mhz,
+        camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)),
+        plan_blocks=d.plan_depth // PLAN_BLOCK)
+
+
+def _stop_band(d) -> tuple[float, float]:
+    """Where the safe stop may bring the base: the travel less the stop margin [m]."""
+    lo, hi = d.travel_min + d.stop_margin, d.travel_max - d.stop_margin
+    if lo > hi:
+        lo = hi = 0.5 * (d.travel_min + d.travel_max)
+    return lo, hi
+
 
 class Drive:
     """Emulated RASID drive (no I/O).
@@ -116,9 +179,14 @@ class Drive:
     suspended : bool
         Set by the clock during an injected stall: no frames out, watchdog
         paused.
-    row : tuple
-        Ground truth of the last tick: ``(tick, t, x1, x2, v1, v2, theta,
-        force, state, setpoint)``.
+    targets : Targets
+        The host's SETPOINTs and plan (:mod:`sim_device.targets`).
+    watchdog : Watchdog
+        Ticks without a target, a silent host (:mod:`sim_device.watchdog`).
+    counts : DriveCounts
+        Its event counters (STATUS, the exit report).
+    row : TruthRow
+        Ground truth of the last tick (:mod:`sim_device.truth`).
     """
 
     def __init__(self, cfg: SimConfig, rng: random.Random | None = None,
@@ -126,74 +194,22 @@ class Drive:
         self.cfg = cfg
         d = cfg.drive
         rng = rng or random.Random(cfg.seed)
-        self.rate = d.tick_rate
         self.period = 1.0 / d.tick_rate
-        pc = cfg.plant
         # the profile's model errors (sim_device/profile.py); ideal: none, and
         # then exactly the classes (and arithmetic) of the paper's model
-        self.effects = fx = Effects.from_profile(cfg.profile, cfg.realistic, d.tick_rate)
-        servo_cls = Servo
-        if fx.moves_the_plant():
-            self.plant = FlexPlant(pc.params, fx, self.period / d.pd_substeps, pc.substeps,
-                                   pc.small_angle, x1=pc.x1_0, theta=pc.theta_0)
-            servo_cls = FlexServo
-        else:
-            self.plant = Plant(pc.params, self.period / d.pd_substeps, pc.substeps,
-                               pc.small_angle, x1=pc.x1_0, theta=pc.theta_0)
-        self.servo = servo_cls(d.kp, d.kd, d.force_limit, d.pd_substeps, self.period,
-                               d.encoder_resolution)
-        self.servo.reset_reading(self.plant)
-        self.encoder = Encoder(d.encoder_resolution)
+        effects = Effects.from_profile(cfg.profile, cfg.realistic, d.tick_rate)
+        self.plant, self.servo = plant_and_servo(cfg, effects)
         self.res = d.encoder_resolution
-        a = cfg.accelerometer
-        accel_rng = random.Random(rng.getrandbits(64))
-        if fx.bias:
-            self.accel = BiasedAccelerometer(a.noise_std, a.range_g, a.bits, accel_rng, fx.bias)
-        else:
-            self.accel = Accelerometer(a.noise_std, a.range_g, a.bits, accel_rng)
-        c = cfg.camera
-        camera_rng = random.Random(rng.getrandbits(64))
-        if fx.camera_jitter_ticks:
-            # a stream of its own, drawn after the others: they stay as they were
-            self.camera = JitterCamera(c.rate, d.tick_rate, cfg.camera_delay_ticks, c.noise_std,
-                                       camera_rng, fx.camera_jitter_ticks,
-                                       random.Random(rng.getrandbits(64)))
-        else:
-            self.camera = Camera(c.rate, d.tick_rate, cfg.camera_delay_ticks, c.noise_std,
-                                 camera_rng)
+        self.accel, self.camera = sensors(cfg, effects, rng)
         self.tmin = int(round(d.travel_min / d.encoder_resolution))
         self.tmax = int(round(d.travel_max / d.encoder_resolution))
-        self.stop_lo = d.travel_min + d.stop_margin
-        self.stop_hi = d.travel_max - d.stop_margin
-        if self.stop_lo > self.stop_hi:
-            self.stop_lo = self.stop_hi = 0.5 * (d.travel_min + d.travel_max)
-        self.wd = d.watchdog_ticks
         self.status_every = d.status_every
         self.status_source = status_source
         self.nodetect = None   # callable(n) -> bool, set by the clock for fault injection
-        self.template = HelloAck(
-            version_major=PROTOCOL_VERSION.major, version_minor=PROTOCOL_VERSION.minor,
-            accepted=0, session=0, device_serial=d.device_serial,
-            device_name=d.device_name, tick_rate_hz=d.tick_rate,
-            pd_rate_hz=d.tick_rate * d.pd_substeps,
-            encoder_nm_per_count=self.encoder.nm_per_count,
-            accel_ng_per_lsb=self.accel.ng_per_lsb, accel_range_mg=self.accel.range_mg,
-            watchdog_ticks=d.watchdog_ticks, force_limit_mn=int(round(d.force_limit * 1000)),
-            kp_n_per_m=float(d.kp), kd_ns_per_m=float(d.kd),
-            travel_min_counts=self.tmin, travel_max_counts=self.tmax,
-            camera_rate_mhz=self.camera.rate_mhz,
-            camera_delay_us=int(round(cfg.camera_delay_ticks * 1e6 / d.tick_rate)),
-            plan_blocks=d.plan_depth // PLAN_BLOCK)
-        # the plan (1.1, sim_device.plan)
-        self.plan_depth = d.plan_depth
-        self.host_silence_ticks = max(1, int(round(d.host_silence * d.tick_rate)))
-        self.plan = DrivePlan(d.plan_depth, self.tmin, self.tmax)
-        self.plan_on = False  # this session negotiated the plan
-        self.last_on_plan = False
-        self.ticks_on_plan = 0
-        self.plan_underruns = 0
-        self.host_silent_trips = 0
-        self.last_rx_n = 0
+        self.template = hello_template(cfg, self.tmin, self.tmax, self.accel, self.camera)
+        self.counts = DriveCounts()
+        self.targets = Targets(self.counts, d.watchdog_ticks, DrivePlan(d.plan_depth, self.tmin, self.tmax))
+        self.watchdog = Watchdog(d.watchdog_ticks, max(1, int(round(d.host_silence * d.tick_rate))), d.tick_rate)
         # state machine
         self.n = 0
         self.tick_no = d.start_tick
@@ -203,29 +219,13 @@ class Drive:
         self.session_open = False
         self.suspended = False
         self.new_faults: list[tuple[int, int, str]] = []
-        self.pending_sp: tuple[int, int] | None = None
-        self.scheduled: dict[int, tuple[int, int]] = {}  # apply tick -> (for_tick, counts)
-        self.enable_grace = max(50, 10 * d.watchdog_ticks)
-        self.last_for_tick: int | None = None
-        self.sp_valid = False
-        self.sp_applied = 0
-        self.sp_for = 0
-        self.missed_consec = 0
         self.just_enabled = False
         # the safe stop (sim_device.stop): encoder history, profile, hold
         self.estimator = Estimator(self.res, self.period, self.servo.count)
-        self.ring = self.estimator.ring
-        self.stop = SafeStop(d, self.period, self.stop_lo, self.stop_hi, d.kp, d.force_limit)
+        stop_lo, stop_hi = _stop_band(d)
+        self.stop = SafeStop(d, self.period, stop_lo, stop_hi, d.kp, d.force_limit)
         self.stop_request: tuple[str, bool] | None = None   # (cause, emergency) until it starts
-        # counters (STATUS and the exit report)
-        self.missed_setpoints = 0
-        self.late_setpoints = 0
-        self.rejected_commands = 0
-        self.watchdog_trips = 0
-        self.faults_total = 0
-        self.setpoints_applied = 0
-        self.last_rx_tick: int | None = None   # tick before which the last host frame came
-        self.row: tuple = ()
+        self.row: TruthRow | None = None
 
     # ------------------------------------------------------------------
     # host messages (effective from the next tick)
@@ -239,13 +239,16 @@ class Drive:
         HelloAck or None
             The answer to a HELLO (to be sent at once), else None.
         """
-        self.last_rx_tick = self.tick_no
-        self.last_rx_n = self.n
+        self.watchdog.heard(self.n, self.tick_no)
         t = type(msg)
         if t is Setpoint:
-            self._setpoint(msg)
+            if self.state == ENABLED:
+                self.targets.setpoint(msg, self.tick_no)
+            else:
+                self.counts.rejected_commands += 1
         elif t is Plan:
-            self._plan(msg)
+            if self.state != ENABLED or not self.targets.load_plan(msg, self.tick_no):
+                self.counts.rejected_commands += 1
         elif t is Hello:
             return self._hello(msg)
         elif t is Enable:
@@ -258,7 +261,7 @@ class Drive:
         elif t is ClearFault:
             self._clear_fault(msg)
         else:  # a drive -> host message looped back: not a command
-            self.rejected_commands += 1
+            self.counts.rejected_commands += 1
         return None
 
     def _hello(self, msg: Hello) -> HelloAck:
@@ -266,85 +269,40 @@ class Drive:
         if ack.accepted:
             self.session = msg.session
             self.session_open = True
-            self.pending_sp = None
             # the lower minor is used: a 1.0 host gets the 1.0 drive (the host's own rule)
-            self.plan_on = plan_depth(ack, (msg.version_major, msg.version_minor)) > 0
-            self._clear_plan()
+            self.targets.new_session(plan_depth(ack, (msg.version_major, msg.version_minor)) > 0)
             if self.state == ENABLED:
                 self._begin_stop("HELLO")
         return ack
 
     def _enable(self, msg: Enable) -> None:
         if not self.session_open or msg.session != self.session:
-            self.rejected_commands += 1
+            self.counts.rejected_commands += 1
             return
         if self.state == ENABLED:
             return
         if self.state != DISABLED or self.fault_flags:
-            self.rejected_commands += 1
+            self.counts.rejected_commands += 1
             return
         self.state = ENABLED
         self.just_enabled = True
-        self.sp_valid = False
-        self.sp_applied = self.sp_for = 0
-        self.last_for_tick = None
-        self.pending_sp = None
-        self.scheduled.clear()
-        self.missed_consec = 0
-        self.last_rx_n = self.n
-        self._clear_plan()
+        self.targets.arm()
+        self.watchdog.missed = 0
+        self.watchdog.last_rx_n = self.n
 
     def _clear_fault(self, msg: ClearFault) -> None:
         if not self.session_open or msg.session != self.session or self.state != FAULT:
-            self.rejected_commands += 1
+            self.counts.rejected_commands += 1
             return
         if self.fault_flags & LIMIT_BIT and not self.tmin <= self.servo.count <= self.tmax:
-            self.rejected_commands += 1   # the cause persists
+            self.counts.rejected_commands += 1   # the cause persists
             return
         self.fault_flags = 0
         self.state = DISABLED
 
-    def _setpoint(self, msg: Setpoint) -> None:
-        if self.state != ENABLED:
-            self.rejected_commands += 1
-            return
-        ft = msg.for_tick
-        age = tick_delta(self.tick_no, ft)
-        if age < 0:
-            self.rejected_commands += 1
-            return
-        if age > self.wd:
-            self.late_setpoints += 1
-            return
-        if msg.apply_tick:
-            # scheduled: the target of exactly the interval starting at apply_tick
-            ahead = tick_delta(msg.apply_tick, self.tick_no)
-            if ahead < 0:
-                self.late_setpoints += 1
-            elif ahead > MAX_SCHEDULE_AHEAD or (len(self.scheduled) >= MAX_SCHEDULED
-                                                 and msg.apply_tick not in self.scheduled):
-                self.rejected_commands += 1
-            else:
-                self.scheduled[msg.apply_tick] = (ft, msg.position_counts)
-            return
-        ref = self.pending_sp[0] if self.pending_sp is not None else self.last_for_tick
-        if ref is not None and tick_delta(ft, ref) <= 0:
-            self.late_setpoints += 1
-            return
-        self.pending_sp = (ft, msg.position_counts)
-
-    def _clear_plan(self) -> None:
-        self.plan.clear()
-        self.last_on_plan = False
-
-    def _plan(self, msg: Plan) -> None:
-        """Load a PLAN frame (1.1), all or nothing (:meth:`DrivePlan.load`)."""
-        if not self.plan_on or self.state != ENABLED or not self.plan.load(msg, self.tick_no, self.scheduled):
-            self.rejected_commands += 1
-
     def plan_fill(self) -> int:
         """Ticks after the current one the targets cover without a gap (STATUS.plan_fill)."""
-        return self.plan.fill(self.tick_no, self.scheduled) if self.plan_on else 0
+        return self.targets.fill(self.tick_no)
 
     # ------------------------------------------------------------------
     # faults and the controlled stop
@@ -360,9 +318,9 @@ class Drive:
         if self.fault_flags & bit:
             return
         self.fault_flags |= bit
-        self.faults_total += 1
+        self.counts.faults_total += 1
         if code == FaultCode.WATCHDOG:
-            self.watchdog_trips += 1
+            self.counts.watchdog_trips += 1
         self.new_faults.append((self.tick_no, code, detail[:32]))
         estop = code == FaultCode.ESTOP
         if self.state == ENABLED:
@@ -404,21 +362,19 @@ class Drive:
         watchdog count so the host is not blamed for the emulator's pause.
         The host-silence count needs no restart: it counts ticks, and emulated
         time stood still during the freeze."""
-        self.missed_consec = 0
+        self.watchdog.missed = 0
 
     def end_stall(self) -> None:
         """An injected stall is over: the drive's ticks went on while it processed no
         host frame, so both watchdog counts restart (the host was not silent)."""
-        self.missed_consec = 0
-        self.last_rx_n = self.n
+        self.watchdog.missed = 0
+        self.watchdog.last_rx_n = self.n
 
     def _begin_stop(self, cause: str, emergency: bool = False) -> None:
         """Enter STOPPING; the stop starts in the tick (from that tick's reading)."""
         self.state = STOPPING
         self.stop_request = (cause, emergency)
-        self.scheduled.clear()
-        self.pending_sp = None
-        self._clear_plan()
+        self.targets.forget()
 
     def _stop_target(self, n: int) -> float | None:
         """PD target of the safe stop for the end of this tick; None when it is over."""
@@ -456,8 +412,39 @@ class Drive:
         n = self.n
         plant = self.plant
         servo = self.servo
-        cnt = servo.read_encoder(plant)
-        self.ring[n & _RMASK] = cnt
+        cnt = self._read_encoder(n)
+        if self.state == ENABLED:
+            r_new, flags, on_plan = self._target(k, n)
+        else:
+            r_new, flags, on_plan = None, 0, 0
+        state = self.state
+        if state == STOPPING:
+            r_new = self._stop_target(n)
+            state = self.state
+        f = servo.command(r_new, state == ENABLED or state == STOPPING)
+        a2, x1, x2, v1, v2 = plant.sample(f)
+        raw = self.accel.sample(a2)
+        cam = self.camera
+        cam.maybe_capture(n, k, x2)
+        if servo.sat:
+            servo.sat = False
+            flags |= F_SAT
+        if self.targets.valid:
+            flags |= F_VALID
+        if self.session_open and not self.suspended:
+            self._emit(out, k, n, cnt, raw, state, flags, f)
+        elif cam.queue and cam.queue[0][0] <= n:
+            cam.due(n)   # frames completed with nobody to send them to
+        self.row = _truth_row(TruthRow, (k, n * self.period, x1, x2, v1, v2, plant.th, f, state, servo.r, on_plan))
+        servo.integrate(plant)
+        self.n = n + 1
+        self.tick_no = (k + 1) & _U32
+
+    def _read_encoder(self, n: int) -> int:
+        """The encoder at the tick's start [counts], into the stop's history; the travel limit checked."""
+        servo = self.servo
+        cnt = servo.read_encoder(self.plant)
+        self.estimator.ring[n & _RMASK] = cnt
         if self.just_enabled:
             self.just_enabled = False
             servo.hold_at(servo.x1q)
@@ -466,116 +453,87 @@ class Drive:
                 self.latch(2, f"encoder {cnt} > max {self.tmax}")
             else:
                 self.latch(2, f"encoder {cnt} < min {self.tmin}")
-        flags = 0
-        r_new = None
-        on_plan = 0
-        if self.state == ENABLED:
-            sp = self.scheduled.pop(k, None) if self.scheduled else None
-            if sp is None:
-                sp = self.pending_sp
-                self.pending_sp = None
-            elif self.pending_sp is not None:
-                self.pending_sp = None  # a scheduled target wins over an unscheduled one
-            if self.scheduled:  # targets for ticks that have passed can never apply
-                for stale in [t for t in self.scheduled if tick_delta(t, k) < 0]:
-                    del self.scheduled[stale]
-                    self.late_setpoints += 1
-            if sp is not None:
-                r_new = sp[1] * self.res
-                self.sp_applied = k
-                self.sp_for = sp[0]
-                self.last_for_tick = sp[0]
-                self.sp_valid = True
-                self.missed_consec = 0
-                self.setpoints_applied += 1
-                self.last_on_plan = False
-            elif self.plan_on and (planned := self.plan.target(k)) is not None:
-                r_new = planned * self.res
-                flags = F_ON_PLAN
-                on_plan = 1
-                self.ticks_on_plan += 1
-                self.missed_consec = 0
-                self.last_on_plan = True
-            else:
-                self.missed_setpoints += 1
-                flags = F_MISSED
-                if self.last_on_plan and not self.suspended:
-                    self.last_on_plan = False
-                    self.plan_underruns += 1
-                    self.latch(1, "plan ran dry")
-                elif not self.suspended:
-                    self.missed_consec += 1
-                    # armed by the first applied setpoint; before it a grace
-                    # covers the host's round trip (docs/protocol.md §9)
-                    limit = self.wd if self.sp_valid else self.enable_grace
-                    if self.missed_consec >= limit:
-                        self.latch(1, f"no setpoint for {self.missed_consec} ticks")
-            if self.plan_on:
-                self.plan.passed()
-                if (self.state == ENABLED and not self.suspended
-                        and n - self.last_rx_n >= self.host_silence_ticks):
-                    self.host_silent_trips += 1
-                    self.latch(1, f"host silent {round((n - self.last_rx_n) * 1000 / self.rate)} ms")
-        state = self.state
-        if state == STOPPING:
-            r_new = self._stop_target(n)
-            state = self.state
-        f = servo.command(r_new, state == ENABLED or state == STOPPING)
-        a2, x1, x2, v1, v2 = plant.sample(f)
-        raw = self.accel.sample(a2)
-        th = plant.th
-        cam = self.camera
-        cam.maybe_capture(n, k, x2)
-        if servo.sat:
-            servo.sat = False
-            flags |= F_SAT
-        if self.sp_valid:
-            flags |= F_VALID
+        return cnt
+
+    def _target(self, k: int, n: int) -> tuple:
+        """ENABLED: tick ``k``'s PD target [m] (``None``: the previous one held), its SENSOR
+        flags and ``on_plan``; the watchdog counts, and trips (docs/protocol.md §9)."""
+        targets, watchdog = self.targets, self.watchdog
+        r_new, flags, on_plan = None, 0, 0
+        counts = targets.setpoint_for(k)
+        if counts is not None:
+            r_new = counts * self.res
+            watchdog.missed = 0
+        elif (counts := targets.planned(k)) is not None:
+            r_new = counts * self.res
+            flags, on_plan = F_ON_PLAN, 1
+            watchdog.missed = 0
+        else:
+            self.counts.missed_setpoints += 1
+            flags = F_MISSED
+            if self.suspended:
+                pass
+            elif targets.on_plan:
+                targets.on_plan = False
+                self.counts.plan_underruns += 1
+                self.latch(1, "plan ran dry")
+            elif watchdog.miss(targets.valid):
+                # armed by the first applied setpoint; before it a grace
+                # covers the host's round trip (docs/protocol.md §9)
+                self.latch(1, f"no setpoint for {watchdog.missed} ticks")
+        if targets.plan_on:
+            targets.plan.passed()
+            if self.state == ENABLED and not self.suspended and watchdog.host_silent(n):
+                self.counts.host_silent_trips += 1
+                self.latch(1, f"host silent {watchdog.silence_ms(n)} ms")
+        return r_new, flags, on_plan
+
+    def _emit(self, out: list, k: int, n: int, cnt: int, raw: int, state: int, flags: int, f: float) -> None:
+        """Tick ``k``'s frames in their order: FAULT, SENSOR, CAMERA, STATUS (docs/protocol.md §9)."""
         ff = self.fault_flags
-        if self.session_open and not self.suspended:
-            if self.new_faults:
-                for at, code, detail in self.new_faults:
-                    out.append((Fault, (at, code, ff, detail.encode("ascii", "replace"))))
-                self.new_faults.clear()
-            out.append((Sensor, (k, cnt, raw, state, flags, ff, self.sp_applied, self.sp_for,
-                                 math.floor(f * 1000.0 + 0.5),
-                                 math.floor(servo.force_mean * 1000.0 + 0.5))))
-            if cam.queue and cam.queue[0][0] <= n:
-                nodetect = self.nodetect
-                for ck, tip, idx in cam.due(n):
-                    if nodetect is not None and nodetect(n):
-                        out.append((CameraMsg, (ck, 0, 0, idx)))
-                    else:
-                        out.append((CameraMsg, (ck, tip, 255, idx)))
-            if k % self.status_every == 0:
-                out.append((Status, self._status_values(k)))
-        elif cam.queue and cam.queue[0][0] <= n:
-            cam.due(n)   # frames completed with nobody to send them to
-        self.row = (k, n * self.period, x1, x2, v1, v2, th, f, state, servo.r, on_plan)
-        servo.integrate(plant)
-        self.n = n + 1
-        self.tick_no = (k + 1) & _U32
+        if self.new_faults:
+            for at, code, detail in self.new_faults:
+                out.append((Fault, (at, code, ff, detail.encode("ascii", "replace"))))
+            self.new_faults.clear()
+        targets = self.targets
+        out.append((Sensor, (k, cnt, raw, state, flags, ff, targets.applied_tick, targets.for_tick,
+                             math.floor(f * 1000.0 + 0.5),
+                             math.floor(self.servo.force_mean * 1000.0 + 0.5))))
+        cam = self.camera
+        if cam.queue and cam.queue[0][0] <= n:
+            nodetect = self.nodetect
+            for ck, tip, idx in cam.due(n):
+                if nodetect is not None and nodetect(n):
+                    out.append((CameraMsg, (ck, 0, 0, idx)))
+                else:
+                    out.append((CameraMsg, (ck, tip, 255, idx)))
+        if k % self.status_every == 0:
+            out.append((Status, self._status_values(k)))
 
     def _status_values(self, k: int) -> tuple:
-        src = self.status_source() if self.status_source is not None else (0, 0, 0, 0, 0)
-        return (k, src[0] & _U32, src[1] & _U32, src[2] & _U32, src[3] & _U32, src[4] & _U32,
-                self.late_setpoints & _U32, self.missed_setpoints & _U32,
-                self.watchdog_trips & _U16, self.rejected_commands & _U16,
-                self.faults_total & _U16, self.plan_fill())
+        frames, invalid, crc, unknown, gaps = (self.status_source() if self.status_source is not None
+                                               else (0, 0, 0, 0, 0))
+        c = self.counts
+        return (k, frames & _U32, invalid & _U32, crc & _U32, unknown & _U32, gaps & _U32,
+                c.late_setpoints & _U32, c.missed_setpoints & _U32,
+                c.watchdog_trips & _U16, c.rejected_commands & _U16,
+                c.faults_total & _U16, self.plan_fill())
 
     def counters(self) -> dict:
         """Drive counters for the exit report."""
+        c, targets = self.counts, self.targets
+        plan = targets.plan
         return {"ticks": self.n, "state": DriveState(self.state).name,
-                "fault_flags": self.fault_flags, "setpoints_applied": self.setpoints_applied,
-                "missed_setpoints": self.missed_setpoints,
-                "late_setpoints": self.late_setpoints,
-                "rejected_commands": self.rejected_commands,
-                "watchdog_trips": self.watchdog_trips, "faults_total": self.faults_total,
-                "camera_frames": self.camera.frames, "host_last_frame_tick": self.last_rx_tick,
-                "plan": {"negotiated": self.plan_on, "depth_ticks": self.plan_depth if self.plan_on else 0,
-                         "frames": self.plan.frames, "ticks_on_plan": self.ticks_on_plan,
-                         "underruns": self.plan_underruns, "host_silent_trips": self.host_silent_trips,
-                         "entries_late": self.plan.entries_late}}
+                "fault_flags": self.fault_flags, "setpoints_applied": c.setpoints_applied,
+                "missed_setpoints": c.missed_setpoints,
+                "late_setpoints": c.late_setpoints,
+                "rejected_commands": c.rejected_commands,
+                "watchdog_trips": c.watchdog_trips, "faults_total": c.faults_total,
+                "camera_frames": self.camera.frames, "host_last_frame_tick": self.watchdog.last_rx_tick,
+                "plan": {"negotiated": targets.plan_on, "depth_ticks": plan.depth if targets.plan_on else 0,
+                         "frames": plan.frames, "ticks_on_plan": c.ticks_on_plan,
+                         "underruns": c.plan_underruns, "host_silent_trips": c.host_silent_trips,
+                         "entries_late": plan.entries_late}}
 
     def profile_report(self) -> dict:
         """The profile, the values of its effects and what they did (exit report)."""
@@ -587,6 +545,6 @@ class Drive:
         if isinstance(self.camera, JitterCamera) and self.camera.delays:
             ds = self.camera.delays
             rep["camera_delay_ticks"] = {"min": min(ds), "max": max(ds)}
-        if isinstance(self.plant, FlexPlant) and self.effects.friction:
+        if isinstance(self.plant, FlexPlant) and self.plant.effects.friction:
             rep["base_stuck_at_end"] = self.plant.stuck
         return rep

@@ -235,6 +235,123 @@ def _aug_exp(a: list[list[float]], cols: list[list[float]], ramp: int | None,
     return [row[:size] for row in e[:n]]
 
 
+@dataclass(frozen=True, slots=True)
+class FlexCoefficients:
+    """The realistic plant's constants, from its parameters, its effects and its step.
+
+    Attributes
+    ----------
+    M, m2r, cr, J, mu, D0 : float
+        ``m1 + m2`` [kg], ``m2 r`` [kg m], ``m2 r / M`` [m], ``I + m2 r^2`` [kg m^2],
+        ``m2 r cr`` [kg m^2] and ``J - mu`` (the pendulum's, :mod:`sim_device.plant`).
+    a_th, a_om, b_F : float
+        The linearised pendulum's ``theta''`` per ``theta``, ``theta'`` and base force.
+    L, k, b : float
+        Beam length [m], stiffness [N m/rad], damping [N m s/rad].
+    m_q, c2, cq, w2sq, zw : float
+        The second mode's tip mass [kg], base coupling ``c2`` [kg], ``c2 / M``, ``w^2``
+        [1/s^2] and ``2 zeta w`` [1/s] (1, 0, 0 and the defaults' when it is off).
+    la : float
+        ``L - cr`` [m]: the tip acceleration's share of ``theta''``.
+    slip, held : tuple of tuple
+        The exact step's rows while the base slides ``[Phi | F | g | a | g slope]`` and while
+        it is held ``[Phi | a]`` (module docstring).
+    xc_v, xc_f, vc_f : float
+        ``Xc`` and ``Vc``'s exact update under a held force: ``h``, ``h^2 / 2M``, ``h / M``.
+    """
+
+    M: float
+    m2r: float
+    cr: float
+    J: float
+    mu: float
+    D0: float
+    a_th: float
+    a_om: float
+    b_F: float
+    L: float
+    k: float
+    b: float
+    m_q: float
+    c2: float
+    cq: float
+    w2sq: float
+    zw: float
+    la: float
+    slip: tuple
+    held: tuple
+    xc_v: float
+    xc_f: float
+    vc_f: float
+
+
+def flex_coefficients(p: PlantParams, e: Effects, hs: float) -> FlexCoefficients:
+    """The constants of :class:`FlexPlant` for parameters ``p``, effects ``e`` and an
+    integration step ``hs`` [s]."""
+    M = p.m1 + p.m2
+    m2r = p.m2 * p.r
+    cr = m2r / M
+    J = p.I + p.m2 * p.r ** 2
+    mu = m2r * cr
+    D0 = J - mu
+    L, k, b = p.L, p.k, p.b
+    # the second mode (decoupled and at rest when off)
+    m_q, c2 = (e.meff2 / e.p2 ** 2, e.meff2 / e.p2) if e.mode2 else (1.0, 0.0)
+    cq = c2 / M
+    w2sq = e.w2 * e.w2
+    zw = 2.0 * e.zeta2 * e.w2
+    kq, cqd = m_q * w2sq, m_q * zw
+    kappa = m2r * c2 / M
+    m_qq = m_q - c2 * c2 / M
+    det = D0 * m_qq - kappa * kappa
+    i00, i01, i11 = m_qq / det, kappa / det, D0 / det
+    # theta'' and q'' rows in (th, om, q, qd | F, g)
+    th_row = [-k * i00, -b * i00, -kq * i01, -cqd * i01]
+    q_row = [-k * i01, -b * i01, -kq * i11, -cqd * i11]
+    th_f, q_f = -cr * i00 - cq * i01, -cr * i01 - cq * i11
+    th_g, q_g = D0 * i00, D0 * i01
+    # accelerometer input: x2'' = F/M + (L - cr) theta'' + (1 - cq) q''
+    la, lq = L - cr, 1.0 - cq
+    a2_row = [la * th_row[i] + lq * q_row[i] for i in range(4)]
+    a2_f = 1.0 / M + la * th_f + lq * q_f
+    a2_g = la * th_g + lq * q_g
+    fy, fyd = _filter_rows(e, a2_row)
+    a = [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+         th_row + [0.0, 0.0],
+         [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+         q_row + [0.0, 0.0],
+         fy[0], fyd[0]]
+    bf = [0.0, th_f, 0.0, q_f, fy[1] * a2_f, fyd[1] * a2_f]
+    bg = [0.0, th_g, 0.0, q_g, fy[1] * a2_g, fyd[1] * a2_g]
+    # what the linear system leaves out of x2'': (L - cr)((c - 1) theta'' - s theta'^2)
+    ba = [0.0, 0.0, 0.0, 0.0, fy[1], fyd[1]]
+    # rows [Phi (6) | F | g | a | g slope]
+    slip = tuple(tuple(r) for r in _aug_exp(a, [bf, bg, ba], 1, hs))
+    # base held: the pendulum and the mode swing on a fixed pivot (exactly linear)
+    fy, fyd = _filter_rows(e, [L * -k / J, L * -b / J, -w2sq, -zw])
+    a_s = [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+           [-k / J, -b / J, 0.0, 0.0, 0.0, 0.0],
+           [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+           [0.0, 0.0, -w2sq, -zw, 0.0, 0.0],
+           fy[0], fyd[0]]
+    # rows [Phi (6) | a]; a = L((c - 1) theta'' - s theta'^2), the nonlinear part of x2''
+    held = tuple(tuple(r) for r in _aug_exp(a_s, [ba], None, hs))
+    return FlexCoefficients(M=M, m2r=m2r, cr=cr, J=J, mu=mu, D0=D0, a_th=-k / D0, a_om=-b / D0, b_F=-cr / D0,
+                            L=L, k=k, b=b, m_q=m_q, c2=c2, cq=cq, w2sq=w2sq, zw=zw, la=la, slip=slip, held=held,
+                            xc_v=hs, xc_f=hs * hs / (2.0 * M), vc_f=hs / M)
+
+
+def loop_constants(cf: FlexCoefficients, e: Effects, hs: float, substeps: int) -> tuple:
+    """Every constant of the fused servo loop (:meth:`sim_device.flexservo.FlexServo.integrate`),
+    in the order it unpacks them: the sliding step's rows (the theta and mode rows without the
+    filter's and ``a``'s columns), the coefficients, the effects, the steps per PD sub-step."""
+    rows = [tuple(row[i] for i in (0, 1, 2, 3, 6, 7, 9)) for row in cf.slip[:4]] + list(cf.slip[4:])
+    return (sum(rows, ()) + (cf.la, cf.k, cf.b, cf.cr, cf.m2r, cf.J, cf.mu, cf.a_th, cf.a_om, cf.b_F, cf.cq,
+                             cf.xc_v, cf.xc_f, cf.vc_f)
+            + (e.kf, e.cog_amp, e.cog_wavenumber, e.cog_phase, 0.5 * hs, e.friction, e.fc, e.bv, e.mode2,
+               e.filt, e.forder == 2, substeps))
+
+
 class FlexPlant:
     """The true plant of a non-ideal profile (see the module docstring).
 
@@ -255,6 +372,8 @@ class FlexPlant:
 
     Attributes
     ----------
+    coef : FlexCoefficients
+        Its constants.
     Xc, Vc : float
         Generalised centre-of-mass coordinate [m] and ``P / M`` [m/s].
     th, om, q, qd, y, yd : float
@@ -271,89 +390,40 @@ class FlexPlant:
 
     def __init__(self, params: PlantParams, effects: Effects, h: float, substeps: int = 1,
                  small_angle: bool = False, x1: float = 0.0, theta: float = 0.0) -> None:
-        p = params
-        e = effects
-        self.params = p
-        self.effects = e
+        self.params = params
+        self.effects = effects
         self.h = h
         self.substeps = int(substeps)
-        self.hs = hs = h / self.substeps
+        self.hs = h / self.substeps
         self.small_angle = bool(small_angle)
-        M = self.M = p.m1 + p.m2
-        self.m2r = m2r = p.m2 * p.r
-        self.cr = cr = m2r / M
-        self.J = J = p.I + p.m2 * p.r ** 2
-        self.mu = m2r * cr
-        self.D0 = D0 = J - self.mu
-        self.a_th = -p.k / D0
-        self.a_om = -p.b / D0
-        self.b_F = -cr / D0
-        self.L = L = p.L
-        self.k = k = p.k
-        self.b = b = p.b
-        # the second mode (decoupled and at rest when off)
-        if e.mode2:
-            self.m_q = m_q = e.meff2 / e.p2 ** 2
-            self.c2 = c2 = e.meff2 / e.p2
-        else:
-            self.m_q = m_q = 1.0
-            self.c2 = c2 = 0.0
-        self.cq = cq = c2 / M
-        self.w2sq = w2sq = e.w2 * e.w2
-        self.zw = zw = 2.0 * e.zeta2 * e.w2
-        kq, cqd = m_q * w2sq, m_q * zw
-        kappa = m2r * c2 / M
-        m_qq = m_q - c2 * c2 / M
-        det = D0 * m_qq - kappa * kappa
-        i00, i01, i11 = m_qq / det, kappa / det, D0 / det
-        # theta'' and q'' rows in (th, om, q, qd | F, g)
-        th_row = [-k * i00, -b * i00, -kq * i01, -cqd * i01]
-        q_row = [-k * i01, -b * i01, -kq * i11, -cqd * i11]
-        th_f, q_f = -cr * i00 - cq * i01, -cr * i01 - cq * i11
-        th_g, q_g = D0 * i00, D0 * i01
-        # accelerometer input: x2'' = F/M + (L - cr) theta'' + (1 - cq) q''
-        la, lq = L - cr, 1.0 - cq
-        a2_row = [la * th_row[i] + lq * q_row[i] for i in range(4)]
-        a2_f = 1.0 / M + la * th_f + lq * q_f
-        a2_g = la * th_g + lq * q_g
-        fy, fyd = _filter_rows(e, a2_row)
-        a = [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-             th_row + [0.0, 0.0],
-             [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-             q_row + [0.0, 0.0],
-             fy[0], fyd[0]]
-        bf = [0.0, th_f, 0.0, q_f, fy[1] * a2_f, fyd[1] * a2_f]
-        bg = [0.0, th_g, 0.0, q_g, fy[1] * a2_g, fyd[1] * a2_g]
-        # what the linear system leaves out of x2'': (L - cr)((c - 1) theta'' - s theta'^2)
-        ba = [0.0, 0.0, 0.0, 0.0, fy[1], fyd[1]]
-        self.la = la
-        # rows [Phi (6) | F | g | a | g slope]
-        self.slip = tuple(tuple(r) for r in _aug_exp(a, [bf, bg, ba], 1, hs))
-        # base held: the pendulum and the mode swing on a fixed pivot (exactly linear)
-        fy, fyd = _filter_rows(e, [L * -k / J, L * -b / J, -w2sq, -zw])
-        a_s = [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-               [-k / J, -b / J, 0.0, 0.0, 0.0, 0.0],
-               [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-               [0.0, 0.0, -w2sq, -zw, 0.0, 0.0],
-               fy[0], fyd[0]]
-        # rows [Phi (6) | a]; a = L((c - 1) theta'' - s theta'^2), the nonlinear part of x2''
-        self.held = tuple(tuple(r) for r in _aug_exp(a_s, [ba], None, hs))
-        self.xc_v = hs
-        self.xc_f = hs * hs / (2.0 * M)
-        self.vc_f = hs / M
+        self.coef = flex_coefficients(params, effects, self.hs)
+        self.loop_constants = loop_constants(self.coef, effects, self.hs, self.substeps)
         self.set_state(x1, theta)
 
     # -- state ---------------------------------------------------------------
+
+    def kinetics(self) -> tuple:
+        """What a step changes: ``(Xc, Vc, g_prev, th, om, q, qd, y, yd, stuck, x1s, v1p)``
+        (the fused loop's locals; :meth:`set_kinetics` takes them back)."""
+        return (self.Xc, self.Vc, self.g_prev, self.th, self.om, self.q, self.qd, self.y, self.yd,
+                self.stuck, self.x1s, self.v1p)
+
+    def set_kinetics(self, Xc, Vc, g_prev, th, om, q, qd, y, yd, stuck, x1s, v1p) -> None:
+        """The state :meth:`kinetics` gave, advanced."""
+        self.Xc, self.Vc, self.g_prev = Xc, Vc, g_prev
+        self.th, self.om, self.q, self.qd, self.y, self.yd = th, om, q, qd, y, yd
+        self.stuck, self.x1s, self.v1p = stuck, x1s, v1p
 
     def set_state(self, x1: float, theta: float, v1: float = 0.0, omega: float = 0.0,
                   q: float = 0.0, qd: float = 0.0) -> None:
         """Set the physical state [m, rad, m/s, rad/s, m, m/s]; the filter starts at
         the true tip acceleration of an unforced instant (0 at rest); clears the
         history. A base at rest with friction on starts stuck."""
+        cf = self.coef
         s, c = self._sc(theta)
         self.th, self.om, self.q, self.qd = theta, omega, q, qd
-        self.Xc = x1 + self.cr * s + self.cq * q
-        self.Vc = v1 + self.cr * c * omega + self.cq * qd
+        self.Xc = x1 + cf.cr * s + cf.cq * q
+        self.Vc = v1 + cf.cr * c * omega + cf.cq * qd
         self.y = self.yd = 0.0
         self.g_prev = None
         self.v1p = v1
@@ -367,24 +437,27 @@ class FlexPlant:
 
     def base(self) -> tuple[float, float]:
         """True base position and velocity ``(x1, v1)`` [m, m/s]."""
+        cf = self.coef
         if self.stuck:
             return self.x1s, 0.0
         s, c = self._sc(self.th)
-        return (self.Xc - self.cr * s - self.cq * self.q,
-                self.Vc - self.cr * c * self.om - self.cq * self.qd)
+        return (self.Xc - cf.cr * s - cf.cq * self.q,
+                self.Vc - cf.cr * c * self.om - cf.cq * self.qd)
 
     def state(self) -> tuple[float, float, float, float, float]:
         """True ``(x1, x2, v1, v2, theta)`` [m, m, m/s, m/s, rad]; ``x2`` includes the mode."""
+        cf = self.coef
         x1, v1 = self.base()
         s, c = self._sc(self.th)
-        L = self.L
+        L = cf.L
         return x1, x1 + L * s + self.q, v1, v1 + L * c * self.om + self.qd, self.th
 
     def momentum(self) -> float:
         """Generalised momentum ``M x1' + m2 r c theta' + c2 q'`` [kg m/s]."""
+        cf = self.coef
         x1, v1 = self.base()
         c = self._sc(self.th)[1]
-        return self.M * v1 + self.m2r * c * self.om + self.c2 * self.qd
+        return cf.M * v1 + cf.m2r * c * self.om + cf.c2 * self.qd
 
     # -- forces ----------------------------------------------------------------
 
@@ -400,9 +473,10 @@ class FlexPlant:
                       s: float, c: float) -> float:
         """``F_ext``: the force the track must supply to hold the base still [N]
         (the friction force of a stuck base is ``-F_ext``), at the state given."""
-        thdd = (-self.k * th - self.b * om) / self.J
-        qdd = -self.w2sq * q - self.zw * qd
-        return f_drive + self.m2r * (s * om * om - c * thdd) - self.c2 * qdd
+        cf = self.coef
+        thdd = (-cf.k * th - cf.b * om) / cf.J
+        qdd = -cf.w2sq * q - cf.zw * qd
+        return f_drive + cf.m2r * (s * om * om - c * thdd) - cf.c2 * qdd
 
     def friction(self, f_drive: float, th: float, om: float, q: float, qd: float,
                  s: float, c: float, v1: float, v1p: float, stuck: bool) -> tuple[float, bool]:
@@ -431,12 +505,13 @@ class FlexPlant:
         """The pendulum's nonlinear residual ``g`` (as :meth:`sim_device.plant.Plant.residual`)
         and the part of the tip acceleration the linear system leaves out,
         ``(L - cr)((c - 1) theta'' - s theta'^2)`` (both 0 with ``small_angle``)."""
+        cf = self.coef
         if self.small_angle:
             return 0.0, 0.0
-        thn = ((-self.k * th - self.b * om - self.cr * c * (force + self.m2r * s * om * om))
-               / (self.J - self.mu * c * c))
-        g = thn - (self.a_th * th + self.a_om * om + self.b_F * force)
-        return g, self.la * ((c - 1.0) * thn - s * om * om)
+        thn = ((-cf.k * th - cf.b * om - cf.cr * c * (force + cf.m2r * s * om * om))
+               / (cf.J - cf.mu * c * c))
+        g = thn - (cf.a_th * th + cf.a_om * om + cf.b_F * force)
+        return g, cf.la * ((c - 1.0) * thn - s * om * om)
 
     def step(self, f_cmd: float) -> None:
         """Advance one integration step (``h / substeps``) under the command ``f_cmd`` [N].
@@ -445,6 +520,7 @@ class FlexPlant:
         (:meth:`sim_device.flexservo.FlexServo.integrate`) performs inline; a
         test keeps the two bit-identical.
         """
+        cf = self.coef
         e = self.effects
         th, om, q, qd, y, yd = self.th, self.om, self.q, self.qd, self.y, self.yd
         s, c = self._sc(th)
@@ -456,11 +532,11 @@ class FlexPlant:
             if not self.stuck:
                 self.stuck = True
                 self.x1s = x1
-            P = self.held
+            P = cf.held
             if self.small_angle:
                 da = 0.0
             else:
-                da = self.L * ((c - 1.0) * ((-self.k * th - self.b * om) / self.J) - s * om * om)
+                da = cf.L * ((c - 1.0) * ((-cf.k * th - cf.b * om) / cf.J) - s * om * om)
             self.th = P[0][0] * th + P[0][1] * om
             self.om = P[1][0] * th + P[1][1] * om
             self.q = P[2][2] * q + P[2][3] * qd
@@ -472,18 +548,18 @@ class FlexPlant:
             self.g_prev = None
             self.v1p = 0.0
             s2, c2_ = self._sc(self.th)
-            self.Xc = self.x1s + self.cr * s2 + self.cq * self.q
-            self.Vc = self.cr * c2_ * self.om + self.cq * self.qd
+            self.Xc = self.x1s + cf.cr * s2 + cf.cq * self.q
+            self.Vc = cf.cr * c2_ * self.om + cf.cq * self.qd
             return
         if self.stuck:   # breakaway: the base starts from rest at x1s
             self.stuck = False
-            self.Xc = self.x1s + self.cr * s + self.cq * q
-            self.Vc = self.cr * c * om + self.cq * qd
+            self.Xc = self.x1s + cf.cr * s + cf.cq * q
+            self.Vc = cf.cr * c * om + cf.cq * qd
         ft = fd + ffr
         g, da = self.residual(th, om, ft, s, c)
         gp = self.g_prev
         dg = 0.0 if gp is None else g - gp
-        P = self.slip      # columns: Phi 0-5, F 6, g 7, a 8, g slope 9
+        P = cf.slip      # columns: Phi 0-5, F 6, g 7, a 8, g slope 9
         self.th = P[0][0] * th + P[0][1] * om + P[0][2] * q + P[0][3] * qd + P[0][6] * ft + P[0][7] * g + P[0][9] * dg
         self.om = P[1][0] * th + P[1][1] * om + P[1][2] * q + P[1][3] * qd + P[1][6] * ft + P[1][7] * g + P[1][9] * dg
         self.q = P[2][0] * th + P[2][1] * om + P[2][2] * q + P[2][3] * qd + P[2][6] * ft + P[2][7] * g + P[2][9] * dg
@@ -494,8 +570,8 @@ class FlexPlant:
                    + P[5][5] * yd + P[5][6] * ft + P[5][7] * g + P[5][8] * da + P[5][9] * dg)
         self.g_prev = g
         self.v1p = v1
-        self.Xc += self.xc_v * self.Vc + self.xc_f * ft
-        self.Vc += self.vc_f * ft
+        self.Xc += cf.xc_v * self.Vc + cf.xc_f * ft
+        self.Vc += cf.vc_f * ft
 
     def sample(self, f_cmd: float) -> tuple[float, float, float, float, float]:
         """Tip acceleration (the accelerometer's input -- or its filter's output)
@@ -507,9 +583,10 @@ class FlexPlant:
             ``a`` is the filter output ``y`` with ``accel-filter``, else the
             true ``x2''`` over the coming step (nonlinear, exact).
         """
+        cf = self.coef
         th, om = self.th, self.om
         s, c = self._sc(th)
-        L = self.L
+        L = cf.L
         x1, v1 = self.base()
         x2 = x1 + L * s + self.q
         v2 = v1 + L * c * om + self.qd
@@ -520,17 +597,17 @@ class FlexPlant:
                      if self.effects.friction else (0.0, False))
         om2 = om * om
         if held:
-            thdd = (-self.k * th - self.b * om) / self.J
-            qdd = -self.w2sq * self.q - self.zw * self.qd
+            thdd = (-cf.k * th - cf.b * om) / cf.J
+            qdd = -cf.w2sq * self.q - cf.zw * self.qd
             return L * (c * thdd - s * om2) + qdd, x1, x2, v1, v2
-        fb = fd + ffr + self.m2r * s * om2
-        M, m2r, c2 = self.M, self.m2r, self.c2
+        fb = fd + ffr + cf.m2r * s * om2
+        M, m2r, c2 = cf.M, cf.m2r, cf.c2
         # the 2 x 2 system in (theta'', q'') after eliminating x1''
-        a11 = self.J - self.mu * c * c
+        a11 = cf.J - cf.mu * c * c
         a12 = -m2r * c * c2 / M
-        a22 = self.m_q - c2 * c2 / M
-        r1 = -self.k * th - self.b * om - m2r * c * fb / M
-        r2 = -self.m_q * (self.w2sq * self.q + self.zw * self.qd) - c2 * fb / M
+        a22 = cf.m_q - c2 * c2 / M
+        r1 = -cf.k * th - cf.b * om - m2r * c * fb / M
+        r2 = -cf.m_q * (cf.w2sq * self.q + cf.zw * self.qd) - c2 * fb / M
         det = a11 * a22 - a12 * a12
         thdd = (a22 * r1 - a12 * r2) / det
         qdd = (a11 * r2 - a12 * r1) / det

@@ -31,6 +31,7 @@ from firmware_protocol import Disable, DriveState, Enable, Estop, Hello, Setpoin
 from .config import SimConfig, load_config, with_changes
 from .drive import Drive
 from .stop import stop_reach, stop_time
+from .truth import TruthRow
 
 __all__ = ["Move", "MOVES", "move_profile", "run_case", "bound", "host_death_bound", "plan_death_bound", "sweep", "main"]
 
@@ -133,11 +134,11 @@ def plan_death_bound(cfg: SimConfig, plan_reach: float, v: float, a: float) -> f
     return plan_reach + d.force_limit / d.kp + bound(cfg, v, a)
 
 
-def _com_speed(cfg: SimConfig, row: tuple) -> float:
+def _com_speed(cfg: SimConfig, row: TruthRow) -> float:
     """Centre-of-mass speed from a truth row [m/s] (``v1``, ``v2``)."""
     p = cfg.plant.params
     M = p.m1 + p.m2
-    v1, v2 = row[4], row[5]
+    v1, v2 = row.v1, row.v2
     return v1 + p.m2 * p.r / (M * p.L) * (v2 - v1)
 
 
@@ -184,25 +185,25 @@ def run_case(cfg: SimConfig, move: Move, trigger_tick: int, kind: str = "disable
             break
     trig_row = rows[trigger_tick]
     rec = dict(d.stop.record)
-    x0, v0 = trig_row[2], trig_row[4]
+    x0, v0 = trig_row.x1, trig_row.v1
     s = 1.0 if v0 >= 0 else -1.0
     seg = rows[trigger_tick:off + 1] if off is not None else rows[trigger_tick:]
     lim = cfg.drive.force_limit
     result = {
         "kind": kind, "trigger": trigger_tick, "v_true": v0, "a_ref": ref[min(trigger_tick, len(ref) - 1)][2],
         "v_est": rec.get("v0"), "a_est": rec.get("a0"), "stop_tick_offset": rec.get("tick", k0) - (k0 + trigger_tick),
-        "distance": max(s * (r[2] - x0) for r in seg),
-        "rest_offset": s * (seg[-1][2] - x0),
-        "peak_force": max(abs(r[7]) for r in seg),
-        "ticks_at_limit": sum(1 for r in seg if abs(r[7]) >= lim - 1e-9),
+        "distance": max(s * (r.x1 - x0) for r in seg),
+        "rest_offset": s * (seg[-1].x1 - x0),
+        "peak_force": max(abs(r.force) for r in seg),
+        "ticks_at_limit": sum(1 for r in seg if abs(r.force) >= lim - 1e-9),
         "ticks_to_off": (off - trigger_tick) if off is not None else None,
-        "max_deflection": max(abs(r[3] - r[2]) for r in seg),
+        "max_deflection": max(abs(r.x2 - r.x1) for r in seg),
         "at_rest": rec.get("at_rest"), "hold_ticks": rec.get("hold_ticks"),
         "profile_ticks": rec.get("profile_ticks"),
     }
     if off is not None:
         after = rows[off:]
-        result["drift"] = max(abs(r[2] - rows[off][2]) for r in after)
+        result["drift"] = max(abs(r.x1 - rows[off].x1) for r in after)
         result["com_speed_off"] = _com_speed(cfg, rows[off])
     result["x_trigger"] = x0
     result["decel"] = rec.get("decel")

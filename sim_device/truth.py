@@ -22,15 +22,46 @@ is exact and two identical runs give byte-identical files.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
-__all__ = ["TruthWriter", "HEADER", "read_truth"]
+__all__ = ["TruthWriter", "TruthRow", "COLUMNS", "HEADER", "read_truth"]
 
-HEADER = "tick,t,x1,x2,v1,v2,theta,force,state,setpoint,on_plan"
-_FMT = "%d,%r,%r,%r,%r,%r,%r,%r,%d,%r,%d\n"
+
+class TruthColumn(NamedTuple):
+    """One column of the ground truth: its name, whether it holds whole numbers, its unit."""
+
+    name: str
+    whole: bool
+    unit: str
+
+
+#: The ground truth's columns, declared once (the row, the header, the format, the reader).
+COLUMNS = (
+    TruthColumn("tick", True, "wire tick"),
+    TruthColumn("t", False, "s"),
+    TruthColumn("x1", False, "m"),
+    TruthColumn("x2", False, "m"),
+    TruthColumn("v1", False, "m/s"),
+    TruthColumn("v2", False, "m/s"),
+    TruthColumn("theta", False, "rad"),
+    TruthColumn("force", False, "N"),
+    TruthColumn("state", True, "DriveState"),
+    TruthColumn("setpoint", False, "m"),
+    TruthColumn("on_plan", True, "0/1"),
+)
+
+
+#: The ground truth of one tick (:attr:`sim_device.drive.Drive.row`), generated from :data:`COLUMNS`.
+TruthRow = NamedTuple("TruthRow", [(column.name, int if column.whole else float) for column in COLUMNS])
+TruthRow.__doc__ = "The ground truth of one tick: " + ", ".join(f"{c.name} [{c.unit}]" for c in COLUMNS) + "."
+
+HEADER = ",".join(column.name for column in COLUMNS)
+_FMT = ",".join("%d" if column.whole else "%r" for column in COLUMNS) + "\n"
+_WHOLE = frozenset(column.name for column in COLUMNS if column.whole)
 
 
 class TruthWriter:
-    """Buffered CSV writer of :attr:`sim_device.drive.Drive.row` tuples.
+    """Buffered CSV writer of :attr:`sim_device.drive.Drive.row` (:class:`TruthRow`) rows.
 
     Parameters
     ----------
@@ -45,8 +76,8 @@ class TruthWriter:
         self.rows = 0
         self._write = self._f.write
 
-    def write(self, row: tuple) -> None:
-        """Append one row (the 11-tuple of ``Drive.row``)."""
+    def write(self, row: TruthRow) -> None:
+        """Append one row (``Drive.row``)."""
         self._write(_FMT % row)
         self.rows += 1
 
@@ -64,5 +95,5 @@ def read_truth(path: str | Path) -> dict[str, list[float]]:
     cols: dict[str, list[float]] = {n: [] for n in names}
     for line in lines[1:]:
         for n, v in zip(names, line.split(",")):
-            cols[n].append(int(v) if n in ("tick", "state", "on_plan") else float(v))
+            cols[n].append(int(v) if n in _WHOLE else float(v))
     return cols

@@ -73,13 +73,13 @@ def test_incompatible_major_is_refused_and_opens_no_session():
     assert d.receive(Hello(version_major=2, version_minor=0, session=S)).accepted == 0
     assert not d.session_open
     d.receive(Enable(session=S))
-    assert d.state == DriveState.DISABLED and d.rejected_commands == 1
+    assert d.state == DriveState.DISABLED and d.counts.rejected_commands == 1
 
 
 def test_enable_needs_the_session_id_and_takes_the_encoder_position_as_target():
     d = opened(plant={"x1_0": 0.0123456})
     d.receive(Enable(session=S + 1))
-    assert d.state == DriveState.DISABLED and d.rejected_commands == 1
+    assert d.state == DriveState.DISABLED and d.counts.rejected_commands == 1
     d.receive(Enable(session=S))
     s = sensor(tick(d))
     assert s.state == DriveState.ENABLED and s.encoder_counts == 12346   # round to nearest
@@ -98,7 +98,7 @@ def test_setpoint_is_applied_at_the_next_tick_and_reported_with_its_for_tick():
     assert s.flags & SensorFlag.SETPOINT_VALID and not s.flags & SensorFlag.SETPOINT_MISSED
     # force_mn is F_1: kp (r_1 - x1q) + kd/T (r_1 - r_0 - 0), r_1 = 2 um
     assert s.force_mn == round((150000 * 2e-6 + 1200 / 1e-4 * 2e-6) * 1000)
-    assert d.row[9] == pytest.approx(2e-6)   # truth setpoint = r_1
+    assert d.row.setpoint == pytest.approx(2e-6)   # truth setpoint = r_1
 
 
 def test_setpoint_rules_future_late_duplicate():
@@ -108,16 +108,16 @@ def test_setpoint_rules_future_late_duplicate():
         tick(d)
     now = d.tick_no
     d.receive(Setpoint(for_tick=now + 1, position_counts=5))       # from the future
-    assert d.rejected_commands == 1
+    assert d.counts.rejected_commands == 1
     d.receive(Setpoint(for_tick=now - 6, position_counts=5))       # older than watchdog_ticks
-    assert d.late_setpoints == 1
+    assert d.counts.late_setpoints == 1
     d.receive(Setpoint(for_tick=now - 2, position_counts=5))
     d.receive(Setpoint(for_tick=now - 3, position_counts=7))       # out of order
-    assert d.late_setpoints == 2
+    assert d.counts.late_setpoints == 2
     s = sensor(tick(d))
     assert s.sp_for_tick == now - 2
     d.receive(Setpoint(for_tick=now - 2, position_counts=9))       # duplicate
-    assert d.late_setpoints == 3
+    assert d.counts.late_setpoints == 3
 
 
 def test_force_is_clamped_and_flagged():
@@ -140,7 +140,7 @@ def test_watchdog_trips_after_n_missed_ticks_stops_then_latches_fault():
     assert d.state == DriveState.STOPPING and d.fault_flags == FaultFlag.WATCHDOG
     for _ in range(200):
         tick(d)
-    assert d.state == DriveState.FAULT and d.watchdog_trips == 1
+    assert d.state == DriveState.FAULT and d.counts.watchdog_trips == 1
     d.receive(Enable(session=S))                      # ENABLE refused while FAULT
     assert d.state == DriveState.FAULT
     d.receive(ClearFault(session=S))
@@ -210,7 +210,7 @@ def test_frame_writer_is_byte_identical_to_firmware_protocol_encode_frame():
 
 def test_watchdog_gives_a_grace_before_the_first_setpoint():
     d = enabled()  # one tick already ran without a setpoint
-    for _ in range(d.enable_grace - 2):
+    for _ in range(d.watchdog.grace - 2):
         tick(d)
     assert d.state == DriveState.ENABLED  # the host's round trip is not a fault
     frames = tick(d)
@@ -233,11 +233,11 @@ def test_a_scheduled_setpoint_acts_exactly_at_its_apply_tick():
 def test_a_scheduled_setpoint_for_a_past_tick_is_discarded_as_late():
     d = enabled()
     tick(d)
-    before = d.late_setpoints
+    before = d.counts.late_setpoints
     d.receive(Setpoint(for_tick=d.tick_no - 2, position_counts=40, apply_tick=d.tick_no - 1))
-    assert d.late_setpoints == before + 1
+    assert d.counts.late_setpoints == before + 1
     d.receive(Setpoint(for_tick=d.tick_no - 2, position_counts=40, apply_tick=d.tick_no + 40))
-    assert d.rejected_commands >= 1  # too far ahead
+    assert d.counts.rejected_commands >= 1  # too far ahead
 
 
 def test_sensor_reports_the_mean_force_of_the_last_interval():

@@ -53,7 +53,7 @@ def test_a_silent_host_leaves_the_drive_on_the_plan_tick_by_tick():
         s = sensor(tick(d))
         assert s.flags & SensorFlag.ON_PLAN and not s.flags & SensorFlag.SETPOINT_MISSED
         assert round(d.servo.r / RES) == expected  # the tick's PD target is the plan's entry
-    assert d.state == DriveState.ENABLED and d.ticks_on_plan == 100
+    assert d.state == DriveState.ENABLED and d.counts.ticks_on_plan == 100
 
 
 def test_a_setpoint_for_a_tick_replaces_its_plan_entry_and_a_plan_never_replaces_a_setpoint():
@@ -75,7 +75,7 @@ def test_the_plan_running_dry_latches_the_watchdog_at_once_and_starts_the_safe_s
         tick(d)
     assert d.state == DriveState.ENABLED
     frames = tick(d)
-    assert d.state == DriveState.STOPPING and d.plan_underruns == 1
+    assert d.state == DriveState.STOPPING and d.counts.plan_underruns == 1
     (fault,) = [v for c, v in frames if c.NAME == "FAULT"]
     assert fault[1] == FaultCode.WATCHDOG and b"plan ran dry" in fault[3]
 
@@ -87,7 +87,7 @@ def test_a_host_silent_for_the_limit_trips_the_watchdog_even_with_a_plan_left():
         tick(d)
     assert d.state == DriveState.ENABLED
     frames = tick(d)
-    assert d.state == DriveState.STOPPING and d.host_silent_trips == 1
+    assert d.state == DriveState.STOPPING and d.counts.host_silent_trips == 1
     assert any(c.NAME == "FAULT" and b"host silent" in v[3] for c, v in frames)
 
 
@@ -103,22 +103,22 @@ def test_any_host_frame_restarts_the_host_silence_count():
 
 def test_a_1_0_session_ignores_plans_and_keeps_the_1_0_watchdog():
     d = session(minor=0)
-    rejected = d.rejected_commands
+    rejected = d.counts.rejected_commands
     load(d, 0, [0] * 28)
-    assert d.rejected_commands == rejected + 1
-    for _ in range(d.wd - 1):
+    assert d.counts.rejected_commands == rejected + 1
+    for _ in range(d.watchdog.ticks - 1):
         assert not sensor(tick(d)).flags & SensorFlag.ON_PLAN
     tick(d)
-    assert d.state == DriveState.STOPPING and d.plan_underruns == 0
+    assert d.state == DriveState.STOPPING and d.counts.plan_underruns == 0
 
 
 @pytest.mark.parametrize("case", ["beyond the depth", "outside the travel", "count above 28", "not enabled"])
 def test_a_bad_plan_frame_is_rejected_whole_and_changes_nothing(case):
     d = session()
     load(d, 1, [3] * 10)
-    before = (list(d.plan.tags), d.plan.end, d.rejected_commands)
+    before = (list(d.targets.plan.tags), d.targets.plan.end, d.counts.rejected_commands)
     if case == "beyond the depth":
-        d.receive(Plan.of_targets(d.tick_no + d.plan_depth - 2, [1, 2, 3]))
+        d.receive(Plan.of_targets(d.tick_no + d.targets.plan.depth - 2, [1, 2, 3]))
     elif case == "outside the travel":
         d.receive(Plan.of_targets(d.tick_no + 5, [1, d.tmax + 1]))
     elif case == "count above 28":
@@ -126,7 +126,7 @@ def test_a_bad_plan_frame_is_rejected_whole_and_changes_nothing(case):
     else:
         d.state = int(DriveState.DISABLED)
         d.receive(Plan.of_targets(d.tick_no + 5, [1]))
-    assert (list(d.plan.tags), d.plan.end) == before[:2] and d.rejected_commands == before[2] + 1
+    assert (list(d.targets.plan.tags), d.targets.plan.end) == before[:2] and d.counts.rejected_commands == before[2] + 1
 
 
 def test_replace_truncates_the_plan_and_the_scheduled_setpoints_from_its_first_tick():
@@ -137,7 +137,7 @@ def test_replace_truncates_the_plan_and_the_scheduled_setpoints_from_its_first_t
     onplan = [bool(sensor(tick(d)).flags & SensorFlag.ON_PLAN) for _ in range(5)]
     assert onplan == [True] * 5
     tick(d)
-    assert d.state == DriveState.STOPPING and d.plan_underruns == 1  # entry 6 on: gone, the setpoint too
+    assert d.state == DriveState.STOPPING and d.counts.plan_underruns == 1  # entry 6 on: gone, the setpoint too
 
 
 def test_status_reports_the_ticks_the_plan_covers_without_a_gap():
@@ -155,5 +155,5 @@ def test_the_truth_row_says_which_ticks_were_on_the_plan():
     rows = []
     for _ in range(3):
         tick(d)
-        rows.append(d.row[-1])
+        rows.append(d.row.on_plan)
     assert rows == [1, 1, 0]

@@ -53,7 +53,7 @@ def test_balanced_expm_matches_scipy_on_the_realistic_plants_badly_scaled_matrix
     tip acceleration) spans ten decades; built here independently, its exponential
     by balanced_expm equals scipy's, and so does the plant's own held-base step."""
     plant = FlexPlant(TABLE1, FULL, H)
-    k, b, J, L = TABLE1.k, TABLE1.b, plant.J, TABLE1.L
+    k, b, J, L = TABLE1.k, TABLE1.b, plant.coef.J, TABLE1.L
     w2, zw, wf2, zwf = FULL.w2 ** 2, 2 * FULL.zeta2 * FULL.w2, FULL.wf ** 2, 2 * FULL.zf * FULL.wf
     a = np.array([[0, 1, 0, 0, 0, 0], [-k / J, -b / J, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0],
                   [0, 0, -w2, -zw, 0, 0], [0, 0, 0, 0, 0, 1],
@@ -62,7 +62,7 @@ def test_balanced_expm_matches_scipy_on_the_realistic_plants_badly_scaled_matrix
     ours = np.array(balanced_expm(a.tolist()))
     ref = scipy.linalg.expm(a)
     assert np.max(np.abs(ours - ref) / np.maximum(np.abs(ref), 1e-300)) < 1e-11
-    assert np.allclose(np.array(plant.held)[:, :6], ref, rtol=1e-11, atol=0)
+    assert np.allclose(np.array(plant.coef.held)[:, :6], ref, rtol=1e-11, atol=0)
 
 
 @pytest.mark.parametrize("theta0, effects", [(0.002, FULL), (0.005, FULL), (0.002, FULL1)])
@@ -119,13 +119,19 @@ def _pd_tick(plant: FlexPlant, servo: FlexServo, target: float) -> None:
     servo.r, servo.x1q_prev, servo.force = r, x1q_prev, f
 
 
-@pytest.mark.parametrize("effects, substeps", [(FULL, 1), (FULL, 2), (FULL1, 1)])
-def test_fused_servo_loop_is_bit_identical_to_the_readable_step(effects, substeps):
+NO_FRICTION = dataclasses.replace(FULL, friction=False)
+
+
+@pytest.mark.parametrize("effects, substeps, small_angle", [
+    (FULL, 1, False), (FULL, 2, False), (FULL1, 1, False), (FULL, 1, True),
+    (NO_FRICTION, 1, False), (dataclasses.replace(NO_FRICTION, cog_amp=0.0, filt=False), 1, False),
+    (dataclasses.replace(FULL, mode2=False, cog_amp=0.0), 1, False)])
+def test_fused_servo_loop_is_bit_identical_to_the_readable_step(effects, substeps, small_angle):
     """Over a move from rest (stuck), through sliding, to rest again (stuck), with
-    every effect on (either accelerometer filter): the same state to the last bit,
-    tick after tick."""
-    fused = FlexPlant(TABLE1, effects, H, substeps=substeps)
-    plain = FlexPlant(TABLE1, effects, H, substeps=substeps)
+    every effect on (either accelerometer filter) or some off, and with the small-angle
+    pendulum: the same state to the last bit, tick after tick."""
+    fused = FlexPlant(TABLE1, effects, H, substeps=substeps, small_angle=small_angle)
+    plain = FlexPlant(TABLE1, effects, H, substeps=substeps, small_angle=small_angle)
     s_fused = FlexServo(150000.0, 1200.0, 100.0, 10, 1e-3, 1e-6)
     s_plain = FlexServo(150000.0, 1200.0, 100.0, 10, 1e-3, 1e-6)
     s_fused.reset_reading(fused)
@@ -138,11 +144,14 @@ def test_fused_servo_loop_is_bit_identical_to_the_readable_step(effects, substep
         s_fused.command(target, True)
         s_fused.integrate(fused)
         _pd_tick(plain, s_plain, target)
-        for name in ("Xc", "Vc", "th", "om", "q", "qd", "y", "yd", "stuck", "x1s", "g_prev"):
+        names = ("Xc", "Vc", "th", "om", "q", "qd", "stuck", "x1s", "g_prev") + (("y", "yd") if effects.filt else ())
+        for name in names:  # (without the filter its output is not used: the fused loop skips it)
             assert getattr(fused, name) == getattr(plain, name), (tick, name)
+        assert s_fused.force == s_plain.force, tick
         transitions += fused.stuck != was
         was = fused.stuck
-    assert transitions >= 2            # broke away and stuck again: the transitions were tested
+    if effects.friction:
+        assert transitions >= 2        # broke away and stuck again: the transitions were tested
 
 
 def test_friction_decelerates_a_coasting_base_at_the_coulomb_plus_viscous_rate_then_holds_it():

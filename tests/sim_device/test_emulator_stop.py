@@ -127,7 +127,7 @@ def _run_until_stopping(trigger=130, **drive):
     class Spy(Drive):
         def tick(self, out):
             super().tick(out)
-            forces.append(self.row[7])
+            forces.append(self.row.force)
 
     import sim_device.stopsweep as sw
     real = sw.Drive
