@@ -171,13 +171,13 @@ def _text_decode(raw: bytes) -> str:
     return raw.split(b"\0", 1)[0].decode("ascii", "replace")
 
 
-def register(cls: type[M]) -> type[M]:
-    """Class decorator: derive the layout of a message dataclass and register it.
+def _check_type_id(cls: type[Message]) -> int:
+    """The class's ``TYPE_ID``, checked to be a byte, not reserved and not yet registered.
 
-    The class must be a ``@dataclass(frozen=True, slots=True)`` subclass of
-    :class:`Message` with ``TYPE_ID`` and ``NAME`` set and every field declared
-    with :func:`wire`. Checks: the id is new, not reserved, and the payload
-    fits :data:`~firmware_protocol.constants.MAX_PAYLOAD`.
+    Raises
+    ------
+    ValueError
+        The id is out of range, reserved or already used by another class.
     """
     type_id = cls.TYPE_ID
     if not 0 <= type_id <= 0xFF or type_id in INVALID_TYPE_IDS:
@@ -185,22 +185,27 @@ def register(cls: type[M]) -> type[M]:
     if type_id in REGISTRY:
         raise ValueError(f"{cls.__name__}: type id {type_id:#04x} already used "
                          f"by {REGISTRY[type_id].__name__}")
+    return type_id
+
+
+def _payload_layout(cls: type[Message]) -> tuple[str, tuple[FieldSpec, ...], struct.Struct]:
+    """The struct format (no byte order), the field table and the payload struct of the
+    class's wire fields.
+
+    Raises
+    ------
+    ValueError
+        The payload is longer than :data:`~firmware_protocol.constants.MAX_PAYLOAD`.
+    """
     fmt, specs = build_layout(fields(cls))
     payload = struct.Struct("<" + fmt)
     if payload.size > MAX_PAYLOAD:
         raise ValueError(f"{cls.__name__}: payload {payload.size} > {MAX_PAYLOAD}")
-    cls.DIRECTION = Direction.of_type_id(type_id)
-    cls.SIZE = payload.size
-    cls.FIELDS = specs
-    cls.PAYLOAD_STRUCT = payload
-    cls.FRAME_STRUCT = struct.Struct("<BBBBH" + fmt)
-    names = [s.name for s in specs]
-    text = [(i, _text_encoder(cls.NAME, s)) for i, s in enumerate(specs) if s.kind == "str"]
-    arrays = [(i, s.count) for i, s in enumerate(specs) if s.kind == "array"]
-    keywords = any(s.kw_only for s in specs)
-    if arrays and (text or keywords):
-        raise ValueError(f"{cls.__name__}: an array field with text or keyword-only fields is not supported")
+    return fmt, specs, payload
 
+
+def _field_getter(names: list[str]):
+    """``msg -> tuple`` of the named attributes, in order (``()`` without fields)."""
     if not names:
         def values(msg):
             return ()
@@ -211,57 +216,111 @@ def register(cls: type[M]) -> type[M]:
             return (getter(msg),)
     else:
         values = attrgetter(*names)
-    if text:
-        plain = values
+    return values
 
-        def values(msg):  # noqa: F811 - wraps the plain getter
-            out = list(plain(msg))
-            for i, to_bytes in text:
-                out[i] = to_bytes(out[i])
-            return tuple(out)
 
-        text_idx = [i for i, _ in text]
+def _text_codec(cls: type[M], names: list[str], text: list, keywords: bool, plain):
+    """``(values, make)`` of a message with text fields: ``plain``'s values with each text
+    field encoded by its ``(index, to_bytes)`` in ``text``, and the message from the
+    struct's values with those fields decoded."""
+    def values(msg):
+        out = list(plain(msg))
+        for i, to_bytes in text:
+            out[i] = to_bytes(out[i])
+        return tuple(out)
 
-        def make(values_):
-            v = list(values_)
-            for i in text_idx:
-                v[i] = _text_decode(v[i])
-            if keywords:  # a keyword-only field sits between positional ones on the wire
-                return cls(**dict(zip(names, v)))
-            return cls(*v)
-    elif arrays:
-        grouped = values
-        array_at = dict(arrays)
+    text_idx = [i for i, _ in text]
 
-        def values(msg):  # noqa: F811 - flattens the arrays for struct
-            out = []
-            for i, value in enumerate(grouped(msg)):
-                if i in array_at:
-                    if not isinstance(value, tuple) or len(value) != array_at[i]:
-                        raise TypeError(f"{names[i]} must be a tuple of {array_at[i]} integers")
-                    out.extend(value)
-                else:
-                    out.append(value)
-            return tuple(out)
+    def make(values_):
+        v = list(values_)
+        for i in text_idx:
+            v[i] = _text_decode(v[i])
+        if keywords:  # a keyword-only field sits between positional ones on the wire
+            return cls(**dict(zip(names, v)))
+        return cls(*v)
+    return values, make
 
-        def make(values_):
-            out, j = [], 0
-            for i in range(len(names)):
-                n = array_at.get(i)
-                if n is None:
-                    out.append(values_[j])
-                    j += 1
-                else:
-                    out.append(tuple(values_[j:j + n]))
-                    j += n
-            return cls(*out)
-    elif keywords:
+
+def _array_codec(cls: type[M], names: list[str], arrays: list, grouped):
+    """``(values, make)`` of a message with array fields: ``grouped``'s values with each
+    array field (``(index, count)`` in ``arrays``) flattened for struct, and the message
+    from the struct's values with those regrouped into tuples."""
+    array_at = dict(arrays)
+
+    def values(msg):
+        out = []
+        for i, value in enumerate(grouped(msg)):
+            if i in array_at:
+                if not isinstance(value, tuple) or len(value) != array_at[i]:
+                    raise TypeError(f"{names[i]} must be a tuple of {array_at[i]} integers")
+                out.extend(value)
+            else:
+                out.append(value)
+        return tuple(out)
+
+    def make(values_):
+        out, j = [], 0
+        for i in range(len(names)):
+            n = array_at.get(i)
+            if n is None:
+                out.append(values_[j])
+                j += 1
+            else:
+                out.append(tuple(values_[j:j + n]))
+                j += n
+        return cls(*out)
+    return values, make
+
+
+def _plain_make(cls: type[M], names: list[str], keywords: bool):
+    """The message from the struct's values, one per field, when no field needs converting."""
+    if keywords:
         def make(values_):  # a keyword-only field sits between positional ones on the wire
             return cls(**dict(zip(names, values_)))
     else:
         def make(values_):
             return cls(*values_)
+    return make
 
+
+def _codec(cls: type[M], specs: tuple[FieldSpec, ...]):
+    """``(values, make)``: the message's struct input and the message from struct's output.
+
+    Raises
+    ------
+    ValueError
+        An array field together with text or keyword-only fields (not supported).
+    """
+    names = [s.name for s in specs]
+    text = [(i, _text_encoder(cls.NAME, s)) for i, s in enumerate(specs) if s.kind == "str"]
+    arrays = [(i, s.count) for i, s in enumerate(specs) if s.kind == "array"]
+    keywords = any(s.kw_only for s in specs)
+    if arrays and (text or keywords):
+        raise ValueError(f"{cls.__name__}: an array field with text or keyword-only fields is not supported")
+    values = _field_getter(names)
+    if text:
+        return _text_codec(cls, names, text, keywords, values)
+    if arrays:
+        return _array_codec(cls, names, arrays, values)
+    return values, _plain_make(cls, names, keywords)
+
+
+def register(cls: type[M]) -> type[M]:
+    """Class decorator: derive the layout of a message dataclass and register it.
+
+    The class must be a ``@dataclass(frozen=True, slots=True)`` subclass of
+    :class:`Message` with ``TYPE_ID`` and ``NAME`` set and every field declared
+    with :func:`wire`. Checks: the id is new, not reserved, and the payload
+    fits :data:`~firmware_protocol.constants.MAX_PAYLOAD`.
+    """
+    type_id = _check_type_id(cls)
+    fmt, specs, payload = _payload_layout(cls)
+    cls.DIRECTION = Direction.of_type_id(type_id)
+    cls.SIZE = payload.size
+    cls.FIELDS = specs
+    cls.PAYLOAD_STRUCT = payload
+    cls.FRAME_STRUCT = struct.Struct("<BBBBH" + fmt)
+    values, make = _codec(cls, specs)
     cls._values = staticmethod(values)
     cls.from_wire_values = staticmethod(make)
     cls.DESCRIPTION = inspect.cleandoc(cls.__doc__ or "")

@@ -70,22 +70,28 @@ def _tuple(items) -> str:
     return "(" + ", ".join(items) + ",)"
 
 
-def _source(n: int) -> str:
-    """The kernels' source for ``n`` states (the arithmetic order of each expression is
-    the one the hand-written 4-state kernels had: results are the same to the last bit)."""
+def _packed(n: int) -> tuple:
+    """``(SYM, p)``: the packing table of ``n`` states and the packed covariance's local names
+    (``p[SYM[i][j]]`` is ``P[i][j]``'s, e.g. ``"p01"``)."""
     sym = symmetric_index(n)
+    return sym, [f"p{i}{j}" for i in range(n) for j in range(i, n)]
+
+
+def _kalman_class_source(n: int) -> list:
+    """Emit the ``Kalman`` class for ``n`` states: ``__init__``, ``predict``,
+    ``predict_state``, ``predict_covariance``, ``predict_mean`` and ``propagate``.
+
+    Returns
+    -------
+    list of str
+        Its source lines.
+    """
+    sym, p = _packed(n)
     idx = range(n)
-    p = [f"p{i}{j}" for i in idx for j in range(i, n)]
-
-    def pij(i, j):
-        return p[sym[i][j]]
-
     phi_rows = ", ".join("(" + ", ".join(f"f{i}{j}" for j in idx) + ",)" for i in idx)
     xs = ", ".join(f"x{i}" for i in idx)
     lines = []
     emit = lines.append
-
-    # ---------------------------------------------------------------- predict
     emit("class Kalman:")
     emit("    '''Predict kernels bound to one model's matrices (as floats).'''")
     emit("    def __init__(self, phi, q, g0, g1):")
@@ -106,7 +112,7 @@ def _source(n: int) -> str:
     emit(f"        {', '.join(p)}, = P")
     for i in idx:
         for j in idx:
-            emit(f"        a{i}{j} = " + _sum(f"f{i}{m} * {pij(m, j)}" for m in idx))
+            emit(f"        a{i}{j} = " + _sum(f"f{i}{m} * {p[sym[m][j]]}" for m in idx))
     emit("        q = self.q")
     terms = []
     for i in idx:
@@ -120,27 +126,57 @@ def _source(n: int) -> str:
     vs = ", ".join(f"v{i}" for i in idx)
     emit(f"        {vs}, = v")
     emit(f"        return {_tuple(_sum(f'f{i}{j} * v{j}' for j in idx) for i in idx)}")
+    return lines
 
-    # ---------------------------------------------------------------- updates
+
+def _covariance_source(n: int) -> list:
+    """Emit the covariance helpers for ``n`` states: ``covariance_column``,
+    ``covariance_times`` and ``downdate``.
+
+    Returns
+    -------
+    list of str
+        Their source lines.
+    """
+    sym, p = _packed(n)
+    idx = range(n)
+    lines = []
+    emit = lines.append
     emit("def covariance_column(P, index):")
     emit("    s = SYM[index]")
     emit(f"    return {_tuple(f'P[s[{i}]]' for i in idx)}")
     emit("def covariance_times(P, h):")
     emit(f"    {', '.join(p)}, = P")
     emit(f"    {', '.join(f'h{i}' for i in idx)}, = h")
-    emit(f"    return {_tuple(_sum(f'{pij(i, j)} * h{j}' for j in idx) for i in idx)}")
+    emit(f"    return {_tuple(_sum(f'{p[sym[i][j]]} * h{j}' for j in idx) for i in idx)}")
     emit("def downdate(P, ph, s):")
     emit(f"    {', '.join(f'c{i}' for i in idx)}, = ph")
     emit("    inv = 1.0 / s")
     emit(f"    {', '.join(f'k{i}' for i in idx)} = {', '.join(f'c{i} * inv' for i in idx)}")
     emit(f"    {', '.join(p)}, = P")
-    emit(f"    return {_tuple(f'{pij(i, j)} - k{i} * c{j}' for i in idx for j in range(i, n))}")
+    emit(f"    return {_tuple(f'{p[sym[i][j]]} - k{i} * c{j}' for i in idx for j in range(i, n))}")
+    return lines
+
+
+def _update_source(n: int) -> list:
+    """Emit the scalar updates for ``n`` states: ``update_state``, ``update_first_soft``,
+    ``update_row`` and the gate-and-fuse step ``_fuse`` they share.
+
+    Returns
+    -------
+    list of str
+        Their source lines.
+    """
+    sym, p = _packed(n)
+    idx = range(n)
+    lines = []
+    emit = lines.append
     emit("def update_state(x, P, index, z, r, gate_sq, soft=False):")
     emit("    ph = covariance_column(P, index)")
     emit("    return _fuse(x, P, ph, ph[index] + r, z - x[index], gate_sq, soft)")
     emit("def update_first_soft(x, P, z, r, gate_sq):")
     emit(f"    {', '.join(p)}, = P")
-    emit(f"    s = {pij(0, 0)} + r")
+    emit(f"    s = {p[sym[0][0]]} + r")
     emit("    innovation = z - x[0]")
     emit("    if not s > 0.0 or innovation - innovation != 0.0:")
     emit("        return x, P, None, math.inf")
@@ -148,9 +184,9 @@ def _source(n: int) -> str:
     emit("    if nis > gate_sq:")
     emit("        s = innovation * innovation / gate_sq")
     emit("    inv = 1.0 / s")
-    emit(f"    {', '.join(f'k{i}' for i in idx)} = {', '.join(f'{pij(0, i)} * inv' for i in idx)}")
+    emit(f"    {', '.join(f'k{i}' for i in idx)} = {', '.join(f'{p[sym[0][i]]} * inv' for i in idx)}")
     emit(f"    x = {_tuple(f'x[{i}] + k{i} * innovation' for i in idx)}")
-    emit(f"    P = {_tuple(f'{pij(i, j)} - k{i} * {pij(0, j)}' for i in idx for j in range(i, n))}")
+    emit(f"    P = {_tuple(f'{p[sym[i][j]]} - k{i} * {p[sym[0][j]]}' for i in idx for j in range(i, n))}")
     emit(f"    return x, P, {_tuple(f'k{i}' for i in idx)}, nis")
     emit("def update_row(x, P, h, z, r, gate_sq, soft=False):")
     emit("    ph = covariance_times(P, h)")
@@ -169,12 +205,39 @@ def _source(n: int) -> str:
     emit(f"    k = {_tuple(f'ph[{i}] * inv' for i in idx)}")
     emit(f"    x = {_tuple(f'x[{i}] + k[{i}] * innovation' for i in idx)}")
     emit("    return x, downdate(P, ph, s), k, nis")
-    emit("def remove_along(v, k, projection):")
-    emit(f"    return {_tuple(f'v[{i}] - k[{i}] * projection' for i in idx)}")
-    emit("def add_scaled(x, v, scale):")
-    emit(f"    return {_tuple(f'x[{i}] + v[{i}] * scale' for i in idx)}")
-    emit("def dot(h, v):")
-    emit(f"    return {_sum(f'h[{i}] * v[{i}]' for i in idx)}")
+    return lines
+
+
+def _vector_source(n: int) -> list:
+    """Emit the vector helpers for ``n`` states: ``remove_along``, ``add_scaled`` and ``dot``.
+
+    Returns
+    -------
+    list of str
+        Their source lines.
+    """
+    idx = range(n)
+    return ["def remove_along(v, k, projection):",
+            f"    return {_tuple(f'v[{i}] - k[{i}] * projection' for i in idx)}",
+            "def add_scaled(x, v, scale):",
+            f"    return {_tuple(f'x[{i}] + v[{i}] * scale' for i in idx)}",
+            "def dot(h, v):",
+            f"    return {_sum(f'h[{i}] * v[{i}]' for i in idx)}"]
+
+
+def _health_source(n: int) -> list:
+    """Emit the finite / health checks for ``n`` states: ``all_finite``,
+    ``positive_diagonal`` and ``healthy`` (both in one call).
+
+    Returns
+    -------
+    list of str
+        Their source lines.
+    """
+    sym, p = _packed(n)
+    idx = range(n)
+    lines = []
+    emit = lines.append
     emit("def all_finite(x, P):")
     emit(f"    s = {_sum([f'x[{i}]' for i in idx] + [f'P[{i}]' for i in range(len(p))])}")
     emit("    return s - s == 0.0")
@@ -184,7 +247,15 @@ def _source(n: int) -> str:
     emit(f"    {', '.join(f'x{i}' for i in idx)}, = x")
     emit(f"    {', '.join(p)}, = P")
     emit(f"    s = {_sum([f'x{i}' for i in idx] + p)}")
-    emit("    return s - s == 0.0 and " + " and ".join(f"{pij(i, i)} > 0.0" for i in idx))
+    emit("    return s - s == 0.0 and " + " and ".join(f"{p[sym[i][i]]} > 0.0" for i in idx))
+    return lines
+
+
+def _source(n: int) -> str:
+    """The kernels' source for ``n`` states (the arithmetic order of each expression is
+    the one the hand-written 4-state kernels had: results are the same to the last bit)."""
+    lines = (_kalman_class_source(n) + _covariance_source(n) + _update_source(n)
+             + _vector_source(n) + _health_source(n))
     return "\n".join(lines) + "\n"
 
 
