@@ -164,11 +164,22 @@ def _cliff_r(effort: dict) -> str:
     return f"; r ≤ {g(r, 2)} goes unstable and saturates" if effort["all_below_fail"] else f"; r = {g(r, 2)} fails"
 
 
-def render_offline(data: dict) -> str:
-    o, e = data["offline"], data["effort"]
+def _intro(o: dict) -> str:
+    """The trajectory, its force need and the law: the section's first paragraph.
+
+    Parameters
+    ----------
+    o : dict
+        The report's ``offline`` data (:func:`run_levels`).
+
+    Returns
+    -------
+    str
+        One markdown paragraph.
+    """
     t = o["trajectory"]
     times = {1: "once", 2: "twice"}.get(t["cycles"], f"{t['cycles']} times")
-    intro = (
+    return (
         f"The paper's Figure 3 trajectory is not available; ours is the `{t['name']}` preset: "
         f"0 → {g(t['distance_mm'])} mm → 0 {times}, jerk-limited (vmax {g(t['vmax'])} m/s, "
         f"amax {g(t['amax'])} m/s², "
@@ -177,11 +188,23 @@ def render_offline(data: dict) -> str:
         f"{g(t['moving_mass'], 4)} kg moving mass, so the {g(paper.FORCE_LIMIT_N)} N limit is far less binding "
         f"than it apparently was for the paper's trajectory. ε = {g(o['eps'])} throughout; the law is the paper's "
         "(`--controller vsc-paper`, the default of `simulate`).")
-    l2, l3 = o["exp_level2"], o["exp_level3"]
-    rms = l3["estimation_rms"]
-    rms3 = o["exp_level3_rasid"]["estimation_rms"]
-    fig = "`sensors: {sensor_delay: 0.002}`"
-    rows = [
+
+
+def _effort_rows(o: dict, e: dict) -> list[list[str]]:
+    """The table's rows of the initial design: level 1, and the effort sweeps' best.
+
+    Parameters
+    ----------
+    o, e : dict
+        The report's ``offline`` (:func:`run_levels`) and ``effort``
+        (:func:`run_effort`) data.
+
+    Returns
+    -------
+    list of list of str
+        Rows of result, paper, rasidctl, command.
+    """
+    return [
         ["level 1, initial design `Q = diag[0 1 0]`, `r = 1`",
          f"≈ {g(paper.LEVEL1_INITIAL_MAX_ERROR_MM)} mm",
          err(o["level1_initial"]), cmd("rasidctl simulate --level 1 --q 0,1,0 --r 1")],
@@ -192,6 +215,27 @@ def render_offline(data: dict) -> str:
         [f"level 2 (10 kHz PD), best with r adjusted to stay < {g(paper.FORCE_LIMIT_N)} N",
          f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm", _best(e["level2"]) + _cliff_r(e["level2"]),
          cmd("rasidctl sweep effort --level 2 --q 0,1,0")],
+    ]
+
+
+def _experimental_rows(o: dict) -> list[list[str]]:
+    """The table's rows of the experimental design: levels 1–3, drive PD, sensor delay.
+
+    Parameters
+    ----------
+    o : dict
+        The report's ``offline`` data (:func:`run_levels`).
+
+    Returns
+    -------
+    list of list of str
+        Rows of result, paper, rasidctl, command.
+    """
+    l2, l3 = o["exp_level2"], o["exp_level3"]
+    rms = l3["estimation_rms"]
+    rms3 = o["exp_level3_rasid"]["estimation_rms"]
+    fig = "`sensors: {sensor_delay: 0.002}`"
+    return [
         ["experimental design (`Q = diag[0,100,0.01]`, `r = 0.01`), level 1", MISSING,
          f"{err(o['exp_level1'])}, {g(o['exp_level1']['peak_force_N'])} N", cmd("rasidctl simulate --level 1")],
         ["same, level 2", MISSING, f"{err(l2)}, {g(l2['peak_force_N'])} N", cmd("rasidctl simulate --level 2")],
@@ -218,21 +262,52 @@ def render_offline(data: dict) -> str:
          "\"not as good as indicated by simulation\"", err(o["delay2_ignored"]),
          "F: `sensors: {sensor_delay: 0.002}`, `estimator: {sensor_delay: 0}`"],
     ]
+
+
+def _estimator_note(o: dict) -> str:
+    """The level-3 rows' estimator, and level 3's loss against level 2 (paper and ours).
+
+    Parameters
+    ----------
+    o : dict
+        The report's ``offline`` data (:func:`run_levels`).
+
+    Returns
+    -------
+    str
+        One markdown paragraph.
+    """
+    l2, l3 = o["exp_level2"], o["exp_level3"]
     ratio_paper = paper.LEVEL3_MAX_ERROR_MM / paper.LEVEL2_MAX_ERROR_MM
     ratio_ours = l3["max_tip_error_mm"] / l2["max_tip_error_mm"]
-    estimator = (
+    return (
         f"The level-3 rows use the estimator of `docs/estimator.md` with its default force noise "
         f"σ_w = {g(o['input_noise'])} N (`estimator.input_noise`); with the paper's Table 2 tuning "
         f"(σ_w = {g(paper.TABLE2_INPUT_NOISE_N)} N) the filter disbelieves its encoder once the tip is heavier "
         f"than its model — that study is in `docs/estimator.md`. The paper's level 3 got worse than its level 2 "
         f"by a factor of {g(ratio_paper, 2)}; ours by {g(ratio_ours, 3)}.")
+
+
+def _why(e: dict) -> str:
+    """Why our errors differ from the paper's: the trajectory and the discrete loop's margin.
+
+    Parameters
+    ----------
+    e : dict
+        The report's ``effort`` data (:func:`run_effort`).
+
+    Returns
+    -------
+    str
+        One markdown paragraph.
+    """
     r1, r2 = e["level2"]["largest_failing_r"], e["level2_experimental"]["largest_failing_r"]
     margin = ""
     if r1 is not None and r2 is not None:
         margin = (f", and for `r ≤ {g(r1, 2)}` (with `Q = diag[0,1,0]`) or `r ≤ {g(r2, 2)}` "
                   "(with the experimental `Q`) "
                   "the loop goes unstable and pins at the limit")
-    why = (
+    return (
         f"Why we differ: (1) the trajectory — the paper's errors of {g(paper.LEVEL1_BEST_MAX_ERROR_MM)}–"
         f"{g(paper.LEVEL2_MAX_ERROR_MM)} mm were limited by {g(paper.FORCE_LIMIT_N)} N, ours are not, so lowering "
         "`r` keeps paying until the *discrete* loop runs out of stability margin instead; (2) at level 2 that margin "
@@ -240,13 +315,30 @@ def render_offline(data: dict) -> str:
         f"tick of delay that the FOH design model does not contain{margin}. The tip error of the nominal design is a "
         "lag during the acceleration phases (Figure 6 below): the paper's law has no feed-forward of the reference "
         "acceleration.")
-    fig6 = _render_fig6(o.get("fig6_sweep") or [])
-    models = (
-        "The two level-2 actuator models: `--pd-model paper` follows the paper (the force command is interpolated "
-        "at 10 kHz, Eq. 13 at 10 kHz, so the PD reproduces the interpolated force exactly); `--pd-model rasid` is "
-        "what the real drive and `sim_device` do (Eq. 13 once per 1 ms tick on the host, the drive interpolates "
-        "the *setpoint* and runs its PD on the base position).")
-    figs = "\n\n".join([
+
+
+#: The two level-2 actuator models (``--pd-model``), as the report explains them.
+_PD_MODELS = (
+    "The two level-2 actuator models: `--pd-model paper` follows the paper (the force command is interpolated "
+    "at 10 kHz, Eq. 13 at 10 kHz, so the PD reproduces the interpolated force exactly); `--pd-model rasid` is "
+    "what the real drive and `sim_device` do (Eq. 13 once per 1 ms tick on the host, the drive interpolates "
+    "the *setpoint* and runs its PD on the base position).")
+
+
+def _figures(data: dict) -> str:
+    """The section's figures: Figures 3–6 equivalents and level 1's initial design.
+
+    Parameters
+    ----------
+    data : dict
+        The report's data (its ``figures``, :func:`.fmt.figure`).
+
+    Returns
+    -------
+    str
+        The figures' markdown, one paragraph each.
+    """
+    return "\n\n".join([
         figure(data, "fig3", "Figure 3 equivalent: the 55mm trajectory"),
         figure(data, "fig4_level1_initial", "Level 1, initial design (the paper's first result, ≈ 0.4 mm)"),
         figure(data, "fig4_level2_best", "Figure 4 equivalent (lowest error within the force limit), here at "
@@ -254,9 +346,27 @@ def render_offline(data: dict) -> str:
         figure(data, "fig5_level3_estimated", "Figure 5 equivalent: level 3, estimated states"),
         figure(data, "fig6_level2_base_velocity_penalised", "Figure 6 equivalent: x2 and v1 penalised, level 2"),
     ])
+
+
+def render_offline(data: dict) -> str:
+    """The report's section on the offline simulations, levels 1–3 and Figures 3–6.
+
+    Parameters
+    ----------
+    data : dict
+        The report's data (its ``offline``, ``effort`` and ``figures``).
+
+    Returns
+    -------
+    str
+        The section's markdown.
+    """
+    o, e = data["offline"], data["effort"]
+    rows = _effort_rows(o, e) + _experimental_rows(o)
     return "\n\n".join([
-        "## Offline simulations, levels 1–3 (paper: \"Simulation\", Figures 3–6)", intro,
-        table(["result", "paper", "rasidctl", "command"], rows), estimator, why, fig6, models, figs])
+        "## Offline simulations, levels 1–3 (paper: \"Simulation\", Figures 3–6)", _intro(o),
+        table(["result", "paper", "rasidctl", "command"], rows), _estimator_note(o), _why(e),
+        _render_fig6(o.get("fig6_sweep") or []), _PD_MODELS, _figures(data)])
 
 
 def _render_fig6(sweep: list) -> str:

@@ -100,6 +100,104 @@ def _meta(settings: Settings, started: str, wall: float, steps: dict, load: floa
     }
 
 
+def _offline_sections(ctx: Context) -> dict:
+    """Run the sections that need no daemon: the model, levels 1–3, sweeps, laws, delays.
+
+    Parameters
+    ----------
+    ctx : Context
+        The run's state; each section is one step of ``ctx.progress``.
+
+    Returns
+    -------
+    dict
+        The report's data of those sections, in the report's order.
+    """
+    config, settings, progress = ctx.config, ctx.settings, ctx.progress
+    data: dict = {}
+    with progress.step("Table 1, model facts, experimental S/alpha/beta"):
+        data["model"] = model_facts(config)
+        data["design"] = design_comparison(config)
+    with progress.step("Levels 1-3 (Figs. 4-6)"):
+        data["offline"] = run_levels(ctx)
+    with progress.step("Effort sweeps (r from 1 to 1e-8)"):
+        data["effort"] = run_effort(ctx)
+    with progress.step(f"Table 3 sweep ({settings.robustness_step_pct:g} % grid)"):
+        data["table3"] = run_table3(ctx)
+    with progress.step("Control laws offline (level 3, drive PD)"):
+        data["laws"] = run_laws(ctx)
+    runs = len(settings.delay_ms) * len(LOOP_CURVES) + len(settings.fine_delay_ms) * len(UNMODELLED_CURVES)
+    with progress.step(f"Delay study ({runs} runs)"):
+        data["delay"] = run_delay(ctx)
+    return data
+
+
+def _daemon_sections(ctx: Context, logs: Path) -> dict:
+    """Run the sections that run the daemon: HIL, margin, bake-off, identify, realtime.
+
+    Parameters
+    ----------
+    ctx : Context
+        The run's state; each section is one step of ``ctx.progress``.
+    logs : Path
+        Where the log of a daemon run that did not exit 0 goes.
+
+    Returns
+    -------
+    dict
+        The report's data of those sections, in the report's order.
+    """
+    settings, progress = ctx.settings, ctx.progress
+    data: dict = {}
+    with progress.step("HIL: daemon against the emulator, lockstep (15 runs)"):
+        data["hil"] = run_lockstep(ctx, logs)
+    margin_runs = len(settings.margin_rates) * len(settings.margin_factors)
+    with progress.step(f"HIL: reaching rate against tip mass, lockstep ({margin_runs} runs)"):
+        data["margin"] = run_margin(ctx, logs)
+    grid = len(bakeoff_cells(settings.bakeoff_controllers, plants=settings.bakeoff_plants,
+                             misset=settings.bakeoff_misset))
+    with progress.step(f"Bake-off: every law in the loop, ideal and realistic drive, lockstep ({grid} runs)"):
+        data["bakeoff"] = run_bakeoff(ctx, logs)
+    with progress.step("rasidctl identify: Table 1 and the 23 Hz beam, lockstep (2 identifications, 2 runs)"):
+        data["identify"] = run_identify(ctx, logs)
+    with progress.step(f"Realtime daemon runs ({settings.realtime_runs})"):
+        data["realtime"] = run_realtime(ctx, logs)
+    return data
+
+
+def _write_outputs(out: Path, report_name: str, data: dict, progress: Progress) -> dict:
+    """Write ``results.json`` and the report rendered from it, as the last step.
+
+    Parameters
+    ----------
+    out : Path
+        The output directory (:func:`prepare_output`).
+    report_name : str
+        File name of the report inside ``out``.
+    data : dict
+        The report's data, ``meta`` included.
+    progress : Progress
+        The run's progress display.
+
+    Returns
+    -------
+    dict
+        The data as read back from the JSON text written (what the report
+        was rendered from).
+
+    Raises
+    ------
+    OutputError
+        A file cannot be written.
+    """
+    with progress.step(f"Report {out / report_name}"):
+        text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+        _write(out / RESULTS_JSON, text)
+        data = json.loads(text)
+        _write(out / report_name, render(data))
+    return data
+
+
 def reproduce(
     out_dir: str | Path = "report", quick: bool = False, jobs: int | None = None, report_name: str = "report.md",
     stream=None, live: bool | None = None, config: Config | None = None,
@@ -144,41 +242,9 @@ def reproduce(
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     t0 = time.monotonic()
     load = round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
-    data: dict = {}
     logs = out / LOG_DIR
-    with progress.step("Table 1, model facts, experimental S/alpha/beta"):
-        data["model"] = model_facts(config)
-        data["design"] = design_comparison(config)
-    with progress.step("Levels 1-3 (Figs. 4-6)"):
-        data["offline"] = run_levels(ctx)
-    with progress.step("Effort sweeps (r from 1 to 1e-8)"):
-        data["effort"] = run_effort(ctx)
-    with progress.step(f"Table 3 sweep ({settings.robustness_step_pct:g} % grid)"):
-        data["table3"] = run_table3(ctx)
-    with progress.step("Control laws offline (level 3, drive PD)"):
-        data["laws"] = run_laws(ctx)
-    runs = len(settings.delay_ms) * len(LOOP_CURVES) + len(settings.fine_delay_ms) * len(UNMODELLED_CURVES)
-    with progress.step(f"Delay study ({runs} runs)"):
-        data["delay"] = run_delay(ctx)
-    with progress.step("HIL: daemon against the emulator, lockstep (15 runs)"):
-        data["hil"] = run_lockstep(ctx, logs)
-    margin_runs = len(settings.margin_rates) * len(settings.margin_factors)
-    with progress.step(f"HIL: reaching rate against tip mass, lockstep ({margin_runs} runs)"):
-        data["margin"] = run_margin(ctx, logs)
-    grid = len(bakeoff_cells(settings.bakeoff_controllers, plants=settings.bakeoff_plants,
-                             misset=settings.bakeoff_misset))
-    with progress.step(f"Bake-off: every law in the loop, ideal and realistic drive, lockstep ({grid} runs)"):
-        data["bakeoff"] = run_bakeoff(ctx, logs)
-    with progress.step("rasidctl identify: Table 1 and the 23 Hz beam, lockstep (2 identifications, 2 runs)"):
-        data["identify"] = run_identify(ctx, logs)
-    with progress.step(f"Realtime daemon runs ({settings.realtime_runs})"):
-        data["realtime"] = run_realtime(ctx, logs)
+    data = {**_offline_sections(ctx), **_daemon_sections(ctx, logs)}
     with progress.step("Figures"):
         data["figures"] = figures.draw_all(ctx, data, out / FIGURE_DIR)
     data = {"meta": _meta(settings, started, time.monotonic() - t0, progress.times, load), **data}
-    with progress.step(f"Report {out / report_name}"):
-        text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-        _write(out / RESULTS_JSON, text)
-        data = json.loads(text)
-        _write(out / report_name, render(data))
-    return data
+    return _write_outputs(out, report_name, data, progress)
