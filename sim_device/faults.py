@@ -113,6 +113,134 @@ def _number(value, key: str, where: str, lo: float, hi: float, allow_inf: bool =
     return v
 
 
+def _split_pairs(rest: str, where: str) -> dict:
+    """The ``key=value,key=value`` part of a spec string, as a dict of stripped strings.
+
+    Raises
+    ------
+    FaultSpecError
+        A part without ``=`` or without a key, or a key given twice.
+    """
+    kv: dict = {}
+    if rest.strip():
+        for part in rest.split(","):
+            key, eq, value = part.partition("=")
+            if not eq or not key.strip():
+                raise FaultSpecError(f"{where}: expected key=value, got {quote(part)}")
+            if key.strip() in kv:
+                raise FaultSpecError(f"{where}: {key.strip()} given twice")
+            kv[key.strip()] = value.strip()
+    return kv
+
+
+def _split_item(item, where: str) -> tuple[str, dict, str]:
+    """A spec string or mapping as ``(kind, keys, text)``; ``kind`` not yet stripped.
+
+    Raises
+    ------
+    FaultSpecError
+        Neither a string nor a mapping, or a malformed ``key=value`` part.
+    """
+    if isinstance(item, str):
+        text = item.strip()
+        kind, _, rest = text.partition(":")
+        kv = _split_pairs(rest, where)
+    elif isinstance(item, dict):
+        kv = {str(k): v for k, v in item.items()}
+        kind = str(kv.pop("kind", ""))
+        text = kind + ":" + ",".join(f"{k}={v}" for k, v in kv.items())
+    else:
+        raise FaultSpecError(f"{where}: expected a spec string or a mapping, got {quote(item)}")
+    return kind, kv, text
+
+
+def _check_keys(kind: str, kv: dict, where: str) -> None:
+    """Check that ``kind`` is known and ``kv`` has its required keys and no others.
+
+    Raises
+    ------
+    FaultSpecError
+        Unknown kind, unknown key (the first in sorted order) or missing keys.
+    """
+    if kind not in KINDS:
+        raise FaultSpecError(f"{where}: unknown fault kind {quote(kind)} (known: "
+                             + ", ".join(KINDS) + ")")
+    required, optional = KINDS[kind]
+    unknown = set(kv) - required - optional
+    if unknown:
+        raise FaultSpecError(f"{where}: unknown key {quote(sorted(unknown)[0])} for {kind} "
+                             f"(allowed: {', '.join(sorted(required | optional))})")
+    missing = required - set(kv)
+    if missing:
+        raise FaultSpecError(f"{where}: {kind} needs {', '.join(sorted(missing))}")
+
+
+def _parse_numbers(kv: dict, where: str) -> dict:
+    """The numeric keys given: ``rate`` in [0, 1], ``ms`` in (0, MAX_MS] [ms], ``at`` and
+    ``from`` (as ``start``) in [0, MAX_TIME] [s], ``until`` in [0, MAX_TIME] [s] or ``inf``.
+
+    Raises
+    ------
+    FaultSpecError
+        A value that is not a number or out of its range.
+    """
+    f: dict = {}
+    if "rate" in kv:
+        f["rate"] = _number(kv["rate"], "rate", where, 0.0, 1.0)
+    if "ms" in kv:
+        f["ms"] = _number(kv["ms"], "ms", where, 0.0, MAX_MS)
+        if f["ms"] <= 0:
+            raise FaultSpecError(f"{where}: ms must be > 0")
+    # at / from must be finite (they become tick numbers); until may be inf
+    for key, attr in (("at", "at"), ("from", "start"), ("until", "until")):
+        if key in kv:
+            f[attr] = _number(kv[key], key, where, 0.0, MAX_TIME, allow_inf=key == "until")
+    return f
+
+
+def _parse_route(kv: dict, where: str) -> tuple[str, str]:
+    """The ``(dir, type)`` of a spec: ``tx`` or ``rx`` (default ``tx``), and ``ANY`` (default) or
+    a message name sent in that direction; both case-insensitive.
+
+    Raises
+    ------
+    FaultSpecError
+        Unknown direction, unknown message, or a message not sent in that direction.
+    """
+    direction = str(kv.get("dir", "tx")).lower()
+    if direction not in ("tx", "rx"):
+        raise FaultSpecError(f"{where}: dir={quote(kv['dir'])}: expected tx or rx")
+    mtype = str(kv.get("type", "ANY")).upper()
+    if mtype != "ANY":
+        cls = _NAMES.get(mtype)
+        if cls is None:
+            raise FaultSpecError(f"{where}: type={quote(kv['type'])}: unknown message "
+                                 f"(known: ANY, {', '.join(_NAMES)})")
+        want = Direction.DRIVE_TO_HOST if direction == "tx" else Direction.HOST_TO_DRIVE
+        if cls.DIRECTION is not want:
+            raise FaultSpecError(f"{where}: type={mtype} is not sent in direction {direction}")
+    return direction, mtype
+
+
+def _parse_code(code_value, where: str) -> int:
+    """A :class:`FaultCode` given by name (case-insensitive) or number, as an int; not NONE.
+
+    Raises
+    ------
+    FaultSpecError
+        Not a FaultCode, or NONE.
+    """
+    code = str(code_value).upper()
+    try:
+        value = FaultCode[code] if not code.isdigit() else FaultCode(int(code))
+    except (KeyError, ValueError):
+        raise FaultSpecError(f"{where}: code={quote(code_value)}: expected one of "
+                             + ", ".join(c.name for c in FaultCode if c) ) from None
+    if value == FaultCode.NONE:
+        raise FaultSpecError(f"{where}: code=NONE is not a fault")
+    return int(value)
+
+
 def parse_fault(item, where: str) -> FaultSpec:
     """Validate one spec string or mapping.
 
@@ -129,75 +257,17 @@ def parse_fault(item, where: str) -> FaultSpec:
     FaultSpecError
         Unknown kind or key, missing key, bad value.
     """
-    if isinstance(item, str):
-        text = item.strip()
-        kind, _, rest = text.partition(":")
-        kv: dict = {}
-        if rest.strip():
-            for part in rest.split(","):
-                key, eq, value = part.partition("=")
-                if not eq or not key.strip():
-                    raise FaultSpecError(f"{where}: expected key=value, got {quote(part)}")
-                if key.strip() in kv:
-                    raise FaultSpecError(f"{where}: {key.strip()} given twice")
-                kv[key.strip()] = value.strip()
-    elif isinstance(item, dict):
-        kv = {str(k): v for k, v in item.items()}
-        kind = str(kv.pop("kind", ""))
-        text = kind + ":" + ",".join(f"{k}={v}" for k, v in kv.items())
-    else:
-        raise FaultSpecError(f"{where}: expected a spec string or a mapping, got {quote(item)}")
+    kind, kv, text = _split_item(item, where)
     kind = kind.strip()
-    if kind not in KINDS:
-        raise FaultSpecError(f"{where}: unknown fault kind {quote(kind)} (known: "
-                             + ", ".join(KINDS) + ")")
-    required, optional = KINDS[kind]
-    unknown = set(kv) - required - optional
-    if unknown:
-        raise FaultSpecError(f"{where}: unknown key {quote(sorted(unknown)[0])} for {kind} "
-                             f"(allowed: {', '.join(sorted(required | optional))})")
-    missing = required - set(kv)
-    if missing:
-        raise FaultSpecError(f"{where}: {kind} needs {', '.join(sorted(missing))}")
+    _check_keys(kind, kv, where)
     f: dict = {"kind": kind, "text": text}
-    if "rate" in kv:
-        f["rate"] = _number(kv["rate"], "rate", where, 0.0, 1.0)
-    if "ms" in kv:
-        f["ms"] = _number(kv["ms"], "ms", where, 0.0, MAX_MS)
-        if f["ms"] <= 0:
-            raise FaultSpecError(f"{where}: ms must be > 0")
-    # at / from must be finite (they become tick numbers); until may be inf
-    for key, attr in (("at", "at"), ("from", "start"), ("until", "until")):
-        if key in kv:
-            f[attr] = _number(kv[key], key, where, 0.0, MAX_TIME, allow_inf=key == "until")
-    direction = str(kv.get("dir", "tx")).lower()
-    if direction not in ("tx", "rx"):
-        raise FaultSpecError(f"{where}: dir={quote(kv['dir'])}: expected tx or rx")
-    f["dir"] = direction
-    mtype = str(kv.get("type", "ANY")).upper()
-    if mtype != "ANY":
-        cls = _NAMES.get(mtype)
-        if cls is None:
-            raise FaultSpecError(f"{where}: type={quote(kv['type'])}: unknown message "
-                                 f"(known: ANY, {', '.join(_NAMES)})")
-        want = Direction.DRIVE_TO_HOST if direction == "tx" else Direction.HOST_TO_DRIVE
-        if cls.DIRECTION is not want:
-            raise FaultSpecError(f"{where}: type={mtype} is not sent in direction {direction}")
-    f["type"] = mtype
+    f.update(_parse_numbers(kv, where))
+    f["dir"], f["type"] = _parse_route(kv, where)
     if "code" in kv:
-        code = str(kv["code"]).upper()
-        try:
-            value = FaultCode[code] if not code.isdigit() else FaultCode(int(code))
-        except (KeyError, ValueError):
-            raise FaultSpecError(f"{where}: code={quote(kv['code'])}: expected one of "
-                                 + ", ".join(c.name for c in FaultCode if c) ) from None
-        if value == FaultCode.NONE:
-            raise FaultSpecError(f"{where}: code=NONE is not a fault")
-        f["code"] = int(value)
+        f["code"] = _parse_code(kv["code"], where)
     if f.get("until", math.inf) < f.get("start", 0.0):
         raise FaultSpecError(f"{where}: until is before from")
     return FaultSpec(**f)
-
 
 class FaultInjector:
     """Applies the configured faults; counts every injected event.

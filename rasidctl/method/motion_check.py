@@ -50,6 +50,7 @@ The trajectory's length and duration are bounded before it is sampled
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,6 +113,136 @@ def _stop_extent(v, a, deceleration: float, jerk: float, keys: str) -> tuple:
                           f"{deceleration:g} m/s^2, {jerk:g} m/s^3); nothing was enabled") from None
 
 
+def _motion_arrays(reference: Reference, rate: float) -> tuple:
+    """The reference as arrays, refused unless every value is finite.
+
+    Returns
+    -------
+    x1, x2, v1, v2, force, a1, tip_accel : np.ndarray
+        Base and tip position [m] and velocity [m/s], force [N], base
+        acceleration [m/s²] (central differences of ``v1`` at ``rate`` [Hz]) and
+        tip acceleration [m/s²] (the reference's, else differences of ``v2``).
+
+    Raises
+    ------
+    MotionError
+        A position, velocity, force or acceleration is NaN or infinite.
+    """
+    x1, x2, v1, v2 = (np.asarray(column, dtype=float) for column in reference.state.T)
+    force = np.asarray(reference.force, dtype=float)
+    a1 = np.gradient(v1, 1.0 / rate) if v1.size > 1 else np.zeros_like(v1)
+    if not all(np.all(np.isfinite(q)) for q in (x1, x2, v1, v2, force, a1)):
+        raise MotionError("the planned motion is not finite (a reference value is NaN or infinite)")
+    tip_accel = (np.asarray(reference.tip_accel, dtype=float) if reference.tip_accel is not None
+                 else np.gradient(v2, 1.0 / rate) if v2.size > 1 else np.zeros_like(v2))
+    if not np.all(np.isfinite(tip_accel)):
+        raise MotionError("the planned motion is not finite (a reference acceleration is NaN or infinite)")
+    return x1, x2, v1, v2, force, a1, tip_accel
+
+
+def _envelope(rt, rate: float, x1, x2, v1, v2, a1, tip_accel, watchdog_ticks: int) -> tuple:
+    """The base's worst-case extent at every tick, relative to the start [m].
+
+    Joins the controlled stop planned on the tip reference (with the setpoint
+    lead and the base-to-tip offset) and the drive's own stop from the base
+    reference (after the scheduled setpoints, the bridge and the watchdog),
+    widened by ``runtime.base_error_limit`` (module docstring).
+
+    Returns
+    -------
+    low, high : np.ndarray
+        Lowest and highest base position per tick [m].
+    stop_lo, stop_hi : np.ndarray
+        Excursion of the controlled stop from each tick [m].
+
+    Raises
+    ------
+    MotionError
+        A stop beyond the float range for these limits.
+    """
+    lead = v2 * (rt.setpoint_lead + 1) / rate
+    stop_lo, stop_hi = _stop_extent(v2, tip_accel, rt.stop_deceleration, rt.stop_jerk, "runtime.stop_deceleration, "
+                                    "runtime.stop_jerk")
+    peak_tip_accel = float(np.max(np.abs(tip_accel))) if tip_accel.size else 0.0
+    scale = max(1.0, rt.stop_deceleration / peak_tip_accel) if peak_tip_accel > 0.0 else 1.0
+    offset = float(np.max(np.abs(x1 - x2))) * scale
+    low = np.minimum(x2 + np.minimum(lead, 0.0) + stop_lo - offset, x1)
+    high = np.maximum(x2 + np.maximum(lead, 0.0) + stop_hi + offset, x1)
+    # the drive's own stop (DISABLE, a watchdog after the host fell silent, a
+    # stop the host abandoned): from the base's state, after the scheduled
+    # setpoints and the watchdog have run out
+    ahead = v1 * (rt.setpoint_lead + rt.bridge_ticks + watchdog_ticks + 1) / rate
+    drive_lo, drive_hi = _stop_extent(v1, a1, rt.drive_stop_deceleration, rt.drive_stop_jerk,
+                                      "runtime.drive_stop_deceleration, runtime.drive_stop_jerk")
+    low = np.minimum(low, x1 + np.minimum(ahead, 0.0) + drive_lo) - rt.base_error_limit
+    high = np.maximum(high, x1 + np.maximum(ahead, 0.0) + drive_hi) + rt.base_error_limit
+    return low, high, stop_lo, stop_hi
+
+
+def _refuse_first(bad: np.ndarray, rate: float, what: Callable[[int], str]) -> None:
+    """Refuse the motion at the first tick where ``bad`` holds (``rate`` [Hz]; ``what(j)`` says why).
+
+    Raises
+    ------
+    MotionError
+        Naming the tick, its time [s] and ``what(j)``.
+    """
+    if np.any(bad):
+        j = int(np.argmax(bad))
+        raise MotionError(f"the planned motion cannot be done: at tick {j} ({j / rate:.3f} s into the move) "
+                          f"{what(j)}; nothing was enabled")
+
+
+def _check_travel(travel: tuple[float, float], low, high, rate: float) -> None:
+    """Check the worst-case extent ``low``, ``high`` [m] against ``runtime.travel`` [m],
+    both relative to the start: the upper limit first."""
+    lo, hi = travel
+    _refuse_first(high > hi, rate, lambda j: f"the base with its worst-case stop reaches {1e3 * high[j]:+.2f} mm, "
+                                             f"beyond the travel limit {1e3 * hi:+g} mm (runtime.travel, relative "
+                                             f"to the start)")
+    _refuse_first(low < lo, rate, lambda j: f"the base with its worst-case stop reaches {1e3 * low[j]:+.2f} mm, "
+                                            f"beyond the travel limit {1e3 * lo:+g} mm (runtime.travel, relative "
+                                            f"to the start)")
+
+
+def _check_kinematics(rt, v1, v2, a1, rate: float) -> np.ndarray:
+    """Check the larger of the base and tip speed [m/s] against ``runtime.speed_limit``, then
+    the base acceleration [m/s²] against ``runtime.accel_limit``; return the speed per tick [m/s]."""
+    speed = np.maximum(np.abs(v1), np.abs(v2))
+    _refuse_first(speed > rt.speed_limit, rate, lambda j: f"the base speed {speed[j]:.3f} m/s exceeds "
+                                                          f"runtime.speed_limit {rt.speed_limit:g} m/s")
+    _refuse_first(np.abs(a1) > rt.accel_limit, rate, lambda j: f"the base acceleration {a1[j]:+.3f} m/s^2 exceeds "
+                                                               f"runtime.accel_limit {rt.accel_limit:g} m/s^2")
+    return speed
+
+
+def _check_force(limit: float, force, rate: float) -> None:
+    """Check the model's force [N] against ``actuator.force_limit`` [N]."""
+    _refuse_first(np.abs(force) > limit, rate, lambda j: f"the model needs {force[j]:+.1f} N, beyond the "
+                                                         f"amplifier's {limit:g} N (actuator.force_limit)")
+
+
+def _check_wire(resolution: float, low, high, rate: float) -> None:
+    """Check that the extent ``low``, ``high`` [m] in setpoint counts (``resolution`` [m]
+    per count) fits the wire's int32."""
+    _refuse_first(np.maximum(np.abs(low), np.abs(high)) / resolution > INT32_MAX, rate,
+                  lambda j: "a setpoint beyond the wire's int32 range of encoder counts")
+
+
+def _check_drive_travel(start: float, drive_travel: tuple[float, float], low, high, rate: float) -> None:
+    """Check the absolute extent ``start + low``, ``start + high`` [m] against the drive's
+    announced travel limits [m]: the upper limit first."""
+    d_lo, d_hi = drive_travel
+    _refuse_first(start + high > d_hi, rate,
+                  lambda j: f"the base with its worst-case stop reaches {1e3 * (start + high[j]):.2f} mm, "
+                            f"beyond the drive's travel limit {1e3 * d_hi:.2f} mm (from the start at "
+                            f"{1e3 * start:.2f} mm)")
+    _refuse_first(start + low < d_lo, rate,
+                  lambda j: f"the base with its worst-case stop reaches {1e3 * (start + low[j]):.2f} mm, "
+                            f"beyond the drive's travel limit {1e3 * d_lo:.2f} mm (from the start at "
+                            f"{1e3 * start:.2f} mm)")
+
+
 def check_motion(config: Config, reference: Reference, start: float | None = None,
                  drive_travel: tuple[float, float] | None = None, watchdog_ticks: int = 0) -> MotionReport:
     """Refuse a motion that cannot be done; report what it needs otherwise.
@@ -141,62 +272,14 @@ def check_motion(config: Config, reference: Reference, start: float | None = Non
     """
     rt = config.runtime
     rate = config.rates.control_hz
-    x1, x2, v1, v2 = (np.asarray(column, dtype=float) for column in reference.state.T)
-    force = np.asarray(reference.force, dtype=float)
-    a1 = np.gradient(v1, 1.0 / rate) if v1.size > 1 else np.zeros_like(v1)
-    if not all(np.all(np.isfinite(q)) for q in (x1, x2, v1, v2, force, a1)):
-        raise MotionError("the planned motion is not finite (a reference value is NaN or infinite)")
-    tip_accel = (np.asarray(reference.tip_accel, dtype=float) if reference.tip_accel is not None
-                 else np.gradient(v2, 1.0 / rate) if v2.size > 1 else np.zeros_like(v2))
-    if not np.all(np.isfinite(tip_accel)):
-        raise MotionError("the planned motion is not finite (a reference acceleration is NaN or infinite)")
-    lead = v2 * (rt.setpoint_lead + 1) / rate
-    stop_lo, stop_hi = _stop_extent(v2, tip_accel, rt.stop_deceleration, rt.stop_jerk, "runtime.stop_deceleration, "
-                                    "runtime.stop_jerk")
-    peak_tip_accel = float(np.max(np.abs(tip_accel))) if tip_accel.size else 0.0
-    scale = max(1.0, rt.stop_deceleration / peak_tip_accel) if peak_tip_accel > 0.0 else 1.0
-    offset = float(np.max(np.abs(x1 - x2))) * scale
-    low = np.minimum(x2 + np.minimum(lead, 0.0) + stop_lo - offset, x1)
-    high = np.maximum(x2 + np.maximum(lead, 0.0) + stop_hi + offset, x1)
-    # the drive's own stop (DISABLE, a watchdog after the host fell silent, a
-    # stop the host abandoned): from the base's state, after the scheduled
-    # setpoints and the watchdog have run out
-    ahead = v1 * (rt.setpoint_lead + rt.bridge_ticks + watchdog_ticks + 1) / rate
-    drive_lo, drive_hi = _stop_extent(v1, a1, rt.drive_stop_deceleration, rt.drive_stop_jerk,
-                                      "runtime.drive_stop_deceleration, runtime.drive_stop_jerk")
-    low = np.minimum(low, x1 + np.minimum(ahead, 0.0) + drive_lo) - rt.base_error_limit
-    high = np.maximum(high, x1 + np.maximum(ahead, 0.0) + drive_hi) + rt.base_error_limit
-
-    def first(bad: np.ndarray, what: str) -> None:
-        if np.any(bad):
-            j = int(np.argmax(bad))
-            raise MotionError(f"the planned motion cannot be done: at tick {j} ({j / rate:.3f} s into the move) "
-                              f"{what(j)}; nothing was enabled")
-
-    lo, hi = rt.travel
-    first(high > hi, lambda j: f"the base with its worst-case stop reaches {1e3 * high[j]:+.2f} mm, beyond the "
-                               f"travel limit {1e3 * hi:+g} mm (runtime.travel, relative to the start)")
-    first(low < lo, lambda j: f"the base with its worst-case stop reaches {1e3 * low[j]:+.2f} mm, beyond the "
-                              f"travel limit {1e3 * lo:+g} mm (runtime.travel, relative to the start)")
-    speed = np.maximum(np.abs(v1), np.abs(v2))
-    first(speed > rt.speed_limit, lambda j: f"the base speed {speed[j]:.3f} m/s exceeds runtime.speed_limit "
-                                            f"{rt.speed_limit:g} m/s")
-    first(np.abs(a1) > rt.accel_limit, lambda j: f"the base acceleration {a1[j]:+.3f} m/s^2 exceeds "
-                                                 f"runtime.accel_limit {rt.accel_limit:g} m/s^2")
-    limit = config.actuator.force_limit
-    first(np.abs(force) > limit, lambda j: f"the model needs {force[j]:+.1f} N, beyond the amplifier's "
-                                           f"{limit:g} N (actuator.force_limit)")
-    resolution = config.control.setpoint_resolution or 1e-6
-    first(np.maximum(np.abs(low), np.abs(high)) / resolution > INT32_MAX,
-          lambda j: "a setpoint beyond the wire's int32 range of encoder counts")
+    x1, x2, v1, v2, force, a1, tip_accel = _motion_arrays(reference, rate)
+    low, high, stop_lo, stop_hi = _envelope(rt, rate, x1, x2, v1, v2, a1, tip_accel, watchdog_ticks)
+    _check_travel(rt.travel, low, high, rate)
+    speed = _check_kinematics(rt, v1, v2, a1, rate)
+    _check_force(config.actuator.force_limit, force, rate)
+    _check_wire(config.control.setpoint_resolution or 1e-6, low, high, rate)
     if start is not None and drive_travel is not None:
-        d_lo, d_hi = drive_travel
-        first(start + high > d_hi, lambda j: f"the base with its worst-case stop reaches {1e3 * (start + high[j]):.2f} mm, "
-                                             f"beyond the drive's travel limit {1e3 * d_hi:.2f} mm (from the start at "
-                                             f"{1e3 * start:.2f} mm)")
-        first(start + low < d_lo, lambda j: f"the base with its worst-case stop reaches {1e3 * (start + low[j]):.2f} mm, "
-                                            f"beyond the drive's travel limit {1e3 * d_lo:.2f} mm (from the start at "
-                                            f"{1e3 * start:.2f} mm)")
+        _check_drive_travel(start, drive_travel, low, high, rate)
     stops = np.maximum(np.abs(stop_lo), np.abs(stop_hi))
     return MotionReport(float(low.min()), float(high.max()), float(speed.max()), float(np.abs(a1).max()),
                         float(np.abs(force).max()), float(stops.max()))
