@@ -207,6 +207,10 @@ class HostileDrive:
         self.stop_left = 0
         self.counters = dict(late=0, missed=0, rejected=0, faults=0, tx_dropped=0)
         self.error: str | None = None
+        #: the longest wall-time pause between two streamed ticks that no scenario asked for [s]
+        #: (this drive is a thread of the test process: a loaded machine pauses it)
+        self.max_pause = 0.0
+        self._last_streamed: float | None = None
         self._answered, self._next, self._halt = False, 0.0, False
         self._held, self._withhold_until = [], 0.0  # withheld output, until when
         self._thread = threading.Thread(target=self._run, name="hostile-drive", daemon=True)
@@ -247,6 +251,7 @@ class HostileDrive:
     def stall(self, seconds: float, advance: int = 0) -> None:
         """No frames for ``seconds`` of wall time, then :meth:`skip` ``advance`` ticks."""
         time.sleep(seconds)
+        self._last_streamed = None  # a pause the scenario asked for
         self.skip(advance)
 
     def skip(self, ticks: int) -> None:
@@ -290,6 +295,8 @@ class HostileDrive:
             while not self._halt and not self.closed:
                 now = time.monotonic()
                 streaming = self.session is not None and self.stream and not self.silent
+                if not streaming:
+                    self._last_streamed = None
                 if streaming and (self._answered or now >= self._next):
                     self._tick()
                     continue
@@ -396,9 +403,13 @@ class HostileDrive:
         self.tick, self.n = (k + 1) & U32, self.n + 1
         if self.run_tick is not None:
             self.run_tick += 1
-        self._answered, self._next = False, time.monotonic() + PACE
+        now = time.monotonic()
+        self._answered, self._next = False, now + PACE
         if not emit:
             return
+        if self._last_streamed is not None:
+            self.max_pause = max(self.max_pause, now - self._last_streamed)
+        self._last_streamed = now
         self.sensors_sent.extend(f for f in frames if isinstance(f, Sensor))
         data = b"".join(f if isinstance(f, (bytes, bytearray)) else self.encoder.encode(f) for f in frames)
         if time.monotonic() < self._withhold_until:

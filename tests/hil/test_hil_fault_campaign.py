@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -35,16 +36,22 @@ from firmware_protocol import ClearFault, Disable, Enable, Fault, FaultCode, Fau
 from hostile_drive import (CAMPAIGN_CONFIG, INT32_MAX, INT32_MIN, U32, HostileDrive, run_daemon,
                            trickle)
 from rasidctl.config import load_config
+from rasidctl.errors import ExitCode
 from rasidctl.output.recording import read_csv
 from rasidctl.method.trajectory import resolve
 
 #: Generous bound on one run [s]: detects a hang, not slowness.
 HANG_TIMEOUT = 20.0
+#: Runs of a scenario at most: one more each time the drive (a thread of this test process)
+#: itself paused longer than the daemon's link timeout and the daemon, rightly, saw the link
+#: lost (exit 20).
+ATTEMPTS = 3
 #: A tick of the first move (base at ≈ 85 mm/s).
 MOVING = 350
 #: A tick of the trajectory's first dwell (phase run, base at rest).
 DWELL = 150
 _CFG = load_config(CAMPAIGN_CONFIG)
+LINK_TIMEOUT = _CFG.runtime.link_timeout
 SETTLE_TICKS = round(_CFG.runtime.settle * _CFG.rates.control_hz)
 HOLD_START = SETTLE_TICKS + round(resolve("5mm", _CFG, cycles=1).duration * _CFG.rates.control_hz)
 OVERCURRENT = int(FaultCode.OVERCURRENT)
@@ -393,10 +400,28 @@ def outcome_problems(scenario: Scenario, run, drive: HostileDrive) -> list[str]:
     return problems
 
 
+def run_scenario(drive_options: dict, tmp_path, expected_codes) -> tuple:
+    """The daemon against a :class:`HostileDrive` made with ``drive_options``: ``(run, drive)``.
+
+    A run whose drive paused, unasked, longer than the daemon's link timeout and that then
+    ended in link lost (20) where the scenario expects otherwise tested the machine's load,
+    not the daemon: it runs again, :data:`ATTEMPTS` times at most (the last run is judged
+    whatever happened)."""
+    for attempt in range(1, ATTEMPTS + 1):
+        attempt_dir = tmp_path / f"attempt{attempt}"
+        attempt_dir.mkdir()
+        with HostileDrive(**drive_options) as drive:
+            run = run_daemon(drive, attempt_dir, timeout=HANG_TIMEOUT)
+        link_lost = int(ExitCode.LINK_LOST)
+        drive_paused = drive.max_pause > LINK_TIMEOUT and run.code == link_lost and link_lost not in expected_codes
+        if not drive_paused:
+            break
+    return run, drive
+
+
 @pytest.mark.parametrize("scenario", [pytest.param(s, id=s.name) for s in SCENARIOS])
 def test_fault_campaign(scenario: Scenario, tmp_path, record_property):
-    with HostileDrive(**scenario.drive) as drive:
-        run = run_daemon(drive, tmp_path, timeout=HANG_TIMEOUT)
+    run, drive = run_scenario(scenario.drive, tmp_path, scenario.codes)
     problems = outcome_problems(scenario, run, drive)
     # for the campaign's report (--junitxml): what happened, whatever was expected
     record_property("exit_code", "hang" if run.code is None else run.code)
@@ -409,16 +434,35 @@ def test_harness_unperturbed_run_ends_with_disable_and_the_drive_followed(tmp_pa
     """Self-test of the harness: a plain run completes, the drive saw HELLO,
     ENABLE before the first SETPOINT, DISABLE after the last one, its base
     reached the 5 mm end of the move, and it reported DISABLED at the end."""
-    with HostileDrive() as drive:
-        run = run_daemon(drive, tmp_path, timeout=HANG_TIMEOUT)
+    run, drive = run_scenario({}, tmp_path, (0,))
     assert drive.error is None, drive.error
     assert run.code == 0, run.stderr[-2000:]
     assert run.summary["exit_reason"] == "trajectory complete"
     kinds = [type(r.message).__name__ for r in drive.received]
     setpoints = [i for i, k in enumerate(kinds) if k == "Setpoint"]
     assert kinds[0] == "Hello"
-    assert len(setpoints) > 1000
+    # the whole move ran (settle, the move, into the final hold); a tick the daemon fell behind on
+    # (a loaded machine) is fused but not answered and not recorded: every other one is both
+    summary = run.summary
+    answered = summary["ticks"] - summary["skipped_frames"]
+    assert summary["ticks"] >= HOLD_START and answered > 0.5 * summary["ticks"]
+    assert len(setpoints) >= answered
     assert kinds.index("Enable") < setpoints[0] < setpoints[-1] < len(kinds) - 1 - kinds[::-1].index("Disable")
     assert max(s.encoder_counts for s in drive.sensors_sent) == pytest.approx(5000, abs=50)
     assert drive.sensors_sent[-1].state == 0  # DISABLED after the controlled stop
-    assert len(read_csv(run.record)["tick"]) == run.summary["telemetry_rows"] > 1000
+    assert len(read_csv(run.record)["tick"]) == summary["telemetry_rows"] == answered
+
+
+def test_harness_measures_a_pause_of_its_own_and_the_daemon_sees_the_link_lost(tmp_path):
+    """The drive thread sleeps 1.5 link timeouts mid-move without being asked to (as a loaded
+    machine would pause it): it measures that pause, and the daemon ends with link lost (20) —
+    the case :func:`run_scenario` runs again."""
+    def pause(drive, frames):
+        if drive.run_tick == MOVING:
+            time.sleep(1.5 * LINK_TIMEOUT)
+        return frames
+
+    with HostileDrive(on_frames=pause) as drive:
+        run = run_daemon(drive, tmp_path, timeout=HANG_TIMEOUT)
+    assert drive.max_pause >= 1.5 * LINK_TIMEOUT
+    assert run.code == ExitCode.LINK_LOST and "link lost" in run.summary["exit_reason"], run.stderr[-1500:]

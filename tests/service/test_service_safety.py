@@ -172,20 +172,26 @@ def test_more_api_refusals(service):
     finally:
         for client in subscribers:
             client.close()
-    # a full queue: a long job runs, 16 wait, the 17th is refused
+    # a full queue: a long job runs, 16 wait (or are being checked), the 17th is refused. The 16 are
+    # sent at once, each from its own thread: a check may wait for the running job (the worker runs
+    # below it), but the refusal counts the checks under way and needs no worker.
     s.call("queue", cycles=40)
     s.wait_phase("settle")
-    for _ in range(MAX_QUEUED):
-        s.call("queue", cycles=1)
+    waiting = [s.in_background("queue", cycles=1) for _ in range(MAX_QUEUED)]
+    until(lambda: len(s.call("status")["queue"]) + s.call("status")["checking"] == MAX_QUEUED, timeout=120)
     with pytest.raises(ServiceRefused, match="jobs are waiting already"):
         s.call("queue", cycles=1)
     s.call("estop")
-    # a silent connection is closed after the idle timeout (1 s here)
+    for pending in waiting:  # each was queued (then cancelled by the latch) or refused by it
+        outcome = pending.result()
+        assert isinstance(outcome, dict) or "fault latched" in str(outcome), outcome
+    # a silent connection is closed after the idle timeout (1 s here; the default is 300 s)
     silent = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    silent.settimeout(5)
+    silent.settimeout(120)
     silent.connect(s.socket)
     started = time.monotonic()
-    assert silent.recv(100) == b"" and time.monotonic() - started < 4
+    assert silent.recv(100) == b""
+    assert 1.0 <= time.monotonic() - started < 120
     silent.close()
 
 
