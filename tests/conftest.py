@@ -2,9 +2,60 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import time
+from pathlib import Path
+
 import pytest
 
 from rasidctl.config import Config, load_config
+
+#: Set in each test process's environment: every process the tests start inherits it.
+SESSION_MARK = "RASIDCTL_TEST_SESSION"
+#: How long processes may take to end after the last test [s] (an emulator finishing its safe
+#: stop after its host left: rasid-sim's FINISH_MAX of 10 s at most).
+LEFTOVER_GRACE = 15.0
+
+
+def _marked_processes(mark: bytes) -> dict:
+    """Live processes (not zombies) whose environment carries ``mark``: pid -> command line."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if mark not in (entry / "environ").read_bytes().split(b"\0"):
+                continue
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+        if state != "Z":
+            found[int(entry.name)] = command
+    return found
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_outlives_the_suite():
+    """Every process the tests start has ended when they are done (a daemon, an emulator, a
+    service's worker, a multiprocessing resource tracker…): the stragglers are listed, killed,
+    and the session fails."""
+    value = f"{os.getpid()}-{time.time_ns()}"
+    os.environ[SESSION_MARK] = value
+    yield
+    mark = f"{SESSION_MARK}={value}".encode()
+    deadline = time.monotonic() + LEFTOVER_GRACE
+    left = _marked_processes(mark)
+    while left and time.monotonic() < deadline:
+        time.sleep(0.1)
+        left = _marked_processes(mark)
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    assert not left, "processes outlived the tests: " + "; ".join(f"{pid}: {cmd[:160]}" for pid, cmd in left.items())
 
 
 @pytest.fixture(scope="session")

@@ -21,6 +21,7 @@ never waits for them. Both functions take and return only plain data.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -164,10 +165,28 @@ def build_job(request: dict, base: ConfigBase, embedded: bool) -> Built | Refuse
     return Built(planned)
 
 
+#: How often the worker looks whether the service that started it is still there [s].
+PARENT_CHECK_PERIOD = 0.5
+
+
+def start_worker(service_pid: int) -> None:
+    """The worker's initializer: below the service (:func:`lower_priority`), and gone with it
+    (:func:`follow_the_parent`; ``service_pid``: the service's pid, passed by the service, since
+    by the time a slow start runs this the service may be gone already)."""
+    lower_priority()
+    follow_the_parent(service_pid)
+
+
+def worker_ready() -> bool:
+    """A no-op the service submits once at its start: the worker process starts (and imports
+    what a check needs) then, not at the first job."""
+    return True
+
+
 def lower_priority() -> None:
-    """The worker's initializer: below the service, whose control thread may run
-    SCHED_FIFO (``runtime.realtime``): the worker plans moves under the normal
-    policy (a process may always lower its own), and nice."""
+    """Below the service, whose control thread may run SCHED_FIFO (``runtime.realtime``):
+    the worker plans moves under the normal policy (a process may always lower its own),
+    and nice."""
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError):
@@ -176,3 +195,18 @@ def lower_priority() -> None:
         os.nice(10)
     except OSError:
         pass
+
+
+def follow_the_parent(parent: int) -> None:
+    """End this worker when the service that started it (pid ``parent``) is gone (SIGKILL, a
+    crash): its pool can no longer tell it, and an orphaned worker (and its resource tracker)
+    would stay forever. A daemon thread compares ``getppid()`` every :data:`PARENT_CHECK_PERIOD`."""
+    if os.getppid() != parent:
+        os._exit(0)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK_PERIOD)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="follow-the-parent", daemon=True).start()

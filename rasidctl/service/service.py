@@ -54,7 +54,7 @@ from rasidctl.runtime.notify import Notifier
 from rasidctl.runtime.session import FrameQueue
 from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
-from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, lower_priority
+from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, start_worker, worker_ready
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
@@ -126,7 +126,7 @@ class MotionService:
         self._ping(loop)
         await self._try_connect()
         self.notifier.ready(self._status_line())
-        self._worker().submit(lower_priority)  # the worker starts (imports) now, not at the first job
+        self._worker().submit(worker_ready)  # the worker starts (imports) now, not at the first job
         self.log.info("service ready", api=rpc.API_VERSION, drive=self.drive.describe()["device"],
                       latched_fault=self.latch.reason)
         try:
@@ -219,7 +219,8 @@ class MotionService:
     def _worker(self) -> concurrent.futures.ProcessPoolExecutor:
         if self._pool is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(
-                1, mp_context=multiprocessing.get_context("spawn"), initializer=lower_priority)
+                1, mp_context=multiprocessing.get_context("spawn"), initializer=start_worker,
+                initargs=(os.getpid(),))
         return self._pool
 
     async def _in_worker(self, function, *args):

@@ -61,3 +61,39 @@ def test_ctrl_c_in_run_socket_is_the_jobs_controlled_stop_and_ctrl_c_in_watch_le
     problems = watch.stderr.read()
     assert "Traceback" not in problems
     assert "tip error" in first and "phase" in first and len(drawn) > 0
+
+
+def _children(pid: int) -> list[int]:
+    """The live (not zombie) children of ``pid``."""
+    import os
+
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(entry))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_a_killed_service_takes_its_job_checker_and_its_resource_tracker_along(service):
+    from service_host import until
+
+    s = service()
+    s.call("queue", cycles=1)  # the checker has run (it starts with the service, is surely up now)
+    helpers = until(lambda: [p for p in _children(s.proc.pid)
+                             if "multiprocessing" in open(f"/proc/{p}/cmdline").read()], timeout=60)
+    assert any("spawn_main" in open(f"/proc/{p}/cmdline").read() for p in helpers)
+    s.proc.kill()  # SIGKILL: its pool can tell the worker nothing
+    s.proc.wait(30)
+    until(lambda: not any(_alive(p) for p in helpers), timeout=30)
