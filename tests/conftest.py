@@ -18,11 +18,22 @@ SESSION_MARK = "RASIDCTL_TEST_SESSION"
 LEFTOVER_GRACE = 15.0
 
 
+def _own_resource_tracker() -> int | None:
+    """The pid of this process's multiprocessing resource tracker (it ends with this process)."""
+    try:
+        from multiprocessing import resource_tracker
+    except ImportError:
+        return None
+    return getattr(resource_tracker._resource_tracker, "_pid", None)
+
+
 def _marked_processes(mark: bytes) -> dict:
-    """Live processes (not zombies) whose environment carries ``mark``: pid -> command line."""
+    """Live processes (not zombies) whose environment carries ``mark``, except this one and its own
+    resource tracker: pid -> command line."""
     found = {}
+    ours = {os.getpid(), _own_resource_tracker()}
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+        if not entry.name.isdigit() or int(entry.name) in ours:
             continue
         try:
             if mark not in (entry / "environ").read_bytes().split(b"\0"):

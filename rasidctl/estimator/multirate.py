@@ -29,7 +29,7 @@ history, which is exact by construction.  Cost per tick: one predict, two
 scalar updates and one 4×4 product per pending capture (normally 0 or 1);
 a camera arrival adds O(1); a replay O(ticks since capture).  Optimality:
 identical to a Kalman filter that receives every frame without delay (the
-oracle test in ``tests/rasidctl/test_estimator.py`` checks ≤ 1e-9), except
+oracle test in ``tests/rasidctl/estimator/test_estimator.py`` checks ≤ 1e-9), except
 that the 1 kHz soft gates are evaluated before a pending camera correction
 is known (it moves their innovations by far less than a standard deviation).
 

@@ -172,7 +172,7 @@ def render_model(data: dict) -> str:
         text.append(
             f"The model is minimum phase because `I > m2 r (L − r)` ({fixed(m['I'], 3)} > "
             f"{fixed(m['m2_r_L_minus_r'], 3)} kg m²); below that inertia the tip zeros become real and one "
-            "moves into the right half plane (`tests/rasidctl/test_model.py`).")
+            "moves into the right half plane (`tests/rasidctl/method/test_model.py`).")
     return "\n\n".join([
         "## Table 1 and the model facts", "Command: `rasidctl design`", params, facts, " ".join(text)])
 
@@ -223,7 +223,7 @@ def render_design(data: dict) -> str:
         f"The residual {g(100 * d['gains_rel_range'][0], 2)}–{g(100 * d['gains_rel_range'][1], 2)} % on α, β is "
         f"the paper's: its own `S` with our `Ad` gives `γ = −S Ad / (S Bd)` (Eq. 12) within "
         f"{g(100 * d['paper_S_gamma_rel'], 2)} % of its α, β, so its gains were computed from a slightly "
-        "different (unrounded) `S`. `tests/rasidctl/test_design.py` pins the reproduction to ≤ 0.5 % per "
+        "different (unrounded) `S`. `tests/rasidctl/method/test_design.py` pins the reproduction to ≤ 0.5 % per "
         "element and pins that the printed weights and ZOH do not reproduce it.",
     ]
     return "\n\n".join([

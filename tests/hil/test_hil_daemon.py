@@ -252,7 +252,7 @@ def _config(tmp_path, text):
 
 def test_a_move_beyond_the_travel_is_refused_before_anything_starts(daemon, tmp_path):
     """The planned motion with its worst-case stops is checked first (the travel
-    monitor itself trips in-process: tests/rasidctl/test_runtime_loop.py)."""
+    monitor itself trips in-process: tests/rasidctl/runtime/test_runtime_loop.py)."""
     config = _config(tmp_path, "runtime:\n  travel: [-0.02, 0.03]\n")
     code, summary, err = daemon("--cycles", "1", *LOCKSTEP, "--config", config)
     assert code == ExitCode.USAGE and summary is None, err[-2000:]

@@ -25,7 +25,7 @@ from firmware_protocol import Camera
 from framelog_edit import rewrite
 from rasidctl.config import load_config
 
-from conftest import run_daemon
+from daemon_process import run_daemon
 
 SETS = {
     "heavier-softer": {"m2": 2.9, "k": 28000.0},

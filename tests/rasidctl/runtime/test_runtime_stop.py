@@ -18,7 +18,7 @@ from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.units import DeviceUnits
 from rasidctl.sim.plants import SetpointInterpolatingPD
 from rasidctl.method.trajectory import resolve
-from tests.rasidctl.test_runtime_loop import ACK, FakeLink
+from drive_doubles import ACK, FakeLink
 
 LSB = 122070e-9 * 9.80665  # accelerometer scale of ACK [m/s² per LSB]
 

@@ -14,7 +14,7 @@ from rasidctl.method.trajectory import resolve
 from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.units import DeviceUnits
 
-from tests.rasidctl.test_runtime_loop import ACK as ACK_1_0, FakeLink
+from drive_doubles import ACK as ACK_1_0, FakeLink
 
 ACK = dataclasses.replace(ACK_1_0, version_minor=1, plan_blocks=32)
 VALID, ON_PLAN = SensorFlag.SETPOINT_VALID, SensorFlag.ON_PLAN

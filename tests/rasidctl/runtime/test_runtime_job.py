@@ -12,7 +12,7 @@ from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.runtime.connection import Emulated
 from rasidctl.runtime.job import (SUMMARY_KEYS, Execution, RunHooks, execute, open_recording, plan_job,
                                   summary_defaults, unstarted)
-from tests.rasidctl.test_runtime_loop import ACK
+from drive_doubles import ACK
 
 
 class SilentNotifier:

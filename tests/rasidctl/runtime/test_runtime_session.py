@@ -7,7 +7,7 @@ import asyncio
 from firmware_protocol import ClearFault, DriveState, Enable, Frame, Sensor, SensorFlag, Status
 
 from rasidctl.runtime.session import FrameQueue, enable
-from tests.rasidctl.test_runtime_loop import ACK
+from drive_doubles import ACK
 
 
 class RecordingLink:

@@ -301,7 +301,7 @@ def test_any_damage_to_a_recording_is_read_or_refused_never_a_traceback(small_re
 def test_the_layouts_own_rendering_draws_every_signal_of_a_recording(runs, tmp_path):
     from rasidctl.output.layout_figure import render
 
-    layout = __import__("pathlib").Path(__file__).resolve().parents[2] / "deploy" / "foxglove-layout.json"
+    layout = __import__("pathlib").Path(__file__).resolve().parents[3] / "deploy" / "foxglove-layout.json"
     counts = render(layout, runs["run.mcap"][0], tmp_path / "layout.png")
     ticks = runs["run.mcap"][1]["ticks"]
     assert counts["/rasidctl/tick.x2"] == counts["/rasidctl/tick.force_limit"] == ticks

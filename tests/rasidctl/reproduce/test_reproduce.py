@@ -32,7 +32,7 @@ from rasidctl.sim.plants import SetpointInterpolatingPD
 from rasidctl.studies.delay import breaks_at, delay_config, delay_run, split_delay
 from rasidctl.method.trajectory import resolve
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 DOCS = ROOT / "docs"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 IMAGE_LINK = re.compile(r"!\[[^\]]*\]\(([^)]+\.png)\)")

@@ -15,7 +15,7 @@ from rasidctl.cli import main
 from rasidctl.commands.check_config import check_device
 from rasidctl.errors import InputError
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "deploy" / "rasidctl.yaml"
+EXAMPLE = Path(__file__).resolve().parents[3] / "deploy" / "rasidctl.yaml"
 
 
 @pytest.fixture

@@ -105,6 +105,6 @@ def test_an_experiment_that_does_not_excite_the_beam_is_refused():
 
 def test_an_experiment_that_lost_more_than_one_percent_of_its_frames_is_refused():
     exp = synthetic_experiment(TABLE1)
-    exp.lost_frames = len(exp) // 50  # (the reader's count of them: tests/rasidctl/test_identify_data.py)
+    exp.lost_frames = len(exp) // 50  # (the reader's count of them: tests/rasidctl/identify/test_identify_data.py)
     with pytest.raises(IdentifyError, match="missing"):
         fit(exp, TABLE1)
