@@ -21,12 +21,13 @@
    machine's speed falls on both alike).  gc is frozen and disabled while timing, as in
    the daemon (which collects generation 0 once a second, as here).
 2. **Reply latency seen by the drive** -- this process plays the drive on a
-   pty master (both ends raw): :class:`sim_device.drive.Drive` ticked at
-   1 kHz on absolute deadlines (select until ``--spin`` before the deadline,
-   then spin; a wake-up more than 2 ms late re-anchors the clock, as
-   ``rasid-sim`` does), every tick's frames written in one ``write``, no USB
-   latency model.  Latency = from just before ``write(SENSOR(k))`` to the
-   read that completes ``SETPOINT(for_tick=k)``.  Hosts, one after the other:
+   pty: ``rasid-sim``'s own realtime runner (:class:`sim_device.clocks.RealtimeRunner`
+   on a :class:`sim_device.link.PtyLink`: 1 kHz absolute deadlines, select until
+   ``--spin`` before the deadline, then spin; a wake-up more than 2 ms late
+   re-anchors the clock), with no USB latency model, timed by a wrapper of its
+   link (``daemon_bench_pty.MeasuringLink``).  Latency = from just before the
+   ``write`` of SENSOR(k) to the read that completes ``SETPOINT(for_tick=k)``.
+   Hosts, one after the other:
 
    * **echo** -- a subprocess (this script, ``--role echo``) that opens the
      pty slave, reads with asyncio ``add_reader`` + ``FrameDecoder`` and
@@ -43,10 +44,12 @@
 3. **Missed ticks** -- over the same windows: SENSOR ticks whose SETPOINT did
    not come back before the next SENSOR was written (late) or at all (never),
    per minute, daemon / echo.  The drive's own count of ticks without a new
-   setpoint (``SETPOINT_MISSED``) is shown beside it.  The drive's watchdog is
-   raised to ``--watchdog-ticks`` so a VM freeze does not end the run; runs of
-   consecutive misses that would have tripped a 5- or 20-tick watchdog are
-   counted instead.
+   setpoint (``SETPOINT_MISSED``) is shown beside it.  The drive keeps its own
+   watchdog (5 ticks; on the plan, a silent host trips it only after
+   ``drive.host_silence``, 0.25 s) unless ``--watchdog-ticks`` says otherwise (the
+   daemon's motion check then counts the longer watchdog in its worst-case stop);
+   runs of consecutive misses that would have tripped a 5- or 20-tick watchdog are
+   counted.
 
 Machine noise is reported alongside: how late the drive side's own 1 kHz
 writer woke and wrote (p50/p99/max), its freezes, and how busy all CPUs were
@@ -482,12 +485,15 @@ def run_echo(args, tmp: str) -> dict:
         stop_children()
 
 
-#: The daemon's monitors, loosened for the link benchmark (not --strict-monitors).
+#: The daemon's monitors, loosened for the link benchmark (not --strict-monitors). The base's
+#: limit also widens the motion check's worst case (the base may be that far off before the
+#: trip, then stops): 10 mm keeps the 55 mm move's worst-case stop inside the -20 .. +80 mm travel
+#: (with the drive's own 5-tick watchdog; 15 mm or a 20-tick watchdog do not).
 RELAXED_MONITORS = """\
 runtime:
   link_timeout: 0.5
   tip_error_limit: 0.05
-  base_error_limit: 0.05
+  base_error_limit: 0.01
   saturation_limit: 5.0
 """
 
@@ -547,15 +553,15 @@ def main(argv=None) -> int:
                         help="drive ticks after ENABLE not measured [s] (default 0.5)")
     parser.add_argument("--ticks", type=int, default=20_000, help="ticks of the in-process compute benchmark")
     parser.add_argument("--controller", default="vsc", choices=("vsc", "vsc-paper", "lqr", "pd"))
-    parser.add_argument("--watchdog-ticks", type=int, default=1000,
-                        help="the emulated drive's watchdog during the link runs (default 1000)")
+    parser.add_argument("--watchdog-ticks", type=int, default=None,
+                        help="the emulated drive's watchdog during the link runs (default: its own, 5)")
     parser.add_argument("--spin", type=float, default=2e-4, help="drive side: spin before each deadline [s]")
     parser.add_argument("--skip-compute", action="store_true", help="only the link runs (2, 3)")
     parser.add_argument("--skip-link", action="store_true", help="only the compute benchmark (1)")
     parser.add_argument("--strict-monitors", action="store_true",
                         help="run the daemon with its default monitors (a VM freeze may then end the "
                              "window with a trip); default: link timeout 0.5 s, tip/base error limits "
-                             "50 mm, saturation limit 5 s")
+                             "50 / 10 mm, saturation limit 5 s")
     parser.add_argument("--no-pin", action="store_true",
                         help="do not pin the drive side and the hosts to separate CPUs")
     parser.add_argument("--role", choices=("bench", "echo"), default="bench", help=argparse.SUPPRESS)

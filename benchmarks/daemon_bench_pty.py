@@ -12,7 +12,6 @@ import gc
 import json
 import math
 import os
-import select
 import signal
 import subprocess
 import sys
@@ -96,15 +95,25 @@ def machine_cpu() -> tuple[int, int, int] | None:
     return total - idle - steal, steal, total
 
 
-def make_drive(watchdog_ticks: int | None = None):
+def drive_config(watchdog_ticks: int | None = None, spin: float | None = None):
+    """sim_device's defaults, with no USB latency model (the bench measures the host's own
+    reply time), and the watchdog and the realtime spin asked for."""
     from sim_device.config import load_config as sim_config
     from sim_device.config import with_changes
-    from sim_device.drive import Drive
 
-    cfg = sim_config()
+    cfg = with_changes(sim_config(), usb={"latency": 0.0, "jitter": 0.0, "rx_latency": 0.0})
     if watchdog_ticks is not None:
         cfg = with_changes(cfg, drive={"watchdog_ticks": watchdog_ticks})
-    return Drive(cfg)
+    if spin is not None:
+        cfg = with_changes(cfg, clock={"spin": spin})
+    return cfg
+
+
+def make_drive(watchdog_ticks: int | None = None):
+    """The emulator's pure drive (the compute benchmark's closed loop)."""
+    from sim_device.drive import Drive
+
+    return Drive(drive_config(watchdog_ticks))
 
 
 def stop_children() -> None:
@@ -121,252 +130,233 @@ def stop_children() -> None:
     CHILDREN.clear()
 
 
-# =========================================================================== 1. compute
+# =========================================================================== 2. the drive side
+
+
+class MeasuringLink:
+    """sim_device's pty link with the bench's clock on what crosses it.
+
+    :class:`sim_device.clocks.RealtimeRunner` writes each frame through
+    :meth:`write` (with no latency model, right after its tick) and calls
+    :meth:`flush` once per tick after it; this link times, just before the bytes go
+    out, each SENSOR it writes, and at each read the SETPOINTs that arrive (a decoder
+    of its own on a copy of the bytes), and after each tick lets ``after_tick`` keep
+    the window. Everything else is the :class:`sim_device.link.PtyLink`'s.
+    """
+
+    def __init__(self, link, after_tick) -> None:
+        self.link = link
+        self.after_tick = after_tick
+        self.sent: dict = {}      # SENSOR tick -> time just before its write
+        self.replies: dict = {}   # for_tick -> time of the read that completed it
+        self.applies: dict = {}   # for_tick -> apply_tick of that (first) reply (0: the next tick)
+        self.duplicates = 0
+        self.timing = False       # SENSOR ticks are timed (inside the window)
+        self.last_write = 0.0     # when the last SENSOR went out
+        self._tx = FrameDecoder(direction=Direction.DRIVE_TO_HOST)
+        self._rx = FrameDecoder(direction=Direction.HOST_TO_DRIVE)
+
+    def __getattr__(self, name):  # slave_name, connected, bytes_*: the pty link's
+        return getattr(self.link, name)
+
+    def wait_readable(self, timeout: float) -> bool:
+        return self.link.wait_readable(timeout)
+
+    def read(self) -> bytes:
+        data = self.link.read()
+        if data:
+            now = time.perf_counter()
+            for frame in self._rx.feed(data):
+                m = frame.message
+                if type(m) is Setpoint and m.for_tick in self.sent:
+                    if m.for_tick in self.replies:
+                        self.duplicates += 1
+                    else:
+                        self.replies[m.for_tick] = now
+                        self.applies[m.for_tick] = m.apply_tick
+        return data
+
+    def write(self, data: bytes) -> None:
+        sensors = [f.message.tick for f in self._tx.feed(data) if type(f.message) is Sensor]
+        now = time.perf_counter()
+        if sensors:
+            self.last_write = now
+            if self.timing:
+                for k in sensors:
+                    self.sent[k] = now
+        self.link.write(data)
+
+    def flush(self) -> None:
+        self.link.flush()
+        self.after_tick()
+
+    def close(self) -> None:
+        self.link.close()
 
 
 class DriveSide:
-    """This process as the drive: a pty master, sim_device's Drive, 1 kHz deadlines."""
+    """This process as the drive: ``rasid-sim``'s own realtime runner
+    (:class:`sim_device.clocks.RealtimeRunner`: 1 kHz absolute deadlines, select then
+    spin, a wake-up more than 2 ms late re-anchors the clock) on a pty, with no USB
+    latency model, timed by a :class:`MeasuringLink`."""
 
-    def __init__(self, watchdog_ticks: int, spin: float, freeze_threshold: float = 0.002) -> None:
-        from sim_device.link import FrameWriter
+    def __init__(self, watchdog_ticks: int, spin: float) -> None:
+        from sim_device.clocks import RealtimeRunner
+        from sim_device.link import PtyLink
 
-        self.master, self.slave = os.openpty()
-        raw_tty(self.slave)
-        raw_tty(self.master)
-        # keep our slave fd open (never read): no EIO/HUP on the master before
-        # the host opens it or after it closes it
-        self.slave_path = os.ttyname(self.slave)
-        os.set_blocking(self.master, False)
-        self.drive = make_drive(watchdog_ticks)
-        self.decoder = FrameDecoder(direction=Direction.HOST_TO_DRIVE)
-        self.writer = FrameWriter()
-        self.spin = spin
-        self.freeze_threshold = freeze_threshold
-        self.tx_dropped = 0
+        self.window = None
+        self.link = MeasuringLink(PtyLink(), self._after_tick)
+        self.runner = RealtimeRunner(drive_config(watchdog_ticks, spin), self.link)
+        self.slave_path = self.link.slave_name
 
     def close(self) -> None:
-        for fd in (self.master, self.slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-    def _write(self, data: bytes) -> None:
-        try:
-            written = os.write(self.master, data)
-        except (BlockingIOError, OSError):
-            self.tx_dropped += 1
-            return
-        if written != len(data):
-            self.tx_dropped += 1
+        self.link.close()
 
     def run(self, proc, kind: str, seconds: float, warmup: float, startup_timeout: float = 20.0) -> dict:
         """Tick until the window is over and the host has exited; return the measurements."""
-        drive = self.drive
-        master = self.master
-        decoder = self.decoder
-        writer = self.writer
-        clock = time.perf_counter
-        T = 1e-3
-        spin = self.spin
-        threshold = self.freeze_threshold
-        window_ticks = round(seconds * 1000)
-        warm_ticks = round(warmup * 1000)
-        sent: dict = {}  # SENSOR tick -> time just before its write
-        replies: dict = {}  # for_tick -> time of the read that completed it
-        applies: dict = {}  # for_tick -> apply_tick of that (first) reply (0: the next tick)
-        duplicates = [0]
-        rxq: list = []
-        out: list = []
-        wake_late: list = []
-        write_late: list = []
-        freezes = 0
-        frozen = 0.0
-        enabled_tick = None
-        start_tick = end_tick = None  # window [start_tick, end_tick)
-        recording = [False]
-        stop_sent_at = None
-        counters0 = counters1 = None
-        cpu0 = cpu1 = None
-        machine0 = machine1 = None
-        t_window0 = t_window1 = None
-        host_exit_early = None
-        poller = select.poll()
-        poller.register(master, select.POLLIN)
-        t_begin = clock()
-
-        def read() -> None:
-            try:
-                data = os.read(master, 65536)
-            except (BlockingIOError, OSError):
-                return
-            now = clock()
-            for frame in decoder.feed(data):
-                m = frame.message
-                if type(m) is Setpoint:
-                    k = m.for_tick
-                    if k in sent:
-                        if k in replies:
-                            duplicates[0] += 1
-                        else:
-                            replies[k] = now
-                            applies[k] = m.apply_tick
-                rxq.append(m)
-
+        runner = self.runner
         if kind == "echo":  # the echo does no handshake: open the session ourselves
-            drive.receive(make_hello(session=SESSION))
-            drive.receive(Enable(session=SESSION))
-
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        t0 = clock()
-        n = 0
-        try:
-            while True:
-                deadline = t0 + n * T
-                while True:
-                    now = clock()
-                    if now >= deadline:
-                        break
-                    nap = deadline - now - spin
-                    if nap > 0:
-                        r, _, _ = select.select([master], [], [], nap)
-                        if r:
-                            read()
-                        continue
-                    while clock() < deadline:
-                        if poller.poll(0):
-                            read()
-                    break
-                now = clock()
-                late = now - deadline
-                if late > threshold:  # a freeze of this process / the VM: pause emulated time
-                    t0 += late
-                    deadline = now  # re-anchored: the write below is late only by the tick itself
-                    if recording[0]:
-                        freezes += 1
-                        frozen += late
-                    drive.note_freeze()
-                elif recording[0]:
-                    wake_late.append(late)
-                read()
-                if rxq:
-                    for m in rxq:
-                        ack = drive.receive(m)
-                        if ack is not None:
-                            self._write(writer.encode_message(ack))
-                    rxq.clear()
-                k = drive.tick_no
-                drive.tick(out)
-                has_sensor = False
-                if out:
-                    has_sensor = any(cls is Sensor for cls, _ in out)
-                    data = b"".join([writer.encode(cls, values) for cls, values in out])
-                    out.clear()
-                    tw = clock()
-                    self._write(data)
-                    if has_sensor and start_tick is not None and start_tick <= k <= end_tick:
-                        sent[k] = tw
-                    if recording[0]:
-                        write_late.append(tw - deadline)
-                n += 1
-                # ---- window bookkeeping
-                if enabled_tick is None and has_sensor and drive.state == ENABLED:
-                    enabled_tick = k
-                    start_tick = k + warm_ticks
-                    end_tick = start_tick + window_ticks
-                if start_tick is not None:
-                    if k + 1 >= start_tick and counters0 is None:
-                        recording[0] = True
-                        counters0 = drive.counters()
-                        cpu0 = cpu_seconds(proc.pid)
-                        machine0 = machine_cpu()
-                        t_window0 = clock()
-                    elif k == end_tick and recording[0]:
-                        recording[0] = False
-                        counters1 = drive.counters()
-                        cpu1 = cpu_seconds(proc.pid)
-                        machine1 = machine_cpu()
-                        t_window1 = clock()
-                        stop_sent_at = clock()
-                        proc.send_signal(signal.SIGINT if kind == "daemon" else signal.SIGTERM)
-                if n % 100 == 0:
-                    if proc.poll() is not None:
-                        if recording[0]:  # ended early (e.g. a trip): close the window here
-                            host_exit_early = proc.returncode
-                            recording[0] = False
-                            end_tick = k
-                            counters1 = drive.counters()
-                            t_window1 = clock()
-                        break
-                    if enabled_tick is None and clock() - t_begin > startup_timeout:
-                        break
-                    if stop_sent_at is not None and clock() - stop_sent_at > 6.0:
-                        proc.kill()
-                        break
-        finally:
-            gc.enable()
-            gc.unfreeze()
+            runner.drive.receive(make_hello(session=SESSION))
+            runner.drive.receive(Enable(session=SESSION))
+        window = self.window = _Window(runner, self.link, proc, kind, seconds, warmup, startup_timeout)
+        runner.run()
         if proc.poll() is None:
             try:
                 proc.wait(3.0)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(2.0)
+        return window.result(proc.returncode)
 
-        result = {"kind": kind, "enabled": enabled_tick is not None, "exit_code": proc.returncode,
-                  "host_exit_early": host_exit_early}
-        if enabled_tick is None or start_tick is None or end_tick is None or counters0 is None:
-            return result
-        ticks = [k for k in range(start_tick, end_tick) if k in sent]
-        latency, late, never, past_deadline = [], 0, 0, 0
-        run = longest = trips5 = trips20 = 0
-        for k in ticks:
-            tw = sent[k]
-            tn = sent.get(k + 1)
-            tr = replies.get(k)
-            missed = False
-            if tr is None:
-                never += 1
-                missed = True
-            else:
-                latency.append((tr - tw) * 1e6)
-                if tn is not None and tr > tn:
-                    late += 1
-                    missed = True
-                # its own deadline: before the drive runs the tick it is for
-                # (the next one if unscheduled, else its apply_tick)
-                apply = applies.get(k) or k + 1
-                deadline = sent.get(apply)
-                if deadline is not None and tr > deadline:
-                    past_deadline += 1
-            if missed:
-                run += 1
-                longest = max(longest, run)
-                if run == 5:
-                    trips5 += 1
-                if run == 20:
-                    trips20 += 1
-            else:
-                run = 0
-        if counters1 is None:
-            counters1 = drive.counters()
-        window_s = len(ticks) / 1000.0
-        result.update(
-            ticks=len(ticks), window_s=window_s, wall_s=(t_window1 - t_window0) if t_window1 else None,
-            latency_us=latency, late=late, never=never, past_deadline=past_deadline, longest_miss_run=longest,
-            runs5=trips5, runs20=trips20, duplicates=duplicates[0],
-            drive_missed=counters1["missed_setpoints"] - counters0["missed_setpoints"],
-            drive_late=counters1["late_setpoints"] - counters0["late_setpoints"],
-            drive_rejected=counters1["rejected_commands"] - counters0["rejected_commands"],
-            drive_state=counters1["state"],
-            wake_late_us=[v * 1e6 for v in wake_late], write_late_us=[v * 1e6 for v in write_late],
-            freezes=freezes, frozen_ms=frozen * 1e3, tx_dropped=self.tx_dropped,
-            machine=(tuple(b - a for a, b in zip(machine0, machine1)) if machine0 and machine1 else None),
-            host_cpu=(cpu1 - cpu0) / (t_window1 - t_window0) if cpu0 is not None and cpu1 is not None else None,
+    def _after_tick(self) -> None:
+        if self.window is not None:
+            self.window.after_tick()
+
+
+class _Window:
+    """The measured window: ``warmup`` after ENABLE, ``seconds`` of drive ticks; then the
+    host is told to stop (the daemon SIGINT: its controlled stop; the echo SIGTERM), and
+    the runner stops once the host is gone (or never enabled within ``startup_timeout``)."""
+
+    def __init__(self, runner, link: MeasuringLink, proc, kind: str, seconds: float, warmup: float,
+                 startup_timeout: float) -> None:
+        self.runner, self.link, self.proc, self.kind = runner, link, proc, kind
+        self.window_ticks, self.warm_ticks = round(seconds * 1000), round(warmup * 1000)
+        self.startup_timeout = startup_timeout
+        self.enabled_tick = self.start_tick = self.end_tick = None
+        self.begin = self.end = None  # snapshots at the window's bounds
+        self.write_late: list = []
+        self.stop_sent_at = None
+        self.host_exit_early = None
+        self.stopping = False
+        self.t_begin = time.perf_counter()
+
+    def _snapshot(self) -> dict:
+        runner = self.runner
+        lat = runner.lateness
+        return {"counters": runner.drive.counters(), "cpu": cpu_seconds(self.proc.pid), "machine": machine_cpu(),
+                "t": time.perf_counter(), "hist": list(lat.hist), "freezes": lat.freezes,
+                "frozen_s": lat.frozen_s, "dropped": self.runner.link.bytes_dropped}
+
+    def after_tick(self) -> None:
+        runner, drive = self.runner, self.runner.drive
+        k = (drive.tick_no - 1) & 0xFFFFFFFF  # the tick that just ran
+        if self.enabled_tick is None and drive.state == ENABLED and self.link.last_write:
+            self.enabled_tick = k
+            self.start_tick = k + self.warm_ticks
+            self.end_tick = self.start_tick + self.window_ticks
+        if self.start_tick is not None and self.begin is None and k + 1 >= self.start_tick:
+            self.begin = self._snapshot()
+            self.link.timing = True
+        elif self.begin is not None and self.end is None:
+            deadline = runner.t0 + (drive.n - 1) * runner.period
+            self.write_late.append(self.link.last_write - deadline)
+            if k + 1 >= self.end_tick:
+                self.link.timing = False
+                self.end = self._snapshot()
+                self.stop_sent_at = time.perf_counter()
+                self.proc.send_signal(signal.SIGINT if self.kind == "daemon" else signal.SIGTERM)
+        if drive.n % 100 or self.stopping:
+            return
+        if self.proc.poll() is not None:
+            if self.begin is not None and self.end is None:  # ended early (e.g. a trip): the window ends here
+                self.host_exit_early = self.proc.returncode
+                self.link.timing = False
+                self.end_tick = k
+                self.end = self._snapshot()
+            self.stopping = True
+            runner.request_stop("host exited")
+        elif self.enabled_tick is None and time.perf_counter() - self.t_begin > self.startup_timeout:
+            self.stopping = True
+            runner.request_stop("host never enabled")
+        elif self.stop_sent_at is not None and time.perf_counter() - self.stop_sent_at > 6.0:
+            self.proc.kill()
+
+    def result(self, exit_code) -> dict:
+        out = {"kind": self.kind, "enabled": self.enabled_tick is not None, "exit_code": exit_code,
+               "host_exit_early": self.host_exit_early}
+        if self.begin is None or self.end is None:
+            return out
+        link, begin, end = self.link, self.begin, self.end
+        ticks = [k for k in range(self.start_tick, self.end_tick) if k in link.sent]
+        out.update(_misses(ticks, link.sent, link.replies, link.applies))
+        c0, c1 = begin["counters"], end["counters"]
+        wall = end["t"] - begin["t"]
+        out.update(
+            ticks=len(ticks), window_s=len(ticks) / 1000.0, wall_s=wall, duplicates=link.duplicates,
+            drive_missed=c1["missed_setpoints"] - c0["missed_setpoints"],
+            drive_late=c1["late_setpoints"] - c0["late_setpoints"],
+            drive_rejected=c1["rejected_commands"] - c0["rejected_commands"], drive_state=c1["state"],
+            wake_late_us=_histogram_values([b - a for a, b in zip(begin["hist"], end["hist"])]),
+            write_late_us=[v * 1e6 for v in self.write_late],
+            freezes=end["freezes"] - begin["freezes"], frozen_ms=(end["frozen_s"] - begin["frozen_s"]) * 1e3,
+            tx_dropped=end["dropped"] - begin["dropped"],
+            machine=(tuple(b - a for a, b in zip(begin["machine"], end["machine"]))
+                     if begin["machine"] and end["machine"] else None),
+            host_cpu=((end["cpu"] - begin["cpu"]) / wall if begin["cpu"] is not None and end["cpu"] is not None
+                      else None),
         )
-        return result
+        return out
+
+
+def _histogram_values(counts: list) -> list:
+    """The values of a 1-µs histogram (each bin's lower edge, as often as it was counted) [µs]."""
+    out: list = []
+    for us, count in enumerate(counts):
+        if count:
+            out.extend([float(us)] * count)
+    return out
+
+
+def _misses(ticks: list, sent: dict, replies: dict, applies: dict) -> dict:
+    """Reply latency and the missed ticks of the window's SENSOR ticks."""
+    latency, late, never, past_deadline = [], 0, 0, 0
+    run = longest = trips5 = trips20 = 0
+    for k in ticks:
+        tw, tn, tr = sent[k], sent.get(k + 1), replies.get(k)
+        missed = False
+        if tr is None:
+            never += 1
+            missed = True
+        else:
+            latency.append((tr - tw) * 1e6)
+            if tn is not None and tr > tn:
+                late += 1
+                missed = True
+            # its own deadline: before the drive runs the tick it is for
+            # (the next one if unscheduled, else its apply_tick)
+            deadline = sent.get(applies.get(k) or k + 1)
+            if deadline is not None and tr > deadline:
+                past_deadline += 1
+        if missed:
+            run += 1
+            longest = max(longest, run)
+            trips5 += run == 5
+            trips20 += run == 20
+        else:
+            run = 0
+    return {"latency_us": latency, "late": late, "never": never, "past_deadline": past_deadline,
+            "longest_miss_run": longest, "runs5": trips5, "runs20": trips20}
 
 
 #: CPUs the host processes (echo, daemon) are pinned to; None: not pinned.

@@ -89,7 +89,8 @@ def report_link(echo: dict, daemon: dict, args) -> str:
         lines.append("")
         lines.append("\"runs ≥ 5 / ≥ 20\": stretches of consecutive misses that would have tripped a 5-tick "
                      "(rasid-sim default) / 20-tick (embedded emulator, realtime) watchdog; the drive here "
-                     f"runs with watchdog_ticks = {args.watchdog_ticks}.  \"drive SETPOINT_MISSED ticks\": "
+                     f"runs with watchdog_ticks = {args.watchdog_ticks or 'its own (5)'}.  "
+                     "\"drive SETPOINT_MISSED ticks\": "
                      "ticks at which the emulated drive had no new setpoint to apply (the daemon schedules "
                      "its setpoints D ticks ahead, the echo's act at the next tick).")
         lines.append("")
@@ -99,8 +100,9 @@ def report_link(echo: dict, daemon: dict, args) -> str:
                         "write max", "freezes > 2 ms (re-anchored)", "writes dropped",
                         "all CPUs busy / steal [%]"], noise_rows))
     lines.append("")
-    lines.append("wake = end of sleep + spin; write = just before `write(SENSOR)`, after the drive's tick "
-                 "(sim_device Drive, ~15 µs).  A freeze pauses emulated time (no burst); its ticks are "
+    lines.append("wake = end of sleep + spin (rasid-sim's own lateness histogram, 1 µs bins); write = just "
+                 "before `write(SENSOR)`, after `rasid-sim`'s tick (the drive, the framing, the release, and "
+                 "this bench decoding the frame to time it).  A freeze pauses emulated time (no burst); its ticks are "
                  "not in the window.  \"all CPUs busy\" (from /proc/stat) includes this drive side (~25 % of one core, mostly the "
                  "spin) and the host.")
     if daemon:
@@ -117,7 +119,7 @@ def report_link(echo: dict, daemon: dict, args) -> str:
             f"(the bridge setpoints) {daemon.get('duplicates')}; "
             f"drive state at window end {daemon.get('drive_state')}.  Monitors: "
             + ("the defaults (`--strict-monitors`)." if args.strict_monitors else
-               "link timeout 0.5 s, tip/base error limits 50 mm, saturation limit 5 s, so that the "
+               "link timeout 0.5 s, tip/base error limits 50 / 10 mm, saturation limit 5 s, so that the "
                "recovery from a VM freeze does not end the timing window (`--strict-monitors` for the "
                "defaults).")
         )
