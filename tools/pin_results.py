@@ -89,11 +89,9 @@ def run_mcap(name: str, args: list) -> tuple:
 
     with tempfile.TemporaryDirectory() as tmp:
         record = os.path.join(tmp, "run.mcap")
-        cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
-               "--record", record, "--json", *args]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-        if proc.returncode != 0:
-            return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+        failed = _recorded_run(record, args)
+        if failed is not None:
+            return name, failed
         digest = hashlib.sha256()
         counts: dict = {}
         with open(record, "rb") as f:
@@ -106,6 +104,17 @@ def run_mcap(name: str, args: list) -> tuple:
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
         replayed = _replay(record)
     return name, {"messages_sha256": digest.hexdigest(), "messages": counts, "replay": replayed}
+
+
+def _recorded_run(record: str, args: list) -> dict | None:
+    """The 55 mm lockstep run recorded to ``record`` (its format by its name); ``None``, or
+    the entry of a run that failed."""
+    cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
+           "--record", record, "--json", *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0:
+        return {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
+    return None
 
 
 def _replay(recording: str) -> dict:
@@ -124,12 +133,8 @@ def run_replay_csv(name: str, args: list) -> tuple:
     """A lockstep run recorded as CSV, replayed from its frame log."""
     with tempfile.TemporaryDirectory() as tmp:
         record = os.path.join(tmp, "run.csv")
-        cmd = [sys.executable, "-m", "rasidctl.cli", "run", "--trajectory", "55mm", "--clock", "lockstep",
-               "--record", record, "--json", *args]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-        if proc.returncode != 0:
-            return name, {"error": f"exit {proc.returncode}: {proc.stderr[-500:]}"}
-        return name, _replay(record)
+        failed = _recorded_run(record, args)
+        return name, failed if failed is not None else _replay(record)
 
 
 def run_identify(name: str, args: list) -> tuple:
