@@ -23,7 +23,7 @@ One bad reading is counted and survived. A sensor whose readings were
 rejected or clipped on more than ``runtime.sensor_reject_limit`` of the last
 :data:`WINDOW` ticks has failed: the run trips ``estimator`` (exit 26)
 naming the sensor and its last value. The clean path costs a few
-comparisons in the tick (:meth:`rasidctl.runtime.loop.ControlLoop._fuse_sensor`);
+comparisons in the tick (:meth:`rasidctl.runtime.intake.Intake.sensor`);
 this class is only called for a bad value.
 """
 
