@@ -25,6 +25,7 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from firmware_protocol import Disable, DriveState, FaultFlag, describe_code, plan_depth
 
@@ -42,6 +43,10 @@ from rasidctl.runtime.records import DriveAnnounced
 from rasidctl.runtime.stats import run_summary
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
 from rasidctl.runtime.units import DeviceUnits
+
+if TYPE_CHECKING:  # (job.py imports this module when it runs a job)
+    from rasidctl.runtime.connection import Connection
+    from rasidctl.runtime.job import JobRecorder, PlannedJob, RunHooks
 
 #: How often the link-loss and camera timers are checked [s].
 TIMER_PERIOD = 0.005
@@ -80,7 +85,8 @@ class Daemon:
     hooks : rasidctl.runtime.job.RunHooks
     """
 
-    def __init__(self, planned, connection, recorder, hooks) -> None:
+    def __init__(self, planned: PlannedJob, connection: Connection, recorder: JobRecorder | None,
+                 hooks: RunHooks) -> None:
         self.planned, self.connection, self.hooks = planned, connection, hooks
         self.config = planned.config
         self.log = get_logger()

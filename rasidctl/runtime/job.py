@@ -190,10 +190,31 @@ class RunHooks:
     estimate_errors: array | None = None
 
 
+class JobRecorder(Protocol):
+    """What a run asks of its recorder (:class:`rasidctl.runtime.telemetry.Recorder`, a CSV with
+    its frame log, or :class:`rasidctl.runtime.mcap_recorder.McapRecorder`, one MCAP file)."""
+
+    path: Path
+    rows: int
+    frames: object | None  # the frame log's counts, or None without one
+
+    def put(self, row) -> None: ...
+
+    def put_frames(self, record) -> None: ...
+
+    def put_event(self, kind: str, level: int, text: str, tick: int | None = None) -> None: ...
+
+    def finish(self, truth, reference_of, summary: dict) -> str | None: ...
+
+    def report(self) -> dict: ...
+
+    def close(self) -> None: ...
+
+
 class Recording(NamedTuple):
     """A job's files, claimed before anything connects: the recorder, and its summary file (or none)."""
 
-    recorder: object
+    recorder: JobRecorder
     json_path: Path | None = None
     json_fd: int | None = None
 
