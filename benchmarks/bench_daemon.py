@@ -69,11 +69,8 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
-import math
 import os
 import platform
-import select
 import signal
 import subprocess
 import sys
@@ -93,9 +90,9 @@ from daemon_bench_pty import (  # noqa: E402
     table,
     make_drive,
     stop_children,
-    DriveSide,
-    spawn,
-    echo_main,
+    cycles_for,
+    run_daemon,
+    run_echo,
     pin_drive_and_hosts,
 )
 from firmware_protocol import (  # noqa: E402
@@ -175,15 +172,6 @@ def ready(control, sensor) -> bool:
             return False
         control.start(sensor)
     return True
-
-
-def cycles_for(config, seconds: float) -> int:
-    """Cycles of the 55 mm preset that outlast ``seconds`` of trajectory."""
-    from rasidctl.method.trajectory import resolve
-
-    one = resolve("55mm", config, cycles=1).duration
-    two = resolve("55mm", config, cycles=2).duration
-    return max(1, math.ceil((seconds - one) / (two - one)) + 2)
 
 
 def bench_compute(args) -> str:
@@ -458,90 +446,6 @@ def bench_compute(args) -> str:
     return "\n".join(lines)
 
 
-# =================================================================== 2./3. drive side
-
-
-def run_echo(args, tmp: str) -> dict:
-    side = DriveSide(args.watchdog_ticks, args.spin)
-    try:
-        proc = spawn([sys.executable, str(Path(__file__).resolve()), "--role", "echo", "--device", side.slave_path],
-                     os.path.join(tmp, "echo.err"))
-        ready, _, _ = select.select([proc.stdout], [], [], 20.0)
-        line = proc.stdout.readline().decode().strip() if ready else ""
-        if line != "ready":
-            proc.kill()
-            proc.wait()
-            raise RuntimeError(f"echo host did not start: {line!r}; "
-                               + Path(tmp, "echo.err").read_text()[-2000:])
-        result = side.run(proc, "echo", args.seconds, args.warmup)
-        tail = proc.stdout.read().decode().strip().splitlines()
-        try:
-            result["self"] = json.loads(tail[-1]) if tail else {}
-        except json.JSONDecodeError:
-            result["self"] = {}
-        return result
-    finally:
-        side.close()
-        stop_children()
-
-
-#: The daemon's monitors, loosened for the link benchmark (not --strict-monitors). The base's
-#: limit also widens the motion check's worst case (the base may be that far off before the
-#: trip, then stops): 10 mm keeps the 55 mm move's worst-case stop inside the -20 .. +80 mm travel
-#: (with the drive's own 5-tick watchdog; 15 mm or a 20-tick watchdog do not).
-RELAXED_MONITORS = """\
-runtime:
-  link_timeout: 0.5
-  tip_error_limit: 0.05
-  base_error_limit: 0.01
-  saturation_limit: 5.0
-"""
-
-
-def run_daemon(args, tmp: str) -> dict:
-    from rasidctl.config import load_config
-
-    config = load_config()
-    cycles = cycles_for(config, config.runtime.settle + args.warmup + args.seconds + 3.0)
-    side = DriveSide(args.watchdog_ticks, args.spin)
-    err_path = os.path.join(tmp, "daemon.err")
-    try:
-        cmd = [sys.executable, "-m", "rasidctl", "run", "--device", side.slave_path, "--json",
-               "--controller", args.controller, "--cycles", str(cycles)]
-        if not args.strict_monitors:
-            # a timing benchmark: a VM freeze must not end the window early
-            # (the monitors themselves are tested in tests/hil)
-            relaxed = os.path.join(tmp, "relaxed.yaml")
-            Path(relaxed).write_text(RELAXED_MONITORS)
-            cmd += ["--config", relaxed]
-        proc = spawn(cmd, err_path)
-        result = side.run(proc, "daemon", args.seconds, args.warmup)
-        text = proc.stdout.read().decode().strip().splitlines()
-        try:
-            result["self"] = json.loads(text[-1]) if text else {}
-        except json.JSONDecodeError:
-            result["self"] = {}
-        result["cycles"] = cycles
-        stats, problems = None, []
-        for line in Path(err_path).read_text().splitlines():
-            try:
-                event = json.loads(line)
-            except json.JSONDecodeError:
-                problems.append(line)
-                continue
-            if event.get("event") == "stats":
-                stats = event
-            elif event.get("level") in ("warning", "error"):
-                problems.append(f"{event.get('event')}: " + ", ".join(
-                    f"{k}={v}" for k, v in event.items() if k not in ("event", "level", "timestamp")))
-        result["last_stats"] = stats or {}
-        result["log_problems"] = problems
-        return result
-    finally:
-        side.close()
-        stop_children()
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0,
@@ -564,11 +468,7 @@ def main(argv=None) -> int:
                              "50 / 10 mm, saturation limit 5 s")
     parser.add_argument("--no-pin", action="store_true",
                         help="do not pin the drive side and the hosts to separate CPUs")
-    parser.add_argument("--role", choices=("bench", "echo"), default="bench", help=argparse.SUPPRESS)
-    parser.add_argument("--device", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.role == "echo":
-        return echo_main(args.device)
 
     def on_term(signum, frame):
         raise KeyboardInterrupt
