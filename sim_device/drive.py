@@ -56,7 +56,8 @@ from firmware_protocol import (PLAN_BLOCK, PROTOCOL_VERSION, Camera as CameraMsg
 
 from .config import SimConfig
 from .drive_counts import DriveCounts
-from .flexplant import Effects, FlexPlant
+from .flexmodel import Effects
+from .flexplant import FlexPlant
 from .flexservo import FlexServo
 from .pd import Servo
 from .plan import DrivePlan

@@ -125,7 +125,7 @@ def flex_rhs(p: PlantParams, e, state: tuple, f_cmd: float) -> tuple:
     """Time derivative of the realistic plant's state while the base slides.
 
     ``state = (x1, theta, q, v1, omega, qd, y, yd)`` [m, rad, m, m/s, rad/s, m/s,
-    m/s^2, m/s^3]; ``e`` a :class:`sim_device.flexplant.Effects`. The 3 x 3 mass
+    m/s^2, m/s^3]; ``e`` a :class:`sim_device.flexmodel.Effects`. The 3 x 3 mass
     matrix of ``(x1, theta, q)`` is solved at every evaluation (Gaussian
     elimination); friction (sliding only: ``-F_c sgn(v1) - b_v v1``), cogging
     and ``k_f`` are evaluated at the instant, not held; the accelerometer's

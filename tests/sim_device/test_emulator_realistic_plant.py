@@ -19,7 +19,8 @@ import pytest
 import scipy.linalg
 
 from sim_device.config import load_config, with_changes
-from sim_device.flexplant import Effects, FlexPlant, balanced_expm
+from sim_device.flexmodel import Effects, balanced_expm
+from sim_device.flexplant import FlexPlant
 from sim_device.flexservo import FlexServo
 from sim_device.plant import TABLE1, Plant
 from sim_device.reference import integrate_flex_reference
