@@ -90,6 +90,7 @@ CATCH_UP_FRAMES = 3
 _SETTLE, _RUN, _HOLD, _STOPPING, _DONE = SETTLE, RUN, HOLD, STOPPING, DONE
 _ON_PLAN = int(SensorFlag.ON_PLAN)
 _U32 = 0xFFFFFFFF
+_new_row = tuple.__new__  # a TickRow from its values in order, without NamedTuple's keyword call
 _monotonic = time.monotonic
 
 
@@ -476,14 +477,15 @@ class ControlLoop:
         stop = self.steering.stop
         (_, x2d, _, v2d), _ = stop.reference(k) if stop is not None and k >= stop.tick else self._reference_at(k)
         intake, raw, D = self.intake, msg.tick, self.delay
-        self.record(TickRow(
-            t=k / self.rate, tick=raw, phase=PHASE_CODE[phase],
-            scored=1 if self.run_start <= k < self.scored_end else 0, x_d=x2d + self.x0, v_d=v2d,
-            x1=x[0], x2=x[1], v1=x[2], v2=x[3], force=intake.force, force_mean=intake.force_mean,
-            encoder=intake.encoder, accel_raw=msg.accel_raw, sensor_flags=msg.flags,
-            cmd_tick=(raw + D) & _U32, cmd_x_d=ref[1], cmd_force=u, cmd_setpoint=r, delay_ticks=D,
-            reply_latency_us=latency, nis_encoder=nis["encoder"], nis_accel=nis["accel"], nis_camera=nis["camera"],
-        ))
+        # positionally, in the columns' order (tick/row.py; a keyword call costs 1 µs more a tick)
+        self.record(_new_row(TickRow, (
+            k / self.rate, raw, PHASE_CODE[phase],  # t, tick, phase
+            1 if self.run_start <= k < self.scored_end else 0, x2d + self.x0, v2d,  # scored, x_d, v_d
+            x[0], x[1], x[2], x[3], intake.force, intake.force_mean,  # x1, x2, v1, v2, force, force_mean
+            intake.encoder, msg.accel_raw, msg.flags,  # encoder, accel_raw, sensor_flags
+            (raw + D) & _U32, ref[1], u, r, D,  # cmd_tick, cmd_x_d, cmd_force, cmd_setpoint, delay_ticks
+            latency, nis["encoder"], nis["accel"], nis["camera"],  # reply_latency_us, nis_*
+        )))
 
     def reference_of(self, raw: int):
         """What the run's reference says of device tick ``raw`` (after the run: for

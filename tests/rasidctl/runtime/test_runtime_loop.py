@@ -56,6 +56,32 @@ def test_only_the_newest_frames_of_a_burst_are_answered(loop):
     assert loop.counters.skipped_frames == 10 - len(answered)
 
 
+def test_each_column_of_the_recorded_row_holds_what_its_name_says(default_config):
+    """The row is built positionally (the tick's cost): each field checked against what it names."""
+    from rasidctl.runtime.phases import PHASE_CODE
+
+    rows = []
+    control = ControlLoop(default_config, build_law(default_config, "vsc", resolve("55mm", default_config, cycles=1)),
+                          build_estimator(default_config), DeviceUnits.from_hello_ack(ACK), FakeLink(), rows.append)
+    control.start(sensor(1000))
+    for tick in range(1000, 1030):
+        frame = Sensor(tick=tick, encoder_counts=7 + tick % 3, accel_raw=11 + tick % 5, state=DriveState.ENABLED,
+                       flags=SensorFlag.SETPOINT_VALID, fault_flags=0, sp_applied_tick=0, sp_for_tick=0,
+                       force_mn=1000 + tick, force_mean_mn=2000 + tick)
+        feed(control, frame)
+        row, k = rows[-1], tick - 1000
+        assert (row.tick, row.t, row.delay_ticks, row.cmd_tick) == (tick, k / 1000, control.delay, tick + control.delay)
+        metres_per_count = DeviceUnits.from_hello_ack(ACK).metres_per_count
+        assert (row.encoder, row.accel_raw, row.sensor_flags) == ((7 + tick % 3) * metres_per_count, 11 + tick % 5,
+                                                                  int(SensorFlag.SETPOINT_VALID))
+        assert (row.force, row.force_mean) == ((1000 + tick) * 1e-3, (2000 + tick) * 1e-3)
+        assert row.phase == PHASE_CODE[Phase.SETTLE] and row.scored == 0
+        assert (row.x1, row.x2, row.v1, row.v2) == tuple(control.estimator.state)
+        setpoint = [m for m in control.link.sent if isinstance(m, Setpoint)][-2]  # the scheduled one
+        assert setpoint.apply_tick == row.cmd_tick and round(row.cmd_setpoint / 1e-6) == setpoint.position_counts
+        assert row.nis_encoder == control.estimator.last_nis["encoder"]
+
+
 def _loop_with(config, **runtime):
     import dataclasses
 
