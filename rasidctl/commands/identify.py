@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import shutil
 import sys
@@ -26,7 +25,7 @@ from rasidctl.commands.emulator_options import add_emulator_options, check_devic
 from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option, load_with_flags, positive_number, whole_number
 from rasidctl.config import PDGains
 from rasidctl.errors import InputError
-from rasidctl.output.plain import plain
+from rasidctl.output.plain import print_json
 from rasidctl.runtime.connection import Device
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
@@ -206,8 +205,7 @@ def run(args: argparse.Namespace) -> int:
 
         identification_figure(ident, estimation, validation, args.plot, holdout_start)
     if args.json:
-        json.dump(plain(ident.as_dict()), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(ident.as_dict(), sys.stdout)
     else:
         print(ident.text())
         if args.out is not None:

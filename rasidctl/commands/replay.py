@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -11,7 +10,7 @@ from rasidctl.commands.options import DESIGN_FLAGS, add_design_options, load_wit
 from rasidctl.config import load_config, tuned_section
 from rasidctl.errors import ExitCode
 from rasidctl.method.laws import LAWS
-from rasidctl.output.plain import plain
+from rasidctl.output.plain import print_json
 from rasidctl.runtime.framelog import SUFFIX, frames_path_for
 from rasidctl.runtime.records import FrameLogError
 from rasidctl.runtime.recorders import is_mcap, open_frame_log
@@ -97,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
     config = _config(args, path)
     result = replay(path, args.controller, config).as_dict()
     if args.json:
-        json.dump(plain(result), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(result, sys.stdout)
     else:
         print(_text(result))
     exact = result["setpoints_differing"] == 0 and not result["extra_writes"] and not result["missing_writes"]

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 
@@ -23,7 +22,7 @@ from rasidctl.commands.options import (add_config_option, add_log_level_option, 
                                        add_trajectory_options, load_with_flags)
 from rasidctl.logs import configure, get_logger
 from rasidctl.method.laws import LAWS
-from rasidctl.output.plain import plain
+from rasidctl.output.plain import print_json
 from rasidctl.output.summary import summary_text
 
 RUN_FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
@@ -83,8 +82,7 @@ def run(args: argparse.Namespace) -> int:
     hooks = RunHooks(notifier=notifier, live_status=sys.stderr.isatty() and not args.json)
     outcome = execute(planned, connection, recording, hooks)
     if args.json:
-        json.dump(plain(outcome.summary), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(outcome.summary, sys.stdout)
     else:
         print(summary_text(outcome.summary))
     return outcome.code

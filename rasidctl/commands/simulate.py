@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from rasidctl.commands.options import (DESIGN_FLAGS, add_design_options, add_trajectory_options, add_true_option,
                                        load_with_flags, true_plant)
 from rasidctl.method.laws import LAWS
-from rasidctl.output.plain import plain
+from rasidctl.output.plain import print_json
 from rasidctl.output.recording import write_csv
 from rasidctl.sim.loop import PD_MODELS, simulate_config
 from rasidctl.method.trajectory import resolve
@@ -108,9 +107,8 @@ def run(args: argparse.Namespace) -> int:
             t, x_d, v_d, a_d = trajectory.sampled(config.rates.control_hz)
             plots.plot_trajectory(t, x_d, v_d, a_d, args.plot_trajectory)
     if args.json:
-        json.dump(plain({"level": args.level, "controller": args.controller, "trajectory": trajectory.name,
-                         **result.metrics}), sys.stdout)
-        sys.stdout.write("\n")
+        print_json({"level": args.level, "controller": args.controller, "trajectory": trajectory.name,
+                         **result.metrics}, sys.stdout)
     else:
         print(human_metrics(result.metrics, f"Simulation {result.label}, trajectory {trajectory.name} "
                                             f"({trajectory.duration:.3f} s)"))

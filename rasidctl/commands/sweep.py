@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from rasidctl.method import paper
 from rasidctl.commands.options import (DESIGN_FLAGS, MAX_JOBS, add_design_options, add_trajectory_options, float_list,
                                        load_with_flags, positive_number, whole_number)
-from rasidctl.output.plain import plain
+from rasidctl.output.plain import print_json
 from rasidctl.sim.loop import PD_MODELS
 from rasidctl.studies.effort import effort_sweep, r_grid
 from rasidctl.studies.robustness import robustness_sweep
@@ -66,8 +65,7 @@ def run_robustness(args: argparse.Namespace) -> int:
 
         plots.plot_robustness(result.ranges, paper.TABLE3_RANGES_PCT, args.plot, result.threshold_mm)
     if args.json:
-        json.dump(plain(result.ranges), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(result.ranges, sys.stdout)
         return 0
     print(f"Robustness (level {result.level}, max tip error < {result.threshold_mm:g} mm, "
           f"grid {args.step:g} %, trajectory {trajectory.name})")
@@ -90,8 +88,7 @@ def run_effort(args: argparse.Namespace) -> int:
     result = effort_sweep(config, trajectory, rs, level=args.level, pd_model=args.pd_model,
                           executor=args.executor, jobs=args.jobs)
     if args.json:
-        json.dump(plain(result), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(result, sys.stdout)
         return 0
     print(f"Effort sweep (level {args.level}, trajectory {trajectory.name})")
     print("| r | max tip error [mm] | peak force [N] | ticks at limit |")

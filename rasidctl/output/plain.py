@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -43,10 +43,22 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def strict_json(value: Any) -> str:
-    """``value`` as one line of strict JSON: numpy values as builtins, a non-finite float as
-    ``null``, anything else JSON cannot hold as its ``str``."""
+def strict_json(value: Any, *, compact: bool = True) -> str:
+    """``value`` as one line of strict JSON: numpy values as builtins (:func:`plain`), a
+    non-finite float as ``null``, anything else JSON cannot hold as its ``str``.
+
+    ``compact`` drops the blanks after ``,`` and ``:`` (the service's wire); without it the
+    text is what the commands print with ``--json`` and what a run's summary file holds.
+    """
+    separators = (",", ":") if compact else (", ", ": ")
+    data = plain(value)
     try:
-        return json.dumps(value, allow_nan=False, separators=(",", ":"), default=str)
+        return json.dumps(data, allow_nan=False, separators=separators, default=str)
     except ValueError:  # a NaN or an infinity somewhere (rare: done only then)
-        return json.dumps(_finite(plain(value)), allow_nan=False, separators=(",", ":"), default=str)
+        return json.dumps(_finite(data), allow_nan=False, separators=separators, default=str)
+
+
+def print_json(value: Any, stream: IO[str]) -> None:
+    """Print ``value`` as one line of strict JSON (a command's ``--json``): the same text a
+    run's summary file holds (:func:`strict_json` without ``compact``)."""
+    stream.write(strict_json(value, compact=False) + "\n")

@@ -363,7 +363,7 @@ class Execution:
             values = np.frombuffer(errors, dtype=float)
             summary.update(tip_scores(values), scored_on="estimate", scored_ticks=len(values))
         if self.recording is not None and self.recording.json_fd is not None:
-            failed = write_and_close(self.recording.json_fd, (strict_json(summary) + "\n").encode())
+            failed = write_and_close(self.recording.json_fd, (strict_json(summary, compact=False) + "\n").encode())
             if failed:
                 get_logger().warning("summary not written", path=str(self.recording.json_path), detail=failed)
         log_run_end(get_logger(), summary)

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 
 import pytest
 
 from rasidctl.errors import ExitCode, RasidctlError
+from rasidctl.output.plain import print_json
 from rasidctl.runtime.connection import Emulated
 from rasidctl.runtime.job import (SUMMARY_KEYS, Execution, RunHooks, execute, open_recording, plan_job,
                                   summary_defaults, unstarted)
@@ -100,7 +102,11 @@ def test_execute_runs_a_planned_job_on_the_emulator_and_writes_its_summary_besid
     assert outcome.code == ExitCode.OK, outcome.summary["exit_reason"]
     assert outcome.summary["exit_reason"] == "trajectory complete"
     assert outcome.summary["scored_on"] == "emulator ground truth" and outcome.summary["sim_profile"] == "ideal"
-    written = json.loads(recording.json_path.read_text())
+    text = recording.json_path.read_text()
+    printed = io.StringIO()
+    print_json(outcome.summary, printed)
+    assert text == printed.getvalue()  # the file holds what --json prints, byte for byte
+    written = json.loads(text)
     assert written["ticks"] == outcome.summary["ticks"] > 1500 and written["record"] == outcome.record
     assert notifier.lines[-2] == ("stopping", "exit: trajectory complete (code 0)")
     assert notifier.lines[-1] == ("barrier", None)
