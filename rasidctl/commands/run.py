@@ -81,8 +81,18 @@ def run(args: argparse.Namespace) -> int:
         get_logger().info("systemd notify", **notifier.describe())
     hooks = RunHooks(notifier=notifier, live_status=sys.stderr.isatty() and not args.json)
     outcome = execute(planned, connection, recording, hooks)
+    _say_an_error(outcome.summary.get("exit_reason") or "")
     if args.json:
         print_json(outcome.summary, sys.stdout)
     else:
         print(summary_text(outcome.summary))
     return outcome.code
+
+
+def _say_an_error(reason: str) -> None:
+    """A refusal or a bug that ended the run, on stderr as well as in the summary (the
+    summary's ``exit_reason`` is ``error: …`` or ``internal error: …`` then)."""
+    if reason.startswith("internal error: "):
+        sys.stderr.write(f"rasidctl run: internal error (a bug, please report it): {reason[16:]}\n")
+    elif reason.startswith("error: "):
+        sys.stderr.write(f"rasidctl run: {reason}\n")

@@ -211,12 +211,26 @@ class JobRecorder(Protocol):
     def close(self) -> None: ...
 
 
-class Recording(NamedTuple):
+@dataclass(slots=True)
+class Recording:
     """A job's files, claimed before anything connects: the recorder, and its summary file (or none)."""
 
     recorder: JobRecorder
     json_path: Path | None = None
     json_fd: int | None = None
+
+    def close(self, summary: dict | None = None) -> None:
+        """Close the recorder (closing twice is harmless) and the summary file, ``summary``
+        written into it (as :func:`rasidctl.output.plain.print_json` prints it); never raises:
+        a file that cannot be written is said in the log."""
+        self.recorder.close()
+        if self.json_fd is None:
+            return
+        text = strict_json(summary, compact=False) + "\n" if summary is not None else ""
+        fd, self.json_fd = self.json_fd, None  # (closed once: the number may be another file's next)
+        failed = write_and_close(fd, text.encode())
+        if failed:
+            get_logger().warning("summary not written", path=str(self.json_path), detail=failed)
 
 
 def open_recording(planned: PlannedJob, record: str | None = None, record_dir: str | None = None,
@@ -295,7 +309,14 @@ class Execution:
         self.recording = recording
         self.connection = connection
         self.extra = dict(extra or {})
-        self.daemon = Daemon(planned, connection, recording.recorder if recording is not None else None, self.hooks)
+        try:
+            self.daemon = Daemon(planned, connection, recording.recorder if recording is not None else None,
+                                 self.hooks)
+        except Exception as exc:  # a bug before the run: its files closed, the summary says why
+            if recording is not None:
+                recording.close(summary_defaults({"exit_reason": f"internal error: {type(exc).__name__}: {exc}",
+                                                  "exit_code": int(ExitCode.INTERNAL), **self.extra}))
+            raise
 
     @property
     def enable_sent(self) -> bool:
@@ -338,12 +359,27 @@ class Execution:
             code = ExitCode.INTERNAL
             summary = {"exit_reason": f"internal error: {type(exc).__name__}: {exc}", "exit_code": code}
             get_logger().error("internal error", traceback=traceback.format_exc())
-            link = self.daemon.link
-            if self.enable_sent and link is not None and link.is_open:
-                from rasidctl.runtime.session import disable_drive
+            await self._disable_after_a_bug()
+        try:
+            return self._outcome(code, summary)
+        except Exception as exc:  # noqa: BLE001 - a bug in the summary itself: the plain outcome, files closed
+            get_logger().error("internal error in the summary", traceback=traceback.format_exc())
+            summary = summary_defaults({**summary, **self.extra, "exit_code": int(ExitCode.INTERNAL),
+                                        "exit_reason": f"internal error: {type(exc).__name__}: {exc}"})
+            if self.recording is not None:
+                self.recording.close(summary)
+            return Outcome(int(ExitCode.INTERNAL), summary)
 
+    async def _disable_after_a_bug(self) -> None:
+        """DISABLE, if ENABLE went out and the link is open (best effort: never raises)."""
+        link = self.daemon.link
+        if self.enable_sent and link is not None and link.is_open:
+            from rasidctl.runtime.session import disable_drive
+
+            try:
                 await disable_drive(link)
-        return self._outcome(code, summary)
+            except Exception:  # noqa: BLE001 - the drive's watchdog stops it if DISABLE cannot go out
+                get_logger().error("DISABLE after an internal error failed", traceback=traceback.format_exc())
 
     def _outcome(self, code: int, summary: dict) -> Outcome:
         """The summary completed, written beside the recording, and the run's last line logged."""
@@ -362,10 +398,8 @@ class Execution:
             # no ground truth: scored on the estimate, exactly as replay scores the frame log
             values = np.frombuffer(errors, dtype=float)
             summary.update(tip_scores(values), scored_on="estimate", scored_ticks=len(values))
-        if self.recording is not None and self.recording.json_fd is not None:
-            failed = write_and_close(self.recording.json_fd, (strict_json(summary, compact=False) + "\n").encode())
-            if failed:
-                get_logger().warning("summary not written", path=str(self.recording.json_path), detail=failed)
+        if self.recording is not None:
+            self.recording.close(summary)
         log_run_end(get_logger(), summary)
         return Outcome(int(code), summary, record)
 

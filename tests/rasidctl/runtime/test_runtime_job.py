@@ -6,6 +6,7 @@ import dataclasses
 import io
 import json
 import math
+import os
 
 import pytest
 
@@ -128,3 +129,47 @@ def test_a_stop_requested_before_the_start_ends_the_run_with_exit_0_and_nothing_
     outcome = asyncio.run(stopped_at_once())
     assert outcome.code == ExitCode.OK and not execution.enable_sent
     assert "nothing moved" in outcome.summary["exit_reason"] and outcome.summary["job"] == 3
+
+
+def test_a_run_that_cannot_be_built_closes_its_recording_and_writes_why_into_its_summary(
+        default_config, tmp_path, monkeypatch):
+    import rasidctl.runtime.daemon as daemon_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug in the daemon's construction")
+
+    monkeypatch.setattr(daemon_module, "Daemon", broken)
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1, embedded=True)
+    recording = open_recording(planned, record_dir=str(tmp_path), stamp="broken")
+    fd = recording.json_fd
+    with pytest.raises(RuntimeError):
+        Execution(planned, Emulated(clock="lockstep"), recording, RunHooks(handle_signals=False), extra={"job": 4})
+    assert recording.json_fd is None
+    with pytest.raises(OSError):
+        os.fstat(fd)  # the summary file's descriptor is closed, not leaked
+    written = json.loads(recording.json_path.read_text())
+    assert written["exit_code"] == ExitCode.INTERNAL and written["job"] == 4
+    assert "a bug in the daemon's construction" in written["exit_reason"]
+    assert all(key in written for key in SUMMARY_KEYS)
+
+
+def test_a_summary_that_cannot_be_completed_still_ends_the_run_with_its_files_closed(
+        default_config, tmp_path, monkeypatch):
+    import rasidctl.runtime.job as job_module
+
+    planned = plan_job(default_config, "55mm", "vsc", cycles=1, embedded=True)
+    recording = open_recording(planned, record_dir=str(tmp_path), stamp="summary")
+    calls = []
+
+    def failing_log(log, summary):
+        calls.append(summary["exit_reason"])
+        if len(calls) == 1:
+            raise ValueError("the log line failed")
+
+    monkeypatch.setattr(job_module, "log_run_end", failing_log)
+    outcome = execute(planned, Emulated(clock="lockstep"), recording,
+                      RunHooks(notifier=SilentNotifier(), handle_signals=False))
+    assert outcome.code == ExitCode.INTERNAL and "the log line failed" in outcome.summary["exit_reason"]
+    assert recording.json_fd is None
+    written = json.loads(recording.json_path.read_text())  # written once, by the completed run's summary
+    assert written["exit_reason"] == "trajectory complete" and written["ticks"] > 1500
