@@ -1,4 +1,4 @@
-"""The drive: state machine, watchdog, limits and the per-tick function.
+"""The drive: state machine, limits and the per-tick function (its watchdog: :mod:`sim_device.watchdog`).
 
 Pure: no I/O, no clock. A clock (:mod:`sim_device.clocks`) calls
 :meth:`Drive.receive` for every host message that arrived before tick ``k``

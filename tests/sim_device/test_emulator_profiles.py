@@ -22,7 +22,7 @@ from sim_device.profile import EFFECTS, parse_profile
 from sim_device.sensors import G0
 
 from emulator_host import SIM, lockstep
-from test_emulator_profile_ideal import GOLDEN, digest_run
+from ideal_digest import GOLDEN, digest_run
 
 QUIET = {"accelerometer": {"noise_std": 0.0}, "camera": {"noise_std": 0.0}}
 
