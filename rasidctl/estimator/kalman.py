@@ -79,7 +79,7 @@ def _packed(n: int) -> tuple:
 
 def _kalman_class_source(n: int) -> list:
     """Emit the ``Kalman`` class for ``n`` states: ``__init__``, ``predict``,
-    ``predict_state``, ``predict_covariance``, ``predict_mean`` and ``propagate``.
+    ``predict_state``, ``predict_covariance`` and ``propagate``.
 
     Returns
     -------
@@ -119,8 +119,6 @@ def _kalman_class_source(n: int) -> list:
         for j in range(i, n):
             terms.append(_sum([f"a{i}{m} * f{j}{m}" for m in idx] + [f"q[{sym[i][j]}]"]))
     emit(f"        return {_tuple(terms)}")
-    emit("    def predict_mean(self, x, P, f_mean):")
-    emit("        return self.predict(x, P, f_mean, f_mean)")
     emit("    def propagate(self, v):")
     emit(f"        {phi_rows}, = self.phi")
     vs = ", ".join(f"v{i}" for i in idx)
@@ -293,8 +291,6 @@ def _model_source(phi, q, g0, g1, h=None, r: float = 0.0, r_first: float | None 
     lines = ["class ModelKalman:",
              "    def predict(self, x, P, f0, f1):",
              "        return self.predict_state(x, f0, f1), self.predict_covariance(P)",
-             "    def predict_mean(self, x, P, f_mean):",
-             "        return self.predict(x, P, f_mean, f_mean)",
              "    def predict_state(self, x, f0, f1):",
              f"        {', '.join(f'x{i}' for i in idx)}, = x"]
     rows = [_sum_of([_term(phi[i][j], f"x{j}") for j in idx] + [_term(g0[i], "f0"), _term(g1[i], "f1")])
@@ -410,20 +406,30 @@ def _row_update_source(h, r: float, p: list, sym) -> list:
 
 
 def model_kernel(phi, q, g0, g1, h=None, r: float = 0.0, r_first: float | None = None):
-    """The predict kernels of one model: ``predict``, ``predict_state``, ``predict_covariance``,
-    ``propagate`` and ``predict_mean``, and with a measurement row ``h`` of variance ``r`` its
+    """The predict kernels of one model: ``predict``, ``predict_state``, ``predict_covariance``
+    and ``propagate``, and with a measurement row ``h`` of variance ``r`` its
     soft-gated ``update_row(x, P, z, gate_sq)`` and ``carry``, and with the first state's variance
     ``r_first`` too ``measure`` (both updates in one call), as the generic kernels of :func:`kernels`
     compute them, bit for bit (for finite operands), with the model's matrices in the code
     (:func:`_model_source`): the daemon's filter predicts and fuses every tick."""
     phi = tuple(tuple(float(v) for v in row) for row in np.asarray(phi, dtype=float))
-    namespace: dict = {"math": math}
-    source = _model_source(phi, q, [float(v) for v in g0], [float(v) for v in g1],
-                           None if h is None else [float(v) for v in h], float(r), r_first)
-    exec(compile(source, f"<rasidctl.estimator.kalman model kernel({len(phi)})>", "exec"), namespace)  # noqa: S102
-    kernel = namespace["ModelKalman"]()
-    kernel.phi, kernel.q = phi, pack(q)
+    q_rows = tuple(tuple(float(v) for v in row) for row in np.asarray(q, dtype=float))
+    kernel = _model_class(phi, q_rows, tuple(float(v) for v in g0), tuple(float(v) for v in g1),
+                          None if h is None else tuple(float(v) for v in h), float(r),
+                          None if r_first is None else float(r_first))()
+    kernel.phi, kernel.q = phi, pack(q_rows)
     return kernel
+
+
+@functools.lru_cache(maxsize=64)
+def _model_class(phi: tuple, q: tuple, g0: tuple, g1: tuple, h: tuple | None, r: float,
+                 r_first: float | None) -> type:
+    """The ``ModelKalman`` class of one model, generated and compiled once: every estimator
+    of the same model (a run's, its replay's, a study's thousand) shares it (it holds no state)."""
+    source = _model_source(phi, q, list(g0), list(g1), None if h is None else list(h), r, r_first)
+    namespace: dict = {"math": math}
+    exec(compile(source, f"<rasidctl.estimator.kalman model kernel({len(phi)})>", "exec"), namespace)  # noqa: S102
+    return namespace["ModelKalman"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -456,7 +462,6 @@ def kernels(n: int) -> SimpleNamespace:
 _K4 = kernels(4)
 #: Position of P[i][j] in the 4-state's packed tuple.
 SYM = _K4.SYM
-Kalman4 = _K4.Kalman
 covariance_column = _K4.covariance_column
 covariance_times = _K4.covariance_times
 downdate = _K4.downdate

@@ -12,7 +12,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Protocol
 
 from firmware_protocol import HelloAck
 
@@ -59,7 +59,6 @@ class Emulated:
                                 drive_gains=drive_gains, truth=truth, seed=self.seed)
 
 
-@runtime_checkable
 class DriveLink(Protocol):
     """A drive connected and handshaken by someone else (the service): a run borrows it."""
 

@@ -118,7 +118,7 @@ class ControlLoop:
 
     __slots__ = ("pipeline", "intake", "monitors", "plan", "steering", "watch", "counters", "link", "record",
                  "log_frames", "delay", "rate", "run_start", "run_end", "end", "x0", "tick0", "travel", "trip",
-                 "stop_reason", "left_at", "phase", "on_phase", "on_done", "started", "internal_error", "_wire",
+                 "stop_reason", "left_at", "phase", "on_phase", "started", "internal_error", "_wire",
                  "_travel_limits", "_rows")
 
     def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
@@ -164,7 +164,6 @@ class ControlLoop:
         self.left_at: int | None = None  # the tick from which the trajectory was left (a trip, a signal)
         self.phase = Phase.SETTLE
         self.on_phase = None  # callback(phase), e.g. systemd STATUS
-        self.on_done = None  # callback() when phase becomes DONE
         self.started = False
         self.internal_error: str | None = None  # traceback of an exception inside the tick
 
@@ -260,8 +259,6 @@ class ControlLoop:
         self.phase = phase
         if self.on_phase is not None:
             self.on_phase(phase)
-        if phase == Phase.DONE and self.on_done is not None:
-            self.on_done()
 
     # ---------------------------------------------------------------- tick
 

@@ -34,15 +34,10 @@ from firmware_protocol import PLAN_ENTRIES
 
 from rasidctl.tick.schedule import TargetSchedule
 
-#: How the estimate is carried over the loop delay (see :class:`TickPipeline`).
-PREDICTIONS = ("pd", "forces")
-
-
 class Calls(NamedTuple):
     """The pipeline's calls of one tick, as a caller that runs every tick binds them once
     (:meth:`TickPipeline.calls`): each does what the method of its name does."""
 
-    fuse: Callable
     predict: Callable
     command: Callable
     sent: Callable
@@ -222,7 +217,7 @@ class TickPipeline:
     def calls(self) -> Calls:
         """The tick's calls, each the quickest that does what its method does: the estimator's own
         where the method only forwards to it (``fuse`` with a loop delay, ``prepare_next``)."""
-        return Calls(self.fuser, self.predict, self.command, self.sent, self.estimator.prepare_next)
+        return Calls(self.predict, self.command, self.sent, self.estimator.prepare_next)
 
     def prepare_next(self) -> None:
         """Work that needs no measurement, done after the write (the next prior covariance)."""
