@@ -3,13 +3,16 @@
 
     git worktree add /tmp/before <rev>
     for tree in /tmp/before . /tmp/before .; do python benchmarks/tick_ab.py $tree; done
+    python benchmarks/tick_ab.py TREE record   # the same with a recorder (each row kept)
 
 Records 6000 reads of the 55 mm preset (vsc) in closed loop with the
 emulator's pure drive, as ``bench_daemon.py`` does with that tree's own
 helpers, then times ``ControlLoop.on_frames`` of each read replayed back to
 back, five rounds; prints the median round's p50 and p99 [µs]. gc frozen
 and disabled while timing, generation 0 collected every 1000 ticks, as in
-the daemon. Run the trees alternately: this machine's speed drifts.
+the daemon. Run the trees alternately: this machine's speed drifts. With
+``record`` the loop has a recorder (a list's ``append``: the row the tick
+builds is in the time, the writer thread's formatting is not).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import time
 from pathlib import Path
 
 tree = Path(sys.argv[1] if len(sys.argv) > 1 else ".").resolve()
+RECORD = sys.argv[2:3] == ["record"]
 sys.path[:0] = [str(tree), str(tree / "benchmarks")]
 
 import bench_daemon as bd  # noqa: E402  (the tree's own)
@@ -31,13 +35,24 @@ from sim_device.link import FrameWriter  # noqa: E402
 READS, ROUNDS = 6000, 5
 
 
+def _loop(config, units, link, recorder=None):
+    """The tree's ``ControlLoop`` of the 55 mm preset (vsc, 8 cycles), with ``recorder``."""
+    from rasidctl.estimator import build_estimator
+    from rasidctl.method.laws import build_law
+    from rasidctl.method.trajectory import resolve
+    from rasidctl.runtime.loop import ControlLoop
+
+    law = build_law(config, "vsc", resolve("55mm", config, cycles=8))
+    return ControlLoop(config, law, build_estimator(config), units, link, recorder)
+
+
 def main() -> int:
     config = load_config()
     drive = bd.make_drive()
     units = DeviceUnits.from_hello_ack(drive.receive(make_hello(session=bd.SESSION)))
     drive.receive(Enable(session=bd.SESSION))
     link = bd.FakeLink()
-    control = bd._control_loop(config, "vsc", 8, units, link)
+    control = _loop(config, units, link)
     writer, decoder = FrameWriter(), FrameDecoder(direction=Direction.DRIVE_TO_HOST)
     stream, out, first = [], [], None
     while len(stream) < READS:
@@ -58,7 +73,8 @@ def main() -> int:
         stream.append(frames)
     rounds = []
     for _ in range(ROUNDS):
-        loop = bd._control_loop(config, "vsc", 8, units, bd.FakeLink())
+        rows: list = []
+        loop = _loop(config, units, bd.FakeLink(), rows.append if RECORD else None)
         loop.start(first)
         samples = []
         gc.collect()
@@ -82,7 +98,7 @@ def main() -> int:
         rounds.append((samples[len(samples) // 2] / 1e3, samples[int(len(samples) * 0.99)] / 1e3))
     p50 = sorted(r[0] for r in rounds)[ROUNDS // 2]
     p99 = sorted(r[1] for r in rounds)[ROUNDS // 2]
-    print(f"| {tree} | {p50:.1f} | {p99:.1f} |")
+    print(f"| {tree}{' (recorded)' if RECORD else ''} | {p50:.1f} | {p99:.1f} |")
     return 0
 
 
