@@ -375,7 +375,7 @@ def bench_compute(args) -> str:
             upto = len(baseline_inputs) * min(first + block, len(stream)) // len(stream)
             for sa, la in baseline_inputs[done_baseline:upto]:
                 _tick, x1, accel, force, _mean = sa
-                state, ref, f_ff = la[0], la[1], la[2]
+                _state, ref, f_ff, *_ = la  # (the law's call: x̂, reference, feed-forward, …)
                 z = np.array([x1, accel - model.d_accel * force])
                 u_in = np.array([prev_force, force])
                 r = np.array(ref)
