@@ -68,8 +68,9 @@ def stats_row(name: str, ns: list[int]) -> str:
             f"| {max(us):.1f} |")
 
 
-def bench_tick(ticks: int, **changes) -> list[int]:
-    """Per-tick cost [ns] of Drive.tick + framing while tracking a 50 mm sine."""
+def bench_tick(ticks: int, at_rest: bool = False, **changes) -> list[int]:
+    """Per-tick cost [ns] of Drive.tick + framing while tracking a 50 mm sine (``at_rest``:
+    holding 0, where the realistic drive's base sticks in its static friction)."""
     cfg = load_config()
     if changes:
         cfg = with_changes(cfg, **changes)
@@ -87,7 +88,7 @@ def bench_tick(ticks: int, **changes) -> list[int]:
         for i in range(ticks):
             if i > 3:
                 d.receive(Setpoint(for_tick=d.tick_no - 3,
-                                   position_counts=int(25000 * (1 - math.cos(i / 300)))))
+                                   position_counts=0 if at_rest else int(25000 * (1 - math.cos(i / 300)))))
             t = clock()
             d.tick(out)
             for cls, values in out:
@@ -227,6 +228,8 @@ def main() -> int:
         ("  same, plant.substeps = 2 (20 kHz)", bench_tick(ticks, plant={"substeps": 2})),
         ("  same, small_angle = true", bench_tick(ticks, plant={"small_angle": True})),
         ("  same, profile realistic (friction, cogging, k_f, mode 2, filter)", bench_tick(ticks, profile="realistic")),
+        ("  same, realistic at rest (the base stuck in static friction)",
+         bench_tick(ticks, at_rest=True, profile="realistic")),
         ("truth CSV row formatting (per tick, extra)", bench_truth_row(ticks)),
         ("baseline: numpy RK4 plant x2 + PD, 10 sub-steps", bench_numpy_baseline(ticks // 5)),
     ]
