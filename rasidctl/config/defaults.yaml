@@ -24,6 +24,13 @@ pd:                     # RASID PD gains (the paper gives none; docs/decisions.m
   kp: 150000.0          # N/m     proportional gain (> 0 .. 1e9)
   kd: 1200.0            # N s/m   derivative gain (0 .. 1e7)
 
+drive:                  # what the drive does besides the beam; rasidctl identify --out measures and writes it
+                        # (commanded-force units; docs/identification.md, docs/commissioning.md)
+  accel_bias: 0.0       # m/s^2   accelerometer offset, subtracted from each reading before it is fused (-1e3 .. 1e3)
+  friction_coulomb: 0.0 # N       base Coulomb friction: the pre-motion check adds it to the force the move needs (0 .. 1e4);
+                        #         the loop itself cancels friction through the estimator's disturbance state
+  friction_viscous: 0.0 # N s/m   base viscous friction, the same (0 .. 1e5)
+
 design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   q: [0.0, 100.0, 0.01] # diagonal of Q (order n-1) or a full 3x3 matrix (elements within +-1e12)
   r: 0.01               # input weight (scalar, > 0 .. 1e12)

@@ -112,6 +112,20 @@ class PDGains:
 
 
 @dataclass(frozen=True)
+class DriveEffects:
+    """What the drive does besides the beam, as ``rasidctl identify`` measures it (in the
+    commanded force's units: a force constant ``k_f`` cannot be told from the masses,
+    docs/identification.md §2). The beam is ``plant:``; these never go into its masses."""
+
+    accel_bias: float = _spec(number(ge=-1e3, le=1e3, unit="m/s^2"),
+                              "accelerometer offset, subtracted before the estimator fuses a reading")
+    friction_coulomb: float = _spec(number(ge=0.0, le=1e4, unit="N"),
+                                    "base Coulomb friction (the pre-motion check's force budget)")
+    friction_viscous: float = _spec(number(ge=0.0, le=1e5, unit="N s/m"),
+                                    "base viscous friction (the pre-motion check's force budget)")
+
+
+@dataclass(frozen=True)
 class DesignParams:
     """Sliding-surface and switching-gain design settings."""
 
@@ -287,6 +301,7 @@ class Config:
     rates: Rates = _section(Rates, "loop rates")
     actuator: Actuator = _section(Actuator, "amplifier limits")
     pd: PDGains = _section(PDGains, "RASID PD gains")
+    drive: DriveEffects = _section(DriveEffects, "the drive's effects besides the beam (identified)")
     design: DesignParams = _section(DesignParams, "surface and gain design")
     control: ControlParams = _section(ControlParams, "control laws")
     estimator: EstimatorParams = _section(EstimatorParams, "Kalman filter, Table 2")

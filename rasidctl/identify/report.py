@@ -82,6 +82,7 @@ class Identification:
             "nominal": {n: float(getattr(self.nominal, n)) for n in IDENTIFIED},
             "combinations": self.fit.combinations,
             "nuisance": self.fit.nuisance,
+            "drive": self.drive_effects(),
             "nuisance_stderr": {n: self.fit.stderr[n] for n in NUISANCE},
             "fit_percent": self.fit_percent,
             "nominal_fit_percent": self.nominal_fit_percent,
@@ -138,8 +139,18 @@ class Identification:
             lines.append(f"  not identified: {item}")
         return "\n".join(lines)
 
+    def drive_effects(self) -> dict:
+        """The ``drive:`` section (:class:`rasidctl.config.DriveEffects`) of what the fit measured
+        besides the beam: the accelerometer's bias and the base friction (a friction the fit finds
+        negative, which no drive has, as 0)."""
+        nuisance = self.fit.nuisance
+        return {"accel_bias": float(nuisance["accel_bias"]),
+                "friction_coulomb": max(0.0, float(nuisance["coulomb"])),
+                "friction_viscous": max(0.0, float(nuisance["viscous"]))}
+
     def yaml_fragment(self) -> str:
-        """A ``plant:`` section ``--config`` accepts as it is, the uncertainty in comments."""
+        """A ``plant:`` and a ``drive:`` section ``--config`` accepts as they are, the
+        uncertainty in comments."""
         d = self.as_dict()
         fits = ", ".join(f"{c} {d['fit_percent'].get(c, float('nan')):.1f} %" for c in CHANNELS)
         lines = [
@@ -162,4 +173,11 @@ class Identification:
                 value = d["fixed"][n]
                 comment = f"# {UNITS[n]}  fixed (geometry, not identified)"
             lines.append(f"  {n}: {value!r:<24} {comment}")
+        lines.append("drive:                        # what the drive does besides the beam (commanded-force units)")
+        stderr = d["nuisance_stderr"]
+        for key, name in (("accel_bias", "accel_bias"), ("friction_coulomb", "coulomb"),
+                          ("friction_viscous", "viscous")):
+            lines.append(f"  {key}: {d['drive'][key]!r:<24} # {UNITS[name]}  +- {stderr[name]:.3g}")
+        lines.append(f"  # accelerometer lag {1e3 * d['nuisance']['accel_lag']:.3f} ms: identified, not used by the "
+                     "loop (docs/identification.md section 3)")
         return "\n".join(lines) + "\n"

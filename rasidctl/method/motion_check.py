@@ -41,8 +41,10 @@ What is checked, at every tick ``j`` of the move (``T`` the tick period,
 * **speed** ``|v1_d|, |ẋ_d| ≤ runtime.speed_limit``;
 * **acceleration** ``|a1_d| ≤ runtime.accel_limit`` (``a1_d`` by central
   differences of ``v1_d``);
-* **force** ``|F_d| ≤ actuator.force_limit``: the feed-forward alone must
-  leave the amplifier room.
+* **force** ``|F_d + F_c sign(v1_d) + c_v v1_d| ≤ actuator.force_limit``:
+  the feed-forward, with the base friction ``drive.friction_coulomb`` and
+  ``drive.friction_viscous`` identified (0 unless ``rasidctl identify``
+  measured them), must leave the amplifier room.
 
 The trajectory's length and duration are bounded before it is sampled
 (:mod:`rasidctl.method.trajectory`), so this check's work is bounded too.
@@ -217,7 +219,7 @@ def _check_kinematics(rt, v1, v2, a1, rate: float) -> np.ndarray:
 
 
 def _check_force(limit: float, force, rate: float) -> None:
-    """Check the model's force [N] against ``actuator.force_limit`` [N]."""
+    """Check the model's force [N] (with the identified friction) against ``actuator.force_limit`` [N]."""
     _refuse_first(np.abs(force) > limit, rate, lambda j: f"the model needs {force[j]:+.1f} N, beyond the "
                                                          f"amplifier's {limit:g} N (actuator.force_limit)")
 
@@ -276,6 +278,9 @@ def check_motion(config: Config, reference: Reference, start: float | None = Non
     low, high, stop_lo, stop_hi = _envelope(rt, rate, x1, x2, v1, v2, a1, tip_accel, watchdog_ticks)
     _check_travel(rt.travel, low, high, rate)
     speed = _check_kinematics(rt, v1, v2, a1, rate)
+    drive = config.drive
+    if drive.friction_coulomb or drive.friction_viscous:  # the identified friction the move must overcome too
+        force = force + np.sign(v1) * drive.friction_coulomb + drive.friction_viscous * v1
     _check_force(config.actuator.force_limit, force, rate)
     _check_wire(config.control.setpoint_resolution or 1e-6, low, high, rate)
     if start is not None and drive_travel is not None:

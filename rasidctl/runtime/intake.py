@@ -99,7 +99,7 @@ class Intake:
         # the hot path's constants, unpacked at once (one attribute, not eleven)
         self._bounds = (limits.encoder_lo, limits.encoder_hi, encoder_step, limits.accel_clip,
                         limits.accel_implausible, limits.force_max_mn, units.metres_per_count, units.accel_per_lsb,
-                        rt.max_sensor_gap, rt.max_sensor_gap + 1)
+                        config.drive.accel_bias, rt.max_sensor_gap, rt.max_sensor_gap + 1)
         self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuser, pipeline.fuse_camera, plan_flags
         self._units, self._beam_length = units, config.plant.L
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
@@ -164,8 +164,8 @@ class Intake:
         checks: the class's docstring); ``settling``: the run is in its settle phase (the drive's
         missed setpoints are not counted before the first). Whether the sample was fused (only a
         fused sample is answered)."""
-        enc_lo, enc_hi, enc_step, accel_clip, accel_implausible, fmax, to_metres, to_accel, max_gap, max_step = \
-            self._bounds
+        enc_lo, enc_hi, enc_step, accel_clip, accel_implausible, fmax, to_metres, to_accel, accel_bias, max_gap, \
+            max_step = self._bounds
         raw = msg.tick
         step = (raw - self.raw_tick) & 0xFFFFFFFF  # tick_delta, inlined (uint32 wrap)
         if step >= 0x80000000:
@@ -197,7 +197,7 @@ class Intake:
             self._reject("encoder", tick, encoder)
         accel = msg.accel_raw
         if -accel_clip < accel < accel_clip:
-            accel *= to_accel
+            accel = accel * to_accel - accel_bias  # (drive.accel_bias: identified; 0 leaves it exact)
         else:
             self._reject("accelerometer", tick, accel, clipped=-accel_implausible <= accel <= accel_implausible)
             accel = math.nan
@@ -241,7 +241,7 @@ class Intake:
     def _odd_tick(self, raw: int, step: int) -> None:
         """A SENSOR frame whose tick does not advance by 1 … max_sensor_gap + 1 (and is
         not one of up to max_sensor_gap repeated or reordered frames in a row): trip 29."""
-        max_gap = self._bounds[8]
+        *_, max_gap, _ = self._bounds
         if -max_gap <= step <= 0:
             what = f"did not advance for {self._stale_run + 1} frames (last {self.raw_tick}, now {raw})"
         elif step > 0:
@@ -286,7 +286,7 @@ class Intake:
             counts.camera_quality_zero += 1
             return
         tip = self._units.tip_position(msg.tip_um)
-        if not -self._beam_length <= tip - self._enc_good * self._bounds[6] <= self._beam_length:
+        if not -self._beam_length <= tip - self._enc_good * self._units.metres_per_count <= self._beam_length:
             counts.camera_rejected += 1
             self.guard.counts["camera"]["rejected"] += 1
             return

@@ -14,6 +14,7 @@ and from the true one:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -84,6 +85,26 @@ def test_the_plant_fragment_is_a_configuration_with_the_identified_values(identi
     for name, value in result["parameters"].items():
         assert getattr(plant, name) == value
     assert (plant.L, plant.r) == (TABLE1.L, TABLE1.r)
+    drive = load_config(work / "plant.yaml").drive
+    assert dataclasses.asdict(drive) == result["drive"]  # the drive's effects in their own section
+
+
+def test_on_the_realistic_drive_identify_measures_its_effects_apart_and_lqr_tracks_better_with_them(tmp_path):
+    """The realistic drive's bias (0.1 m/s²) and friction (4 N, 15 N s/m; 4.21 N and 15.8 N s/m in the
+    commanded force, k_f = 0.95) in the ``drive:`` section, not in the masses' place; its file run by lqr."""
+    flags = ["--clock", "lockstep", "--sim-profile", "realistic", "--true", "m2=2.953"]
+    code, result, stderr = _identify(*flags, "--out", str(tmp_path / "plant.yaml"))
+    assert code == 0, stderr[-2000:]
+    drive = load_config(tmp_path / "plant.yaml").drive
+    assert drive.accel_bias == pytest.approx(0.1, rel=0.15)
+    assert drive.friction_coulomb == pytest.approx(4.0 / 0.95, rel=0.1)
+    assert drive.friction_viscous == pytest.approx(15.0 / 0.95, rel=0.3)
+    mse = {}
+    for label, config in (("nominal", []), ("identified", ["--config", str(tmp_path / "plant.yaml")])):
+        code, summary, stderr = run_daemon("--trajectory", "55mm", "--controller", "lqr", *flags, *config)
+        assert code == 0 and summary["force_limit_ticks"] == 0, stderr[-2000:]
+        mse[label] = summary["tip_mse_mm2"]
+    assert mse["identified"] < 0.5 * mse["nominal"], mse
 
 
 def test_identify_from_the_kept_recordings_gives_the_live_result_bit_for_bit(identified):

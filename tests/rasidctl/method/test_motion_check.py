@@ -95,3 +95,14 @@ def test_check_config_runs_the_same_check_as_run_with_the_same_flags(capsys):
     assert "at tick 347 (0.347 s into the move)" in capsys.readouterr().err
     assert main(["check-config", "--trajectory", "55mm", "--cycles", "1"]) == 0
     assert "with worst-case stops" in capsys.readouterr().out
+
+
+def test_the_identified_friction_counts_in_the_force_the_move_needs(default_config):
+    ref = reference(default_config)
+    bare = check_motion(default_config, ref)
+    drive = dataclasses.replace(default_config.drive, friction_coulomb=4.0, friction_viscous=15.0)
+    report = check_motion(dataclasses.replace(default_config, drive=drive), ref)
+    assert bare.peak_force < report.peak_force <= bare.peak_force + 4.0 + 15.0 * bare.peak_speed + 1e-9
+    heavy = dataclasses.replace(drive, friction_coulomb=100.0 - bare.peak_force + 1.0, friction_viscous=0.0)
+    with pytest.raises(MotionError, match=r"beyond the amplifier's 100 N \(actuator.force_limit\)"):
+        check_motion(dataclasses.replace(default_config, drive=heavy), ref)

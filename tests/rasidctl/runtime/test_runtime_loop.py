@@ -472,3 +472,20 @@ def test_the_closed_loop_laws_take_the_estimated_disturbance_off_their_feed_forw
     (f_a, d_a), (f_b, d_b) = seen[0.0][0], seen[6.0][0]
     assert d_b - d_a > 3.0  # the estimate still holds most of the 6 N after the tick's update
     assert f_a - f_b == pytest.approx(d_b - d_a if cancels else 0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("bias", [0.0, 0.1076, -2.5])
+def test_the_identified_accelerometer_bias_is_subtracted_before_the_reading_is_fused(default_config, bias):
+    import dataclasses
+
+    config = dataclasses.replace(default_config, drive=dataclasses.replace(default_config.drive, accel_bias=bias))
+    control = ControlLoop(config, build_law(config, "vsc", resolve("55mm", config, cycles=1)),
+                          build_estimator(config), DeviceUnits.from_hello_ack(ACK), FakeLink())
+    control.start(sensor(1000))
+    fused, fuse = [], control.intake._fuse
+    control.intake._fuse = lambda tick, x1, accel, *rest: (fused.append(accel), fuse(tick, x1, accel, *rest))
+    feed(control, Sensor(tick=1001, encoder_counts=0, accel_raw=1234, state=DriveState.ENABLED,
+                         flags=SensorFlag.SETPOINT_VALID, fault_flags=0, sp_applied_tick=0, sp_for_tick=0,
+                         force_mn=0, force_mean_mn=0))
+    per_lsb = DeviceUnits.from_hello_ack(ACK).accel_per_lsb
+    assert fused == [1234 * per_lsb - bias]
