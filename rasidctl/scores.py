@@ -59,6 +59,26 @@ def base_oscillation(x1: np.ndarray, x_d: np.ndarray, rate_hz: float) -> float:
     return float(np.max(np.abs(scipy.signal.sosfiltfilt(sos, error))))
 
 
+def cycle_scores(error: np.ndarray, index: np.ndarray, cycle_starts: np.ndarray) -> list:
+    """The tip scores of each cycle of a repeated move: ``[{"cycle", "tip_mse_mm2",
+    "max_tip_error_mm"}]``, cycles numbered from 1.
+
+    ``error`` [m] at the trajectory's ticks ``index``; ``cycle_starts`` the first tick
+    of each cycle (the first 0). A cycle with no scored tick (the run left before it)
+    is not listed.
+    """
+    error, index = np.asarray(error, dtype=float), np.asarray(index)
+    cycle = np.searchsorted(np.asarray(cycle_starts), index, side="right") - 1
+    out = []
+    for c in range(len(cycle_starts)):
+        mine = error[cycle == c]
+        if mine.size:
+            scores = tip_scores(mine)  # (the run's definitions: its MSE is the cycles' tick-weighted mean)
+            out.append({"cycle": c + 1, "tip_mse_mm2": scores["tip_mse_mm2"],
+                        "max_tip_error_mm": scores["max_tip_error_mm"]})
+    return out
+
+
 def tip_scores(error: np.ndarray) -> dict:
     """``max_tip_error_mm``, ``rms_tip_error_mm``, ``tip_mse_mm2`` of a tip error ``x2 − x_d`` [m].
 

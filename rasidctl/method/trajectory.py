@@ -229,14 +229,22 @@ class Trajectory:
 
     Built from piecewise-constant-jerk segments; ``sample(t)`` evaluates the
     exact polynomials.  Before ``t = 0`` and after the end the reference rests.
+    ``cycle_starts`` [s]: where each cycle of a repeated move begins (the first
+    at 0, with the initial dwell; one cycle for any other trajectory), which
+    the run's per-cycle scores split by.
     """
 
     segments: Segments
     name: str = ""
+    cycle_starts: tuple = (0.0,)
 
     @property
     def duration(self) -> float:
         return self.segments.duration
+
+    def cycle_ticks(self, rate_hz: float) -> list:
+        """Each cycle's first tick at ``rate_hz`` (:attr:`cycle_starts` sampled; the first 0)."""
+        return [round(t * rate_hz) for t in self.cycle_starts]
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Evaluate at times ``t`` [s]: ``(x_d [m], v_d [m/s], a_d [m/s²], j_d [m/s³])``."""
@@ -319,7 +327,9 @@ def repetitive(
         if seg.duration > 0.0:
             parts.append((seg, now))
             now += seg.duration
-    return Trajectory(_concatenate(parts), name=name)
+    period = 2.0 * move.duration + 2.0 * dwell
+    return Trajectory(_concatenate(parts), name=name,
+                      cycle_starts=(0.0, *(dwell + c * period for c in range(1, int(cycles)))))
 
 
 def from_csv(path: str | Path, rate_hz: float | None = None) -> Trajectory:

@@ -395,8 +395,9 @@ class Daemon:
             await self.loop.run_in_executor(None, self.emulator.stop)
             truth = self.emulator.read_truth()
             if truth is not None:
+                starts = self.planned.trajectory.cycle_ticks(self.planned.config.rates.control_hz)
                 scored = score_on_truth(truth, control.tick0, control.run_start, control.reference, control.x0,
-                                        control.scored_end)
+                                        control.scored_end, starts)
                 summary.update(scored, scored_on="emulator ground truth")
         if recorder is not None:
             failed = recorder.finish(truth, control.reference_of, summary)

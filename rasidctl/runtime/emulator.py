@@ -30,7 +30,7 @@ import yaml
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.runtime.errors import RuntimeStop
-from rasidctl.scores import tip_scores
+from rasidctl.scores import cycle_scores, tip_scores
 
 
 #: Watchdog of the embedded emulator in realtime mode [ticks].
@@ -176,13 +176,16 @@ class EmbeddedEmulator:
         self._dir.cleanup()
 
 
-def score_on_truth(truth: dict, tick0: int, run_start: int, reference, x0: float, end: int | None = None) -> dict:
+def score_on_truth(truth: dict, tick0: int, run_start: int, reference, x0: float, end: int | None = None,
+                   cycle_starts=(0,)) -> dict:
     """Tip error of the true tip against the reference over the trajectory.
 
     ``reference`` is the list of ``(X_d, F_d)`` rows; ``tick0`` the device
     tick of the first enabled sample; ``run_start`` ticks after it the
     trajectory begins; ``end`` (ticks after ``tick0``) where the run left it
     (a trip or a signal), if it did: the stop that follows is not scored.
+    ``cycle_starts``: the trajectory's tick where each cycle begins
+    (:func:`rasidctl.scores.cycle_scores`: the summary's ``cycles``).
     """
     ticks = truth["tick"].astype(np.int64)
     k = (ticks - tick0) & 0xFFFFFFFF  # the drive's counter wraps
@@ -195,6 +198,7 @@ def score_on_truth(truth: dict, tick0: int, run_start: int, reference, x0: float
     error = truth["x2"][valid] - x2_ref[index[valid]]
     return {
         **tip_scores(error),
+        "cycles": cycle_scores(error, index[valid], cycle_starts),
         "peak_force_N": float(np.max(np.abs(truth["force"][valid]))),
         "scored_ticks": int(np.count_nonzero(valid)),
     }

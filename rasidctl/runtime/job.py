@@ -16,14 +16,13 @@ its own (``rasidctl run``), with the last systemd notification.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import traceback
-from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, NamedTuple, Protocol
 
-import numpy as np
 
 from rasidctl import __version__
 from rasidctl.config import Config, config_to_dict
@@ -37,8 +36,8 @@ from rasidctl.method.trajectory import Trajectory, resolve
 from rasidctl.output.plain import strict_json
 from rasidctl.runtime.connection import Connection, Emulated
 from rasidctl.runtime.emulator import with_embedded_link_timeout
+from rasidctl.runtime.estimate_scores import EstimateScores
 from rasidctl.runtime.framelog import metadata
-from rasidctl.scores import tip_scores
 
 
 @dataclass(frozen=True)
@@ -177,9 +176,9 @@ class RunHooks:
         ends the start (exit 21), only an explicit ``clear_fault`` clears it.
     tap : RowTap, optional
         Sees every tick's row too (the service's live stream).
-    estimate_errors : array, optional
-        The scored ticks' estimated tip errors the tap collects [m]: the run is scored on them
-        when there is no ground truth (the service's jobs on a drive).
+    estimate_scores : EstimateScores, optional
+        The scored ticks' estimated tip errors the tap collects: the run is scored on them when
+        there is no ground truth (a drive). Without one, a run on a drive collects its own.
     """
 
     notifier: Notifications = field(default_factory=_default_notifier)
@@ -187,7 +186,7 @@ class RunHooks:
     handle_signals: bool = True
     clear_faults: bool = True
     tap: RowTap | None = None
-    estimate_errors: array | None = None
+    estimate_scores: EstimateScores | None = None
 
 
 class JobRecorder(Protocol):
@@ -271,6 +270,7 @@ def summary_defaults(summary: dict) -> dict:
     for key in SUMMARY_KEYS:
         out.setdefault(key, None)
     out.setdefault("faults", [])
+    out.setdefault("cycles", [])
     out.setdefault("exit_reason", "unknown")
     for key, value in list(out.items()):
         if isinstance(value, float) and math.isnan(value):
@@ -305,7 +305,11 @@ class Execution:
                  hooks: RunHooks | None = None, extra: dict | None = None) -> None:
         from rasidctl.runtime.daemon import Daemon
 
-        self.hooks = hooks if hooks is not None else RunHooks()
+        hooks = hooks if hooks is not None else RunHooks()
+        if hooks.estimate_scores is None and hooks.tap is None and not isinstance(connection, Emulated):
+            scores = EstimateScores()  # no ground truth: scored on the estimate
+            hooks = dataclasses.replace(hooks, tap=scores.tap, estimate_scores=scores)
+        self.hooks = hooks
         self.recording = recording
         self.connection = connection
         self.extra = dict(extra or {})
@@ -393,11 +397,12 @@ class Execution:
         if isinstance(self.connection, Emulated):
             summary["sim_profile"] = self.connection.profile
         summary.update(self.extra)
-        errors = self.hooks.estimate_errors
-        if summary.get("tip_mse_mm2") is None and errors is not None and len(errors) and self.enable_sent:
+        scores, control = self.hooks.estimate_scores, self.daemon.control
+        if summary.get("tip_mse_mm2") is None and scores and self.enable_sent and control is not None:
             # no ground truth: scored on the estimate, exactly as replay scores the frame log
-            values = np.frombuffer(errors, dtype=float)
-            summary.update(tip_scores(values), scored_on="estimate", scored_ticks=len(values))
+            config = self.daemon.planned.config
+            starts = self.daemon.planned.trajectory.cycle_ticks(config.rates.control_hz)
+            summary.update(scores.summary(config.rates.control_hz, control.run_start, starts), scored_on="estimate")
         if self.recording is not None:
             self.recording.close(summary)
         log_run_end(get_logger(), summary)

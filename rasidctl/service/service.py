@@ -280,7 +280,7 @@ class MotionService:
                                  "nothing moved", extra)
             tap = self.hub.tap(job.id, config.actuator.force_limit)  # (a new tip-error array for the job)
             hooks = RunHooks(notifier=JobNotifier(self.notifier, job.id), handle_signals=False,
-                             clear_faults=False, tap=tap, estimate_errors=self.hub.tip_errors)
+                             clear_faults=False, tap=tap, estimate_scores=self.hub.scores)
             # (a recording is closed by Execution if it cannot be built, with the summary written)
             self.execution = Execution(planned, self.drive, self._recording(job, planned), hooks, extra)
             return await self.execution.run()  # (never raises)

@@ -14,9 +14,9 @@ another viewer.
 from __future__ import annotations
 
 import collections
-from array import array
 
 from rasidctl.runtime.channels import encode_tick, tick_message
+from rasidctl.runtime.estimate_scores import EstimateScores
 from rasidctl.runtime.phases import Phase
 from rasidctl.service import rpc
 from rasidctl.tick.row import TickRow
@@ -64,7 +64,7 @@ class TelemetryHub:
         self.last_row: TickRow | None = None
         self.job: int | None = None
         self.force_limit: float | None = None
-        self.tip_errors = array("d")  # the running job's estimated tip errors [m]
+        self.scores = EstimateScores()  # the running job's estimated tip errors
         self._phase: int | None = None
         self._timer = None
         self._loop = None
@@ -76,16 +76,15 @@ class TelemetryHub:
         self.force_limit = force_limit
         self._phase = None
         append = self.ring.append
-        errors = self.tip_errors = array("d")  # bounded by the trajectory's ticks (600 000 at most)
-        add_error = errors.append
+        scores = self.scores = EstimateScores()  # the job's scored ticks: the estimated tip against the reference
+        add_score = scores.add
 
         def wrap(put):
             def record(row: TickRow) -> None:
                 if put is not None:
                     put(row)
                 append(row)
-                if row.scored:  # a scored tick: the estimated tip against the reference (as replay scores)
-                    add_error(row.x2 - row.x_d)
+                add_score(row)
             return record
         return wrap
 

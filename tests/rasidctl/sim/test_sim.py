@@ -234,3 +234,15 @@ def test_level3_drive_loop_delay_is_predicted_through_the_pd(trajectory):
     delayed = load_config(overrides=[("test", {"sensors": {"sensor_delay": 0.003}, "estimator": {"sensor_delay": 0.003}})])
     m = simulate_config(delayed, 3, trajectory, None, "rasid", controller="vsc").metrics
     assert m["tip_mse_mm2"] < 1.5 * base["tip_mse_mm2"]
+
+
+def test_cycle_scores_split_the_error_by_the_cycle_of_each_tick_and_skip_an_unreached_one():
+    from rasidctl.scores import cycle_scores, tip_scores
+
+    error = np.array([1e-3, -2e-3, 3e-4, 4e-4, -5e-4, 1e-5])
+    index = np.array([0, 1, 5, 6, 7, 12])
+    rows = cycle_scores(error, index, [0, 5, 10, 15])
+    assert [row["cycle"] for row in rows] == [1, 2, 3]  # the fourth cycle has no scored tick
+    assert rows[0]["tip_mse_mm2"] == tip_scores(error[:2])["tip_mse_mm2"]
+    assert rows[1]["max_tip_error_mm"] == pytest.approx(0.5)
+    assert rows[2]["tip_mse_mm2"] == pytest.approx(1e-4)
