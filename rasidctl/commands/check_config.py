@@ -43,7 +43,8 @@ def add_parser(commands) -> None:
     parser.add_argument("--device", metavar="PATH", help="check this device instead of runtime.device")
     parser.add_argument("--trajectory", default="55mm", metavar="NAME", help="trajectory to plan (default 55mm)")
     parser.add_argument("--cycles", type=int, metavar="N", help="number of 0 -> D -> 0 cycles (as run takes it)")
-    parser.add_argument("--controller", choices=LAWS, default="vsc", help="control law to design (default vsc)")
+    parser.add_argument("--controller", choices=LAWS, default=None,
+                        help="control law to design (default: the configuration's control.law, else vsc)")
     parser.set_defaults(run=run)
 
 

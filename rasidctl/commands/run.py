@@ -38,7 +38,8 @@ def add_parser(commands) -> None:
     add_config_option(parser)
     parser.add_argument("--device", metavar="PATH", help="tty of the drive, e.g. /dev/rasid")
     add_trajectory_options(parser)
-    parser.add_argument("--controller", choices=LAWS, default="vsc", help="control law (default vsc, ours)")
+    parser.add_argument("--controller", choices=LAWS, default=None,
+                        help="control law (default: the configuration's control.law, else vsc, ours)")
     record = parser.add_mutually_exclusive_group()
     record.add_argument("--record", metavar="FILE.csv|FILE.mcap",
                         help="record every tick to a CSV file (and its frame log beside it), or to one MCAP "

@@ -160,7 +160,9 @@ def submit_to_service(args) -> int | None:
     trajectory = args.trajectory
     if os.path.isfile(trajectory):  # a CSV file named here: the service resolves it from its own directory
         trajectory = os.path.abspath(trajectory)
-    params = {"trajectory": trajectory, "controller": args.controller}
+    params = {"trajectory": trajectory}
+    if args.controller is not None:  # (else the service's configuration's control.law, as a standalone run)
+        params["controller"] = args.controller
     if args.cycles is not None:
         params["cycles"] = args.cycles
     if args.config is not None:

@@ -7,10 +7,10 @@ and the packaged ``defaults.yaml`` — every key with its default and unit.
 """
 
 from rasidctl.config.schema import (  # noqa: F401
-    Actuator, Config, ControlParams, DEFAULTS_SOURCE, DesignParams, DriveEffects, EstimatorParams, MAX_CYCLES,
+    Actuator, Config, ControlParams, DEFAULTS_SOURCE, DesignParams, DriveEffects, EstimatorParams, LAW_NAMES, MAX_CYCLES,
     MAX_MOVE_DISTANCE, MAX_TRAJECTORY_DURATION, MAX_TRAJECTORY_TICKS, PDGains, PlantParams, Rates,
     RealtimeParams, RuntimeParams, SensorParams, TUNED_KEY, TrajectoryParams, TrajectoryPreset,
     config_to_dict, load_config, tuned_section,
 )
 
-__all__ = ["Actuator", "Config", "ControlParams", "DEFAULTS_SOURCE", "DesignParams", "DriveEffects", "EstimatorParams", "MAX_CYCLES", "MAX_MOVE_DISTANCE", "MAX_TRAJECTORY_DURATION", "MAX_TRAJECTORY_TICKS", "PDGains", "PlantParams", "Rates", "RealtimeParams", "RuntimeParams", "SensorParams", "TUNED_KEY", "TrajectoryParams", "TrajectoryPreset", "config_to_dict", "load_config", "tuned_section"]
+__all__ = ["Actuator", "Config", "ControlParams", "DEFAULTS_SOURCE", "DesignParams", "DriveEffects", "EstimatorParams", "LAW_NAMES", "MAX_CYCLES", "MAX_MOVE_DISTANCE", "MAX_TRAJECTORY_DURATION", "MAX_TRAJECTORY_TICKS", "PDGains", "PlantParams", "Rates", "RealtimeParams", "RuntimeParams", "SensorParams", "TUNED_KEY", "TrajectoryParams", "TrajectoryPreset", "config_to_dict", "load_config", "tuned_section"]

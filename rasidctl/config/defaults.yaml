@@ -40,6 +40,7 @@ design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   sliding_poles: null   # z-plane poles (3) when surface = poles, e.g. [0.9, 0.8, 0.7]
 
 control:                # the control laws (rasidctl/method/laws.py); --controller picks one
+  law: null             # the law run when no --controller names one (null: vsc); rasidctl commission writes it
   reaching_rate: 0.3    # vsc: lambda in sigma(k+1) = (1 - lambda) sigma(k); 1.0 = the paper's Eq. 12 law
   reference: model      # vsc/lqr: model (flat full-state reference + force feed-forward) | paper ([x_d x_d v_d v_d])
   on_time: true         # vsc/lqr: the feed-forward force and Eq. 13's base of the instant the drive's PD meets the

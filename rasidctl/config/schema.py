@@ -146,10 +146,17 @@ class DesignParams:
             fail("sliding_poles", "expected 3 poles because surface is 'poles'")
 
 
+#: The control laws, by the name ``--controller`` and ``control.law`` take (built by
+#: :func:`rasidctl.method.laws.build_law`; declared here so the configuration checks the name).
+LAW_NAMES = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
+
+
 @dataclass(frozen=True)
 class ControlParams:
     """Settings of the control laws (:mod:`rasidctl.method.laws`)."""
 
+    law: str | None = _spec(optional(choice(*LAW_NAMES)),
+                            "the law run when no --controller names one (null: vsc; rasidctl commission writes it)")
     reaching_rate: float = _spec(number(gt=0.0, le=1.0), "VSC reaching rate lambda")
     reference: str = _spec(choice("model", "paper"), "reference of vsc and lqr")
     on_time: bool = _spec(boolean, "vsc, lqr: force and Eq. 13 for the instant the drive's PD meets the setpoint")

@@ -41,17 +41,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rasidctl.config import Config
+from rasidctl.config import LAW_NAMES, Config
 from rasidctl.method.control import FeedForwardPD, LQRController, PDPassThrough, SetpointConverter, VSCController
 from rasidctl.method.design import VSCDesign, design_vsc, lqr_gain
 from rasidctl.errors import InputError
 from rasidctl.method.pd_reference import on_time_lead, plan_closed_loop, plan_on_time
 from rasidctl.method.reference import Reference, plan_reference
-from rasidctl.method.shaping import SHAPERS, Shaper, pd_beam_mode, shape_trajectory, shaper
+from rasidctl.method.shaping import Shaper, pd_beam_mode, shape_trajectory, shaper
 from rasidctl.method.trajectory import Trajectory
 
 #: The laws, closed loop first, then the drive's PD alone.
-LAWS = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff") + tuple(f"shaper-{name}" for name in SHAPERS)
+LAWS = LAW_NAMES  # (declared with the configuration, which checks control.law against it)
+#: The law a run without ``--controller`` and without ``control.law`` runs.
+DEFAULT_LAW = "vsc"
+
+
+def law_of(controller: str | None, config) -> str:
+    """The law a run runs: ``controller`` (``--controller``, a job's ``controller``), else the
+    configuration's ``control.law``, else :data:`DEFAULT_LAW`."""
+    if controller is not None:
+        return controller
+    return config.control.law or DEFAULT_LAW
 
 
 @dataclass

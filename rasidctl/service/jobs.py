@@ -29,7 +29,7 @@ from typing import NamedTuple
 from rasidctl.config import load_config
 from rasidctl.config.schema import MAX_CYCLES
 from rasidctl.errors import RasidctlError
-from rasidctl.method.laws import LAWS
+from rasidctl.method.laws import LAWS, law_of
 from rasidctl.runtime.job import PlannedJob, plan_job
 from rasidctl.runtime.recorders import FORMATS as RECORD_FORMATS
 from rasidctl.service.rpc import INVALID_PARAMS, RpcError, take
@@ -43,7 +43,7 @@ MAX_JOB_DURATION = 120.0
 JOB_PARAMS = {
     "trajectory": ((str,), "55mm"),
     "cycles": ((int,), None),
-    "controller": ((str,), "vsc"),
+    "controller": ((str,), None),
     "config": ((dict,), None),
     "record": ((bool,), None),
     "record_format": ((str,), None),
@@ -102,16 +102,19 @@ def _build(params: dict, base: ConfigBase, embedded: bool, ack=None):
     if request["record_format"] is not None and request["record_format"] not in RECORD_FORMATS:
         raise RpcError(INVALID_PARAMS, f"invalid params: record_format must be one of {', '.join(RECORD_FORMATS)}")
     law_name = request["controller"]
-    if law_name not in LAWS:
+    if law_name is not None and law_name not in LAWS:
         raise RpcError(INVALID_PARAMS, f"invalid params: controller must be one of {', '.join(LAWS)}")
     overrides = request["config"] or {}
     runtime = overrides.get("runtime")
     if isinstance(runtime, dict) and "realtime" in runtime:
         raise RpcError(INVALID_PARAMS, "invalid params: config.runtime.realtime is the service's own "
                                        "(set it in the service's configuration file)")
+    layers = [("request (config)", overrides)] if overrides else []
     try:
-        config = load_config(base.source, [("request (config)", overrides)] if overrides else [], law=law_name,
-                             document=base.document)
+        if law_name is None:  # the configuration's control.law (the job's layer included), else vsc
+            law_name = law_of(None, load_config(base.source, layers, document=base.document))
+            request = {**request, "controller": law_name}
+        config = load_config(base.source, layers, law=law_name, document=base.document)
         # with a device, its constants (PD gains, rates, limits) must be this job's
         planned = plan_job(config, trajectory, law_name, cycles=cycles, embedded=embedded,
                            max_duration=MAX_JOB_DURATION, drive=ack)

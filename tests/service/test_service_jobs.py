@@ -228,3 +228,15 @@ def test_a_job_recorded_as_mcap_is_one_file_beside_its_summary_and_replays_exact
     assert replay.returncode == 0 and json.loads(replay.stdout)["setpoints_differing"] == 0, replay.stderr
     with pytest.raises(ServiceRefused, match="record_format must be one of csv, mcap"):
         s.call("queue", record_format="bag")
+
+
+def test_a_job_without_a_controller_runs_the_configurations_control_law_and_its_own_layer_may_change_it(
+        service, tmp_path):
+    config = tmp_path / "commissioned.yaml"
+    config.write_text("control:\n  law: lqr\n")
+    s = service(["--config", str(config)])
+    plain = s.wait_job(s.call("queue", cycles=1)["job"])
+    layered = s.wait_job(s.call("queue", cycles=1, config={"control": {"law": "ff"}})["job"])
+    named = s.wait_job(s.call("queue", cycles=1, controller="pd")["job"])
+    assert [job["controller"] for job in (plain, layered, named)] == ["lqr", "ff", "pd"]
+    assert plain["state"] == layered["state"] == named["state"] == "done"

@@ -143,3 +143,20 @@ def test_an_unknown_trajectory_is_refused(capsys):
     code, _, err = check(capsys, "--trajectory", "bogus")
     assert code == ExitCode.USAGE
     assert "unknown trajectory 'bogus'" in err
+
+
+def test_a_configuration_names_its_law_in_control_law_and_a_flag_still_overrides_it(capsys, tmp_path):
+    config = tmp_path / "commissioned.yaml"
+    config.write_text("control:\n  law: lqr\n")
+    code, out, err = check(capsys, str(config))
+    assert code == ExitCode.OK and "valid; controller lqr, trajectory" in out, err
+    code, out, err = check(capsys, str(config), "--controller", "pd")
+    assert code == ExitCode.OK and "valid; controller pd, trajectory" in out, err
+
+
+def test_an_unknown_control_law_is_refused_naming_the_key_and_the_choices(capsys, tmp_path):
+    config = tmp_path / "bad.yaml"
+    config.write_text("control:\n  law: fuzzy\n")
+    code, out, err = check(capsys, str(config))
+    assert code == ExitCode.USAGE and out == ""
+    assert "control.law" in err and "vsc" in err and "shaper-mzv" in err

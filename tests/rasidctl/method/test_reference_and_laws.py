@@ -303,3 +303,15 @@ def test_the_fair_pd_tracks_far_better_than_the_papers_and_ff_is_exact_on_its_ow
     assert run["pd"]["tip_mse_mm2"] * 20 < run["pd-paper"]["tip_mse_mm2"]
     assert run["ff"]["max_tip_error_mm"] < 0.01
     assert all(r["peak_force_N"] < 100.0 and not r["diverged"] for r in run.values())
+
+
+def test_every_law_name_the_configuration_accepts_is_built_and_every_shaper_has_one(default_config):
+    from rasidctl.config import LAW_NAMES
+    from rasidctl.method.laws import LAWS, build_law, law_of
+    from rasidctl.method.shaping import SHAPERS
+    from rasidctl.method.trajectory import resolve
+
+    assert LAWS == LAW_NAMES and {f"shaper-{name}" for name in SHAPERS} <= set(LAWS)
+    trajectory = resolve("55mm", default_config, cycles=1)
+    assert [build_law(default_config, name, trajectory).name for name in LAWS] == list(LAWS)
+    assert law_of(None, default_config) == "vsc" and law_of("pd", default_config) == "pd"
