@@ -43,12 +43,12 @@ def _root_parser() -> tuple:
 
 def build_parser() -> argparse.ArgumentParser:
     """Every command (the controller's modules are imported here, not at import time)."""
-    from rasidctl.commands import (check_config, design, foxglove_bridge, identify, plot, replay, reproduce, run,
-                                   serve, simulate, sweep, tune)
+    from rasidctl.commands import (check_config, commission, design, foxglove_bridge, identify, plot, replay,
+                                   reproduce, run, serve, simulate, sweep, tune)
 
     parser, commands = _root_parser()
     for command in (run, design, simulate, sweep, plot, check_config, reproduce, tune, replay, serve, identify,
-                    foxglove_bridge):
+                    commission, foxglove_bridge):
         command.add_parser(commands)
     service_client_commands.add_parsers(commands)  # status, history, stop, estop, clear-fault, watch
     return parser

@@ -372,15 +372,15 @@ def load_config(
     user = dict(document) if document is not None else read_yaml_file(path) if path is not None else {}
     document = _defaults_document()
     tuned = _tuned_sections(document.pop(TUNED_KEY, None), DEFAULTS_SOURCE)
-    user_tuned = _tuned_sections(user.pop(TUNED_KEY, None), str(path))
+    user_tuned = _tuned_sections(user.pop(TUNED_KEY, None), str(path) if path is not None else "document")
     layers = yamlconf.Layers(document, DEFAULTS_SOURCE)
     if law is not None:
         for source, sections in ((f"{DEFAULTS_SOURCE} ({TUNED_KEY}.{law})", tuned),
                                  (f"{path} ({TUNED_KEY}.{law})", user_tuned)):
             if law in sections:
                 layers.apply(sections[law], source)
-    if path is not None:
-        layers.apply(user, str(path))
+    if path is not None or document is not None:  # (a document without a name is named "document")
+        layers.apply(user, str(path) if path is not None else "document")
     for source, mapping in overrides:
         layers.apply(mapping, source)
     try:

@@ -1,0 +1,106 @@
+"""Each law in the loop on the drive: a short move first, then the full one.
+
+A law is **accepted** when both runs complete (exit 0, "trajectory
+complete") with no tick at the amplifier's limit and the peak force within
+it; the first run that does not ends the law's verification (the drive is
+disabled by the run, as every run ends). Runs are scored on the emulator's
+ground truth or, on a drive, on the estimate (``scored_on``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+from rasidctl.config import load_config
+from rasidctl.errors import ExitCode, RasidctlError
+from rasidctl.runtime.connection import Device, Emulated
+from rasidctl.runtime.job import Outcome, RunHooks, execute, open_recording, plan_job, unstarted
+
+#: The short move each law makes before the full trajectory (one cycle).
+SHORT_MOVE = "10mm"
+#: What a stopped run's exit reason begins with (a signal or a stop request: not a verdict on the law).
+STOPPED = "stopped by "
+
+
+class DriveAccess(NamedTuple):
+    """The drive every run connects to: the device, or the emulator's settings (each run
+    starts its own, with the same true plant, profile and seed: every law on the same machine)."""
+
+    device: str | None
+    emulated: Emulated | None = None
+
+    @property
+    def embedded(self) -> bool:
+        return self.device is None
+
+    def connection(self):
+        return Device(self.device) if self.device is not None else self.emulated
+
+
+class Verification(NamedTuple):
+    """One law's verification: the last run it made (the full move's, if it got there)."""
+
+    controller: str
+    stage: str  # "short" | "full": the move of the run reported
+    exit_code: int
+    exit_reason: str
+    tip_mse_mm2: float | None
+    max_tip_error_mm: float | None
+    peak_force_N: float | None
+    force_limit_ticks: int
+    scored_on: str | None
+    record: str | None = None
+
+    def accepted(self, force_limit: float) -> bool:
+        """Completed the full move, never at the amplifier's limit, within it."""
+        return (self.stage == "full" and self.exit_code == ExitCode.OK
+                and self.exit_reason == "trajectory complete" and self.force_limit_ticks == 0
+                and self.peak_force_N is not None and self.peak_force_N < force_limit
+                and self.tip_mse_mm2 is not None)
+
+    @property
+    def interrupted(self) -> bool:
+        """Its run was stopped by a signal (the commissioning stops too)."""
+        return self.exit_reason.startswith(STOPPED)
+
+    def as_dict(self) -> dict:
+        return dict(self._asdict())
+
+
+def _of(controller: str, stage: str, outcome: Outcome) -> Verification:
+    summary = outcome.summary
+    return Verification(controller, stage, int(outcome.code), str(summary.get("exit_reason")),
+                        summary.get("tip_mse_mm2"), summary.get("max_tip_error_mm"), summary.get("peak_force_N"),
+                        int(summary.get("force_limit_ticks") or 0), summary.get("scored_on"), outcome.record)
+
+
+def verify_law(document: dict, source: str, controller: str, trajectory: str, cycles: int | None,
+               drive: DriveAccess, record_dir: Path | None = None, record_format: str = "csv",
+               progress: Callable[[str], None] = lambda line: None,
+               between: Callable[[], None] = lambda: None) -> Verification:
+    """``controller`` with the configuration ``document`` (named ``source`` in messages), the short
+    move then ``trajectory`` (``cycles``), on a fresh connection to ``drive`` each, recorded in
+    ``record_dir`` if given. Never raises for the law's own failure: a refusal (a design the plant
+    cannot stand, a move beyond a limit) is its verification's exit code. ``between()`` is called
+    before each run (the commissioning's signal check: it may raise to end it there)."""
+    try:
+        config = load_config(source, law=controller, document=document)
+    except RasidctlError as exc:
+        return _of(controller, "short", unstarted(exc.code, f"error: {exc}"))
+    result = None
+    for stage, move, n in (("short", SHORT_MOVE, 1), ("full", trajectory, cycles)):
+        try:
+            planned = plan_job(config, move, controller, cycles=n, embedded=drive.embedded)
+            recording = (open_recording(planned, record_dir=str(record_dir), fmt=record_format,
+                                        stamp=f"commission-{controller}-{stage}") if record_dir is not None else None)
+        except RasidctlError as exc:
+            return _of(controller, stage, unstarted(exc.code, f"error: {exc}"))
+        between()
+        progress(f"{controller}: {stage} move ({move})")
+        result = _of(controller, stage, execute(planned, drive.connection(), recording, RunHooks()))
+        if result.exit_code != ExitCode.OK or result.exit_reason != "trajectory complete" or result.interrupted:
+            break
+        if result.force_limit_ticks:
+            break  # (at the amplifier's limit already on the short move: not accepted, no full move)
+    return result
