@@ -79,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code)
     except KeyboardInterrupt:
         sys.stderr.write(f"rasidctl {args.command}: interrupted\n")
-        return 130
+        return ExitCode.INTERRUPTED
     except BrokenPipeError:
         # The reader went away (e.g. `| head`); nothing useful left to do.
         return ExitCode.OK

@@ -67,6 +67,9 @@ class ExitCode(IntEnum):
     SENSOR_GAP = 29
     #: Another process opened or read the drive's device during the run.
     DEVICE_STOLEN = 30
+    #: Interrupted: Ctrl-C before a run's event loop took the signals, or a multi-run
+    #: command (``commission``) stopped by a signal (the run under way made its controlled stop).
+    INTERRUPTED = 130
 
 
 class RasidctlError(Exception):

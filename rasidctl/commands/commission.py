@@ -33,14 +33,10 @@ from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.output.plain import print_json
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
-#: The exit code of a commissioning stopped by a signal (as an interrupted start-up's).
-INTERRUPTED = 130
-
-
 class Interrupted(RasidctlError):
     """A signal stopped the commissioning (the run in progress made its controlled stop)."""
 
-    code = INTERRUPTED
+    code = ExitCode.INTERRUPTED
 
 
 def add_parser(commands) -> None:
