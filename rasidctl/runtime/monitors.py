@@ -3,7 +3,8 @@
 :class:`Monitors` is one part of :class:`rasidctl.runtime.loop.ControlLoop`
 with its own state: after each tick's setpoint is written, :meth:`Monitors.check`
 compares the estimate with the following error, travel and speed limits,
-the force with the saturation time, the camera's silence with
+the force with the saturation time (and its share of that window: a limit
+cycle that leaves the limit every few ticks), the camera's silence with
 ``runtime.camera_stale`` and the estimator's health with its outlier rate
 over :data:`OUTLIER_WINDOW` ticks, and returns the first
 :class:`rasidctl.runtime.errors.Trip` found (or ``None``); every trip names
@@ -22,6 +23,9 @@ from rasidctl.runtime.phases import RUN
 
 #: Window of ticks over which the estimator's outlier rate is judged.
 OUTLIER_WINDOW = 100
+#: A force at the limit on more than this share of the ticks of any ``runtime.saturation_limit``
+#: window trips 25, however often it leaves the limit in between (a limit cycle).
+CHATTER_SHARE = 0.5
 #: After a freeze of this process, how long since the last SENSOR frame the
 #: link-loss check pretends it has been [s].
 TIMER_GRACE = 0.005
@@ -44,7 +48,7 @@ class Monitors:
     """
 
     __slots__ = ("warnings", "_limits", "_estimator", "_reference_at", "_rows", "_x0", "_travel", "_saturated_run",
-                 "_checks", "_outlier_checks", "_last_outliers", "_camera_warned_at", "_runtime", "_rate")
+                 "_at_limit", "_checks", "_outlier_checks", "_last_outliers", "_camera_warned_at", "_runtime", "_rate")
 
     def __init__(self, config, estimator, reference_at, rows: list | None = None) -> None:
         rt = config.runtime
@@ -59,11 +63,28 @@ class Monitors:
         self._x0 = 0.0
         self._travel = (0.0, 0.0)
         self._saturated_run = 0
+        self._at_limit: deque = deque()  # the ticks at the force limit within the last saturation_limit
         self._checks = 0  # checks so far (the outlier window counts checks, not the drive's ticks)
         self._outlier_checks: deque = deque()  # the checks of the window that saw a new outlier
         self._last_outliers = 0
         self._camera_warned_at: int | None = None  # the camera tick the last silence was warned of
         self.warnings: list = []  # for the once-a-second log (the daemon takes them)
+
+    def _chattering(self, k: int, window: float, force_limit: float) -> Trip | None:
+        """A force that keeps returning to the limit (a limit cycle, its sign alternating, which
+        the continuous-time check never sees): more than :data:`CHATTER_SHARE` of the ticks of
+        the last ``runtime.saturation_limit`` at the limit, with at least one tick off it between
+        them, trips 25 too (a force held at the limit is the continuous check's). Only ticks at the
+        limit come here: nothing is done on the others."""
+        ticks = self._at_limit
+        ticks.append(k)
+        while k - ticks[0] >= window:
+            ticks.popleft()
+        if len(ticks) > CHATTER_SHARE * window and len(ticks) > self._saturated_run:  # (it left the limit)
+            return Trip(RuntimeStop("force saturation", ExitCode.SATURATION,
+                                    f"force at the {force_limit:g} N limit on {len(ticks)} of the last "
+                                    f"{window:.0f} ticks (a limit cycle)"), True)
+        return None
 
     def start(self, x0: float, travel: tuple) -> None:
         """The run starts at the base position ``x0`` [m], within ``travel`` (absolute) [m]."""
@@ -103,6 +124,9 @@ class Monitors:
                 return Trip(RuntimeStop("force saturation", ExitCode.SATURATION,
                                         f"force at the {force_limit:g} N limit for "
                                         f"{self._saturated_run / self._rate:.3f} s"), True)
+            trip = self._chattering(k, saturation_ticks, force_limit)
+            if trip is not None:
+                return trip
         else:
             self._saturated_run = 0
         n = self._checks = self._checks + 1
