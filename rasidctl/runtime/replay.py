@@ -103,11 +103,16 @@ class ReplayLink:
         self.comparison = comparison
         #: the write records of the read being replayed, in order
         self.recorded: list[SetpointsWritten | PlanWritten] = []
+        #: the read being replayed is the log's last, which ends right after it: its writes, if the
+        #: run made any, may be the part a cut at a record's boundary took (not counted as extra)
+        self.at_the_end = False
 
     def send_values(self, cls, *values) -> int:
         if cls is not Setpoint and cls is not Plan:  # pragma: no cover - the loop writes nothing else
             raise TypeError(f"the loop wrote a {cls.__name__}")
         if not self.recorded:
+            if self.at_the_end:
+                return len(values)
             self.comparison.extra_writes += 1
             first = cls.from_wire_values(values[0])
             what = f"tick {first.apply_tick}" if cls is Setpoint else f"a plan from tick {first.first_tick}"
@@ -254,7 +259,11 @@ class _Replay:
         result = self.result
         result.truncated = truncated
         if self.pending is not None and not truncated:
-            self._feed(self.pending)  # (cut short, the last read's writes are unknown: it is not replayed)
+            # the log ends right after a whole read: a run that wrote nothing for it, or one cut at
+            # the boundary before its writes; the read is replayed, writes of its that the log lacks
+            # are not counted (cut inside a record, the last read is not replayed at all)
+            self.link.at_the_end = True
+            self._feed(self.pending)
         loop = self.loop
         if loop is None or not loop.started:
             raise FrameLogError(f"{self.where}: the run never started (no HELLO_ACK and start records)")

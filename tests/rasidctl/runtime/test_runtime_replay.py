@@ -131,7 +131,8 @@ def test_garbage_inside_a_record_is_refused_as_a_frame_that_does_not_decode(tmp_
 def test_a_log_cut_short_replays_exactly_up_to_the_cut(tmp_path, recorded, fraction):
     """A run killed mid-write leaves a cut record: everything before it replays, exactly."""
     data = recorded.read_bytes()
-    cut = int(len(data) * fraction) + 3  # mid-record, almost surely
+    starts = [pos for pos, _, _ in records_of(data)]
+    cut = next(pos for pos in starts if pos >= len(data) * fraction) + 3  # inside that record's header
     (tmp_path / "cut.frames").write_bytes(data[:cut])
     code, out, err = replay(tmp_path / "cut.frames", "--json")
     assert code == 0, err[-2000:]
@@ -175,3 +176,16 @@ def test_a_writer_that_falls_behind_ends_the_frame_log_and_says_so_memory_stays_
     assert stalled.queued == 0 and "fell 5 records behind" in stalled.stopped  # none queued: bounded
     recorder.close()
     assert "fell 5 records behind" in recorder.report()["frame_log"]["error"]
+
+
+def test_a_log_cut_at_the_boundary_after_a_read_replays_exactly_and_its_writes_are_not_extra(tmp_path, recorded):
+    """Cut between a read and its writes the log ends with a whole read (the reader cannot tell
+    it from a read the run wrote nothing for): that read is replayed, its writes not counted."""
+    data = recorded.read_bytes()
+    reads = [(pos, length) for pos, kind, length in records_of(data) if kind == b"R"]
+    for pos, length in (reads[len(reads) // 4], reads[len(reads) // 2]):
+        (tmp_path / "boundary.frames").write_bytes(data[:pos + 5 + length])
+        code, out, err = replay(tmp_path / "boundary.frames", "--json")
+        assert code == 0, (out, err[-2000:])
+        result = json.loads(out)
+        assert result["truncated"] is False and result["extra_writes"] == 0 and result["setpoints_differing"] == 0
