@@ -12,7 +12,8 @@ from pathlib import Path
 
 from rasidctl.config import load_config
 from rasidctl.reproduce.context import Context, clean
-from rasidctl.studies.bakeoff import PROFILES, bakeoff, cells
+from rasidctl.studies.bakeoff import PROFILES, bakeoff, cells, completed
+from rasidctl.studies.commissioned import commissioned_rows
 from rasidctl.reproduce.fmt import MISSING, figure, g, table
 
 
@@ -26,9 +27,11 @@ def run_bakeoff(ctx: Context, log_dir: Path) -> dict:
     base = load_config()
     tuned = [c for c in s.bakeoff_controllers
              if any(getattr(load_config(law=c), part) != getattr(base, part) for part in ("pd", "control", "design"))]
+    commissioned = commissioned_rows(PROFILES, s.commission_plants, s.bakeoff_controllers, spec, s.jobs,
+                                     log_dir / "commissioned")
     return clean({**result, "controllers": list(s.bakeoff_controllers), "profiles": list(PROFILES), "tuned": tuned,
                   "plants": list(s.bakeoff_plants), "misset": list(s.bakeoff_misset), "misset_plant": "nominal",
-                  "force_limit_N": limit,
+                  "force_limit_N": limit, "commissioned": commissioned,
                   "repeated_after_link_loss": sum(r["attempts"] - 1 for r in result["runs"])})
 
 
@@ -80,6 +83,69 @@ def _ratio_cell(column: dict | None) -> str:
     return f"{g(column['ratio'], 2)} (`{column['best']}`)"
 
 
+def _commission_of(b: dict, profile: str, plant: str) -> dict | None:
+    c = b.get("commissioned") or {}
+    return next((r for r in c.get("commissions", []) if (r["profile"], r["plant_error"]) == (profile, plant)), None)
+
+
+def _commissioned_cell(result: dict | None, law: str) -> str:
+    """A law's verification in a column's commissioning: its tip MSE (bold: the one chosen), or why not."""
+    if result is None:
+        return MISSING
+    entry = next((e for e in result.get("laws") or [] if e["controller"] == law), None)
+    if entry is None:
+        return f"no commissioning ({result.get('exit_reason') or result.get('exit_code')})"
+    if entry["accepted"]:
+        text = g(entry["tip_mse_mm2"])
+        return f"**{text}**" if result.get("chosen") == law else text
+    if entry["exit_code"]:
+        return f"trip {entry['exit_code']} ({entry['stage']} move)"
+    return f"at the limit ({entry['force_limit_ticks']} ticks)"
+
+
+def _oracle_of(b: dict, profile: str, plant: str, law: str) -> dict | None:
+    c = b.get("commissioned") or {}
+    return next((r for r in c.get("oracles", [])
+                 if (r["profile"], r["plant_error"], r["controller"]) == (profile, plant, law)), None)
+
+
+def best_of_column(b: dict, profile: str, plant: str) -> dict:
+    """The column's best law as shipped (every law's run, ours too), commissioned (the one chosen)
+    and oracle (the model-based laws with the true plant; the model-free ones as shipped, their
+    tuning keeping no model): ``{"shipped": (law, mse), "commissioned": …, "oracle": …}``, ``None``
+    where nothing completed or nothing ran."""
+    limit = b["force_limit_N"]
+    shipped = [r for r in b["runs"] if r["cell"]["profile"] == profile and r["cell"]["plant"] == plant
+               and r["cell"]["misset"] is None and r["cell"]["controller"] != "vsc-paper" and completed(r, limit)]
+    best = min(shipped, key=lambda r: r["tip_mse_mm2"], default=None)
+    out = {"shipped": None if best is None else (best["cell"]["controller"], best["tip_mse_mm2"])}
+    result = _commission_of(b, profile, plant)
+    chosen = result.get("chosen") if result else None
+    entry = next((e for e in result["laws"] if e["controller"] == chosen), None) if chosen else None
+    out["commissioned"] = None if entry is None else (chosen, entry["tip_mse_mm2"])
+    oracles = [(r["controller"], r["tip_mse_mm2"]) for r in (b.get("commissioned") or {}).get("oracles", [])
+               if (r["profile"], r["plant_error"]) == (profile, plant) and completed(r, limit)]
+    model_free = [(r["cell"]["controller"], r["tip_mse_mm2"]) for r in shipped
+                  if r["cell"]["controller"] not in ("ff", "lqr", "vsc")]
+    out["oracle"] = min(oracles + model_free, key=lambda pair: pair[1], default=None) if result else None
+    return out
+
+
+def commissioned_summary(b: dict) -> str:
+    """Per column with a commissioning: the best law as shipped / commissioned / oracle (the headline)."""
+    parts = []
+    c = b.get("commissioned") or {}
+    for profile in b["profiles"]:
+        cells = []
+        for plant in c.get("plant_errors", []):
+            best = best_of_column(b, profile, plant)
+            cells.append(f"{plant}: " + " / ".join(
+                MISSING if best[k] is None else f"{g(best[k][1])} ({best[k][0]})"
+                for k in ("shipped", "commissioned", "oracle")))
+        parts.append(f"{profile}: " + "; ".join(cells))
+    return " — ".join(parts)
+
+
 def ratio_summary(b: dict) -> str:
     """One line per profile: our tip MSE ÷ the best competitor's, per plant error (the headline)."""
     parts = []
@@ -112,6 +178,20 @@ def render_bakeoff(data: dict) -> str:
         rows = [[BAKEOFF_TEXT.get(c, f"`{c}`")] + [_run_cell(grid.get((c, p)), limit) for p in plants]
                 for c in b["controllers"]]
         rows.append(["**ours ÷ best competitor**"] + [_ratio_cell(columns.get((profile, p))) for p in plants])
+        commissioned = b.get("commissioned")
+        if commissioned:
+            for law in commissioned["commissioned_laws"]:
+                rows.append([f"`{law}`, commissioned"]
+                            + [_commissioned_cell(_commission_of(b, profile, p), law) for p in plants])
+            for law in commissioned["oracle_laws"]:
+                rows.append([f"`{law}`, oracle"] + [
+                    _run_cell(_oracle_of(b, profile, p, law), limit) if _commission_of(b, profile, p) else MISSING
+                    for p in plants])
+            bests = [best_of_column(b, profile, p) for p in plants]
+            for key, label in (("shipped", "best as shipped"), ("commissioned", "best commissioned"),
+                               ("oracle", "best oracle (the limit)")):
+                rows.append([f"**{label}**"] + [
+                    MISSING if best[key] is None else f"{g(best[key][1])} (`{best[key][0]}`)" for best in bests])
         parts.append(f"**{PROFILE_TEXT[profile].capitalize()}** (`--sim-profile {profile}`):")
         parts.append(table(["controller"] + plants, rows))
     met, total = b["goal_met_columns"], len(b["columns"])
@@ -122,6 +202,17 @@ def render_bakeoff(data: dict) -> str:
             "(the model-based laws share the model reference, whose error with a wrong mass or stiffness their "
             "feedback does not remove; the tuned shapers carry no model) and `docs/estimator.md` (\"A drive "
             "with model error\": what the realistic drive does to each law)."))
+    if b.get("commissioned"):
+        parts.append(
+            "**Commissioned** rows: `rasidctl commission --emulator --clock lockstep --sim-profile P --true … "
+            "--json` per column (the command in `docs/results.json`): one identification, every law verified "
+            "in the loop on the identified plant, the chosen one in bold (docs/commissioning.md); a law that "
+            "trips or touches the force limit is not accepted. Every law gets the same identification and "
+            "keeps its own tuned values. **Oracle** rows: the model-based laws with the emulator's true "
+            "parameters in their configuration (on the realistic drive the pendulum's values ÷ its force "
+            "constant 0.95, and its true bias and friction): the limit no identification can beat with that "
+            "law. The model-free laws keep no model, so their oracle is their shipped run; the best oracle "
+            "is taken over both.")
     if b["misset"]:
         factors = b["misset"]
         header = ["shaper"] + [f"{p}, f ×{g(f)}" for p in b["profiles"] for f in factors]

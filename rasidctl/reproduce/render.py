@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from rasidctl.method import paper
 from rasidctl.reproduce.fmt import MISSING, g, table
-from rasidctl.reproduce.bakeoff_section import ratio_summary, render_bakeoff
+from rasidctl.reproduce.bakeoff_section import commissioned_summary, ratio_summary, render_bakeoff
 from rasidctl.reproduce.delay_section import render_delay
 from rasidctl.reproduce.fmt import ok, ratios
 from rasidctl.reproduce.hil_section import render_hil, render_margin, render_realtime
@@ -113,6 +113,9 @@ def headline(data: dict) -> str:
          f"goal ≤ {g(data['bakeoff']['goal_ratio'])})", MISSING,
          f"**{ratio_summary(data['bakeoff'])}** — goal met in {data['bakeoff']['goal_met_columns']} of "
          f"{len(data['bakeoff']['columns'])} columns (the bake-off)"],
+        *([["in the loop, the best law per column as shipped / commissioned / oracle (tip MSE [mm²]; "
+            "`rasidctl commission`, docs/commissioning.md)", MISSING,
+            commissioned_summary(data["bakeoff"])]] if data["bakeoff"].get("commissioned") else []),
         ["VSC vs LQR, same estimator (in the loop, nominal tip)", "VSC better", versus],
         ["delay that nothing predicts over, the paper's law",
          f"≈ {g(1e3 * paper.EXPERIMENT_SENSOR_DELAY_S)} ms of sensor delay in its experiments (it ran, worse than "

@@ -20,6 +20,7 @@ from rasidctl import __version__
 from rasidctl.config import Config, load_config
 from rasidctl.reproduce.bakeoff_section import run_bakeoff
 from rasidctl.studies.bakeoff import cells as bakeoff_cells
+from rasidctl.studies.commissioned import MODEL_BASED
 from rasidctl.errors import InputError
 from rasidctl.reproduce import figures
 from rasidctl.reproduce.context import Context
@@ -156,7 +157,10 @@ def _daemon_sections(ctx: Context, logs: Path) -> dict:
         data["margin"] = run_margin(ctx, logs)
     grid = len(bakeoff_cells(settings.bakeoff_controllers, plants=settings.bakeoff_plants,
                              misset=settings.bakeoff_misset))
-    with progress.step(f"Bake-off: every law in the loop, ideal and realistic drive, lockstep ({grid} runs)"):
+    columns = 2 * len(settings.commission_plants)  # (both drive profiles)
+    oracles = columns * sum(c in MODEL_BASED for c in settings.bakeoff_controllers)
+    with progress.step(f"Bake-off: every law in the loop, ideal and realistic drive, lockstep ({grid} runs, "
+                       f"{columns} commissionings, {oracles} oracle runs)"):
         data["bakeoff"] = run_bakeoff(ctx, logs)
     with progress.step("rasidctl identify: Table 1 and the 23 Hz beam, lockstep (2 identifications, 2 runs)"):
         data["identify"] = run_identify(ctx, logs)

@@ -4,7 +4,9 @@
 laws and both tip masses in the loop) and trims only resolution: a coarser
 Table 3 grid, fewer delay points, one realtime run instead of twelve,
 2 × 2 instead of 4 × 5 runs of the reaching-rate margin study, and a
-bake-off of four laws on two plant errors (16 runs instead of 106).
+bake-off of four laws on two plant errors (16 runs instead of 106), its
+commissioned and oracle rows on one of them (2 commissionings and 6 oracle
+runs instead of 10 and 30).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from rasidctl.studies.delay import delay_grid
 #: no mis-set shapers.
 QUICK_BAKEOFF_CONTROLLERS = ("shaper-zv", "ff", "lqr", OURS)
 QUICK_BAKEOFF_PLANTS = ("nominal", "m2 +15.8 %")
+#: ... and its commissioned and oracle rows: the heavier tip only.
+QUICK_COMMISSION_PLANTS = ("m2 +15.8 %",)
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,9 @@ class Settings:
     bakeoff_controllers, bakeoff_plants, bakeoff_misset : tuple
         The bake-off's laws, plant errors (column names of
         :data:`rasidctl.studies.bakeoff.PLANT_ERRORS`) and shaper mis-set factors.
+    commission_plants : tuple
+        The plant errors whose columns get the commissioned and the oracle rows
+        (:mod:`rasidctl.studies.commissioned`).
     """
 
     mode: str
@@ -61,6 +68,7 @@ class Settings:
     bakeoff_controllers: tuple = COMPETITORS + (OURS,)
     bakeoff_plants: tuple = tuple(name for name, _ in PLANT_ERRORS)
     bakeoff_misset: tuple = SHAPER_MISSET
+    commission_plants: tuple = tuple(name for name, _ in PLANT_ERRORS)
 
     @property
     def quick(self) -> bool:
@@ -72,6 +80,7 @@ def settings_for(quick: bool, jobs: int | None = None) -> Settings:
     jobs = jobs or os.cpu_count() or 1
     if quick:
         return Settings("quick", 5.0, tuple(delay_grid(3.0, 1.0)), tuple(delay_grid(0.6, 0.2)), 1,
-                        (0.3, 1.0), (0.85, 1.35), jobs, QUICK_BAKEOFF_CONTROLLERS, QUICK_BAKEOFF_PLANTS, ())
+                        (0.3, 1.0), (0.85, 1.35), jobs, QUICK_BAKEOFF_CONTROLLERS, QUICK_BAKEOFF_PLANTS, (),
+                        QUICK_COMMISSION_PLANTS)
     return Settings("full", 1.0, tuple(delay_grid(3.0, 0.5)), tuple(delay_grid(0.9, 0.1)), 12,
                     (0.3, 0.5, 0.7, 1.0), (0.85, 1.0, 1.25, 1.35, 1.5), jobs)

@@ -447,3 +447,19 @@ def test_a_lockstep_run_is_repeated_only_after_a_lost_link(monkeypatch, tmp_path
     assert daemon_runs.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 22}, 1)
     monkeypatch.setattr(daemon_runs, "daemon_run", lambda args, log_dir, name, keys=None: {"exit_code": 20})
     assert daemon_runs.lockstep_run(["rasidctl", "run"], tmp_path, "x") == ({"exit_code": 20}, daemon_runs.ATTEMPTS)
+
+
+def test_the_quick_report_commissions_its_column_and_shows_the_shipped_commissioned_and_oracle_bests(quick):
+    """The commissioned and oracle rows (issue 27): the heavier tip's column commissioned on both
+    drives, the chosen law the accepted one of least tip MSE, the oracle a run of every model-based law."""
+    b = quick["data"]["bakeoff"]
+    c = b["commissioned"]
+    assert [(r["profile"], r["plant_error"]) for r in c["commissions"]] == [("ideal", "m2 +15.8 %"),
+                                                                      ("realistic", "m2 +15.8 %")]
+    for result in c["commissions"]:
+        accepted = [law for law in result["laws"] if law["accepted"]]
+        assert result["chosen"] == min(accepted, key=lambda law: law["tip_mse_mm2"])["controller"]
+    assert {(r["profile"], r["controller"]) for r in c["oracles"]} == {
+        (p, law) for p in ("ideal", "realistic") for law in ("ff", "lqr", "vsc")}
+    report = quick["report"]
+    assert "`lqr`, commissioned" in report and "`vsc`, oracle" in report and "**best oracle (the limit)**" in report
