@@ -86,7 +86,8 @@ def commission(args: argparse.Namespace, progress) -> tuple:
     from rasidctl.commands.identify import identify
     from rasidctl.commission.candidates import commissioned_document, parse_controllers
     from rasidctl.commission.report import Commissioning
-    from rasidctl.commission.verify import DriveAccess, verify_law
+    from rasidctl.commission.verify import STOPPED, DriveAccess, verify_law
+    from rasidctl.identify.errors import IdentifyError
     from rasidctl.config.files import read_yaml_file
 
     controllers = parse_controllers(args.controllers)
@@ -101,7 +102,13 @@ def commission(args: argparse.Namespace, progress) -> tuple:
     signals, done = _Signals(), []
     signals.arm()
     progress("identifying the beam and the drive (two experiments of about 17 s)")
-    ident = identify(args)[0]
+    try:
+        ident = identify(args)[0]
+    except IdentifyError as exc:
+        reason = getattr(exc, "exit_reason", "")
+        if reason.startswith(STOPPED):  # a signal: the experiment made its controlled stop
+            raise Interrupted(f"{reason[len(STOPPED):]}: stopped during the identification; nothing written") from None
+        raise
     signals.arm()  # (each run's event loop took SIGINT and SIGTERM while it ran)
     signals.check(["identification"])
     done.append("identification")
@@ -122,7 +129,7 @@ def commission(args: argparse.Namespace, progress) -> tuple:
                                   record_dir, args.record_format, progress, between)
         signals.arm()
         if verification.interrupted:
-            signals.received.append(verification.exit_reason[len("stopped by "):])
+            signals.received.append(verification.exit_reason[len(STOPPED):])
         signals.check(done)
         laws.append(verification)
         done.append(law)

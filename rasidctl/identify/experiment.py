@@ -87,5 +87,6 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, c
         error = IdentifyError(f"the experiment did not complete: {summary.get('exit_reason')} "
                               f"(code {outcome.code}); its recording is {recording}")
         error.code = outcome.code if outcome.code != ExitCode.OK else ExitCode.IDENTIFY
+        error.exit_reason = str(summary.get("exit_reason"))  # (a signal's stop: "stopped by SIGTERM")
         raise error
     return ExperimentRun(recording=recording, summary=summary)

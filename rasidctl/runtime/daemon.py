@@ -99,6 +99,7 @@ class Daemon:
         self.loop = None
         self.stop_event: asyncio.Event | None = None
         self.signalled: list = []
+        self._previous_handlers: dict = {}  # SIGTERM, SIGINT: the handlers before the run took them
         self.enable_sent = False
         self.finished = None
         self.frames: FrameQueue | None = None  # the session's frames, until the loop takes the link
@@ -119,6 +120,7 @@ class Daemon:
             sys.setswitchinterval(RECORDER_SWITCH_INTERVAL)
         if self.hooks.handle_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
+                self._previous_handlers[sig] = signal.getsignal(sig)  # (given back at close)
                 self.loop.add_signal_handler(sig, self._on_signal, sig.name)
         try:
             await self.start()
@@ -441,6 +443,8 @@ class Daemon:
         if self.hooks.handle_signals:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self.loop.remove_signal_handler(sig)
+                if sig in self._previous_handlers:  # the process's own again (asyncio sets the default)
+                    signal.signal(sig, self._previous_handlers.pop(sig))
         if gc.isenabled() is False:
             gc.enable()
         gc.unfreeze()  # a service runs many jobs: what this one froze is collectable again

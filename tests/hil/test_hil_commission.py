@@ -102,3 +102,23 @@ def test_a_signal_during_a_verification_stops_it_under_control_and_writes_nothin
     # the run it interrupted made its controlled stop (or, signalled before its loop ran, ended unstarted)
     assert ends[-1]["cause"].startswith("stopped by SIGINT") or "SIGINT before" in ends[-1]["cause"], ends[-1]
     assert ends[-1]["exit_code"] == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_during_the_identification_stops_its_experiment_under_control_and_writes_nothing(tmp_path, sig):
+    out = tmp_path / "identifying.yaml"
+    proc = subprocess.Popen(RASIDCTL + ["commission", *DRIVE, "--controllers", "lqr", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if '"event": "enabled"' in line and '"controller": "pd-paper"' in line:  # the first experiment moves
+            os.kill(proc.pid, sig)
+            break
+    _, rest = proc.communicate(timeout=120)
+    stderr = "".join(lines) + rest
+    assert proc.returncode == 130, stderr[-2000:]
+    assert f"{sig.name}: stopped during the identification; nothing written" in stderr
+    assert not out.exists() and "Traceback" not in stderr
+    ends = [json.loads(line) for line in stderr.splitlines() if line.startswith("{") and '"run end"' in line]
+    assert len(ends) == 1 and ends[0]["cause"] == f"stopped by {sig.name}" and ends[0]["exit_code"] == 0

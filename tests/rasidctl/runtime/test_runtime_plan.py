@@ -74,7 +74,11 @@ def test_the_plan_holds_the_laws_planned_setpoints_on_the_wire_grid(loop):
 
 
 def test_once_full_the_plan_costs_one_72_byte_frame_every_28_ticks_less_than_the_bridge(default_config):
-    plan_loop, bridge_loop = make_loop(default_config), make_loop(default_config, ACK_1_0)
+    # (the base on its reference with no accelerometer or force is no plant: the law it drives
+    # returns to the force limit often, which the limit-cycle check would trip; the wire is the subject)
+    config = dataclasses.replace(default_config, runtime=dataclasses.replace(default_config.runtime,
+                                                                             saturation_limit=60.0))
+    plan_loop, bridge_loop = make_loop(config), make_loop(config, ACK_1_0)
     counts = {}
     for control in (plan_loop, bridge_loop):
         for t in range(1000, 1800):
