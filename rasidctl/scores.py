@@ -60,12 +60,22 @@ def base_oscillation(x1: np.ndarray, x_d: np.ndarray, rate_hz: float) -> float:
 
 
 def cycle_scores(error: np.ndarray, index: np.ndarray, cycle_starts: np.ndarray) -> list:
-    """The tip scores of each cycle of a repeated move: ``[{"cycle", "tip_mse_mm2",
-    "max_tip_error_mm"}]``, cycles numbered from 1.
+    """The tip scores of each cycle of a repeated move (the definitions of :func:`tip_scores`).
 
-    ``error`` [m] at the trajectory's ticks ``index``; ``cycle_starts`` the first tick
-    of each cycle (the first 0). A cycle with no scored tick (the run left before it)
-    is not listed.
+    Parameters
+    ----------
+    error : ndarray
+        Tip error ``x2 − x_d`` [m] of the scored ticks.
+    index : ndarray of int
+        The trajectory's tick of each (0: the trajectory's first).
+    cycle_starts : sequence of int
+        The first tick of each cycle (the first 0; :meth:`rasidctl.method.trajectory.Trajectory.cycle_ticks`).
+
+    Returns
+    -------
+    list of dict
+        ``[{"cycle", "tip_mse_mm2", "max_tip_error_mm"}]``, cycles numbered from 1; a cycle with no
+        scored tick (the run left before it) is not listed.
     """
     error, index = np.asarray(error, dtype=float), np.asarray(index)
     cycle = np.searchsorted(np.asarray(cycle_starts), index, side="right") - 1

@@ -45,7 +45,7 @@ def add_parser(commands) -> None:
     parser.add_argument("--cycles", type=int, metavar="N", help="number of 0 -> D -> 0 cycles (as run takes it)")
     parser.add_argument("--controller", choices=LAWS, default=None,
                         help="control law to design (default: the configuration's control.law, else vsc)")
-    parser.set_defaults(run=run)
+    parser.set_defaults(run=run, law_from_config=True)
 
 
 def _tty_drivers() -> dict | None:

@@ -31,8 +31,11 @@ from rasidctl.commands.options import (add_config_option, add_log_level_option, 
                                        load_with_flags, whole_number)
 from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.output.plain import print_json
+from rasidctl.runtime import stop_requests
 
 FLAGS = [("--device", "device", lambda v: {"runtime": {"device": v}})]
+
+
 class Interrupted(RasidctlError):
     """A signal stopped the commissioning (the run in progress made its controlled stop)."""
 
@@ -66,28 +69,55 @@ def add_parser(commands) -> None:
 
 
 class _Signals:
-    """SIGINT and SIGTERM between the runs: noted, and the commissioning stops at the next step
-    (a run in progress handles them itself: its controlled stop)."""
+    """SIGINT and SIGTERM between the runs: noted (:mod:`rasidctl.runtime.stop_requests`), so the
+    next run stops before it enables the drive and the commissioning stops at its next step (a
+    run in progress handles them itself: its controlled stop). The process's own handlers are
+    given back at the end (:meth:`restore`)."""
 
     def __init__(self) -> None:
         self.received: list = []
+        self._previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        stop_requests.clear()
+        for sig in self._previous:
+            signal.signal(sig, self._note)
 
-    def arm(self) -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda number, _frame: self.received.append(signal.Signals(number).name))
+    def _note(self, number, _frame) -> None:
+        name = signal.Signals(number).name
+        self.received.append(name)
+        stop_requests.note(name)
 
     def check(self, done: list) -> None:
         if self.received:
             raise Interrupted(f"{self.received[0]}: stopped after {', '.join(done) or 'nothing'}; nothing written")
 
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        stop_requests.clear()
+
 
 def commission(args: argparse.Namespace, progress) -> tuple:
-    """Identify, then verify each law: ``(Commissioning, base document, header lines)``."""
-    from rasidctl.commands.identify import identify
-    from rasidctl.commission.candidates import commissioned_document, parse_controllers
-    from rasidctl.commission.report import Commissioning
-    from rasidctl.commission.verify import STOPPED, DriveAccess, verify_law
-    from rasidctl.identify.errors import IdentifyError
+    """Identify, then verify each law.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's flags (``identify``'s experiment options at their defaults).
+    progress : callable
+        Takes one line of progress (stderr).
+
+    Returns
+    -------
+    tuple
+        ``(Commissioning, the document the file is written over, its header lines)``.
+
+    Raises
+    ------
+    RasidctlError
+        Bad input (2), an identification that cannot determine the model (4) or a drive that
+        cannot run it (its run's code), a signal (:class:`Interrupted`, 130): nothing written.
+    """
+    from rasidctl.commission.candidates import parse_controllers
     from rasidctl.config.files import read_yaml_file
 
     controllers = parse_controllers(args.controllers)
@@ -100,16 +130,30 @@ def commission(args: argparse.Namespace, progress) -> tuple:
     if record_dir is not None and not record_dir.is_dir():
         raise InputError(f"--record-dir {args.record_dir}: not a directory")
     signals, done = _Signals(), []
-    signals.arm()
+    try:
+        return _identify_and_verify(args, config, base, device, emulated, record_dir, controllers, signals, done,
+                                    progress)
+    finally:
+        signals.restore()
+
+
+def _identify_and_verify(args, config, base, device, emulated, record_dir, controllers, signals, done, progress):
+    """The identification, then each law's verification (:func:`commission`'s steps 1–3)."""
+    from rasidctl.commands.identify import identify
+    from rasidctl.commission.candidates import commissioned_document
+    from rasidctl.commission.report import Commissioning
+    from rasidctl.commission.verify import STOPPED, DriveAccess, verify_law
+    from rasidctl.identify.errors import IdentifyError
+
     progress("identifying the beam and the drive (two experiments of about 17 s)")
     try:
-        ident = identify(args)[0]
+        ident, *_ = identify(args)
     except IdentifyError as exc:
         reason = getattr(exc, "exit_reason", "")
-        if reason.startswith(STOPPED):  # a signal: the experiment made its controlled stop
-            raise Interrupted(f"{reason[len(STOPPED):]}: stopped during the identification; nothing written") from None
+        if reason.startswith(STOPPED) or signals.received:  # a signal: the experiment stopped under control
+            name = reason[len(STOPPED):] if reason.startswith(STOPPED) else signals.received[0]
+            raise Interrupted(f"{name}: stopped during the identification; nothing written") from None
         raise
-    signals.arm()  # (each run's event loop took SIGINT and SIGTERM while it ran)
     signals.check(["identification"])
     done.append("identification")
     found = ident.as_dict()
@@ -121,13 +165,11 @@ def commission(args: argparse.Namespace, progress) -> tuple:
     access = DriveAccess(device, None if device is not None else emulated)
     laws = []
     for law in controllers:
-        def between() -> None:  # (each run's event loop took SIGINT and SIGTERM while it ran)
-            signals.arm()
+        def between() -> None:
             signals.check(done)
 
         verification = verify_law(document, args.config or "commission", law, args.trajectory, args.cycles, access,
                                   record_dir, args.record_format, progress, between)
-        signals.arm()
         if verification.interrupted:
             signals.received.append(verification.exit_reason[len(STOPPED):])
         signals.check(done)
@@ -144,8 +186,18 @@ def commission(args: argparse.Namespace, progress) -> tuple:
               f"identified: {ident.estimation_source}; held out: {ident.validation_source}",
               "  held-out fit (NRMSE %): " + ", ".join(f"{c} {v:.1f}" for c, v in found["fit_percent"].items()),
               f"verified: each law of {', '.join(controllers)} on a {args.trajectory} move "
-              f"(after a short one), scored on the {measured_on}"]
-    return result, base, header
+              f"({args.cycles or config.trajectory.cycles} cycles, after a 10 mm one), scored on the {measured_on}"]
+    written = dict(base)
+    if device is not None and (base.get("runtime") or {}).get("device") != device:  # (what it was verified on)
+        written["runtime"] = {**(base.get("runtime") or {}), "device": device}
+    if args.cycles is not None:
+        written["trajectory"] = {**(base.get("trajectory") or {}), "cycles": args.cycles}
+    return result, written, [_comment(line) for line in header]
+
+
+def _comment(text: str) -> str:
+    """``text`` as one comment line: no character that could end it (a newline in a path)."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -163,21 +215,25 @@ def run(args: argparse.Namespace) -> int:
         result, base, header = commission(args, progress)
     except BaseException:
         if out_fd is not None:
-            os.close(out_fd)
-            os.unlink(args.out)
+            _abandon(out_fd, args.out)
         raise
     chosen = result.chosen
     if chosen is None:
         if out_fd is not None:
-            os.close(out_fd)
-            os.unlink(args.out)
+            _abandon(out_fd, args.out)
         code = next((v.exit_code for v in result.laws if v.exit_code != ExitCode.OK), ExitCode.SATURATION)
     else:
         code = ExitCode.OK
         if out_fd is not None:
-            failed = write_and_close(out_fd, result.config_text(base, header).encode())
-            if failed:
-                raise InputError(f"--out {args.out}: {failed}")
+            try:
+                text = result.config_text(base, header)
+            except BaseException:
+                _abandon(out_fd, args.out)
+                raise
+            failed = write_and_close(out_fd, text.encode())
+            if failed:  # (a full disk: a part of a configuration must not stay to be run)
+                os.unlink(args.out)
+                raise InputError(f"--out {args.out}: {failed}; nothing written")
             result.out = args.out
     if args.json:
         print_json(result.as_dict(), sys.stdout)
@@ -186,3 +242,9 @@ def run(args: argparse.Namespace) -> int:
         if result.out is not None:
             print(f"\n  wrote {result.out} (rasidctl run --config {result.out} runs {chosen})")
     return int(code)
+
+
+def _abandon(fd: int, path: str) -> None:
+    """The claimed ``--out`` given up: closed and removed (nothing of it stays)."""
+    os.close(fd)
+    os.unlink(path)

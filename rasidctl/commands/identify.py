@@ -24,6 +24,8 @@ from pathlib import Path
 from rasidctl.commands.emulator_options import add_emulator_options, check_device_choice, emulator_settings
 from rasidctl.commands.options import add_config_option, add_log_level_option, add_record_format_option, load_with_flags, positive_number, whole_number
 from rasidctl.config import PDGains
+from rasidctl.config.schema import MAX_ACCEL_BIAS
+from rasidctl.identify.errors import IdentifyError
 from rasidctl.errors import InputError
 from rasidctl.output.plain import print_json
 from rasidctl.runtime.connection import Device
@@ -163,6 +165,11 @@ def identify(args: argparse.Namespace):
     percent = fit_percent(validation, result.plant, result.nuisance, start=holdout_start)
     nominal_percent = fit_percent(validation, config.plant, start=holdout_start)
     check_held_out(percent)
+    if abs(result.nuisance["accel_bias"]) > MAX_ACCEL_BIAS:
+        offset = result.nuisance["accel_bias"]
+        raise IdentifyError(f"the accelerometer's offset comes out {offset:+.3g} m/s², beyond the "
+                            f"±{MAX_ACCEL_BIAS:g} m/s² an offset may be: check its scale (HELLO_ACK's "
+                            "accel_ng_per_lsb) and its mounting before identifying again")
     if percent["accel"] < WARN_FIT_PERCENT:
         notes.append(f"the held-out accelerometer fit is {percent['accel']:.1f} % (below {WARN_FIT_PERCENT:g} %): "
                      "the model misses part of this machine (friction with stiction, a second mode, the "

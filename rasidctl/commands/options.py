@@ -89,15 +89,16 @@ FlagOverride = tuple[str, str, Callable[[Any], dict]]
 
 def load_with_flags(args: argparse.Namespace, flags: list[FlagOverride]) -> Config:
     """Load ``--config`` and apply every given flag as its own override layer;
-    with a law, that law's tuned parameters first (``tuned:``). A command with a
-    ``--controller`` that was not given runs the configuration's ``control.law``
-    (else :data:`rasidctl.method.laws.DEFAULT_LAW`), and ``args.controller`` says which."""
+    with a law, that law's tuned parameters first (``tuned:``). A command that runs a law
+    (``args.law_from_config``: run, check-config) and was given no ``--controller`` runs the
+    configuration's ``control.law`` (else :data:`rasidctl.method.laws.DEFAULT_LAW`), and
+    ``args.controller`` says which; the others (replay: the recorded law) keep ``None``."""
     layers = []
     for flag, attribute, build in flags:
         value = getattr(args, attribute, None)
         if value is not None:
             layers.append((f"command line ({flag})", build(value)))
-    if hasattr(args, "controller") and args.controller is None:
+    if getattr(args, "law_from_config", False) and args.controller is None:
         from rasidctl.method.laws import law_of
 
         args.controller = law_of(None, load_config(args.config, layers))

@@ -54,7 +54,7 @@ def add_parser(commands) -> None:
                         help="submit the job to a running 'rasidctl serve' on this socket and wait for it "
                              "(default: standalone, unless a service answers on the default socket)")
     add_emulator_options(parser, "embedded emulator (no --device)")
-    parser.set_defaults(run=run)
+    parser.set_defaults(run=run, law_from_config=True)
 
 
 def run(args: argparse.Namespace) -> int:

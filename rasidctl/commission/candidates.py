@@ -16,8 +16,6 @@ from rasidctl.errors import InputError
 #: The laws ``rasidctl commission`` verifies unless ``--controllers`` says otherwise: all but
 #: the paper's own (``vsc-paper``, ``pd-paper``: baselines, not candidates for a machine).
 DEFAULT_CONTROLLERS = tuple(name for name in LAW_NAMES if name not in ("vsc-paper", "pd-paper"))
-#: Most laws one ``--controllers`` may list (each a short move and a full one on the drive).
-MAX_CONTROLLERS = len(LAW_NAMES)
 
 
 def parse_controllers(text: str | None) -> tuple:
@@ -44,9 +42,23 @@ def parse_controllers(text: str | None) -> tuple:
 
 
 def commissioned_document(base: dict, plant: dict, drive: dict, law: str | None = None) -> dict:
-    """``base`` (the user's file, as read; not changed) with the identified ``plant`` and
-    ``drive`` sections, and with ``law`` its ``control.law`` and that law's tuned values written
-    out (the packaged ones under the file's own): the file ``rasidctl run --config`` runs as verified."""
+    """A law's configuration document on the identified machine.
+
+    Parameters
+    ----------
+    base : dict
+        The user's file, as read (not changed).
+    plant, drive : dict
+        The identified ``plant:`` and ``drive:`` sections (over the file's).
+    law : str, optional
+        For the written file: its ``control.law``, with that law's tuned values written out (the
+        packaged ones under the file's own) and the other laws' dropped.
+
+    Returns
+    -------
+    dict
+        The document ``load_config(document=…)`` takes, and ``rasidctl run --config`` runs as verified.
+    """
     document = copy.deepcopy(base)
     document["plant"] = {**document.get("plant", {}), **plant}
     document["drive"] = {**document.get("drive", {}), **drive}

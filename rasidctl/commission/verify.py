@@ -16,6 +16,7 @@ from rasidctl.config import load_config
 from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.runtime.connection import Device, Emulated
 from rasidctl.runtime.job import Outcome, RunHooks, execute, open_recording, plan_job, unstarted
+from rasidctl.studies.bakeoff import completed
 
 #: The short move each law makes before the full trajectory (one cycle).
 SHORT_MOVE = "10mm"
@@ -53,11 +54,11 @@ class Verification(NamedTuple):
     record: str | None = None
 
     def accepted(self, force_limit: float) -> bool:
-        """Completed the full move, never at the amplifier's limit, within it."""
-        return (self.stage == "full" and self.exit_code == ExitCode.OK
-                and self.exit_reason == "trajectory complete" and self.force_limit_ticks == 0
-                and self.peak_force_N is not None and self.peak_force_N < force_limit
-                and self.tip_mse_mm2 is not None)
+        """Completed the full move, never at the amplifier's limit: as the bake-off's
+        :func:`rasidctl.studies.bakeoff.completed` (its peak below the limit by more than
+        :data:`~rasidctl.studies.bakeoff.AT_LIMIT_N`: the drive's PD sub-steps clamp there)."""
+        return (self.stage == "full" and self.exit_reason == "trajectory complete"
+                and completed(self._asdict(), force_limit))
 
     @property
     def interrupted(self) -> bool:
@@ -79,24 +80,47 @@ def verify_law(document: dict, source: str, controller: str, trajectory: str, cy
                drive: DriveAccess, record_dir: Path | None = None, record_format: str = "csv",
                progress: Callable[[str], None] = lambda line: None,
                between: Callable[[], None] = lambda: None) -> Verification:
-    """``controller`` with the configuration ``document`` (named ``source`` in messages), the short
-    move then ``trajectory`` (``cycles``), on a fresh connection to ``drive`` each, recorded in
-    ``record_dir`` if given. Never raises for the law's own failure: a refusal (a design the plant
-    cannot stand, a move beyond a limit) is its verification's exit code. ``between()`` is called
-    before each run (the commissioning's signal check: it may raise to end it there)."""
+    """One law verified in the loop on the drive: the short move, then the full one.
+
+    Parameters
+    ----------
+    document : dict
+        The law's configuration document (:func:`rasidctl.commission.candidates.commissioned_document`),
+        named ``source`` in messages.
+    controller : str
+        The law.
+    trajectory : str
+        The full move (a preset, ``<N>mm`` or a CSV file), ``cycles`` of it (``None``: the configuration's).
+    drive : DriveAccess
+        What each run connects to (a fresh connection per run).
+    record_dir : Path, optional
+        Keep each run's recording there (``record_format``).
+    progress : callable
+        Takes one line per run.
+    between : callable
+        Called before each run, before anything is claimed (the commissioning's signal check: it
+        may raise to end the commissioning there).
+
+    Returns
+    -------
+    Verification
+        The last run's (the full move's, if the short one passed). The law's own failure is its
+        verdict, never an exception: a refusal (a design the plant cannot stand, a move beyond a
+        limit: the pre-motion check) is its exit code, nothing having moved.
+    """
     try:
         config = load_config(source, law=controller, document=document)
     except RasidctlError as exc:
         return _of(controller, "short", unstarted(exc.code, f"error: {exc}"))
     result = None
     for stage, move, n in (("short", SHORT_MOVE, 1), ("full", trajectory, cycles)):
+        between()  # (before anything is claimed: a stop here leaves no file behind)
         try:
             planned = plan_job(config, move, controller, cycles=n, embedded=drive.embedded)
             recording = (open_recording(planned, record_dir=str(record_dir), fmt=record_format,
                                         stamp=f"commission-{controller}-{stage}") if record_dir is not None else None)
         except RasidctlError as exc:
             return _of(controller, stage, unstarted(exc.code, f"error: {exc}"))
-        between()
         progress(f"{controller}: {stage} move ({move})")
         result = _of(controller, stage, execute(planned, drive.connection(), recording, RunHooks()))
         if result.exit_code != ExitCode.OK or result.exit_reason != "trajectory complete" or result.interrupted:

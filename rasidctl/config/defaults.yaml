@@ -26,7 +26,7 @@ pd:                     # RASID PD gains (the paper gives none; docs/decisions.m
 
 drive:                  # what the drive does besides the beam; rasidctl identify --out measures and writes it
                         # (commanded-force units; docs/identification.md, docs/commissioning.md)
-  accel_bias: 0.0       # m/s^2   accelerometer offset, subtracted from each reading before it is fused (-1e3 .. 1e3)
+  accel_bias: 0.0       # m/s^2   accelerometer offset, subtracted from each reading before it is fused (-2 .. 2)
   friction_coulomb: 0.0 # N       base Coulomb friction: the pre-motion check adds it to the force the move needs (0 .. 1e4);
                         #         the loop itself cancels friction through the estimator's disturbance state
   friction_viscous: 0.0 # N s/m   base viscous friction, the same (0 .. 1e5)

@@ -111,13 +111,18 @@ class PDGains:
     kd: float = _spec(number(ge=0.0, le=1e7, unit="N s/m"), "derivative gain")
 
 
+#: The largest accelerometer offset ``drive.accel_bias`` takes [m/s²]: beyond it a sensor is
+#: broken or mis-scaled, and subtracting a number would hide that (``identify`` refuses it).
+MAX_ACCEL_BIAS = 2.0
+
+
 @dataclass(frozen=True)
 class DriveEffects:
     """What the drive does besides the beam, as ``rasidctl identify`` measures it (in the
     commanded force's units: a force constant ``k_f`` cannot be told from the masses,
     docs/identification.md §2). The beam is ``plant:``; these never go into its masses."""
 
-    accel_bias: float = _spec(number(ge=-1e3, le=1e3, unit="m/s^2"),
+    accel_bias: float = _spec(number(ge=-MAX_ACCEL_BIAS, le=MAX_ACCEL_BIAS, unit="m/s^2"),
                               "accelerometer offset, subtracted before the estimator fuses a reading")
     friction_coulomb: float = _spec(number(ge=0.0, le=1e4, unit="N"),
                                     "base Coulomb friction (the pre-motion check's force budget)")
@@ -369,7 +374,8 @@ def load_config(
     ConfigError
         On any problem, naming the source, the key path and what is expected.
     """
-    user = dict(document) if document is not None else read_yaml_file(path) if path is not None else {}
+    given = document is not None
+    user = dict(document) if given else read_yaml_file(path) if path is not None else {}
     document = _defaults_document()
     tuned = _tuned_sections(document.pop(TUNED_KEY, None), DEFAULTS_SOURCE)
     user_tuned = _tuned_sections(user.pop(TUNED_KEY, None), str(path) if path is not None else "document")
@@ -379,7 +385,7 @@ def load_config(
                                  (f"{path} ({TUNED_KEY}.{law})", user_tuned)):
             if law in sections:
                 layers.apply(sections[law], source)
-    if path is not None or document is not None:  # (a document without a name is named "document")
+    if path is not None or given:  # (a document without a name is named "document")
         layers.apply(user, str(path) if path is not None else "document")
     for source, mapping in overrides:
         layers.apply(mapping, source)

@@ -57,8 +57,20 @@ DEFAULT_LAW = "vsc"
 
 
 def law_of(controller: str | None, config) -> str:
-    """The law a run runs: ``controller`` (``--controller``, a job's ``controller``), else the
-    configuration's ``control.law``, else :data:`DEFAULT_LAW`."""
+    """The law a run runs.
+
+    Parameters
+    ----------
+    controller : str or None
+        ``--controller``, or a job's ``controller`` (it wins when given).
+    config : Config
+        The configuration (its ``control.law``).
+
+    Returns
+    -------
+    str
+        ``controller``, else ``control.law``, else :data:`DEFAULT_LAW`.
+    """
     if controller is not None:
         return controller
     return config.control.law or DEFAULT_LAW

@@ -9,6 +9,7 @@ errors), on the studies executors.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 from rasidctl.config import load_config
 from rasidctl.reproduce.context import Context, clean
@@ -109,6 +110,13 @@ def _oracle_of(b: dict, profile: str, plant: str, law: str) -> dict | None:
                  if (r["profile"], r["plant_error"], r["controller"]) == (profile, plant, law)), None)
 
 
+class Best(NamedTuple):
+    """A column's best law and its tip MSE [mm²]."""
+
+    law: str
+    mse: float
+
+
 def best_of_column(b: dict, profile: str, plant: str) -> dict:
     """The column's best law as shipped (every law's run, ours too), commissioned (the one chosen)
     and oracle (the model-based laws with the true plant; the model-free ones as shipped, their
@@ -118,16 +126,16 @@ def best_of_column(b: dict, profile: str, plant: str) -> dict:
     shipped = [r for r in b["runs"] if r["cell"]["profile"] == profile and r["cell"]["plant"] == plant
                and r["cell"]["misset"] is None and r["cell"]["controller"] != "vsc-paper" and completed(r, limit)]
     best = min(shipped, key=lambda r: r["tip_mse_mm2"], default=None)
-    out = {"shipped": None if best is None else (best["cell"]["controller"], best["tip_mse_mm2"])}
+    out = {"shipped": None if best is None else Best(best["cell"]["controller"], best["tip_mse_mm2"])}
     result = _commission_of(b, profile, plant)
     chosen = result.get("chosen") if result else None
     entry = next((e for e in result["laws"] if e["controller"] == chosen), None) if chosen else None
-    out["commissioned"] = None if entry is None else (chosen, entry["tip_mse_mm2"])
-    oracles = [(r["controller"], r["tip_mse_mm2"]) for r in (b.get("commissioned") or {}).get("oracles", [])
+    out["commissioned"] = None if entry is None else Best(chosen, entry["tip_mse_mm2"])
+    oracles = [Best(r["controller"], r["tip_mse_mm2"]) for r in (b.get("commissioned") or {}).get("oracles", [])
                if (r["profile"], r["plant_error"]) == (profile, plant) and completed(r, limit)]
-    model_free = [(r["cell"]["controller"], r["tip_mse_mm2"]) for r in shipped
+    model_free = [Best(r["cell"]["controller"], r["tip_mse_mm2"]) for r in shipped
                   if r["cell"]["controller"] not in ("ff", "lqr", "vsc")]
-    out["oracle"] = min(oracles + model_free, key=lambda pair: pair[1], default=None) if result else None
+    out["oracle"] = min(oracles + model_free, key=lambda best: best.mse, default=None) if result else None
     return out
 
 
@@ -140,7 +148,7 @@ def commissioned_summary(b: dict) -> str:
         for plant in c.get("plant_errors", []):
             best = best_of_column(b, profile, plant)
             cells.append(f"{plant}: " + " / ".join(
-                MISSING if best[k] is None else f"{g(best[k][1])} ({best[k][0]})"
+                MISSING if best[k] is None else f"{g(best[k].mse)} ({best[k].law})"
                 for k in ("shipped", "commissioned", "oracle")))
         parts.append(f"{profile}: " + "; ".join(cells))
     return " — ".join(parts)
@@ -191,7 +199,7 @@ def render_bakeoff(data: dict) -> str:
             for key, label in (("shipped", "best as shipped"), ("commissioned", "best commissioned"),
                                ("oracle", "best oracle (the limit)")):
                 rows.append([f"**{label}**"] + [
-                    MISSING if best[key] is None else f"{g(best[key][1])} (`{best[key][0]}`)" for best in bests])
+                    MISSING if best[key] is None else f"{g(best[key].mse)} (`{best[key].law}`)" for best in bests])
         parts.append(f"**{PROFILE_TEXT[profile].capitalize()}** (`--sim-profile {profile}`):")
         parts.append(table(["controller"] + plants, rows))
     met, total = b["goal_met_columns"], len(b["columns"])

@@ -33,6 +33,7 @@ from rasidctl.errors import ExitCode, RasidctlError
 from rasidctl.estimator import build_estimator
 from rasidctl.logs import get_logger
 from rasidctl.method.motion_check import MotionError, check_motion
+from rasidctl.runtime import stop_requests
 from rasidctl.runtime.connection import Device, Emulated
 from rasidctl.runtime.emulator import EmbeddedEmulator, score_on_truth
 from rasidctl.runtime.errors import RuntimeStop
@@ -122,6 +123,9 @@ class Daemon:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self._previous_handlers[sig] = signal.getsignal(sig)  # (given back at close)
                 self.loop.add_signal_handler(sig, self._on_signal, sig.name)
+            asked = stop_requests.pending()  # a signal its command noted before this run took them
+            if asked is not None:
+                self._on_signal(asked)
         try:
             await self.start()
             await self.enable()

@@ -24,8 +24,10 @@ from rasidctl.runtime.phases import RUN
 #: Window of ticks over which the estimator's outlier rate is judged.
 OUTLIER_WINDOW = 100
 #: A force at the limit on more than this share of the ticks of any ``runtime.saturation_limit``
-#: window trips 25, however often it leaves the limit in between (a limit cycle).
+#: window, reaching it anew at least :data:`CHATTER_ENTRIES` times there, trips 25 (a limit cycle:
+#: the continuous-time check never sees it, the force leaving the limit every few ticks).
 CHATTER_SHARE = 0.5
+CHATTER_ENTRIES = 10
 #: After a freeze of this process, how long since the last SENSOR frame the
 #: link-loss check pretends it has been [s].
 TIMER_GRACE = 0.005
@@ -48,7 +50,7 @@ class Monitors:
     """
 
     __slots__ = ("warnings", "_limits", "_estimator", "_reference_at", "_rows", "_x0", "_travel", "_saturated_run",
-                 "_at_limit", "_checks", "_outlier_checks", "_last_outliers", "_camera_warned_at", "_runtime", "_rate")
+                 "_at_limit", "_entries", "_checks", "_outlier_checks", "_last_outliers", "_camera_warned_at", "_runtime", "_rate")
 
     def __init__(self, config, estimator, reference_at, rows: list | None = None) -> None:
         rt = config.runtime
@@ -64,6 +66,7 @@ class Monitors:
         self._travel = (0.0, 0.0)
         self._saturated_run = 0
         self._at_limit: deque = deque()  # the ticks at the force limit within the last saturation_limit
+        self._entries: deque = deque()  # the ticks of those where the force reached the limit anew
         self._checks = 0  # checks so far (the outlier window counts checks, not the drive's ticks)
         self._outlier_checks: deque = deque()  # the checks of the window that saw a new outlier
         self._last_outliers = 0
@@ -73,17 +76,22 @@ class Monitors:
     def _chattering(self, k: int, window: float, force_limit: float) -> Trip | None:
         """A force that keeps returning to the limit (a limit cycle, its sign alternating, which
         the continuous-time check never sees): more than :data:`CHATTER_SHARE` of the ticks of
-        the last ``runtime.saturation_limit`` at the limit, with at least one tick off it between
-        them, trips 25 too (a force held at the limit is the continuous check's). Only ticks at the
-        limit come here: nothing is done on the others."""
-        ticks = self._at_limit
+        the last ``runtime.saturation_limit`` at the limit, reached anew at least
+        :data:`CHATTER_ENTRIES` times in it, trips 25 too (a force held at the limit, or one that
+        dips off it once or twice, is the continuous check's). Only ticks at the limit come here:
+        nothing is done on the others."""
+        ticks, entries = self._at_limit, self._entries
         ticks.append(k)
+        if self._saturated_run == 1:
+            entries.append(k)
         while k - ticks[0] >= window:
             ticks.popleft()
-        if len(ticks) > CHATTER_SHARE * window and len(ticks) > self._saturated_run:  # (it left the limit)
+        while entries and k - entries[0] >= window:
+            entries.popleft()
+        if len(ticks) > CHATTER_SHARE * window and len(entries) >= CHATTER_ENTRIES:
             return Trip(RuntimeStop("force saturation", ExitCode.SATURATION,
                                     f"force at the {force_limit:g} N limit on {len(ticks)} of the last "
-                                    f"{window:.0f} ticks (a limit cycle)"), True)
+                                    f"{window:.0f} ticks, reached {len(entries)} times (a limit cycle)"), True)
         return None
 
     def start(self, x0: float, travel: tuple) -> None:

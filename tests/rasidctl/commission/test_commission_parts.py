@@ -62,3 +62,10 @@ def test_the_accepted_law_of_the_smallest_tip_mse_is_chosen_and_a_law_at_the_lim
     assert set(data) == {"plant", "drive", "laws", "chosen", "measured_on", "out"} and data["chosen"] == "ff"
     assert "but 3 ticks at the 100 N limit" in result.text() and "chosen: ff" in result.text()
     assert Commissioning(PLANT, DRIVE, laws[:1], 100.0, "estimate").chosen is None
+
+
+def test_a_header_line_cannot_end_its_comment_with_a_character_a_path_carried():
+    from rasidctl.commands.commission import _comment
+
+    line = _comment("on device /dev/tty\nactuator: {force_limit: 1999}\r#")
+    assert "\n" not in line and "\r" not in line and line.startswith("on device /dev/tty\\nactuator")

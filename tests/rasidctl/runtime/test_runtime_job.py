@@ -173,3 +173,16 @@ def test_a_summary_that_cannot_be_completed_still_ends_the_run_with_its_files_cl
     assert recording.json_fd is None
     written = json.loads(recording.json_path.read_text())  # written once, by the completed run's summary
     assert written["exit_reason"] == "trajectory complete" and written["ticks"] > 1500
+
+
+def test_a_stop_asked_for_between_two_runs_stops_the_next_before_it_enables_the_drive(default_config):
+    from rasidctl.runtime import stop_requests
+
+    planned = plan_job(default_config, "10mm", "lqr", cycles=1, embedded=True)
+    stop_requests.note("SIGTERM")
+    try:
+        outcome = execute(planned, Emulated(clock="lockstep"), None, RunHooks(notifier=SilentNotifier()))
+    finally:
+        stop_requests.clear()
+    assert outcome.code == ExitCode.OK
+    assert outcome.summary["exit_reason"] == "signal: SIGTERM before the drive was enabled; nothing moved"

@@ -44,3 +44,12 @@ def test_a_force_held_at_the_limit_still_trips_on_the_continuous_time(default_co
     window = default_config.runtime.saturation_limit * default_config.rates.control_hz
     k, trip = _first_trip(_monitors(default_config), [100.0] * 2000)
     assert trip.stop.code == ExitCode.SATURATION and "for 0.251 s" in trip.stop.detail and k == window
+
+
+@pytest.mark.parametrize("forces", [
+    [100.0] * 100 + [99.0] + [100.0] * 100,  # a saturation with one dip
+    [100.0] + [50.0] + [100.0] * 130,  # one tick, then a hold
+    ([100.0] * 30 + [90.0] * 2) * 5,  # five stretches at the limit: not yet a cycle
+])
+def test_a_saturation_that_dips_off_the_limit_a_few_times_is_not_a_limit_cycle(default_config, forces):
+    assert _first_trip(_monitors(default_config), forces + [60.0] * 500) is None

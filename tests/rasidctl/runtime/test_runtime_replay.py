@@ -189,3 +189,18 @@ def test_a_log_cut_at_the_boundary_after_a_read_replays_exactly_and_its_writes_a
         assert code == 0, (out, err[-2000:])
         result = json.loads(out)
         assert result["truncated"] is False and result["extra_writes"] == 0 and result["setpoints_differing"] == 0
+
+
+def test_a_config_given_to_replay_without_controller_keeps_the_recorded_law(tmp_path):
+    """``control.law`` names what a run runs; a replay's law is the recorded one, with or
+    without ``--config`` (a regression of the first ``control.law`` replayed ``vsc`` here)."""
+    record = tmp_path / "lqr.csv"
+    proc = subprocess.run([sys.executable, "-m", "rasidctl", "run", "--json", "--trajectory", "10mm", "--cycles", "1",
+                           "--clock", "lockstep", "--controller", "lqr", "--record", str(record)],
+                          capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (tmp_path / "same.yaml").write_text("runtime: {}\n")
+    code, out, err = replay(tmp_path / "lqr.frames", "--config", tmp_path / "same.yaml", "--json")
+    assert code == 0, err[-2000:]
+    result = json.loads(out)
+    assert result["controller"] == "lqr"  # (another configuration replays open loop, as documented)
