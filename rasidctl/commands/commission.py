@@ -187,6 +187,10 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
               "  held-out fit (NRMSE %): " + ", ".join(f"{c} {v:.1f}" for c, v in found["fit_percent"].items()),
               f"verified: each law of {', '.join(controllers)} on a {args.trajectory} move "
               f"({args.cycles or config.trajectory.cycles} cycles, after a 10 mm one), scored on the {measured_on}"]
+    named = (base.get("runtime") or {}).get("device")
+    if device is None and named:
+        header.append(f"note: verified on the emulator only; runtime.device {named} below was not (commission it "
+                      "there before running this file on it)")
     written = dict(base)
     if device is not None and (base.get("runtime") or {}).get("device") != device:  # (what it was verified on)
         written["runtime"] = {**(base.get("runtime") or {}), "device": device}
