@@ -122,3 +122,14 @@ def test_a_signal_during_the_identification_stops_its_experiment_under_control_a
     assert not out.exists() and "Traceback" not in stderr
     ends = [json.loads(line) for line in stderr.splitlines() if line.startswith("{") and '"run end"' in line]
     assert len(ends) == 1 and ends[0]["cause"] == f"stopped by {sig.name}" and ends[0]["exit_code"] == 0
+
+
+def test_a_file_commissioned_on_the_emulator_over_a_named_device_says_the_device_was_not_verified(tmp_path):
+    base = tmp_path / "production.yaml"
+    base.write_text("runtime:\n  device: /dev/rasid\n")
+    out = tmp_path / "machine.yaml"
+    code, result, stderr = _commission("--config", str(base), "--controllers", "lqr", "--out", str(out), "--json")
+    assert code == 0 and result["chosen"] == "lqr", stderr[-2000:]
+    text = out.read_text()
+    assert "# note: verified on the emulator only; runtime.device /dev/rasid below was not" in text
+    assert load_config(out).runtime.device == "/dev/rasid"  # (the user's own value, kept)
