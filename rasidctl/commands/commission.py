@@ -20,7 +20,6 @@ docs/commissioning.md.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import time
@@ -205,7 +204,7 @@ def _comment(text: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rasidctl.files.writing import create_exclusive, write_and_close
+    from rasidctl.files.writing import abandon, create_exclusive, fill_claimed
     from rasidctl.logs import configure
 
     configure(level=args.log_level)
@@ -219,12 +218,12 @@ def run(args: argparse.Namespace) -> int:
         result, base, header = commission(args, progress)
     except BaseException:
         if out_fd is not None:
-            _abandon(out_fd, args.out)
+            abandon(out_fd, args.out)
         raise
     chosen = result.chosen
     if chosen is None:
         if out_fd is not None:
-            _abandon(out_fd, args.out)
+            abandon(out_fd, args.out)
         code = next((v.exit_code for v in result.laws if v.exit_code != ExitCode.OK), ExitCode.SATURATION)
     else:
         code = ExitCode.OK
@@ -232,12 +231,9 @@ def run(args: argparse.Namespace) -> int:
             try:
                 text = result.config_text(base, header)
             except BaseException:
-                _abandon(out_fd, args.out)
+                abandon(out_fd, args.out)
                 raise
-            failed = write_and_close(out_fd, text.encode())
-            if failed:  # (a full disk: a part of a configuration must not stay to be run)
-                os.unlink(args.out)
-                raise InputError(f"--out {args.out}: {failed}; nothing written")
+            fill_claimed(out_fd, args.out, text.encode())
             result.out = args.out
     if args.json:
         print_json(result.as_dict(), sys.stdout)
@@ -246,9 +242,3 @@ def run(args: argparse.Namespace) -> int:
         if result.out is not None:
             print(f"\n  wrote {result.out} (rasidctl run --config {result.out} runs {chosen})")
     return int(code)
-
-
-def _abandon(fd: int, path: str) -> None:
-    """The claimed ``--out`` given up: closed and removed (nothing of it stays)."""
-    os.close(fd)
-    os.unlink(path)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import shutil
 import sys
 import tempfile
@@ -185,7 +184,7 @@ def identify(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from rasidctl.logs import configure
-    from rasidctl.files.writing import create_exclusive, write_and_close
+    from rasidctl.files.writing import abandon, create_exclusive, fill_claimed
 
     configure(level=args.log_level)
     if args.validate is not None and args.source is None:
@@ -200,13 +199,10 @@ def run(args: argparse.Namespace) -> int:
         ident, estimation, validation, holdout_start = identify(args)
     except BaseException:
         if out_fd is not None:
-            os.close(out_fd)
-            os.unlink(args.out)
+            abandon(out_fd, args.out)
         raise
     if out_fd is not None:
-        failed = write_and_close(out_fd, ident.yaml_fragment().encode())
-        if failed:
-            raise InputError(f"--out {args.out}: {failed}")
+        fill_claimed(out_fd, args.out, ident.yaml_fragment().encode())
     if args.plot is not None:
         from rasidctl.identify.figure import identification_figure
 

@@ -48,6 +48,37 @@ def create_exclusive(path: str | Path, what: str = "--record") -> int:
         raise RecordingError(f"{what} {path}: cannot create: {exc.strerror or exc}") from None
 
 
+def abandon(fd: int, path: str | Path) -> None:
+    """A file claimed by :func:`create_exclusive` and given up: closed and removed, so that
+    nothing of it stays (never raises)."""
+    try:
+        os.close(fd)
+    except OSError:
+        pass
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def fill_claimed(fd: int, path: str | Path, data: bytes, what: str = "--out") -> None:
+    """Write all of ``data`` to the claimed ``path`` and close it; if that fails (a full disk),
+    the part written is removed: a cut configuration must not stay to be loaded.
+
+    Raises
+    ------
+    RecordingError
+        (exit 2) The write failed; the message names the path and the cause.
+    """
+    failed = write_and_close(fd, data)
+    if failed:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+        raise RecordingError(f"{what} {path}: {failed}; nothing written")
+
+
 def claim_run_files(directory: str | Path, stamp: str, suffixes=(".csv", ".json", ".frames")) -> list:
     """Claim ``DIR/run-<stamp>[-n]`` with each of ``suffixes`` (the recording, the
     summary, the frame log), all new.
