@@ -70,8 +70,12 @@ class Cell:
     def slug(self) -> str:
         """A file-name-safe name (for the run's log)."""
         mis = "" if self.misset is None else f"-f{self.misset:g}"
-        plant = self.plant.replace(" ", "").replace("%", "pct").replace("−", "-").replace("+", "p")
-        return f"{self.controller}-{self.profile}-{plant}{mis}"
+        return f"{self.controller}-{self.profile}-{plant_slug(self.plant)}{mis}"
+
+
+def plant_slug(plant: str) -> str:
+    """A plant error's column name, file-name-safe (``"m2 +15.8 %"`` → ``"m2p15.8pct"``)."""
+    return plant.replace(" ", "").replace("%", "pct").replace("−", "-").replace("+", "p")
 
 
 def cells(controllers=COMPETITORS + (OURS,), profiles=PROFILES, plants=tuple(name for name, _ in PLANT_ERRORS),

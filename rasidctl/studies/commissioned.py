@@ -16,23 +16,14 @@ import tempfile
 from pathlib import Path
 
 from rasidctl.config import load_config
-from rasidctl.studies.bakeoff import KEYS, PLANT_ERRORS, true_values
+from rasidctl.studies.bakeoff import KEYS, PLANT_ERRORS, plant_slug, true_values
 from rasidctl.studies.daemon_runs import daemon_run, lockstep_run
 from rasidctl.studies.executors import open_executor, run_all
 
 #: The laws an oracle plant changes (their model is the plant; the others keep their tuned values).
 MODEL_BASED = ("ff", "lqr", "vsc")
-#: The emulator's realistic profile, as the host would have to know it: its force constant and its
-#: drive effects in commanded-force units (sim_device/defaults.yaml, ``realistic:``).
-REALISTIC_FORCE_CONSTANT = 0.95
-REALISTIC_DRIVE = {"accel_bias": 0.1, "friction_coulomb": 4.0 / REALISTIC_FORCE_CONSTANT,
-                   "friction_viscous": 15.0 / REALISTIC_FORCE_CONSTANT}
 #: The laws commissioning never verifies (the paper's own baselines).
 NOT_COMMISSIONED = ("vsc-paper", "pd-paper")
-
-
-def _slug(plant: str) -> str:
-    return plant.replace(" ", "").replace("%", "pct").replace("−", "-").replace("+", "p")
 
 
 def _true_flags(true: dict) -> list:
@@ -40,14 +31,24 @@ def _true_flags(true: dict) -> list:
 
 
 def oracle_text(profile: str, true: dict) -> str:
-    """The oracle configuration of a column: the true ``plant:`` (and ``drive:``), as YAML."""
-    k_f = REALISTIC_FORCE_CONSTANT if profile == "realistic" else 1.0
+    """The oracle configuration of a column: the true ``plant:`` (and ``drive:``), as YAML.
+
+    On the realistic profile the emulator's own numbers (``sim_device/defaults.yaml``,
+    ``realistic:``) as the host would have to know them: the masses, stiffness, damping and
+    friction divided by the force constant ``k_f`` (the commanded-force units the loop works in),
+    the accelerometer's bias as it is."""
+    from sim_device.config import load_config as load_emulator_config
+
+    effects = load_emulator_config().realistic
+    k_f = effects.force_constant if profile == "realistic" else 1.0
     plant = load_config().plant
     values = {name: getattr(plant, name) for name in ("m1", "m2", "L", "r", "I", "k", "b")}
     values.update(true)
     text = "plant:\n" + "".join(f"  {n}: {v / k_f if n not in ('L', 'r') else v!r}\n" for n, v in values.items())
     if profile == "realistic":
-        text += "drive:\n" + "".join(f"  {n}: {v!r}\n" for n, v in REALISTIC_DRIVE.items())
+        drive = {"accel_bias": effects.accel_bias, "friction_coulomb": effects.friction_coulomb / k_f,
+                 "friction_viscous": effects.friction_viscous / k_f}
+        text += "drive:\n" + "".join(f"  {n}: {v!r}\n" for n, v in drive.items())
     return text
 
 
@@ -57,18 +58,18 @@ def run_commission(profile: str, plant: str, controllers: tuple, log_dir: str) -
     true = true_values(load_config(), plant)
     args = ["rasidctl", "commission", "--emulator", "--clock", "lockstep", "--sim-profile", profile,
             *_true_flags(true), "--controllers", ",".join(controllers), "--json"]
-    result = daemon_run(args, Path(log_dir), f"commission-{profile}-{_slug(plant)}")
+    result = daemon_run(args, Path(log_dir), f"commission-{profile}-{plant_slug(plant)}")
     return {**result, "profile": profile, "plant_error": plant, "command": " ".join(args)}
 
 
 def run_oracle(profile: str, plant: str, law: str, log_dir: str, tmp: str) -> dict:
     """One law's oracle run in a column (the summary's :data:`KEYS`)."""
     true = true_values(load_config(), plant)
-    path = Path(tmp) / f"oracle-{profile}-{law}-{_slug(plant)}.yaml"
+    path = Path(tmp) / f"oracle-{profile}-{law}-{plant_slug(plant)}.yaml"
     path.write_text(oracle_text(profile, true), encoding="utf-8")
     args = ["rasidctl", "run", "--clock", "lockstep", "--controller", law, "--sim-profile", profile,
             *_true_flags(true), "--config", str(path), "--json"]
-    summary, attempts = lockstep_run(args, Path(log_dir), f"oracle-{profile}-{law}-{_slug(plant)}", KEYS)
+    summary, attempts = lockstep_run(args, Path(log_dir), f"oracle-{profile}-{law}-{plant_slug(plant)}", KEYS)
     return {**summary, "profile": profile, "plant_error": plant, "controller": law, "attempts": attempts}
 
 
