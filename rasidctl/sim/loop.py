@@ -85,10 +85,12 @@ def _padded(rows: list, n: int, width: int | None, fill: float) -> np.ndarray:
     return out
 
 
-def _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, level, label) -> SimResult:
-    """Arrays and scores of a run (shared by the perfect-feedback and estimated loops)."""
-    n = reference.t.size
-    x_d, v_d = reference.state[:, 1], reference.state[:, 3]
+def _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, level, label,
+            n: int | None = None) -> SimResult:
+    """Arrays and scores of a run (shared by the perfect-feedback and estimated loops), of its
+    first ``n`` ticks (default: the whole reference)."""
+    n = reference.t.size if n is None else n
+    x_d, v_d = reference.state[:n, 1], reference.state[:n, 3]
     state_arr = _padded(states, n, 4, np.inf)
     metrics = tracking_metrics(state_arr[:, 0], state_arr[:, 1], x_d, v_d, rate_hz)
     metrics.update(
@@ -99,14 +101,14 @@ def _result(reference, rate_hz, states, forces, setpoints, plant, controller, di
         ticks=int(n),
     )
     return SimResult(
-        reference.t, x_d, v_d, state_arr, _padded(forces, n, None, np.nan), _padded(setpoints, n, None, np.nan),
+        reference.t[:n], x_d, v_d, state_arr, _padded(forces, n, None, np.nan), _padded(setpoints, n, None, np.nan),
         metrics, level, label,
     )
 
 
 def simulate_estimated(
     law, plant, estimator, sensors, rate_hz: float, predict_ticks: int = 0, label: str = "level 3",
-    pd_predictor=None,
+    pd_predictor=None, feedforward=None, ticks: int | None = None,
 ) -> SimResult:
     """Level 3: the controller acts on the estimator's state, not the truth.
 
@@ -128,9 +130,14 @@ def simulate_estimated(
     ----------
     law : rasidctl.method.laws.Law
         Controller and reference.
+    feedforward : sequence of float, optional
+        A force [N] added to each reference row's feed-forward (a learned correction,
+        :mod:`rasidctl.method.learning`), one per tick.
+    ticks : int, optional
+        Simulate only the first ``ticks`` ticks of the reference.
     """
     reference, controller = law.reference, law.controller
-    n = reference.t.size
+    n = reference.t.size if ticks is None else min(int(ticks), reference.t.size)
     x0 = tuple(float(v) for v in reference.state[0])
     plant.reset(x0)
     sensors.reset()
@@ -149,6 +156,8 @@ def simulate_estimated(
             pipe.fuse_camera(capture, tip)
         estimate = pipe.predict(k - D)
         ref, f_ff = rows[k]
+        if feedforward is not None:
+            f_ff += feedforward[k]
         u, r = pipe.command(estimate, ref, f_ff)
         pipe.sent(k, r, u)
         pipe.prepare_next()
@@ -160,7 +169,7 @@ def simulate_estimated(
         if not -DIVERGED_M < state[1] < DIVERGED_M or not estimator.healthy:
             diverged = True
             break
-    result = _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, 3, label)
+    result = _result(reference, rate_hz, states, forces, setpoints, plant, controller, diverged, 3, label, n)
     est_arr = _padded(estimates, n, 4, np.inf)
     rms = np.sqrt(np.mean((est_arr - result.state) ** 2, axis=0)) if not diverged else np.full(4, np.inf)
     result.metrics.update(
