@@ -30,6 +30,8 @@ drive:                  # what the drive does besides the beam; rasidctl identif
   friction_coulomb: 0.0 # N       base Coulomb friction: the pre-motion check adds it to the force the move needs (0 .. 1e4);
                         #         the loop itself cancels friction through the estimator's disturbance state
   friction_viscous: 0.0 # N s/m   base viscous friction, the same (0 .. 1e5)
+  accel_lag: 0.0        # s       accelerometer lag, its low-pass as a delay (0 .. 1e-3): control.learning compares each
+                        #         reading with the reference's acceleration this much before (not the estimator's)
 
 design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   q: [0.0, 100.0, 0.01] # diagonal of Q (order n-1) or a full 3x3 matrix (elements within +-1e12)
@@ -56,6 +58,13 @@ control:                # the control laws (rasidctl/method/laws.py); --controll
   shaper_hz: null       # Hz      mode frequency (1 .. 1000); null: the beam mode under the drive's PD (33.7 Hz with the defaults)
   shaper_damping: null  # -       mode damping ratio (0 .. 0.4); null: that mode's (0.078 with the defaults)
   shaper_tolerance: 0.05  # -     shaper-ei: residual vibration allowed at the mode (> 0 .. 0.2; Klipper's 1/20)
+  learning:             # vsc, lqr, ff: a feed-forward correction learned across the cycles of a repeated move
+                        # from each cycle's tip error (camera and accelerometer); rasidctl/method/learning.py,
+                        # docs/learning.md. Off until it has earned it; rasidctl commission writes it on.
+    enabled: false
+    gain: 0.3           # -       share of each cycle's fitted correction taken (> 0 .. 1)
+    q_filter_hz: 8.0    # Hz      the correction's and the error's zero-phase low-pass (0.5 .. 100; below the beam mode)
+    max_correction_N: 20.0  # N   largest learned correction force (> 0 .. 1e4); the pre-motion check counts it
 
 estimator:              # multirate Kalman filter, paper Table 2 (docs/estimator.md)
   camera_hz: 30.0       # Hz      vision measurement rate (predicts capture ticks; > 0 .. 65535)

@@ -128,6 +128,8 @@ class DriveEffects:
                                     "base Coulomb friction (the pre-motion check's force budget)")
     friction_viscous: float = _spec(number(ge=0.0, le=1e5, unit="N s/m"),
                                     "base viscous friction (the pre-motion check's force budget)")
+    accel_lag: float = _spec(number(ge=0.0, le=1e-3, unit="s"),
+                             "accelerometer lag (its low-pass as a delay): what the learning compares a reading with")
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,22 @@ class DesignParams:
 LAW_NAMES = ("vsc", "vsc-paper", "lqr", "pd", "pd-paper", "ff", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
 
 
+#: The laws whose force feed-forward a learned correction adds to (``control.learning``).
+LEARNING_LAWS = ("vsc", "lqr", "ff")
+
+
+@dataclass(frozen=True)
+class LearningParams:
+    """Learning across the cycles of a repeated move (:mod:`rasidctl.method.learning`)."""
+
+    enabled: bool = _spec(boolean, "learn a feed-forward force correction from each cycle's tip error "
+                                   "(vsc, lqr, ff; a repeated move)")
+    gain: float = _spec(number(gt=0.0, le=1.0), "learning gain: the share of the cycle's fitted correction taken")
+    q_filter_hz: float = _spec(number(ge=0.5, le=100.0, unit="Hz"),
+                               "the correction's bandwidth: a zero-phase low-pass of its bases and of the error")
+    max_correction_N: float = _spec(number(gt=0.0, le=1e4, unit="N"), "largest learned correction force")
+
+
 @dataclass(frozen=True)
 class ControlParams:
     """Settings of the control laws (:mod:`rasidctl.method.laws`)."""
@@ -176,6 +194,7 @@ class ControlParams:
     shaper_damping: float | None = _spec(optional(number(ge=0.0, le=0.4)),
                                          "shapers: mode damping ratio (null: the beam mode's under the drive's PD)")
     shaper_tolerance: float = _spec(number(gt=0.0, le=0.2), "shaper-ei: vibration tolerance at the mode")
+    learning: LearningParams = _section(LearningParams, "learning across cycles (off by default)")
 
 
 @dataclass(frozen=True)

@@ -281,6 +281,9 @@ def check_motion(config: Config, reference: Reference, start: float | None = Non
     drive = config.drive
     if drive.friction_coulomb or drive.friction_viscous:  # the identified friction the move must overcome too
         force = force + np.sign(v1) * drive.friction_coulomb + drive.friction_viscous * v1
+    learning = config.control.learning
+    if learning.enabled:  # a learned correction may add up to its bound, either way
+        force = np.abs(force) + learning.max_correction_N
     _check_force(config.actuator.force_limit, force, rate)
     _check_wire(config.control.setpoint_resolution or 1e-6, low, high, rate)
     if start is not None and drive_travel is not None:

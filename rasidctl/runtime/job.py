@@ -30,6 +30,7 @@ from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.files.writing import write_and_close
 from rasidctl.logs import get_logger, log_run_end
 from rasidctl.method.laws import Law, build_law
+from rasidctl.method.learning import LearningPlan
 from rasidctl.method.motion_check import MotionReport, check_motion, model_reference
 from rasidctl.method.reference import Reference
 from rasidctl.method.trajectory import Trajectory, resolve
@@ -38,6 +39,7 @@ from rasidctl.runtime.connection import Connection, Emulated
 from rasidctl.runtime.emulator import with_embedded_link_timeout
 from rasidctl.runtime.estimate_scores import EstimateScores
 from rasidctl.runtime.framelog import metadata
+from rasidctl.sim.responses import learning_plan
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,8 @@ class PlannedJob:
         The cycles asked for.
     report : MotionReport or None
         What the motion needs (:func:`rasidctl.method.motion_check.check_motion`'s report).
+    learning : LearningPlan or None
+        The run's learning across cycles (``control.learning``; :func:`rasidctl.sim.responses.learning_plan`).
     """
 
     config: Config
@@ -70,6 +74,7 @@ class PlannedJob:
     trajectory_text: str
     cycles: int | None = None
     report: MotionReport | None = None
+    learning: LearningPlan | None = None
 
     def metadata(self) -> dict:
         """The frame log's metadata line (:func:`rasidctl.runtime.framelog.metadata`)."""
@@ -128,7 +133,8 @@ def plan_job(config: Config, trajectory: str | Trajectory, controller: str, *, c
     if motion is None:
         motion = model_reference(config, law.commanded, law.reference)  # a shaper: the shaped command
     report = check_motion(config, motion)  # relative to the start; absolute once the drive reports its position
-    return PlannedJob(config, law, planned, motion, trajectory_text or planned.name, cycles, report)
+    learning = learning_plan(config, law, planned)  # (None unless control.learning is on)
+    return PlannedJob(config, law, planned, motion, trajectory_text or planned.name, cycles, report, learning)
 
 
 # ------------------------------------------------------------------ execution

@@ -65,6 +65,7 @@ from firmware_protocol import Camera, Fault, Sensor, SensorFlag, Setpoint, Statu
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.estimator.pd_predictor import PDPredictor
+from rasidctl.method.learning import CycleLearner
 from rasidctl.runtime.controlled_stop import StopSteering
 from rasidctl.runtime.errors import RuntimeStop, Trip
 from rasidctl.runtime.intake import NO_LIMITS, Intake
@@ -114,15 +115,20 @@ class ControlLoop:
     plan_depth : int
         The drive's plan depth in this session [ticks] (protocol 1.1,
         :func:`firmware_protocol.plan_depth`; 0: a 1.0 drive, the bridge instead).
+    learning : rasidctl.method.learning.LearningPlan, optional
+        Learning across the cycles (``control.learning``): a
+        :class:`rasidctl.method.learning.CycleLearner` is given every fused acceleration and
+        camera frame, and at the end of each cycle rewrites the feed-forward of the
+        reference rows still to come (:meth:`_learn`).
     """
 
     __slots__ = ("pipeline", "intake", "monitors", "plan", "steering", "watch", "counters", "link", "record",
                  "log_frames", "delay", "rate", "run_start", "run_end", "end", "x0", "tick0", "travel", "trip",
                  "stop_reason", "left_at", "phase", "on_phase", "started", "internal_error", "_wire",
-                 "_travel_limits", "_rows")
+                 "_travel_limits", "_rows", "learner", "_learn_due")
 
     def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
-                 log_frames=None, plan_depth: int = 0) -> None:
+                 log_frames=None, plan_depth: int = 0, learning=None) -> None:
         rt = config.runtime
         rate = self.rate = config.rates.control_hz
         delay = self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
@@ -142,7 +148,9 @@ class ControlLoop:
                                (limits.encoder_lo, limits.encoder_hi), log_frames)
         if plan_ticks:  # what the drive has for a tick no closed-loop setpoint reached: the plan's entry
             pipeline.schedule.fallback = self.plan.planned
-        self.intake = Intake(config, units, pipeline, self.plan.sensor_flags if plan_ticks else None)
+        self.learner = CycleLearner(learning, self.run_start, delay) if learning is not None else None
+        self._learn_due = self.learner.due if self.learner is not None else -1
+        self.intake = Intake(config, units, pipeline, self.plan.sensor_flags if plan_ticks else None, self.learner)
         self.monitors = Monitors(config, estimator, pipeline.reference_at, pipeline.rows_by_tick(self.end + 1))
         self.steering = StopSteering(config, law.reference, pipeline, delay)
         self.watch = LinkWatch(rt.link_timeout)
@@ -243,6 +251,8 @@ class ControlLoop:
         self.travel = (x0 + lo, x0 + hi)
         self.monitors.start(x0, self.travel)
         self.plan.start(x0)
+        if self.learner is not None:
+            self.learner.start(x0)
         self.watch.start()
         self.started = True
         self.phase = Phase.SETTLE
@@ -406,6 +416,8 @@ class ControlLoop:
         latency = (_monotonic() - t_rx) * 1e6
         self.counters.latencies_us.append(latency)
         prepare_next()  # the next prior covariance, now that the setpoint is out
+        if k == self._learn_due and not stopping:
+            self._learn(k)
         if self.record is not None:
             self._record_row(k, msg, phase, ref, u, r, latency)
         self.watch.last_tick_done = t_rx
@@ -420,6 +432,21 @@ class ControlLoop:
                     self._set_phase(_HOLD)
             elif k >= self.run_start and phase is not _RUN:
                 self._set_phase(_RUN)
+
+    def _learn(self, k: int) -> None:
+        """The end of a cycle's learning window (once a cycle, in the rest before the next move):
+        the learner's correction goes into the feed-forward of the rows from ``k + D + 1`` on
+        (the first not planned yet) up to the next update's reach."""
+        learner = self.learner
+        first, forces = learner.update(k)
+        self._learn_due = learner.due
+        rows, reference, start = self._rows, self.pipeline.reference, self.run_start
+        last = min(len(reference), len(rows) - start)
+        for i, force in enumerate(forces.tolist(), first):
+            if i >= last:
+                break
+            state, f_ff = reference[i]
+            rows[start + i] = (state, f_ff + force)
 
     def _write(self, k: int, raw: int, counts: int, force_mn: int, u: float, stopping: bool) -> None:
         """The tick's SETPOINT and the 1.0 bridge's in one write (or the tick whose number is 0);

@@ -29,6 +29,7 @@ from firmware_protocol import Plan, Setpoint, plan_depth
 from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import build_law
+from rasidctl.sim.responses import learning_plan
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.loop import ControlLoop
 from rasidctl.runtime.phases import Phase
@@ -173,8 +174,9 @@ def recorded_config(meta: dict, where: str) -> Config:
 
 
 def _law_of(meta: dict, where: str, controller: str | None, config: Config | None):
-    """The law to replay (the recorded one unless another is given), its configuration, and
-    whether that is open loop (another law or configuration than the run's)."""
+    """The law to replay (the recorded one unless another is given), its configuration,
+    whether that is open loop (another law or configuration than the run's), and its
+    learning across cycles (as the run planned it: :func:`rasidctl.sim.responses.learning_plan`)."""
     recorded_law = meta.get("controller")
     if not isinstance(recorded_law, str):
         raise FrameLogError(f"{where}: the metadata names no controller")
@@ -184,15 +186,16 @@ def _law_of(meta: dict, where: str, controller: str | None, config: Config | Non
     trajectory_name, cycles = meta.get("trajectory"), meta.get("cycles")
     if not isinstance(trajectory_name, str) or not (cycles is None or isinstance(cycles, int)):
         raise FrameLogError(f"{where}: the metadata's trajectory or cycles is malformed")
-    law = build_law(config, controller, resolve(trajectory_name, config, cycles=cycles))
-    return law, config, controller != recorded_law or config != run_config
+    trajectory = resolve(trajectory_name, config, cycles=cycles)
+    law = build_law(config, controller, trajectory)
+    return law, config, controller != recorded_law or config != run_config, learning_plan(config, law, trajectory)
 
 
 class _Replay:
     """A new control loop fed a frame log's records in order (one method per record type)."""
 
-    def __init__(self, where: str, law, config: Config, open_loop: bool) -> None:
-        self.where, self.law, self.config = where, law, config
+    def __init__(self, where: str, law, config: Config, open_loop: bool, learning=None) -> None:
+        self.where, self.law, self.config, self.learning = where, law, config, learning
         self.comparison = SetpointComparison()
         self.link = ReplayLink(self.comparison)
         self.result = ReplayResult(where, law.name, open_loop, self.comparison, 0.0)
@@ -226,7 +229,7 @@ class _Replay:
         units = DeviceUnits.from_hello_ack(record.ack)
         self.result.metres_per_count = units.metres_per_count
         self.loop = ControlLoop(self.config, self.law, build_estimator(self.config), units, self.link, self._row,
-                                plan_depth=plan_depth(record.ack))
+                                plan_depth=plan_depth(record.ack), learning=self.learning)
 
     def _started(self, record: Started, at: str) -> None:
         self.start = record
@@ -290,8 +293,8 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
     """
     where = str(path)
     with open_frame_log(path) as log:
-        law, config, open_loop = _law_of(log.meta, where, controller, config)
-        run = _Replay(where, law, config, open_loop)
+        law, config, open_loop, learning = _law_of(log.meta, where, controller, config)
+        run = _Replay(where, law, config, open_loop, learning)
         for record in log.records():
             run.take(record, log.where)
         return run.finish(log.truncated)

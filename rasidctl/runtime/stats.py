@@ -50,6 +50,10 @@ def stats_line(loop) -> dict:
     est = estimator.stats
     stats.update(camera_fused=est["camera_fused"] + est["camera_replayed"],
                  outliers=est["encoder_outliers"] + est["accel_outliers"])
+    learner = loop.learner
+    if learner is not None:  # the learned correction's size, its cycle and state (control.learning)
+        stats.update(learning_cycle=learner.cycle, learned_correction_N=round(learner.applied_peak, 3),
+                     learning=learner.frozen or "learning")
     status = intake.last_status
     if status is not None:
         stats["drive_late_setpoints"] = status.late_setpoints
@@ -64,6 +68,7 @@ def run_summary(loop) -> dict:
     plan = loop.plan
     plan.end_of_stall()  # (if the run ended on the plan)
     counts, counters, latencies = loop.intake.counts, loop.counters, loop.counters.latency_all
+    learning = {"learning": loop.learner.report()} if loop.learner is not None else {}
     return dict(
         ticks=counts.ticks,
         # ticks the host did not answer: SENSOR frames that never came
@@ -85,4 +90,5 @@ def run_summary(loop) -> dict:
         link=loop.link.stats(),
         host_freezes=loop.watch.host_freezes,
         plan=plan.report(),
+        **learning,
     )

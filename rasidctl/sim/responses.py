@@ -1,0 +1,134 @@
+"""The closed loop's responses to the learning's bases: what a run's learning fits with.
+
+:func:`learning_plan` runs the loop as the daemon runs it, offline, on the
+configured (identified) plant: the law, the estimator, the loop delay
+``D = runtime.setpoint_lead`` predicted through the drive's PD
+(:class:`rasidctl.estimator.pd_predictor.PDPredictor`), the drive's PD at its
+sub-steps. It runs the run's first two cycles once as they are and once per
+basis ``ψ_j`` of :mod:`rasidctl.method.learning` added to the feed-forward
+(1 N at its peak); the differences are the tip's responses ``R_j`` in
+position and acceleration. The stand-in has no sensor noise, no quantisation
+and no setpoint rounding, so that the differences are the loop's linear
+response and nothing else (the law itself is linear for ``lqr`` and ``ff``;
+for ``vsc`` this is its response along the move).
+
+Cost: five simulated runs of two cycles, about 0.4 s for the 55 mm move
+(``benchmarks/`` do not time it; a run with learning on makes it once,
+before it connects).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numpy as np
+
+from rasidctl.config import Config
+from rasidctl.estimator import build_estimator
+from rasidctl.estimator.pd_predictor import PDPredictor
+from rasidctl.method.laws import Law
+from rasidctl.method.learning import LearningPlan, basis_forces, check_learnable, lowpass
+from rasidctl.method.model import pendulum_state_space
+from rasidctl.method.trajectory import Trajectory
+from rasidctl.sim.delay import DelayedSetpointPD
+from rasidctl.sim.loop import simulate_estimated
+from rasidctl.sim.sensors import SensorModel
+
+#: The bases' amplitude in the stand-in [N] (the loop is linear in it: no quantisation there).
+PROBE_N = 1.0
+#: Rows of margin between the update and the first row it must reach (beyond the loop's lead).
+UPDATE_MARGIN = 5
+
+
+def standin_config(config: Config) -> Config:
+    """``config`` as the stand-in runs it: the loop's delay predicted over, no sensor noise, an
+    encoder and setpoints without quantisation."""
+    delay = config.runtime.setpoint_lead / config.rates.control_hz
+    return dataclasses.replace(
+        config,
+        sensors=dataclasses.replace(config.sensors, sensor_delay=delay, accel_noise=0.0, camera_noise=0.0,
+                                    encoder_resolution=1e-12),
+        estimator=dataclasses.replace(config.estimator, sensor_delay=delay),
+        control=dataclasses.replace(config.control, setpoint_resolution=0.0),
+    )
+
+
+def standin_run(config: Config, law: Law, ticks: int, feedforward=None) -> np.ndarray:
+    """The stand-in's true state (ticks × 4) over the first ``ticks`` rows of ``law``'s
+    reference, with ``feedforward`` [N per row] added to its force feed-forward."""
+    cfg = standin_config(config)
+    rate = cfg.rates.control_hz
+    period, substeps = cfg.rates.control_period, cfg.rates.pd_substeps
+    plant = DelayedSetpointPD(pendulum_state_space(cfg.plant), cfg.pd, period, substeps, cfg.actuator.force_limit,
+                              cfg.sensors.encoder_resolution, delay_substeps=0)
+    sensors = SensorModel(cfg.sensors, cfg.plant, rate)
+    predictor = PDPredictor(cfg.plant, cfg.pd, period, substeps)
+    own = dataclasses.replace(law, controller=copy.deepcopy(law.controller))
+    result = simulate_estimated(own, plant, build_estimator(cfg), sensors, rate, cfg.runtime.setpoint_lead,
+                                "learning stand-in", predictor, feedforward=feedforward, ticks=ticks)
+    return result.state
+
+
+def lagged(values: np.ndarray, lag: float, rate_hz: float) -> np.ndarray:
+    """``values(t − lag)`` per tick, to first order (``v − lag · v̇``): an accelerometer whose
+    low-pass is the delay ``lag`` [s] (``drive.accel_lag``), at the correction's frequencies."""
+    if not lag:
+        return values
+    return values - lag * np.gradient(values, axis=0) * rate_hz
+
+
+def rest_before(tip_velocity: np.ndarray, row: int) -> int:
+    """Rows of rest (the tip reference at a standstill) just before ``row``."""
+    moving = np.flatnonzero(np.abs(tip_velocity[:row]) > 0.0)
+    return row if moving.size == 0 else row - 1 - int(moving[-1])
+
+
+def learning_plan(config: Config, law: Law, trajectory: Trajectory) -> LearningPlan | None:
+    """The learning of a run of ``law`` along ``trajectory`` (``None`` with ``control.learning``
+    off): the bases over the run, the closed loop's responses to them, the cycles and the
+    update's timing.
+
+    Raises
+    ------
+    InputError
+        The law has no force feed-forward, or the rest between cycles is too short for the update.
+    """
+    settings = config.control.learning
+    if not settings.enabled:
+        return None
+    rate = config.rates.control_hz
+    reference = law.reference
+    n = len(reference)
+    starts = tuple(s for s in trajectory.cycle_ticks(rate) if s < n)
+    lead = config.runtime.setpoint_lead
+    camera_lag = 2 * int(round(config.estimator.camera_delay * rate)) + 2
+    update_before = lead + 1 + UPDATE_MARGIN
+    tip_velocity = reference.state[:, 3]
+    if len(starts) > 1:
+        check_learnable(law.name, starts, rest_before(tip_velocity, starts[1]), update_before + camera_lag)
+    else:
+        check_learnable(law.name, starts, 0, 0)
+    bases = basis_forces(tip_velocity, rate, settings.q_filter_hz)
+    ticks = starts[2] if len(starts) > 2 else n
+    base = standin_run(config, law, ticks)
+    tip, accel = [], []
+    for j in range(bases.shape[1]):
+        probe = np.zeros(n)
+        probe[:ticks] = PROBE_N * bases[:ticks, j]
+        state = standin_run(config, law, ticks, probe)
+        tip.append((state[:, 1] - base[:, 1]) / PROBE_N)
+        accel.append(np.gradient((state[:, 3] - base[:, 3]) / PROBE_N) * rate)
+    response_tip = np.column_stack(tip)
+    lag = config.drive.accel_lag
+    response_accel = lowpass(lagged(np.column_stack(accel), lag, rate), settings.q_filter_hz, rate)
+    tip_accel = np.asarray(reference.tip_accel, dtype=float)
+    variances = config.estimator.measurement_variances
+    return LearningPlan(
+        bases=bases, tip=np.array(reference.state[:, 1]), tip_accel=lagged(tip_accel, lag, rate),
+        response_tip=response_tip, response_accel=response_accel,
+        template_starts=(starts[0], starts[1] if len(starts) > 1 else starts[0]), cycle_starts=starts,
+        update_before=update_before, camera_lag=camera_lag, gain=settings.gain, cutoff_hz=settings.q_filter_hz,
+        max_correction=settings.max_correction_N, rate_hz=rate, camera_sigma=float(np.sqrt(variances[2])),
+        accel_sigma=float(np.sqrt(variances[1])),
+    )
