@@ -84,7 +84,7 @@ class Intake:
         ``plan_flags(tick, raw, msg)`` for every fused frame while the drive
         holds a plan (:meth:`rasidctl.runtime.plan_keeper.PlanKeeper.sensor_flags`).
     learner : rasidctl.method.learning.CycleLearner, optional
-        Given every fused sample's acceleration and every camera frame, after the estimator.
+        Given every camera frame, after the estimator.
     """
 
     __slots__ = ("guard", "counts", "trip", "tick", "raw_tick", "encoder", "force", "force_mean", "last_camera_tick",
@@ -103,9 +103,8 @@ class Intake:
                         limits.accel_implausible, limits.force_max_mn, units.metres_per_count, units.accel_per_lsb,
                         config.drive.accel_bias, rt.max_sensor_gap, rt.max_sensor_gap + 1)
         self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuser, pipeline.fuse_camera, plan_flags
-        if learner is not None:  # learning across cycles (control.learning) sees what is fused, too
-            self._fuse, self._fuse_camera = _also(learner.fused, pipeline.fuser), _also_camera(learner.camera,
-                                                                                                 pipeline.fuse_camera)
+        if learner is not None:  # learning across cycles (control.learning) sees every camera frame fused, too
+            self._fuse_camera = _also_camera(learner.camera, pipeline.fuse_camera)
         self._units, self._beam_length = units, config.plant.L
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0
         self.raw_tick = 0
@@ -310,16 +309,9 @@ class Intake:
         self._trip(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT, f"{name} — {detail}"))
 
 
-def _also(learn, fuse):
-    """``fuse`` of each sample, and its acceleration to the learner (:class:`rasidctl.method.learning.CycleLearner`)."""
-    def fuse_and_learn(tick, encoder, accel, force, force_mean):
-        fuse(tick, encoder, accel, force, force_mean)
-        learn(tick, accel)
-    return fuse_and_learn
-
-
 def _also_camera(learn, fuse_camera):
-    """``fuse_camera`` of each frame, and the frame to the learner."""
+    """``fuse_camera`` of each frame, and the frame to the learner
+    (:class:`rasidctl.method.learning.CycleLearner`)."""
     def fuse_and_learn(capture, tip):
         fuse_camera(capture, tip)
         learn(capture, tip)

@@ -117,9 +117,9 @@ class ControlLoop:
         :func:`firmware_protocol.plan_depth`; 0: a 1.0 drive, the bridge instead).
     learning : rasidctl.method.learning.LearningPlan, optional
         Learning across the cycles (``control.learning``): a
-        :class:`rasidctl.method.learning.CycleLearner` is given every fused acceleration and
-        camera frame, and at the end of each cycle rewrites the feed-forward of the
-        reference rows still to come (:meth:`_learn`).
+        :class:`rasidctl.method.learning.CycleLearner` is given every camera frame fused, and
+        at the end of each cycle rewrites the feed-forward of the reference rows still to
+        come (:meth:`_learn`).
     """
 
     __slots__ = ("pipeline", "intake", "monitors", "plan", "steering", "watch", "counters", "link", "record",

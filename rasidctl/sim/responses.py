@@ -6,15 +6,13 @@ configured (identified) plant: the law, the estimator, the loop delay
 (:class:`rasidctl.estimator.pd_predictor.PDPredictor`), the drive's PD at its
 sub-steps. It runs the run's first two cycles once as they are and once per
 basis ``ψ_j`` of :mod:`rasidctl.method.learning` added to the feed-forward
-(1 N at its peak); the differences are the tip's responses ``R_j`` in
-position and acceleration. The stand-in has no sensor noise, no quantisation
+(1 N at its peak); the differences are the tip's responses ``R_j``. The stand-in has no sensor noise, no quantisation
 and no setpoint rounding, so that the differences are the loop's linear
 response and nothing else (the law itself is linear for ``lqr`` and ``ff``;
 for ``vsc`` this is its response along the move).
 
-Cost: five simulated runs of two cycles, about 0.4 s for the 55 mm move
-(``benchmarks/`` do not time it; a run with learning on makes it once,
-before it connects).
+Cost: two simulated runs of two cycles, about 0.2 s for the 55 mm move
+(a run with learning on makes them once, before it connects).
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from rasidctl.config import Config
 from rasidctl.estimator import build_estimator
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.method.laws import Law
-from rasidctl.method.learning import LearningPlan, basis_forces, check_learnable, lowpass
+from rasidctl.method.learning import LearningPlan, basis_forces, check_learnable
 from rasidctl.method.model import pendulum_state_space
 from rasidctl.method.trajectory import Trajectory
 from rasidctl.sim.delay import DelayedSetpointPD
@@ -70,14 +68,6 @@ def standin_run(config: Config, law: Law, ticks: int, feedforward=None) -> np.nd
     return result.state
 
 
-def lagged(values: np.ndarray, lag: float, rate_hz: float) -> np.ndarray:
-    """``values(t − lag)`` per tick, to first order (``v − lag · v̇``): an accelerometer whose
-    low-pass is the delay ``lag`` [s] (``drive.accel_lag``), at the correction's frequencies."""
-    if not lag:
-        return values
-    return values - lag * np.gradient(values, axis=0) * rate_hz
-
-
 def rest_before(tip_velocity: np.ndarray, row: int) -> int:
     """Rows of rest (the tip reference at a standstill) just before ``row``."""
     moving = np.flatnonzero(np.abs(tip_velocity[:row]) > 0.0)
@@ -112,23 +102,15 @@ def learning_plan(config: Config, law: Law, trajectory: Trajectory) -> LearningP
     bases = basis_forces(tip_velocity, rate, settings.q_filter_hz)
     ticks = starts[2] if len(starts) > 2 else n
     base = standin_run(config, law, ticks)
-    tip, accel = [], []
+    tip = []
     for j in range(bases.shape[1]):
         probe = np.zeros(n)
         probe[:ticks] = PROBE_N * bases[:ticks, j]
         state = standin_run(config, law, ticks, probe)
         tip.append((state[:, 1] - base[:, 1]) / PROBE_N)
-        accel.append(np.gradient((state[:, 3] - base[:, 3]) / PROBE_N) * rate)
-    response_tip = np.column_stack(tip)
-    lag = config.drive.accel_lag
-    response_accel = lowpass(lagged(np.column_stack(accel), lag, rate), settings.q_filter_hz, rate)
-    tip_accel = np.asarray(reference.tip_accel, dtype=float)
-    variances = config.estimator.measurement_variances
     return LearningPlan(
-        bases=bases, tip=np.array(reference.state[:, 1]), tip_accel=lagged(tip_accel, lag, rate),
-        response_tip=response_tip, response_accel=response_accel,
+        bases=bases, tip=np.array(reference.state[:, 1]), response_tip=np.column_stack(tip),
         template_starts=(starts[0], starts[1] if len(starts) > 1 else starts[0]), cycle_starts=starts,
         update_before=update_before, camera_lag=camera_lag, gain=settings.gain, cutoff_hz=settings.q_filter_hz,
-        max_correction=settings.max_correction_N, rate_hz=rate, camera_sigma=float(np.sqrt(variances[2])),
-        accel_sigma=float(np.sqrt(variances[1])),
+        max_correction=settings.max_correction_N, rate_hz=rate,
     )

@@ -28,9 +28,9 @@ def _mse(summary: dict, cycles) -> float:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """The same five cycles with the learning on and off (ideal drive, lqr, the heavy tip)."""
+    """The same twenty cycles with the learning on and off (ideal drive, lqr, the heavy tip)."""
     folder = tmp_path_factory.mktemp("learning")
-    common = ("--trajectory", "55mm", "--cycles", "5", "--clock", "lockstep", "--controller", "lqr", *HEAVY_TIP)
+    common = ("--trajectory", "55mm", "--cycles", "20", "--clock", "lockstep", "--controller", "lqr", *HEAVY_TIP)
     on = run_daemon(*common, "--config", _config(folder), "--record", str(folder / "on.csv"))
     off = run_daemon(*common)
     return on, off, folder
@@ -40,8 +40,9 @@ def test_the_learning_takes_the_repeating_error_of_a_wrong_tip_mass_off_the_late
     (code_on, on, err_on), (code_off, off, err_off), _ = runs
     assert code_on == 0, err_on[-2000:]
     assert code_off == 0, err_off[-2000:]
-    # measured: off 4.9e-5 mm2 in every later cycle, on 5-13e-6 (docs/learning.md)
-    assert _mse(on, (3, 4, 5)) < 0.5 * _mse(off, (3, 4, 5))
+    # measured: off 4.9e-5 mm2 in every later cycle, on 1.7e-5 in cycles 11-20 (docs/learning.md)
+    later = tuple(range(11, 21))
+    assert _mse(on, later) < 0.6 * _mse(off, later)
     # cycle 1 runs before any update (but its last rows of rest, after the update, have the filter's tail)
     assert _mse(on, (1,)) == pytest.approx(_mse(off, (1,)), rel=1e-3)
 
@@ -49,9 +50,11 @@ def test_the_learning_takes_the_repeating_error_of_a_wrong_tip_mass_off_the_late
 def test_each_update_is_reported_and_stays_within_the_bound(runs):
     (_, on, _), (_, off, _), _ = runs
     learning = on["learning"]
-    assert [u["cycle"] for u in learning["updates"]] == [1, 2, 3, 4]  # the last cycle has none
+    assert [u["cycle"] for u in learning["updates"]] == list(range(1, 20))  # the last cycle has none
     assert all(0.0 <= u["correction_peak_N"] <= learning["max_correction_N"] for u in learning["updates"])
-    assert all(u["camera_frames"] >= 20 and u["accel_samples"] >= 20 for u in learning["updates"])
+    assert all(u["camera_frames"] >= 20 for u in learning["updates"])  # 30 Hz over the cycle's window
+    sds = [u["estimate_sd_N"] for u in learning["updates"]]
+    assert sds[-1] < 0.5 * sds[0]  # the estimate's uncertainty shrinks as the cycles add up
     assert learning["state"] == "learning" and "learning" not in off  # off: no key, as before
 
 
@@ -67,11 +70,11 @@ def test_a_run_that_learned_replays_bit_for_bit(runs):
 
 
 def test_the_correction_bound_holds_in_the_loop(tmp_path):
-    code, summary, err = run_daemon("--trajectory", "55mm", "--cycles", "3", "--clock", "lockstep", "--controller",
-                                    "lqr", *HEAVY_TIP, "--config", _config(tmp_path, max_correction_N=1.5))
+    code, summary, err = run_daemon("--trajectory", "55mm", "--cycles", "4", "--clock", "lockstep", "--controller",
+                                    "lqr", *HEAVY_TIP, "--config", _config(tmp_path, max_correction_N=0.2, gain=1.0))
     assert code == 0, err[-2000:]
     peaks = [u["correction_peak_N"] for u in summary["learning"]["updates"]]
-    assert max(peaks) <= 1.5 and any(u.get("bounded") for u in summary["learning"]["updates"])
+    assert max(peaks) <= 0.2 + 1e-12 and any(u.get("bounded") for u in summary["learning"]["updates"])
 
 
 @pytest.mark.parametrize("law", ["pd", "shaper-ei"])

@@ -1,137 +1,132 @@
-"""The learning across cycles (rasidctl/method/learning.py): its bases, its update, its bound, its guard."""
+"""The learning across cycles (rasidctl/method/learning.py): its basis, its estimate, its bound, its guard."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from rasidctl.config import load_config
-from rasidctl.errors import InputError
+from rasidctl.errors import ConfigError, InputError
 from rasidctl.method.laws import build_law
 from rasidctl.method.learning import (CycleLearner, LearningPlan, basis_forces, check_learnable,
-                                      convergence_radius, lowpass)
+                                      convergence_radius)
 from rasidctl.method.trajectory import resolve
 
 RATE = 1000.0
+SCALE = 2e-6  # the synthetic loop's tip response: 2 µm per N of the basis
 
 
-def _move(cycles: int = 4):
+def _plan(cycles: int, gain=1.0, bound=100.0) -> LearningPlan:
+    """A plan whose closed loop is known exactly: the tip's response to θ is ``SCALE × ψ``."""
     config = load_config(None, law="lqr")
-    return config, build_law(config, "lqr", resolve("55mm", config, cycles=cycles))
-
-
-def _plan(law, trajectory_starts, response_scale=2e-6, gain=1.0, bound=100.0) -> LearningPlan:
-    """A plan whose closed loop is known exactly: the tip's response to θ is ``scale × ψ`` (and its
-    acceleration the second derivative)."""
-    reference = law.reference
+    trajectory = resolve("55mm", config, cycles=cycles)
+    reference = build_law(config, "lqr", trajectory).reference
     bases = basis_forces(reference.state[:, 3], RATE, 8.0)
-    response = response_scale * bases
-    accel = lowpass(np.gradient(np.gradient(response, axis=0), axis=0) * RATE ** 2, 8.0, RATE)  # as learning_plan
-    return LearningPlan(bases=bases, tip=np.array(reference.state[:, 1]), tip_accel=np.array(reference.tip_accel),
-                        response_tip=response, response_accel=accel, template_starts=tuple(trajectory_starts[:2]),
-                        cycle_starts=tuple(trajectory_starts), update_before=12, camera_lag=52, gain=gain,
-                        cutoff_hz=8.0, max_correction=bound, rate_hz=RATE, camera_sigma=45e-6, accel_sigma=0.05)
+    starts = tuple(trajectory.cycle_ticks(RATE))
+    return LearningPlan(bases=bases, tip=np.array(reference.state[:, 1]), response_tip=SCALE * bases,
+                        template_starts=starts[:2], cycle_starts=starts, update_before=12, camera_lag=52,
+                        gain=gain, cutoff_hz=8.0, max_correction=bound, rate_hz=RATE)
 
 
-def _feed_cycle(learner: CycleLearner, plan: LearningPlan, theta_true: float, noise: float = 0.0, seed: int = 0):
-    """One cycle of measurements of a plant whose repeating error is ``R θ*``: the camera every 33
-    ticks and the accelerometer every tick, for the learner's current ``θ``."""
-    rng = np.random.default_rng(seed)
+def _feed_cycle(learner: CycleLearner, theta_true: float, noise: float = 0.0, rng=None):
+    """One cycle of camera frames (every 33 ticks) of a loop whose repeating error is ``R θ*``,
+    run with the learner's current ``θ``."""
+    plan = learner.plan
     lo = plan.cycle_starts[learner.cycle]
-    hi = plan.cycle_starts[learner.cycle + 1] if learner.cycle + 1 < plan.cycles else plan.bases.shape[0]
-    error = plan.response_tip[:, 0] * (theta_true - learner.theta[0])  # e = R (θ* − θ)
-    accel_error = np.gradient(np.gradient(error)) * RATE ** 2
-    for row in range(lo, hi):
-        learner.fused(learner.run_start + row, plan.tip_accel[row] - accel_error[row])
+    hi = plan.cycle_starts[learner.cycle + 1] if learner.cycle + 1 < plan.cycles else plan.tip.size
+    error = plan.response_tip[:, 0] * (theta_true - learner.theta)  # e = R (θ* − θ)
     for row in range(lo, hi, 33):
-        learner.camera(learner.run_start + row, plan.tip[row] - error[row] + noise * rng.standard_normal())
+        jitter = noise * rng.standard_normal() if noise else 0.0
+        learner.camera(learner.run_start + row, plan.tip[row] - error[row] + jitter)
 
 
 def test_the_acceleration_basis_peaks_at_one_and_a_reference_at_rest_gives_zeros():
-    _, law = _move(1)
-    bases = basis_forces(law.reference.state[:, 3], RATE, 8.0)
-    assert bases.shape == (len(law.reference), 1)
-    assert np.max(np.abs(bases)) == pytest.approx(1.0)
+    plan = _plan(1)
+    assert plan.bases.shape == (plan.tip.size, 1)
+    assert np.max(np.abs(plan.bases)) == pytest.approx(1.0)
     assert not np.any(basis_forces(np.zeros(500), RATE, 8.0))
 
 
-def test_with_the_true_responses_and_gain_one_the_learning_takes_the_whole_correction_in_one_cycle():
-    config, law = _move(4)
-    starts = resolve("55mm", config, cycles=4).cycle_ticks(RATE)
-    plan = _plan(law, starts)
+def test_with_gain_one_and_exact_measurements_one_cycle_learns_the_whole_correction():
+    plan = _plan(4)
     learner = CycleLearner(plan, run_start=500, lead=6)
-    _feed_cycle(learner, plan, theta_true=7.5)
-    assert learner.due == 500 + starts[1] - plan.update_before
+    _feed_cycle(learner, theta_true=7.5)
+    assert learner.due == 500 + plan.cycle_starts[1] - plan.update_before
     first, forces = learner.update(learner.due)
-    assert learner.theta[0] == pytest.approx(7.5, rel=1e-3)
-    assert first == starts[1] - plan.update_before + 6 + 1  # the first row not planned at the update's tick
-    assert np.allclose(forces, plan.bases[first:first + forces.size, 0] * learner.theta[0])
+    assert learner.theta == pytest.approx(7.5, rel=1e-9)
+    assert first == plan.cycle_starts[1] - plan.update_before + 6 + 1  # the first row not planned yet
+    assert np.allclose(forces, plan.bases[first:first + forces.size, 0] * 7.5)
 
 
-@pytest.mark.parametrize("gain", [0.3, 0.5])
-def test_with_a_gain_below_one_the_parameter_error_shrinks_by_one_minus_the_gain_each_cycle(gain):
-    config, law = _move(5)
-    starts = resolve("55mm", config, cycles=5).cycle_ticks(RATE)
-    plan = _plan(law, starts, gain=gain)
-    learner = CycleLearner(plan, run_start=500, lead=6)
-    errors = []
-    for _ in range(4):
-        _feed_cycle(learner, plan, theta_true=10.0)
+def test_a_first_noisy_cycle_moves_the_correction_less_than_its_measurement():
+    plan = _plan(3, gain=0.1)
+    learner = CycleLearner(plan, run_start=0, lead=6)
+    _feed_cycle(learner, theta_true=0.0, noise=45e-6, rng=np.random.default_rng(0))
+    learner.update(learner.due)
+    fit = learner.history[-1]
+    assert 0.0 < fit["filter_gain"] < 1.0
+    assert abs(learner.theta) < abs(fit["measured_N"])  # shrunk toward the model by its uncertainty
+
+
+def test_with_noise_the_estimate_averages_the_cycles_and_its_uncertainty_shrinks():
+    plan = _plan(41, gain=0.05)
+    learner = CycleLearner(plan, run_start=0, lead=6)
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        _feed_cycle(learner, theta_true=8.0, noise=45e-6, rng=rng)
         learner.update(learner.due)
-        errors.append(10.0 - learner.theta[0])
-    for before, after in zip(errors, errors[1:]):
-        assert after == pytest.approx((1 - gain) * before, rel=1e-2)
+    sds = [entry["estimate_sd_N"] for entry in learner.history]
+    assert sds[-1] < 0.5 * sds[0]
+    assert abs(learner.theta - 8.0) < 3.0 * sds[-1] + 0.5  # unbiased within its own uncertainty
 
 
 def test_the_correction_never_exceeds_its_bound_and_the_update_says_so():
-    config, law = _move(3)
-    starts = resolve("55mm", config, cycles=3).cycle_ticks(RATE)
-    plan = _plan(law, starts, bound=2.0)
+    plan = _plan(3, bound=2.0)
     learner = CycleLearner(plan, run_start=500, lead=6)
-    _feed_cycle(learner, plan, theta_true=50.0)
+    _feed_cycle(learner, theta_true=50.0)
     _, forces = learner.update(learner.due)
     assert np.max(np.abs(forces)) == pytest.approx(2.0)
-    assert learner.history[-1]["bounded"] is True and learner.history[-1]["correction_peak_N"] == 2.0
+    assert learner.history[-1]["bounded"] is True and learner.history[-1]["correction_peak_N"] == pytest.approx(2.0)
 
 
-def test_a_cycle_without_measurements_leaves_the_correction_as_it_was():
-    config, law = _move(3)
-    plan = _plan(law, resolve("55mm", config, cycles=3).cycle_ticks(RATE))
-    learner = CycleLearner(plan, run_start=500, lead=6)
+def test_a_cycle_without_enough_camera_frames_leaves_the_correction_as_it_was():
+    learner = CycleLearner(_plan(3), run_start=500, lead=6)
+    learner.camera(500 + 300, 0.0)  # one frame only
     learner.update(learner.due)
-    assert learner.theta[0] == 0.0 and learner.history[-1]["skipped"] == "too few samples in the cycle"
+    assert learner.theta == 0.0 and "camera frames" in learner.history[-1]["skipped"]
 
 
 def test_a_camera_error_that_keeps_growing_freezes_the_learning_at_the_best_cycles_correction():
-    config, law = _move(6)
-    plan = _plan(law, resolve("55mm", config, cycles=6).cycle_ticks(RATE), gain=1.0)
-    learner = CycleLearner(plan, run_start=500, lead=6)
-    best = learner.theta.copy()  # the correction the best cycle ran with
-    _feed_cycle(learner, plan, theta_true=1.0)  # a small error: the best cycle
+    learner = CycleLearner(_plan(6), run_start=0, lead=6)
+    _feed_cycle(learner, theta_true=1.0)  # a small error: the best cycle, run with θ = 0
     learner.update(learner.due)
     for _ in range(2):  # then a camera that reports 40x that, cycle after cycle
-        _feed_cycle(learner, plan, theta_true=learner.theta[0] + 40.0)
+        _feed_cycle(learner, theta_true=learner.theta + 40.0)
         learner.update(learner.due)
-    assert learner.frozen is not None and "frozen" in learner.frozen
-    assert np.array_equal(learner.theta, best)
+    assert learner.frozen is not None and learner.theta == 0.0
     assert learner.report()["state"].startswith("frozen")
+    _feed_cycle(learner, theta_true=5.0)
+    learner.update(learner.due)
+    assert learner.theta == 0.0  # frozen stays frozen
 
 
-def test_the_last_cycle_has_no_update():
-    config, law = _move(2)
-    plan = _plan(law, resolve("55mm", config, cycles=2).cycle_ticks(RATE))
-    learner = CycleLearner(plan, run_start=0, lead=6)
+def test_the_last_cycle_has_no_update_and_a_frame_outside_the_run_is_ignored():
+    learner = CycleLearner(_plan(2), run_start=0, lead=6)
+    learner.camera(-5, 0.0)
+    learner.camera(10 ** 7, 0.0)
+    assert learner.cameras == []
     learner.update(learner.due)
     assert learner.due == -1
 
 
 @pytest.mark.parametrize("gain", [0.3, 1.0])
-def test_with_exact_responses_the_convergence_radius_is_one_minus_the_gain(gain):
-    responses = np.random.default_rng(3).standard_normal((200, 1))
-    assert convergence_radius(responses, responses, gain) == pytest.approx(1.0 - gain)
-    assert convergence_radius(responses, 3.0 * responses, 1.0) == pytest.approx(2.0)  # 3x the model: diverges
+def test_with_the_models_own_response_the_step_contracts_by_one_minus_the_gain(gain):
+    response = np.random.default_rng(3).standard_normal(200)
+    assert convergence_radius(response, response, gain) == pytest.approx(1.0 - gain)
+    assert convergence_radius(response, 3.0 * response, 1.0) == pytest.approx(2.0)  # 3x the model: diverges
 
 
 @pytest.mark.parametrize("law", ["pd", "shaper-zv", "pd-paper", "vsc-paper"])
@@ -146,10 +141,22 @@ def test_a_rest_too_short_for_the_update_is_refused():
 
 
 def test_the_learnings_settings_are_checked_as_every_key():
-    from rasidctl.errors import ConfigError
-
     for bad in ({"gain": 0.0}, {"gain": 1.5}, {"q_filter_hz": 0.1}, {"max_correction_N": -1.0}, {"unknown": 1}):
         with pytest.raises(ConfigError):
             load_config(None, document={"control": {"learning": {"enabled": True, **bad}}})
     assert dataclasses.asdict(load_config(None).control.learning) == {
-        "enabled": False, "gain": 0.3, "q_filter_hz": 8.0, "max_correction_N": 20.0}
+        "enabled": False, "gain": 0.1, "q_filter_hz": 8.0, "max_correction_N": 20.0}
+
+
+def test_the_plan_of_a_run_holds_the_closed_loops_response_and_the_cycles():
+    from rasidctl.sim.responses import learning_plan
+
+    config = load_config(None, law="lqr", document={"control": {"learning": {"enabled": True}}})
+    trajectory = resolve("55mm", config, cycles=3)
+    plan = learning_plan(config, build_law(config, "lqr", trajectory), trajectory)
+    assert plan.cycle_starts == tuple(trajectory.cycle_ticks(RATE))
+    peak = float(np.max(np.abs(plan.response_tip)))
+    assert 0.5e-6 < peak < 5e-6  # about 1.6 µm of tip per N of correction (measured, docs/learning.md)
+    assert math.isfinite(peak) and plan.response_tip.shape[0] == plan.cycle_starts[2]
+    off = load_config(None, law="lqr")
+    assert learning_plan(off, build_law(off, "lqr", trajectory), trajectory) is None
