@@ -30,8 +30,6 @@ drive:                  # what the drive does besides the beam; rasidctl identif
   friction_coulomb: 0.0 # N       base Coulomb friction: the pre-motion check adds it to the force the move needs (0 .. 1e4);
                         #         the loop itself cancels friction through the estimator's disturbance state
   friction_viscous: 0.0 # N s/m   base viscous friction, the same (0 .. 1e5)
-  accel_lag: 0.0        # s       accelerometer lag, its low-pass as a delay (0 .. 1e-3): control.learning compares each
-                        #         reading with the reference's acceleration this much before (not the estimator's)
 
 design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   q: [0.0, 100.0, 0.01] # diagonal of Q (order n-1) or a full 3x3 matrix (elements within +-1e12)

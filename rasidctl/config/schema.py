@@ -128,8 +128,6 @@ class DriveEffects:
                                     "base Coulomb friction (the pre-motion check's force budget)")
     friction_viscous: float = _spec(number(ge=0.0, le=1e5, unit="N s/m"),
                                     "base viscous friction (the pre-motion check's force budget)")
-    accel_lag: float = _spec(number(ge=0.0, le=1e-3, unit="s"),
-                             "accelerometer lag (its low-pass as a delay): what the learning compares a reading with")
 
 
 @dataclass(frozen=True)

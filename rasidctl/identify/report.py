@@ -141,13 +141,12 @@ class Identification:
 
     def drive_effects(self) -> dict:
         """The ``drive:`` section (:class:`rasidctl.config.DriveEffects`) of what the fit measured
-        besides the beam: the accelerometer's bias and lag and the base friction (a friction the fit
-        finds negative, which no drive has, as 0)."""
+        besides the beam: the accelerometer's bias and the base friction (a friction the fit finds
+        negative, which no drive has, as 0)."""
         nuisance = self.fit.nuisance
         return {"accel_bias": float(nuisance["accel_bias"]),
                 "friction_coulomb": max(0.0, float(nuisance["coulomb"])),
-                "friction_viscous": max(0.0, float(nuisance["viscous"])),
-                "accel_lag": min(max(0.0, float(nuisance["accel_lag"])), 1e-3)}
+                "friction_viscous": max(0.0, float(nuisance["viscous"]))}
 
     def yaml_fragment(self) -> str:
         """A ``plant:`` and a ``drive:`` section ``--config`` accepts as they are, the
@@ -177,6 +176,8 @@ class Identification:
         lines.append("drive:                        # what the drive does besides the beam (commanded-force units)")
         stderr = d["nuisance_stderr"]
         for key, name in (("accel_bias", "accel_bias"), ("friction_coulomb", "coulomb"),
-                          ("friction_viscous", "viscous"), ("accel_lag", "accel_lag")):
+                          ("friction_viscous", "viscous")):
             lines.append(f"  {key}: {d['drive'][key]!r:<24} # {UNITS[name]}  +- {stderr[name]:.3g}")
+        lines.append(f"  # accelerometer lag {1e3 * d['nuisance']['accel_lag']:.3f} ms: identified, not used by the "
+                     "loop (docs/identification.md section 3)")
         return "\n".join(lines) + "\n"
