@@ -60,7 +60,7 @@ control:                # the control laws (rasidctl/method/laws.py); --controll
                         # from each cycle's tip error (camera and accelerometer); rasidctl/method/learning.py,
                         # docs/learning.md. Off until it has earned it; rasidctl commission writes it on.
     enabled: false
-    gain: 0.1           # -       the estimate's gain once the cycles agree (> 0 .. 1; 1: each cycle's fit as it is)
+    gain: 0.03          # -       the estimate's gain once the cycles agree (> 0 .. 1; 1: each cycle's fit as it is)
     q_filter_hz: 8.0    # Hz      the correction's and the error's zero-phase low-pass (0.5 .. 100; below the beam mode)
     max_correction_N: 20.0  # N   largest learned correction force (> 0 .. 1e4); the pre-motion check counts it
 

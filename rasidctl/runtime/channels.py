@@ -93,7 +93,7 @@ SCHEMAS = {
             "name": {"type": "string"},
             "file": {"type": "string"},
             "line": _INTEGER,
-            "kind": {"type": "string", "description": "phase, fault, trip, signal, stopping, end, job"},
+            "kind": {"type": "string", "description": "phase, fault, trip, signal, stopping, end, job, learning"},
             "tick": {"type": ["integer", "null"], "description": "the drive's tick, where one applies"},
         }}),
     CAMERA: ("rasidctl.Camera", {"title": "rasidctl.Camera", "type": "object", "properties": {

@@ -41,6 +41,7 @@ from rasidctl.runtime.link import SerialLink
 from rasidctl.runtime.loop import ControlLoop, Phase
 from rasidctl.runtime.realtime import apply_realtime
 from rasidctl.runtime.records import DriveAnnounced
+from rasidctl.runtime.channels import INFO, WARNING
 from rasidctl.runtime.stats import run_summary
 from rasidctl.runtime.session import FrameQueue, check_constants, disable_drive, enable, first_sensor, handshake
 from rasidctl.runtime.units import DeviceUnits
@@ -109,6 +110,7 @@ class Daemon:
         self._switch_interval = sys.getswitchinterval()
         self.last_stats: dict | None = None  # the latest once-a-second statistics (the service's status)
         self.aborted: RuntimeStop | None = None  # a trip from outside (the service's estop)
+        self._learning_told = 0  # the learning's updates logged so far
 
     # ---------------------------------------------------------------- run
 
@@ -352,7 +354,22 @@ class Daemon:
         for warning in control.warnings:
             self.log.warning("camera", detail=warning)
         control.warnings.clear()
+        if control.learner is not None:
+            self._tell_learning(control.learner.history)
         self.loop.call_later(self.config.runtime.stats_interval, self._stats)
+
+    def _tell_learning(self, updates: list) -> None:
+        """The learning's new updates (once a second, out of the tick): a log line each, an
+        event in the recording, and the hook's call (the service's ``learning`` event)."""
+        for update in updates[self._learning_told:]:
+            self.log.info("learning", **update)
+            text = (f"cycle {update['cycle']}: correction {update['theta_N']:+.2f} N "
+                    f"(+- {update['estimate_sd_N']:.2f}), {update['state']}")
+            if self.recorder is not None:
+                self.recorder.put_event("learning", INFO if update["state"] == "learning" else WARNING, text)
+            if self.hooks.on_learning is not None:
+                self.hooks.on_learning(update)
+        self._learning_told = len(updates)
 
     async def supervise(self) -> None:
         """The loop runs in the reader callback; here only the timers and the stats, until DONE."""
@@ -396,6 +413,8 @@ class Daemon:
         else:
             code, reason = ExitCode.OK, "trajectory complete"
         summary.update(exit_reason=reason, exit_code=code, **run_summary(control))
+        if control.learner is not None:  # the updates since the last stats line
+            self._tell_learning(control.learner.history)
         truth = None
         if self.emulator is not None:
             link.close()

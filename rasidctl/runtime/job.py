@@ -185,6 +185,10 @@ class RunHooks:
     estimate_scores : EstimateScores, optional
         The scored ticks' estimated tip errors the tap collects: the run is scored on them when
         there is no ground truth (a drive). Without one, a run on a drive collects its own.
+    on_learning : callable, optional
+        Called with each update of the learning across cycles (``control.learning``; the
+        summary's ``learning.updates`` entry), once a second at most, outside the tick (the
+        service's ``learning`` event).
     """
 
     notifier: Notifications = field(default_factory=_default_notifier)
@@ -193,6 +197,7 @@ class RunHooks:
     clear_faults: bool = True
     tap: RowTap | None = None
     estimate_scores: EstimateScores | None = None
+    on_learning: Callable[[dict], None] | None = None
 
 
 class JobRecorder(Protocol):

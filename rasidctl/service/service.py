@@ -280,7 +280,10 @@ class MotionService:
                                  "nothing moved", extra)
             tap = self.hub.tap(job.id, config.actuator.force_limit)  # (a new tip-error array for the job)
             hooks = RunHooks(notifier=JobNotifier(self.notifier, job.id), handle_signals=False,
-                             clear_faults=False, tap=tap, estimate_scores=self.hub.scores)
+                             clear_faults=False, tap=tap, estimate_scores=self.hub.scores,
+                             on_learning=lambda update: self.hub.event("learning", {
+                                 "job": job.id, "cycle": update["cycle"], "correction_N": update["theta_N"],
+                                 "state": update["state"]}))
             # (a recording is closed by Execution if it cannot be built, with the summary written)
             self.execution = Execution(planned, self.drive, self._recording(job, planned), hooks, extra)
             return await self.execution.run()  # (never raises)

@@ -69,6 +69,25 @@ def test_a_run_that_learned_replays_bit_for_bit(runs):
     assert result["setpoints_compared"] > 5000 and result["setpoints_differing"] == 0
 
 
+def test_each_update_is_an_event_in_the_mcap_recording_and_a_log_line(tmp_path):
+    import json
+
+    from mcap.reader import make_reader
+
+    record = tmp_path / "learn.mcap"
+    code, summary, err = run_daemon("--trajectory", "55mm", "--cycles", "3", "--clock", "lockstep", "--controller",
+                                    "lqr", *HEAVY_TIP, "--config", _config(tmp_path), "--record", str(record))
+    assert code == 0, err[-2000:]
+    with record.open("rb") as handle:
+        events = [json.loads(message.data) for _, _, message in
+                  make_reader(handle).iter_messages(topics=["/rasidctl/events"])]
+    learned = [event for event in events if event.get("kind") == "learning"]
+    assert [event["message"].split(":")[0] for event in learned] == ["cycle 1", "cycle 2"]
+    logged = [json.loads(line) for line in err.splitlines() if line.startswith("{") and '"learning"' in line]
+    assert [line["cycle"] for line in logged if line.get("event") == "learning"] == [1, 2]
+    assert summary["learning"]["updates"][-1]["theta_N"] == logged[-1]["theta_N"]
+
+
 def test_the_correction_bound_holds_in_the_loop(tmp_path):
     code, summary, err = run_daemon("--trajectory", "55mm", "--cycles", "4", "--clock", "lockstep", "--controller",
                                     "lqr", *HEAVY_TIP, "--config", _config(tmp_path, max_correction_N=0.2, gain=1.0))

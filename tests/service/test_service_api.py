@@ -132,3 +132,23 @@ def test_watch_draws_at_10_hz_and_leaves_cleanly(service, hz):
     assert 5 <= len(frames) <= 17  # one view per 0.1 s for 1.5 s (fewer only if this machine starves it)
     assert any("tip error" in frame and "phase" in frame for frame in frames)
     s.wait_job(job)
+
+
+def test_a_job_that_learns_sends_each_update_as_an_event(service):
+    s = service()
+    watcher = s.client(timeout=30)
+    watcher.call("subscribe", telemetry_hz=10)
+    job = s.call("queue", cycles=3, controller="lqr", config={"control": {"learning": {"enabled": True}}})["job"]
+    learned = []
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        params = watcher.notification()["params"]
+        if params.get("kind") == "learning":
+            learned.append(params)
+        if params.get("kind") == "job" and params.get("job") == job and params.get("state") in ("done", "failed"):
+            break
+    watcher.close()
+    assert [(e["job"], e["cycle"], e["state"]) for e in learned] == [(job, 1, "learning"), (job, 2, "learning")]
+    assert all(abs(e["correction_N"]) <= 20.0 for e in learned)
+    summary = s.wait_job(job)
+    assert [u["theta_N"] for u in summary["summary"]["learning"]["updates"]] == [e["correction_N"] for e in learned]

@@ -145,7 +145,7 @@ def test_the_learnings_settings_are_checked_as_every_key():
         with pytest.raises(ConfigError):
             load_config(None, document={"control": {"learning": {"enabled": True, **bad}}})
     assert dataclasses.asdict(load_config(None).control.learning) == {
-        "enabled": False, "gain": 0.1, "q_filter_hz": 8.0, "max_correction_N": 20.0}
+        "enabled": False, "gain": 0.03, "q_filter_hz": 8.0, "max_correction_N": 20.0}
 
 
 def test_the_plan_of_a_run_holds_the_closed_loops_response_and_the_cycles():

@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""The learning's measurements (docs/learning.md): ``rasidctl run`` on the lockstep emulator,
+the same runs with ``control.learning`` on and off, per-cycle tip MSE on the emulator's truth.
+
+    python tools/learning_runs.py seeds    [--cycles 20] [--seeds 1,2,3,4] [--gain G]   # tip +15.8 %, ~2 min
+    python tools/learning_runs.py columns  [--cycles 50] [--gain G]                     # every column, ~2 min
+
+``seeds``: the realistic drive with the tip 15.8 % heavier than the host's model, once with the
+shipped configuration and once with the file ``rasidctl identify`` wrote at the nominal tip (the
+commissioned machine whose payload then changed), each seed on and off. ``columns``: the realistic
+drive at every bake-off column, the shipped configuration, learning on and off, to see whether the
+learning grows anywhere. Every run: ``rasidctl run --trajectory 55mm --clock lockstep --sim-profile
+realistic --controller lqr --cycles N --sim-seed S --true … [--config F] --json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from rasidctl.config import load_config
+from rasidctl.studies.bakeoff import PLANT_ERRORS
+
+HEAVY = {"m2": 1.158}
+
+
+def true_flags(factors: dict) -> list:
+    plant = load_config().plant
+    return [flag for name, f in factors.items() for flag in ("--true", f"{name}={getattr(plant, name) * f:g}")]
+
+
+def run(cycles: int, seed: int, factors: dict, config: str | None) -> dict:
+    args = [sys.executable, "-m", "rasidctl", "run", "--trajectory", "55mm", "--clock", "lockstep", "--sim-profile",
+            "realistic", "--controller", "lqr", "--cycles", str(cycles), "--sim-seed", str(seed),
+            *true_flags(factors), "--json"] + (["--config", config] if config else [])
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
+    summary = json.loads(proc.stdout) if proc.stdout.startswith("{") else {"exit_code": proc.returncode}
+    return {"mse": [c["tip_mse_mm2"] for c in summary.get("cycles", [])], "exit_code": summary.get("exit_code"),
+            "theta": [u["theta_N"] for u in summary.get("learning", {}).get("updates", [])]}
+
+
+def mean(values) -> float:
+    return sum(values) / len(values)
+
+
+def write(folder: Path, name: str, text: str) -> str:
+    path = folder / name
+    path.write_text(text)
+    return str(path)
+
+
+def learning_file(folder: Path, base: str | None, gain: float | None) -> str:
+    text = Path(base).read_text() if base else ""
+    extra = f"    gain: {gain!r}\n" if gain is not None else ""
+    return write(folder, f"learn-{'commissioned' if base else 'shipped'}.yaml",
+                 text + "\ncontrol:\n  learning:\n    enabled: true\n" + extra)
+
+
+def commissioned(folder: Path) -> str:
+    """``rasidctl identify`` at the nominal tip on the realistic drive: the commissioned file."""
+    out = folder / "commissioned.yaml"
+    subprocess.run([sys.executable, "-m", "rasidctl", "identify", "--emulator", "--clock", "lockstep",
+                    "--sim-profile", "realistic", "--out", str(out)], check=True, capture_output=True,
+                   stdin=subprocess.DEVNULL, timeout=900)
+    return str(out)
+
+
+def seeds(args, folder: Path) -> None:
+    base = commissioned(folder)
+    setups = {"shipped": (None, learning_file(folder, None, args.gain)),
+              "commissioned": (base, learning_file(folder, base, args.gain))}
+    jobs = {(setup, seed, on): (args.cycles, seed, HEAVY, files[1] if on else files[0])
+            for setup, files in setups.items() for seed in args.seeds for on in (False, True)}
+    with ThreadPoolExecutor(args.jobs) as pool:
+        results = dict(zip(jobs, pool.map(lambda a: run(*a), jobs.values())))
+    n = args.cycles
+    print(f"\n**Realistic drive, tip +15.8 %, lqr, {n} cycles** (tip MSE [mm²] on the truth)\n")
+    print("| configuration | seed | learning | cycle 1 | cycles 6–8 | cycles 11–" + f"{n} | θ after the last update [N] |")
+    print("|---|---|---|---|---|---|---|")
+    for (setup, seed, on), r in results.items():
+        mse = r["mse"]
+        theta = f"{r['theta'][-1]:.1f}" if r["theta"] else "–"
+        print(f"| {setup} | {seed} | {'on' if on else 'off'} | {mse[0]:.2e} | {mean(mse[5:8]):.2e} | "
+              f"{mean(mse[10:]):.2e} | {theta} |")
+
+
+def columns(args, folder: Path) -> None:
+    on_file = learning_file(folder, None, args.gain)
+    jobs = {(name, on): (args.cycles, 1, factors, on_file if on else None)
+            for name, factors in PLANT_ERRORS for on in (False, True)}
+    with ThreadPoolExecutor(args.jobs) as pool:
+        results = dict(zip(jobs, pool.map(lambda a: run(*a), jobs.values())))
+    n = args.cycles
+    print(f"\n**Realistic drive, every column, lqr as shipped, {n} cycles, seed 1** (tip MSE [mm²])\n")
+    print(f"| column | learning | cycles 1–10 | cycles 11–{n} | worst of 11–{n} | last 10 | trend 11–{n} |")
+    print("|---|---|---|---|---|---|---|")
+    for (name, on), r in results.items():
+        mse = r["mse"]
+        later = mse[10:]
+        half = len(later) // 2
+        trend = mean(later[half:]) / mean(later[:half])
+        print(f"| {name} | {'on' if on else 'off'} | {mean(mse[:10]):.2e} | {mean(later):.2e} | {max(later):.2e} | "
+              f"{mean(mse[-10:]):.2e} | {trend:.2f} |")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("what", choices=("seeds", "columns"))
+    parser.add_argument("--cycles", type=int)
+    parser.add_argument("--seeds", default="1,2,3,4")
+    parser.add_argument("--jobs", type=int, default=4)
+    parser.add_argument("--gain", type=float, help="control.learning.gain (default: the configuration's)")
+    args = parser.parse_args()
+    args.seeds = [int(s) for s in args.seeds.split(",")]
+    args.cycles = args.cycles or (20 if args.what == "seeds" else 50)
+    with tempfile.TemporaryDirectory() as tmp:
+        (seeds if args.what == "seeds" else columns)(args, Path(tmp))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
