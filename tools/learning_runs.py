@@ -4,6 +4,7 @@ the same runs with ``control.learning`` on and off, per-cycle tip MSE on the emu
 
     python tools/learning_runs.py seeds    [--cycles 20] [--seeds 1,2,3,4] [--gain G]   # tip +15.8 %, ~2 min
     python tools/learning_runs.py columns  [--cycles 50] [--gain G]                     # every column, ~2 min
+    python tools/learning_runs.py convergence                                             # Table 3's corners, ~10 s
 
 ``seeds``: the realistic drive with the tip 15.8 % heavier than the host's model, once with the
 shipped configuration and once with the file ``rasidctl identify`` wrote at the nominal tip (the
@@ -108,9 +109,37 @@ def columns(args, folder: Path) -> None:
               f"{mean(mse[-10:]):.2e} | {trend:.2f} |")
 
 
+def convergence(args, folder: Path) -> None:
+    """``R*/R`` and the step's contraction ``|1 − γ R*/R|`` for plants the model is not."""
+    import dataclasses
+
+    from rasidctl.method.laws import build_law
+    from rasidctl.method.learning import convergence_radius
+    from rasidctl.method.trajectory import resolve
+    from rasidctl.sim.responses import learning_plan, response_ratio
+
+    config = load_config(None, law="lqr", document={"control": {"learning": {"enabled": True}}})
+    trajectory = resolve("55mm", config, cycles=3)
+    law = build_law(config, "lqr", trajectory)
+    plan = learning_plan(config, law, trajectory)
+    gain = config.control.learning.gain
+    print("\n**The learning's step on plants the model is not** (lqr, 55 mm, the nominal model)\n")
+    print(f"| true plant | R*/R | contraction at γ = {gain:g} | at γ = 1 |")
+    print("|---|---|---|---|")
+    corners = (("nominal", {}), ("m2 +15.8 %", {"m2": 1.158}), ("m2 −15.8 %", {"m2": 0.842}),
+               ("k −20 %", {"k": 0.8}), ("k +20 %", {"k": 1.2}), ("m2 +15.8 %, k −20 %", {"m2": 1.158, "k": 0.8}),
+               ("m2 +15.8 %, k +20 %", {"m2": 1.158, "k": 1.2}), ("m2 −15.8 %, k −20 %", {"m2": 0.842, "k": 0.8}),
+               ("m2 −15.8 %, k +20 %", {"m2": 0.842, "k": 1.2}))
+    for name, factors in corners:
+        true = dataclasses.replace(config.plant, **{n: getattr(config.plant, n) * f for n, f in factors.items()})
+        ratio = response_ratio(config, law, plan, true)
+        print(f"| {name} | {ratio:.3f} | {convergence_radius([1.0], [ratio], gain):.3f} | "
+              f"{convergence_radius([1.0], [ratio], 1.0):.3f} |")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("seeds", "columns"))
+    parser.add_argument("what", choices=("seeds", "columns", "convergence"))
     parser.add_argument("--cycles", type=int)
     parser.add_argument("--seeds", default="1,2,3,4")
     parser.add_argument("--jobs", type=int, default=4)
@@ -119,7 +148,7 @@ def main() -> int:
     args.seeds = [int(s) for s in args.seeds.split(",")]
     args.cycles = args.cycles or (20 if args.what == "seeds" else 50)
     with tempfile.TemporaryDirectory() as tmp:
-        (seeds if args.what == "seeds" else columns)(args, Path(tmp))
+        {"seeds": seeds, "columns": columns, "convergence": convergence}[args.what](args, Path(tmp))
     return 0
 
 

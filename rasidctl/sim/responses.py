@@ -7,7 +7,8 @@ configured (identified) plant: the law, the estimator, the loop delay
 sub-steps. It runs the run's first two cycles once as they are and once per
 basis ``ψ_j`` of :mod:`rasidctl.method.learning` added to the feed-forward
 (1 N at its peak); the differences are the tip's responses ``R_j``. The stand-in has no sensor noise, no quantisation
-and no setpoint rounding, so that the differences are the loop's linear
+no setpoint rounding (1 N of probe is about 1 µm of setpoint) and no clamp of
+the drive's PD sub-steps, so that the differences are the loop's linear
 response and nothing else (the law itself is linear for ``lqr`` and ``ff``;
 for ``vsc`` this is its response along the move).
 
@@ -35,6 +36,8 @@ from rasidctl.sim.sensors import SensorModel
 
 #: The bases' amplitude in the stand-in [N] (the loop is linear in it: no quantisation there).
 PROBE_N = 1.0
+#: The stand-in drive's force limit [N]: none, in effect.
+UNCLAMPED_N = 1e9
 #: Rows of margin between the update and the first row it must reach (beyond the loop's lead).
 UPDATE_MARGIN = 5
 
@@ -52,17 +55,25 @@ def standin_config(config: Config) -> Config:
     )
 
 
-def standin_run(config: Config, law: Law, ticks: int, feedforward=None) -> np.ndarray:
+def standin_run(config: Config, law: Law, ticks: int, feedforward=None, true_plant=None) -> np.ndarray:
     """The stand-in's true state (ticks × 4) over the first ``ticks`` rows of ``law``'s
-    reference, with ``feedforward`` [N per row] added to its force feed-forward."""
+    reference, with ``feedforward`` [N per row] added to its force feed-forward; the plant is
+    the configured one, or ``true_plant`` (the loop still designed and filtering with the
+    configured one: how a plant the model is not responds)."""
     cfg = standin_config(config)
+    true = cfg.plant if true_plant is None else true_plant
     rate = cfg.rates.control_hz
     period, substeps = cfg.rates.control_period, cfg.rates.pd_substeps
-    plant = DelayedSetpointPD(pendulum_state_space(cfg.plant), cfg.pd, period, substeps, cfg.actuator.force_limit,
+    # the drive's PD unclamped: its sub-steps' derivative kicks reach the amplifier's limit, which
+    # would make the response depend on the probe's size (the loop's small-signal response is wanted)
+    plant = DelayedSetpointPD(pendulum_state_space(true), cfg.pd, period, substeps, UNCLAMPED_N,
                               cfg.sensors.encoder_resolution, delay_substeps=0)
-    sensors = SensorModel(cfg.sensors, cfg.plant, rate)
+    sensors = SensorModel(cfg.sensors, true, rate)
     predictor = PDPredictor(cfg.plant, cfg.pd, period, substeps)
     own = dataclasses.replace(law, controller=copy.deepcopy(law.controller))
+    converter = getattr(own.controller, "converter", None)
+    if converter is not None:  # Eq. 13 without the wire's 1 µm: a probe's 1 N is about that much of setpoint
+        converter.resolution = 0.0
     result = simulate_estimated(own, plant, build_estimator(cfg), sensors, rate, cfg.runtime.setpoint_lead,
                                 "learning stand-in", predictor, feedforward=feedforward, ticks=ticks)
     return result.state
@@ -114,3 +125,20 @@ def learning_plan(config: Config, law: Law, trajectory: Trajectory) -> LearningP
         update_before=update_before, camera_lag=camera_lag, gain=settings.gain, cutoff_hz=settings.q_filter_hz,
         max_correction=settings.max_correction_N, rate_hz=rate,
     )
+
+
+def response_ratio(config: Config, law: Law, plan: LearningPlan, true_plant) -> float:
+    """``⟨R, R*⟩ / ⟨R, R⟩`` over the run's second cycle as the learning fits it: ``R`` the
+    plan's response (the configured plant), ``R*`` that of ``true_plant`` in the same loop.
+    The learning converges on ``true_plant`` for a ratio in ``(0, 2 / γ)``
+    (:func:`rasidctl.method.learning.convergence_radius`), and in one step for 1."""
+    ticks = plan.response_tip.shape[0]
+    probe = np.zeros(len(law.reference))
+    probe[:ticks] = PROBE_N * plan.bases[:ticks, 0]
+    base = standin_run(config, law, ticks, true_plant=true_plant)
+    moved = standin_run(config, law, ticks, probe, true_plant=true_plant)
+    true = (moved[:, 1] - base[:, 1]) / PROBE_N
+    lo = plan.template_starts[1] if plan.template_starts[1] else 0
+    hi = ticks - plan.update_before - plan.camera_lag
+    r = plan.response_tip[lo:hi, 0]
+    return float(np.dot(r, true[lo:hi]) / np.dot(r, r))

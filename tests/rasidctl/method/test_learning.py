@@ -156,7 +156,7 @@ def test_the_plan_of_a_run_holds_the_closed_loops_response_and_the_cycles():
     plan = learning_plan(config, build_law(config, "lqr", trajectory), trajectory)
     assert plan.cycle_starts == tuple(trajectory.cycle_ticks(RATE))
     peak = float(np.max(np.abs(plan.response_tip)))
-    assert 0.5e-6 < peak < 5e-6  # about 1.6 µm of tip per N of correction (measured, docs/learning.md)
+    assert 0.5e-6 < peak < 5e-6  # about 1.3 µm of tip per N of correction (measured, docs/learning.md)
     assert math.isfinite(peak) and plan.response_tip.shape[0] == plan.cycle_starts[2]
     off = load_config(None, law="lqr")
     assert learning_plan(off, build_law(off, "lqr", trajectory), trajectory) is None
