@@ -4,6 +4,7 @@ the same runs with ``control.learning`` on and off, per-cycle tip MSE on the emu
 
     python tools/learning_runs.py seeds    [--cycles 20] [--seeds 1,2,3,4] [--gain G]   # tip +15.8 %, ~2 min
     python tools/learning_runs.py columns  [--cycles 50] [--gain G]                     # every column, ~2 min
+    python tools/learning_runs.py laws     [--cycles 20]                                # lqr, vsc, ff, ~1 min
     python tools/learning_runs.py convergence                                             # Table 3's corners, ~10 s
 
 ``seeds``: the realistic drive with the tip 15.8 % heavier than the host's model, once with the
@@ -35,14 +36,16 @@ def true_flags(factors: dict) -> list:
     return [flag for name, f in factors.items() for flag in ("--true", f"{name}={getattr(plant, name) * f:g}")]
 
 
-def run(cycles: int, seed: int, factors: dict, config: str | None) -> dict:
+def run(cycles: int, seed: int, factors: dict, config: str | None, law: str = "lqr") -> dict:
     args = [sys.executable, "-m", "rasidctl", "run", "--trajectory", "55mm", "--clock", "lockstep", "--sim-profile",
-            "realistic", "--controller", "lqr", "--cycles", str(cycles), "--sim-seed", str(seed),
+            "realistic", "--controller", law, "--cycles", str(cycles), "--sim-seed", str(seed),
             *true_flags(factors), "--json"] + (["--config", config] if config else [])
     proc = subprocess.run(args, capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
     summary = json.loads(proc.stdout) if proc.stdout.startswith("{") else {"exit_code": proc.returncode}
+    learning = summary.get("learning", {})
     return {"mse": [c["tip_mse_mm2"] for c in summary.get("cycles", [])], "exit_code": summary.get("exit_code"),
-            "theta": [u["theta_N"] for u in summary.get("learning", {}).get("updates", [])]}
+            "theta": [u["theta_N"] for u in learning.get("updates", [])], "state": learning.get("state", "–"),
+            "bounded": sum(1 for u in learning.get("updates", []) if u.get("bounded"))}
 
 
 def mean(values) -> float:
@@ -98,15 +101,36 @@ def columns(args, folder: Path) -> None:
         results = dict(zip(jobs, pool.map(lambda a: run(*a), jobs.values())))
     n = args.cycles
     print(f"\n**Realistic drive, every column, lqr as shipped, {n} cycles, seed 1** (tip MSE [mm²])\n")
-    print(f"| column | learning | cycles 1–10 | cycles 11–{n} | worst of 11–{n} | last 10 | trend 11–{n} |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"| column | learning | cycles 1–10 | cycles 11–{n} | worst of 11–{n} | last 10 | trend 11–{n} | "
+          "max abs θ [N] | state, updates at the bound |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for (name, on), r in results.items():
         mse = r["mse"]
         later = mse[10:]
         half = len(later) // 2
         trend = mean(later[half:]) / mean(later[:half])
+        theta = f"{max(abs(t) for t in r['theta']):.1f}" if r["theta"] else "–"
+        state = f"{r['state']}, {r['bounded']}" if on else "–"
         print(f"| {name} | {'on' if on else 'off'} | {mean(mse[:10]):.2e} | {mean(later):.2e} | {max(later):.2e} | "
-              f"{mean(mse[-10:]):.2e} | {trend:.2f} |")
+              f"{mean(mse[-10:]):.2e} | {trend:.2f} | {theta} | {state} |")
+
+
+def laws(args, folder: Path) -> None:
+    on_file = learning_file(folder, None, args.gain)
+    jobs = {(law, on): (args.cycles, 1, HEAVY, on_file if on else None, law)
+            for law in ("lqr", "vsc", "ff") for on in (False, True)}
+    with ThreadPoolExecutor(args.jobs) as pool:
+        results = dict(zip(jobs, pool.map(lambda a: run(*a), jobs.values())))
+    n = args.cycles
+    print(f"\n**Realistic drive, tip +15.8 %, every law that learns, as shipped, {n} cycles, seed 1** (tip MSE [mm²])\n")
+    print(f"| law | learning | cycle 1 | cycles 6–8 | cycles 11–{n} |")
+    print("|---|---|---|---|---|")
+    for (law, on), r in results.items():
+        mse = r["mse"]
+        if len(mse) < n:
+            print(f"| {law} | {'on' if on else 'off'} | exit {r['exit_code']} | | |")
+            continue
+        print(f"| {law} | {'on' if on else 'off'} | {mse[0]:.2e} | {mean(mse[5:8]):.2e} | {mean(mse[10:]):.2e} |")
 
 
 def convergence(args, folder: Path) -> None:
@@ -139,16 +163,16 @@ def convergence(args, folder: Path) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("seeds", "columns", "convergence"))
+    parser.add_argument("what", choices=("seeds", "columns", "laws", "convergence"))
     parser.add_argument("--cycles", type=int)
     parser.add_argument("--seeds", default="1,2,3,4")
     parser.add_argument("--jobs", type=int, default=4)
     parser.add_argument("--gain", type=float, help="control.learning.gain (default: the configuration's)")
     args = parser.parse_args()
     args.seeds = [int(s) for s in args.seeds.split(",")]
-    args.cycles = args.cycles or (20 if args.what == "seeds" else 50)
+    args.cycles = args.cycles or (50 if args.what == "columns" else 20)
     with tempfile.TemporaryDirectory() as tmp:
-        {"seeds": seeds, "columns": columns, "convergence": convergence}[args.what](args, Path(tmp))
+        {"seeds": seeds, "columns": columns, "laws": laws, "convergence": convergence}[args.what](args, Path(tmp))
     return 0
 
 
