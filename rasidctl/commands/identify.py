@@ -76,7 +76,7 @@ def _connection(device: str | None, emulator, role: str):
     return dataclasses.replace(emulator, seed=seed if role == "estimation" else seed + 1)
 
 
-def _experiments(args, config, device, emulator, record_dir: Path) -> tuple:
+def _experiments(args, config, device, emulator, record_dir: Path, keep: bool = True) -> tuple:
     from rasidctl.identify.data import read_experiment
     from rasidctl.identify.excitation import ExcitationSpec, design_excitation
     from rasidctl.identify.experiment import run_experiment
@@ -97,7 +97,7 @@ def _experiments(args, config, device, emulator, record_dir: Path) -> tuple:
                                "amplitude_mm": 1e3 * excitation.scale, "limited_by": excitation.limited_by,
                                "duration_s": spec.duration, "seeds": [first_seed, first_seed + 1]}
         recording = record_dir / f"identify-{stamp}-{role}.{args.record_format}"
-        run = run_experiment(config, excitation, recording, connection=_connection(device, emulator, role))
+        run = run_experiment(config, excitation, recording, connection=_connection(device, emulator, role), keep=keep)
         out.append(read_experiment(run.recording))
     return out[0], out[1], excitation_info
 
@@ -151,7 +151,7 @@ def identify(args: argparse.Namespace):
         else:
             temporary = Path(tempfile.mkdtemp(prefix="rasidctl-identify-"))
             try:
-                estimation, validation, excitation = _experiments(args, config, device, emulator, temporary)
+                estimation, validation, excitation = _experiments(args, config, device, emulator, temporary, keep=False)
             finally:
                 shutil.rmtree(temporary, ignore_errors=True)
             seeds = excitation["seeds"]

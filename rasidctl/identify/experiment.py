@@ -62,9 +62,12 @@ def write_excitation_csv(excitation: Excitation, path: Path) -> Path:
     return path
 
 
-def run_experiment(config: Config, excitation: Excitation, recording: Path, *, connection) -> ExperimentRun:
+def run_experiment(config: Config, excitation: Excitation, recording: Path, *, connection,
+                   keep: bool = True) -> ExperimentRun:
     """Run ``excitation`` on the drive (a :mod:`rasidctl.runtime.connection`: a device or the
-    embedded emulator), recorded in ``recording`` (its frame log beside it).
+    embedded emulator), recorded in ``recording`` (its frame log beside it); ``keep``: the
+    recording stays (``--record-dir``), else it is in a folder the caller removes (a failure's
+    message then does not name it).
 
     Raises
     ------
@@ -84,8 +87,9 @@ def run_experiment(config: Config, excitation: Excitation, recording: Path, *, c
     outcome = execute(planned, connection, open_recording(planned, str(recording)))
     summary = outcome.summary
     if outcome.code != ExitCode.OK or summary.get("exit_reason") != "trajectory complete":
+        kept = f"its recording is {recording}" if keep else "its recording was not kept (--record-dir keeps it)"
         error = IdentifyError(f"the experiment did not complete: {summary.get('exit_reason')} "
-                              f"(code {outcome.code}); its recording is {recording}")
+                              f"(code {outcome.code}); {kept}")
         error.code = outcome.code if outcome.code != ExitCode.OK else ExitCode.IDENTIFY
         error.exit_reason = str(summary.get("exit_reason"))  # (a signal's stop: "stopped by SIGTERM")
         raise error

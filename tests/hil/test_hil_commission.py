@@ -133,3 +133,25 @@ def test_a_file_commissioned_on_the_emulator_over_a_named_device_says_the_device
     text = out.read_text()
     assert "# note: verified on the emulator only; runtime.device /dev/rasid below was not" in text
     assert load_config(out).runtime.device == "/dev/rasid"  # (the user's own value, kept)
+
+
+def test_a_lost_link_during_a_verification_is_that_laws_verdict_and_nothing_is_written(tmp_path):
+    # each run starts its own emulator, which closes the pty 20 s in: only the full moves (25 cycles) get there
+    out = tmp_path / "lost.yaml"
+    code, result, stderr = _commission("--controllers", "lqr,ff", "--cycles", "25", "--sim-fault",
+                                       "disconnect:at=20", "--out", str(out), "--json")
+    assert code == 20, stderr[-2000:]  # no law accepted: the first one's trip code, link lost
+    assert result["chosen"] is None and not out.exists() and "Traceback" not in stderr
+    assert [(law["controller"], law["stage"], law["exit_code"]) for law in result["laws"]] == [
+        ("lqr", "full", 20), ("ff", "full", 20)]
+    assert all(law["exit_reason"].startswith("link lost") for law in result["laws"])
+    assert "commission: lqr: link lost" in stderr and "commission: ff: link lost" in stderr
+
+
+def test_a_lost_link_during_the_identification_ends_it_saying_so_and_nothing_is_written(tmp_path):
+    out = tmp_path / "lost.yaml"
+    code, result, stderr = _commission("--controllers", "lqr", "--sim-fault", "disconnect:at=5", "--out", str(out))
+    assert code == 20 and not out.exists() and "Traceback" not in stderr
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("rasidctl commission: error: the experiment did not complete: link lost"), last
+    assert "its recording was not kept (--record-dir keeps it)" in last  # (not a path that is gone)
