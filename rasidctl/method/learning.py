@@ -53,7 +53,11 @@ The correction is added to the reference rows' feed-forward of the ticks
 still to come (never to a tick already planned: it is written from
 ``k + D + 1``), between the cycles' moves: the update falls in the rest at
 the end of each cycle, after the camera's frames of the cycle can have
-arrived. Each run learns from zero; the correction is the run's own.
+arrived. The last cycle, which no update measures, is folded into the
+estimate after the run (:meth:`CycleLearner.finish`): a standalone run learns
+from the model, and the service starts each job where the last job of the
+same move, law and configuration left the estimate (:class:`Learned`,
+:mod:`rasidctl.service.learned`).
 """
 
 from __future__ import annotations
@@ -139,6 +143,43 @@ class LearningPlan:
         return len(self.cycle_starts)
 
 
+@dataclass(frozen=True)
+class Learned:
+    """The learning's estimate, carried from a run to the next of the same move (the service
+    keeps one per move, law and configuration; a frame log's metadata records where a run started).
+
+    Attributes
+    ----------
+    estimate : float
+        The estimate of ``θ*`` [N].
+    variance : float
+        Its variance [N²].
+    cycles : int
+        The cycles measured into it.
+    """
+
+    estimate: float
+    variance: float
+    cycles: int
+
+    def as_dict(self) -> dict:
+        return {"estimate_N": self.estimate, "sd_N": math.sqrt(self.variance), "cycles": self.cycles}
+
+    @classmethod
+    def from_dict(cls, data, where: str) -> "Learned":
+        """From :meth:`as_dict`'s form, checked (a recording's metadata is hostile until it is)."""
+        if not isinstance(data, dict) or set(data) != {"estimate_N", "sd_N", "cycles"}:
+            raise InputError(f"{where}: the learning's start is not an object of estimate_N, sd_N, cycles")
+        estimate, sd, cycles = data["estimate_N"], data["sd_N"], data["cycles"]
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                      for v in (estimate, sd))
+        if not numbers or not abs(estimate) <= 1e4 or not 0.0 < sd <= 1e4 or not isinstance(cycles, int) \
+                or isinstance(cycles, bool) or not 0 <= cycles <= 10 ** 9:
+            raise InputError(f"{where}: the learning's start is out of range (|estimate_N| <= 1e4, "
+                             "0 < sd_N <= 1e4, 0 <= cycles <= 1e9)")
+        return cls(float(estimate), float(sd) ** 2, int(cycles))
+
+
 def check_learnable(law: str, cycle_starts, rest_ticks: int, needed_ticks: int) -> None:
     """Refuse a learning the run cannot do: a law without a force feed-forward, or a rest
     between the cycles too short for the update (``InputError``, exit 2)."""
@@ -175,18 +216,28 @@ class CycleLearner:
         The loop tick of the reference's first row.
     lead : int
         The loop's lead ``D`` [ticks]: the rows of ticks up to ``k + D`` are planned at tick ``k``.
+    learned : Learned, optional
+        Where an earlier run of the same move left the estimate (the service's); by default
+        the prior: the model (``θ* = 0``, standard deviation ``max_correction / 2``).
     """
 
     __slots__ = ("plan", "run_start", "lead", "theta", "estimate", "variance", "due", "cycle", "cameras", "x0",
-                 "history", "frozen", "applied_peak", "_best", "_worse")
+                 "history", "frozen", "applied_peak", "started_from", "measured_cycles", "finished", "_best",
+                 "_worse")
 
-    def __init__(self, plan: LearningPlan, run_start: int, lead: int) -> None:
+    def __init__(self, plan: LearningPlan, run_start: int, lead: int, learned: Learned | None = None) -> None:
         self.plan = plan
         self.run_start = int(run_start)
         self.lead = int(lead)
-        self.theta = 0.0  # the correction the loop runs with [N]
-        self.estimate = 0.0  # the filter's estimate of θ* [N]
-        self.variance = (plan.max_correction / 2.0) ** 2  # its variance [N²]: the prior
+        self.started_from = learned
+        if learned is None:
+            self.estimate = 0.0  # the filter's estimate of θ* [N]
+            self.variance = (plan.max_correction / 2.0) ** 2  # its variance [N²]: the prior
+            self.measured_cycles = 0
+        else:
+            self.estimate, self.variance, self.measured_cycles = learned.estimate, learned.variance, learned.cycles
+        self.theta = min(max(self.estimate, -plan.max_correction), plan.max_correction)  # what the loop runs [N]
+        self.finished = False
         self.cameras: list = []  # (row, tip [m]) of the current cycle's frames
         self.cycle = 0
         self.x0 = 0.0
@@ -247,6 +298,44 @@ class CycleLearner:
         return {"measured": self.theta + delta, "variance": residual ** 2 / energy, "frames": len(frames),
                 "error_rms": float(np.sqrt(np.mean(error ** 2))), "residual_rms": residual}
 
+    def initial(self) -> tuple[int, np.ndarray]:
+        """The correction of the rows up to the first update's reach (from an earlier run's
+        estimate; zeros from the prior): ``(0, forces)``."""
+        plan = self.plan
+        n = plan.bases.shape[0]
+        hi = min(self.due + self.lead + 1 - self.run_start, n) if self.due >= 0 else n
+        forces = plan.bases[:max(hi, 0), 0] * self.theta
+        self.applied_peak = float(np.max(np.abs(forces))) if forces.size else 0.0
+        return 0, forces
+
+    def _fold(self, fit: dict, entry: dict) -> None:
+        """One cycle's measurement into the Kalman estimate (the prior's drift first)."""
+        gain = self.plan.gain
+        drift = math.inf if gain >= 1.0 else gain * gain * fit["variance"] / (1.0 - gain)
+        prior = self.variance + drift
+        k = 1.0 if math.isinf(prior) else prior / (prior + fit["variance"])
+        self.estimate += k * (fit["measured"] - self.estimate)
+        self.variance = fit["variance"] if math.isinf(prior) else (1.0 - k) * prior
+        self.measured_cycles += 1
+        entry.update(camera_frames=fit["frames"], camera_error_rms_um=1e6 * fit["error_rms"],
+                     camera_residual_rms_um=1e6 * fit["residual_rms"], measured_N=fit["measured"],
+                     measured_sd_N=math.sqrt(fit["variance"]), filter_gain=k)
+
+    def finish(self, completed: bool) -> Learned:
+        """At the run's end (out of the tick): the last cycle, which no update measured, folded into
+        the estimate when the run ``completed`` it (and the learning is not frozen); the state a
+        next run of the same move starts from. Once only."""
+        if not self.finished and completed and self.frozen is None and self.cycle < self.plan.cycles:
+            fit = self.measure(self.cycle)
+            if fit is not None:
+                entry = {"cycle": self.cycle + 1, "after_the_run": True}
+                self._fold(fit, entry)
+                entry.update(theta_N=self.theta, estimate_N=self.estimate, estimate_sd_N=math.sqrt(self.variance),
+                             correction_peak_N=self.applied_peak, state="learning")
+                self.history.append(entry)
+        self.finished = True
+        return Learned(self.estimate, self.variance, self.measured_cycles)
+
     def update(self, tick: int) -> tuple[int, np.ndarray]:
         """Fold the ending cycle's fit into the estimate; returns ``(first_row, forces)``: the
         feed-forward's correction [N] of the reference rows from ``first_row`` (tick ``k + D + 1``'s,
@@ -257,15 +346,7 @@ class CycleLearner:
         if fit is None:
             entry["skipped"] = f"fewer than {MIN_FRAMES} camera frames in the cycle"
         elif self.frozen is None:
-            gain = plan.gain
-            drift = math.inf if gain >= 1.0 else gain * gain * fit["variance"] / (1.0 - gain)
-            prior = self.variance + drift
-            k = 1.0 if math.isinf(prior) else prior / (prior + fit["variance"])
-            self.estimate += k * (fit["measured"] - self.estimate)
-            self.variance = fit["variance"] if math.isinf(prior) else (1.0 - k) * prior
-            entry.update(camera_frames=fit["frames"], camera_error_rms_um=1e6 * fit["error_rms"],
-                         camera_residual_rms_um=1e6 * fit["residual_rms"], measured_N=fit["measured"],
-                         measured_sd_N=math.sqrt(fit["variance"]), filter_gain=k)
+            self._fold(fit, entry)
             self._watch(fit["error_rms"])
             if self.frozen is None:
                 self.theta = min(max(self.estimate, -plan.max_correction), plan.max_correction)
@@ -300,9 +381,11 @@ class CycleLearner:
             self._worse = 0
 
     def report(self) -> dict:
-        """The summary's ``learning`` object."""
+        """The summary's ``learning`` object (after :meth:`finish`: ``learned`` is where it ends)."""
         plan = self.plan
         return {"enabled": True, "bases": list(BASES), "gain": plan.gain, "q_filter_hz": plan.cutoff_hz,
                 "max_correction_N": plan.max_correction, "theta_N": self.theta,
                 "estimate_sd_N": math.sqrt(self.variance), "correction_peak_N": self.applied_peak,
-                "state": self.frozen or "learning", "updates": self.history}
+                "state": self.frozen or "learning", "updates": self.history,
+                "started_from": self.started_from.as_dict() if self.started_from is not None else None,
+                "learned": Learned(self.estimate, self.variance, self.measured_cycles).as_dict()}

@@ -242,7 +242,7 @@ class Daemon:
             record = self.hooks.tap(record)
         control = self.control = ControlLoop(config, self.planned.law, build_estimator(config), units, self.link,
                                              record, frame_log, plan_depth=plan_depth(ack),
-                                             learning=self.planned.learning)
+                                             learning=self.planned.learning, learned=self.planned.learned)
         if frame_log is not None:
             frame_log(DriveAnnounced(ack))  # the drive's units and limits, for a replay
         self.finished = self.loop.create_future()

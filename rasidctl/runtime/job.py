@@ -30,7 +30,7 @@ from rasidctl.errors import ExitCode, InputError, RasidctlError
 from rasidctl.files.writing import write_and_close
 from rasidctl.logs import get_logger, log_run_end
 from rasidctl.method.laws import Law, build_law
-from rasidctl.method.learning import LearningPlan
+from rasidctl.method.learning import Learned, LearningPlan
 from rasidctl.method.motion_check import MotionReport, check_motion, model_reference
 from rasidctl.method.reference import Reference
 from rasidctl.method.trajectory import Trajectory, resolve
@@ -65,6 +65,9 @@ class PlannedJob:
         What the motion needs (:func:`rasidctl.method.motion_check.check_motion`'s report).
     learning : LearningPlan or None
         The run's learning across cycles (``control.learning``; :func:`rasidctl.sim.responses.learning_plan`).
+    learned : Learned or None
+        Where an earlier run of the same move left the learning (the service sets it); the frame
+        log's metadata records it, so that a replay starts there too.
     """
 
     config: Config
@@ -75,10 +78,14 @@ class PlannedJob:
     cycles: int | None = None
     report: MotionReport | None = None
     learning: LearningPlan | None = None
+    learned: Learned | None = None
 
     def metadata(self) -> dict:
         """The frame log's metadata line (:func:`rasidctl.runtime.framelog.metadata`)."""
-        return metadata(__version__, self.law.name, self.trajectory_text, self.cycles, config_to_dict(self.config))
+        meta = metadata(__version__, self.law.name, self.trajectory_text, self.cycles, config_to_dict(self.config))
+        if self.learned is not None and self.learning is not None:
+            meta["learned"] = self.learned.as_dict()
+        return meta
 
 
 def plan_job(config: Config, trajectory: str | Trajectory, controller: str, *, cycles: int | None = None,

@@ -120,6 +120,9 @@ class ControlLoop:
         :class:`rasidctl.method.learning.CycleLearner` is given every camera frame fused, and
         at the end of each cycle rewrites the feed-forward of the reference rows still to
         come (:meth:`_learn`).
+    learned : rasidctl.method.learning.Learned, optional
+        Where an earlier run of the same move left the learning (the service's): the rows are
+        corrected from the start.
     """
 
     __slots__ = ("pipeline", "intake", "monitors", "plan", "steering", "watch", "counters", "link", "record",
@@ -128,7 +131,7 @@ class ControlLoop:
                  "_travel_limits", "_rows", "learner", "_learn_due")
 
     def __init__(self, config: Config, law, estimator, units: DeviceUnits, link, record=None,
-                 log_frames=None, plan_depth: int = 0, learning=None) -> None:
+                 log_frames=None, plan_depth: int = 0, learning=None, learned=None) -> None:
         rt = config.runtime
         rate = self.rate = config.rates.control_hz
         delay = self.delay = rt.setpoint_lead  # setpoints are scheduled: the delay is exact
@@ -148,7 +151,7 @@ class ControlLoop:
                                (limits.encoder_lo, limits.encoder_hi), log_frames)
         if plan_ticks:  # what the drive has for a tick no closed-loop setpoint reached: the plan's entry
             pipeline.schedule.fallback = self.plan.planned
-        self.learner = CycleLearner(learning, self.run_start, delay) if learning is not None else None
+        self.learner = CycleLearner(learning, self.run_start, delay, learned) if learning is not None else None
         self._learn_due = self.learner.due if self.learner is not None else -1
         self.intake = Intake(config, units, pipeline, self.plan.sensor_flags if plan_ticks else None, self.learner)
         self.monitors = Monitors(config, estimator, pipeline.reference_at, pipeline.rows_by_tick(self.end + 1))
@@ -164,6 +167,8 @@ class ControlLoop:
         #: the reference rows by tick to the end of the hold and the lead beyond (the tick indexes
         #: them; :meth:`_reference_at` beyond)
         self._rows = pipeline.rows_by_tick(self.end + delay + 1)
+        if self.learner is not None and self.learner.theta:  # an earlier run's correction, from the start
+            self._correct(*self.learner.initial())
         self.x0 = 0.0  # the start position [m]
         self.tick0 = 0  # the drive's tick of the first frame
         self.travel = (0.0, 0.0)  # the travel in machine coordinates [m], from the start
@@ -438,8 +443,12 @@ class ControlLoop:
         the learner's correction goes into the feed-forward of the rows from ``k + D + 1`` on
         (the first not planned yet) up to the next update's reach."""
         learner = self.learner
-        first, forces = learner.update(k)
+        self._correct(*learner.update(k))
         self._learn_due = learner.due
+
+    def _correct(self, first: int, forces) -> None:
+        """The reference rows from ``first`` on (by the reference's index) with the feed-forward
+        corrected by ``forces`` [N]."""
         rows, reference, start = self._rows, self.pipeline.reference, self.run_start
         last = min(len(reference), len(rows) - start)
         for i, force in enumerate(forces.tolist(), first):

@@ -29,6 +29,8 @@ from firmware_protocol import Plan, Setpoint, plan_depth
 from rasidctl.config import Config, load_config
 from rasidctl.estimator import build_estimator
 from rasidctl.method.laws import build_law
+from rasidctl.errors import InputError
+from rasidctl.method.learning import Learned
 from rasidctl.sim.responses import learning_plan
 from rasidctl.runtime.errors import RuntimeStop
 from rasidctl.runtime.loop import ControlLoop
@@ -188,7 +190,12 @@ def _law_of(meta: dict, where: str, controller: str | None, config: Config | Non
         raise FrameLogError(f"{where}: the metadata's trajectory or cycles is malformed")
     trajectory = resolve(trajectory_name, config, cycles=cycles)
     law = build_law(config, controller, trajectory)
-    return law, config, controller != recorded_law or config != run_config, learning_plan(config, law, trajectory)
+    try:
+        learned = Learned.from_dict(meta["learned"], f"{where}: metadata") if "learned" in meta else None
+    except InputError as exc:
+        raise FrameLogError(str(exc)) from None
+    return law, config, controller != recorded_law or config != run_config, (learning_plan(config, law, trajectory),
+                                                                              learned)
 
 
 class _Replay:
@@ -228,8 +235,9 @@ class _Replay:
     def _announced(self, record: DriveAnnounced, at: str) -> None:
         units = DeviceUnits.from_hello_ack(record.ack)
         self.result.metres_per_count = units.metres_per_count
+        plan, learned = self.learning if self.learning is not None else (None, None)
         self.loop = ControlLoop(self.config, self.law, build_estimator(self.config), units, self.link, self._row,
-                                plan_depth=plan_depth(record.ack), learning=self.learning)
+                                plan_depth=plan_depth(record.ack), learning=plan, learned=learned)
 
     def _started(self, record: Started, at: str) -> None:
         self.start = record
@@ -293,7 +301,7 @@ def replay(path: str | Path, controller: str | None = None, config: Config | Non
     """
     where = str(path)
     with open_frame_log(path) as log:
-        law, config, open_loop, learning = _law_of(log.meta, where, controller, config)
+        law, config, open_loop, learning = _law_of(log.meta, where, controller, config)  # (plan, learned)
         run = _Replay(where, law, config, open_loop, learning)
         for record in log.records():
             run.take(record, log.where)

@@ -68,7 +68,10 @@ def run_summary(loop) -> dict:
     plan = loop.plan
     plan.end_of_stall()  # (if the run ended on the plan)
     counts, counters, latencies = loop.intake.counts, loop.counters, loop.counters.latency_all
-    learning = {"learning": loop.learner.report()} if loop.learner is not None else {}
+    learner = loop.learner
+    if learner is not None:  # the last cycle into the estimate, if the run completed it (trajectory complete)
+        learner.finish(completed=loop.trip is None and loop.stop_reason is None and loop.left_at is None)
+    learning = {"learning": learner.report()} if learner is not None else {}
     return dict(
         ticks=counts.ticks,
         # ticks the host did not answer: SENSOR frames that never came

@@ -17,7 +17,7 @@ from typing import Any
 from rasidctl.output.plain import strict_json
 
 #: The API's version (``status``'s ``api``): major.minor; a minor adds, a major breaks.
-API_VERSION = "1.1"
+API_VERSION = "1.2"
 #: Longest request line [bytes, with its newline].
 MAX_LINE_BYTES = 64 * 1024
 #: Longest method name [characters].

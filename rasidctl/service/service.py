@@ -56,6 +56,7 @@ from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, start_worker, worker_ready
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
+from rasidctl.service.learned import LearnedStore
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
 
@@ -106,6 +107,7 @@ class MotionService:
         self.started = time.monotonic()
         self.stopping = False
         self.hub = TelemetryHub()
+        self.learned = LearnedStore()  # the learning's estimates, carried from job to job of a move
         self.wakeup: asyncio.Event | None = None
         self.last_connect_error: str | None = None
         self._next_connect = 0.0
@@ -269,7 +271,7 @@ class MotionService:
                 data = built.data if isinstance(built.data, dict) else {}
                 code = data.get("exit_code", ExitCode.INTERNAL if built.code == rpc.INTERNAL_ERROR else ExitCode.USAGE)
                 return unstarted(code, f"refused at the start: {built.message}", extra)
-            planned = built.planned
+            planned = self.learned.start(built.planned)  # (where the last job of its move left its learning)
             config = planned.config
             if self.drive.emulator_gains_differ((config.pd.kp, config.pd.kd)):
                 # the emulated drive set up for this law's gains, as a standalone run does
@@ -286,7 +288,9 @@ class MotionService:
                                  "state": update["state"]}))
             # (a recording is closed by Execution if it cannot be built, with the summary written)
             self.execution = Execution(planned, self.drive, self._recording(job, planned), hooks, extra)
-            return await self.execution.run()  # (never raises)
+            outcome = await self.execution.run()  # (never raises)
+            self.learned.keep(planned, outcome.summary)
+            return outcome
         except Exception as exc:  # noqa: BLE001 - a bug before the run: the job fails, nothing moved
             self.log.error("internal error in a job", detail=f"{type(exc).__name__}: {exc}")
             return unstarted(ExitCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}", extra)
@@ -529,6 +533,7 @@ class MotionService:
             "tick": self.hub.latest(),
             "timing": execution.last_stats if execution is not None else None,
             "subscribers": self.hub.describe(),
+            "learned": self.learned.describe(),
         }
 
     def history(self, params: dict) -> dict:

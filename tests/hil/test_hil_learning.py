@@ -50,7 +50,8 @@ def test_the_learning_takes_the_repeating_error_of_a_wrong_tip_mass_off_the_late
 def test_each_update_is_reported_and_stays_within_the_bound(runs):
     (_, on, _), (_, off, _), _ = runs
     learning = on["learning"]
-    assert [u["cycle"] for u in learning["updates"]] == list(range(1, 20))  # the last cycle has none
+    assert [u["cycle"] for u in learning["updates"]] == list(range(1, 21))  # the last one after the run
+    assert [u.get("after_the_run", False) for u in learning["updates"]] == [False] * 19 + [True]
     assert all(0.0 <= u["correction_peak_N"] <= learning["max_correction_N"] for u in learning["updates"])
     assert all(u["camera_frames"] >= 20 for u in learning["updates"])  # 30 Hz over the cycle's window
     sds = [u["estimate_sd_N"] for u in learning["updates"]]
@@ -82,9 +83,9 @@ def test_each_update_is_an_event_in_the_mcap_recording_and_a_log_line(tmp_path):
         events = [json.loads(message.data) for _, _, message in
                   make_reader(handle).iter_messages(topics=["/rasidctl/events"])]
     learned = [event for event in events if event.get("kind") == "learning"]
-    assert [event["message"].split(":")[0] for event in learned] == ["cycle 1", "cycle 2"]
+    assert [event["message"].split(":")[0] for event in learned] == ["cycle 1", "cycle 2", "cycle 3"]
     logged = [json.loads(line) for line in err.splitlines() if line.startswith("{") and '"learning"' in line]
-    assert [line["cycle"] for line in logged if line.get("event") == "learning"] == [1, 2]
+    assert [line["cycle"] for line in logged if line.get("event") == "learning"] == [1, 2, 3]
     assert summary["learning"]["updates"][-1]["theta_N"] == logged[-1]["theta_N"]
 
 

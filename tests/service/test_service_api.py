@@ -148,7 +148,33 @@ def test_a_job_that_learns_sends_each_update_as_an_event(service):
         if params.get("kind") == "job" and params.get("job") == job and params.get("state") in ("done", "failed"):
             break
     watcher.close()
-    assert [(e["job"], e["cycle"], e["state"]) for e in learned] == [(job, 1, "learning"), (job, 2, "learning")]
+    # one per cycle: after cycles 1 and 2, and the last one's after the run (for the next job of the move)
+    assert [(e["job"], e["cycle"], e["state"]) for e in learned] == [(job, c, "learning") for c in (1, 2, 3)]
     assert all(abs(e["correction_N"]) <= 20.0 for e in learned)
     summary = s.wait_job(job)
     assert [u["theta_N"] for u in summary["summary"]["learning"]["updates"]] == [e["correction_N"] for e in learned]
+
+
+def test_the_service_carries_a_moves_learning_from_job_to_job_and_a_replay_starts_where_the_job_did(service):
+    import subprocess
+    import sys
+
+    s = service()
+    learn = {"control": {"learning": {"enabled": True}}}
+    first = s.wait_job(s.call("queue", cycles=2, controller="lqr", config=learn)["job"])["summary"]["learning"]
+    assert first["started_from"] is None and first["learned"]["cycles"] == 2  # both cycles measured (the last after)
+    kept = s.call("status")["learned"]
+    assert kept == [{"controller": "lqr", "trajectory": "55mm", **first["learned"]}]
+    second_job = s.wait_job(s.call("queue", cycles=2, controller="lqr", config=learn)["job"])
+    second = second_job["summary"]["learning"]
+    assert second["started_from"] == first["learned"] and second["learned"]["cycles"] == 4
+    other = s.wait_job(s.call("queue", cycles=2, controller="ff", config=learn)["job"])["summary"]["learning"]
+    assert other["started_from"] is None  # another law: from the model
+    unlearned = s.wait_job(s.call("queue", cycles=2, controller="lqr")["job"])["summary"]
+    assert "learning" not in unlearned and len(s.call("status")["learned"]) == 2
+    frames = second_job["record"].rsplit(".", 1)[0] + ".frames"
+    done = subprocess.run([sys.executable, "-m", "rasidctl", "replay", frames, "--json"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    replayed = json.loads(done.stdout)
+    assert replayed["setpoints_compared"] > 1500 and replayed["setpoints_differing"] == 0

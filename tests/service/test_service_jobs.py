@@ -207,7 +207,7 @@ def test_status_and_history_cli_print_and_json(service):
     data = subprocess.run(RASIDCTL + ["status", "--socket", s.socket, "--json"], capture_output=True, text=True,
                           timeout=60)
     status = json.loads(data.stdout)
-    assert status["api"] == "1.1" and status["state"] == "idle" and status["tick"]["phase"] in ("hold", "done")
+    assert status["api"] == "1.2" and status["state"] == "idle" and status["tick"]["phase"] in ("hold", "done")
     with Client(s.socket) as client:
         one = client.call("history", job=job)["jobs"][0]
     assert one["summary"]["ticks"] > 1500

@@ -160,3 +160,45 @@ def test_the_plan_of_a_run_holds_the_closed_loops_response_and_the_cycles():
     assert math.isfinite(peak) and plan.response_tip.shape[0] == plan.cycle_starts[2]
     off = load_config(None, law="lqr")
     assert learning_plan(off, build_law(off, "lqr", trajectory), trajectory) is None
+
+
+def test_a_run_that_starts_from_an_earlier_estimate_runs_its_correction_from_the_first_row():
+    from rasidctl.method.learning import Learned
+
+    plan = _plan(3)
+    learner = CycleLearner(plan, run_start=0, lead=6, learned=Learned(5.0, 4.0, 7))
+    assert learner.theta == 5.0 and learner.report()["started_from"] == {"estimate_N": 5.0, "sd_N": 2.0,
+                                                                         "cycles": 7}
+    first, forces = learner.initial()
+    assert first == 0 and forces.size == learner.due + 6 + 1
+    assert np.allclose(forces, 5.0 * plan.bases[:forces.size, 0])
+    bounded = CycleLearner(_plan(3, bound=2.0), run_start=0, lead=6, learned=Learned(50.0, 4.0, 7))
+    assert bounded.theta == 2.0  # the bound holds for a carried estimate too
+
+
+def test_the_last_cycle_is_measured_after_a_completed_run_and_only_once():
+    plan = _plan(2)
+    learner = CycleLearner(plan, run_start=0, lead=6)
+    _feed_cycle(learner, theta_true=6.0)
+    learner.update(learner.due)
+    _feed_cycle(learner, theta_true=6.0)  # the last cycle: no update in the run
+    learned = learner.finish(completed=True)
+    assert learned.cycles == 2 and learner.history[-1]["after_the_run"] is True
+    assert learner.finish(completed=True) == learned  # once only
+    interrupted = CycleLearner(plan, run_start=0, lead=6)
+    _feed_cycle(interrupted, theta_true=6.0)
+    assert interrupted.finish(completed=False).cycles == 0  # a run that did not complete its last cycle
+
+
+@pytest.mark.parametrize("data", [None, [], {"estimate_N": 1.0}, {"estimate_N": "x", "sd_N": 1.0, "cycles": 1},
+                                  {"estimate_N": float("nan"), "sd_N": 1.0, "cycles": 1},
+                                  {"estimate_N": 1e9, "sd_N": 1.0, "cycles": 1},
+                                  {"estimate_N": 1.0, "sd_N": 0.0, "cycles": 1},
+                                  {"estimate_N": 1.0, "sd_N": 1.0, "cycles": True},
+                                  {"estimate_N": 1.0, "sd_N": 1.0, "cycles": -1},
+                                  {"estimate_N": 1.0, "sd_N": 1.0, "cycles": 1, "extra": 0}])
+def test_a_hostile_learned_start_is_refused_naming_it(data):
+    from rasidctl.method.learning import Learned
+
+    with pytest.raises(InputError, match="the learning's start"):
+        Learned.from_dict(data, "x.frames: metadata")

@@ -99,6 +99,9 @@ def test_a_directory_a_fifo_and_a_missing_file_are_refused_without_blocking(tmp_
      ("plant.m1", "recorded configuration")),
     (b'{"format": 1, "controller": "vsc", "trajectory": "55mm", "cycles": null, "config": "x"}\n',
      ("no configuration",)),
+    (b'{"format": 1, "controller": "lqr", "trajectory": "55mm", "cycles": 2, "config": {"control": {"learning": '
+     b'{"enabled": true}}}, "learned": {"estimate_N": 1e300, "sd_N": 1.0, "cycles": 1}}\n',
+     ("the learning's start is out of range",)),
 ])
 def test_a_bad_metadata_line_is_refused_naming_what_is_wrong(tmp_path, meta_line, words):
     (tmp_path / "m.frames").write_bytes(MAGIC + meta_line)
