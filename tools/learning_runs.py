@@ -5,6 +5,7 @@ the same runs with ``control.learning`` on and off, per-cycle tip MSE on the emu
     python tools/learning_runs.py seeds    [--cycles 20] [--seeds 1,2,3,4] [--gain G]   # tip +15.8 %, ~2 min
     python tools/learning_runs.py columns  [--cycles 50] [--gain G]                     # every column, ~2 min
     python tools/learning_runs.py laws     [--cycles 20]                                # lqr, vsc, ff, ~1 min
+    python tools/learning_runs.py service  [--jobs-n 12] [--cycles 2]                    # jobs on rasidctl serve
     python tools/learning_runs.py convergence                                             # Table 3's corners, ~10 s
 
 ``seeds``: the realistic drive with the tip 15.8 % heavier than the host's model, once with the
@@ -133,6 +134,62 @@ def laws(args, folder: Path) -> None:
         print(f"| {law} | {'on' if on else 'off'} | {mse[0]:.2e} | {mean(mse[5:8]):.2e} | {mean(mse[10:]):.2e} |")
 
 
+def service_jobs(config: str | None, jobs: int, cycles: int, folder: Path, name: str) -> list:
+    """``jobs`` jobs of ``cycles`` cycles (lqr) on one ``rasidctl serve`` of the realistic lockstep
+    emulator with the tip 15.8 % heavier: each job's summary."""
+    import time
+
+    from rasidctl.service.client import Client
+
+    socket_path = str(folder / f"{name}.sock")
+    serve = subprocess.Popen([sys.executable, "-m", "rasidctl", "serve", "--emulator", "--clock", "lockstep",
+                              "--sim-profile", "realistic", *true_flags(HEAVY), "--socket", socket_path]
+                             + (["--config", config] if config else []),
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(socket_path, 10.0) as client:
+                    if client.call("status")["drive"]["connected"]:
+                        break
+            except Exception:  # noqa: BLE001 - not up yet
+                if time.monotonic() > deadline:
+                    raise
+            time.sleep(0.2)
+        summaries = []
+        with Client(socket_path, 60.0) as client:
+            for _ in range(jobs):
+                job = client.call("queue", cycles=cycles, controller="lqr")["job"]
+                while True:
+                    record = client.call("history", job=job)["jobs"][0]
+                    if record["state"] in ("done", "failed", "cancelled"):
+                        break
+                    time.sleep(0.1)
+                summaries.append(record["summary"])
+        return summaries
+    finally:
+        serve.terminate()
+        serve.wait(timeout=60)
+
+
+def service(args, folder: Path) -> None:
+    base = commissioned(folder)
+    runs = {"off": service_jobs(base, args.jobs_n, args.cycles, folder, "off"),
+            "on": service_jobs(learning_file(folder, base, args.gain), args.jobs_n, args.cycles, folder, "on")}
+    print(f"\n**The service, commissioned at the nominal tip, the tip 15.8 % heavier: {args.jobs_n} jobs of "
+          f"{args.cycles} cycles, lqr** (each job's tip MSE [mm²] as the service scores it: on the estimate, "
+          "as on a drive; the service's emulator gives no truth per job)\n")
+    print("| job | learning off | learning on | the estimate it started from [N] |")
+    print("|---|---|---|---|")
+    for i, (off, on) in enumerate(zip(runs["off"], runs["on"]), 1):
+        start = (on.get("learning") or {}).get("started_from")
+        begun = f"{start['estimate_N']:+.1f} ± {start['sd_N']:.1f} ({start['cycles']} cycles)" if start else "the model"
+        assert off.get("scored_on") == on.get("scored_on") == "estimate"
+        print(f"| {i} | {off.get('tip_mse_mm2', float('nan')):.2e} | {on.get('tip_mse_mm2', float('nan')):.2e} | "
+              f"{begun} |")
+
+
 def convergence(args, folder: Path) -> None:
     """``R*/R`` and the step's contraction ``|1 − γ R*/R|`` for plants the model is not."""
     import dataclasses
@@ -163,16 +220,18 @@ def convergence(args, folder: Path) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("seeds", "columns", "laws", "convergence"))
+    parser.add_argument("what", choices=("seeds", "columns", "laws", "service", "convergence"))
+    parser.add_argument("--jobs-n", type=int, default=12, help="service: the jobs queued one after the other")
     parser.add_argument("--cycles", type=int)
     parser.add_argument("--seeds", default="1,2,3,4")
     parser.add_argument("--jobs", type=int, default=4)
     parser.add_argument("--gain", type=float, help="control.learning.gain (default: the configuration's)")
     args = parser.parse_args()
     args.seeds = [int(s) for s in args.seeds.split(",")]
-    args.cycles = args.cycles or (50 if args.what == "columns" else 20)
+    args.cycles = args.cycles or {"columns": 50, "service": 2}.get(args.what, 20)
     with tempfile.TemporaryDirectory() as tmp:
-        {"seeds": seeds, "columns": columns, "laws": laws, "convergence": convergence}[args.what](args, Path(tmp))
+        {"seeds": seeds, "columns": columns, "laws": laws, "service": service,
+         "convergence": convergence}[args.what](args, Path(tmp))
     return 0
 
 
