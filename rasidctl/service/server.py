@@ -216,6 +216,8 @@ class ApiServer:
             return await service.clear_fault()
         if method == "reload":
             return service.reload(params)
+        if method == "commission":
+            return service.commission(params)
         if method == "subscribe":
             args = rpc.take(params, {"telemetry_hz": ((int,), 100), "events": ((bool,), True),
                                      "telemetry": ((bool,), True)})

@@ -35,6 +35,7 @@ import collections
 import concurrent.futures
 import multiprocessing
 import os
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -56,6 +57,7 @@ from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, start_worker, worker_ready
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
+from rasidctl.service.commissioning import Commissioning, checked_params, child_argv, workdir
 from rasidctl.service.learned import LearnedStore
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
@@ -108,6 +110,7 @@ class MotionService:
         self.stopping = False
         self.hub = TelemetryHub()
         self.learned = LearnedStore()  # the learning's estimates, carried from job to job of a move
+        self.commissioning: Commissioning | None = None  # the last (or running) commissioning of the drive
         self.wakeup: asyncio.Event | None = None
         self.last_connect_error: str | None = None
         self._next_connect = 0.0
@@ -133,6 +136,9 @@ class MotionService:
                       latched_fault=self.latch.reason)
         try:
             while not self.stopping:
+                if self.commissioning is not None and self.commissioning.state == "starting" and self.current is None:
+                    await self._commission()
+                    continue
                 job = self._next_job()
                 if job is not None:
                     await self._run_job(job)
@@ -233,6 +239,64 @@ class MotionService:
         except concurrent.futures.process.BrokenProcessPool:
             self._pool = None
             return Refused(rpc.INTERNAL_ERROR, "internal error: the job checker died (it is restarted)")
+
+    # ---------------------------------------------------------- commission
+
+    def _commissioning_now(self) -> bool:
+        return self.commissioning is not None and self.commissioning.state in ("starting", "running")
+
+    def commission(self, params: dict) -> dict:
+        """``commission``: the drive given to ``rasidctl commission`` (refused while a job runs,
+        waits or is checked, with a fault latched, without a drive, or while one commissions)."""
+        args = checked_params(params)
+        refusal = self._refusal(True)
+        if refusal is None and self.checking:
+            refusal = rpc.RpcError(rpc.REFUSED, "refused: a job is being checked; commission when it is queued "
+                                                "and done")
+        if refusal is None and self._commissioning_now():
+            refusal = rpc.RpcError(rpc.REFUSED, "refused: the drive is being commissioned already")
+        if refusal is not None:
+            raise refusal
+        self.commissioning = Commissioning(args)
+        self.log.info("commission requested", **args)
+        self.hub.event("commission", {"state": "starting", "params": args})
+        self.wakeup.set()
+        return {"commission": "starting", "params": args}
+
+    async def _commission(self) -> None:
+        """The child on the drive, from start to end: the drive released (a device) and taken back."""
+        commissioning = self.commissioning
+        folder = workdir()
+        out = folder / "machine.yaml"
+        record_dir = None
+        if self.record_dir is not None:
+            record_dir = self.record_dir / ("commission-" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
+            record_dir.mkdir(exist_ok=True)
+        device = self.drive.configured_device
+        if device is not None:
+            self.drive.close_link()  # (the child opens the tty; the service waits, not reconnecting)
+        argv = child_argv(commissioning.params, self.base.source, device, self.drive.emulated, out, record_dir)
+        self.notifier.status("commissioning the drive")
+
+        def line(text: str) -> None:
+            self.log.info("commission", line=text)
+            self.hub.event("commission", {"state": "running", "line": text})
+
+        try:
+            await commissioning.run(argv, out, line)
+        except Exception as exc:  # noqa: BLE001 - a child that cannot start: the commissioning failed, said so
+            commissioning.state, commissioning.ended = "failed", time.time()
+            commissioning.lines.append(f"the commissioning could not start: {type(exc).__name__}: {exc}")
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        described = commissioning.describe()
+        self.log.info("commission end", state=commissioning.state, exit_code=commissioning.exit_code,
+                      chosen=described["chosen"])
+        self.hub.event("commission", {key: described[key] for key in ("state", "exit_code", "chosen")})
+        if device is not None:
+            self.drive.lost = "given back after commissioning"
+            await self._try_connect()
+        self.notifier.status(self._status_line())
 
     def _next_job(self) -> Job | None:
         drive = self.drive
@@ -350,6 +414,8 @@ class MotionService:
         self.hub.event("job", {"job": job.id, "state": "cancelled", "exit_reason": reason})
 
     def _status_line(self) -> str:
+        if self._commissioning_now():
+            return "commissioning the drive"
         if self.current is not None:
             return f"job {self.current.id} running"
         if self.latch.reason:
@@ -365,6 +431,8 @@ class MotionService:
             return rpc.RpcError(rpc.REFUSED, "refused: the service is stopping")
         if self.latch.reason is not None:
             return rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latch.reason}); clear_fault first")
+        if self._commissioning_now():
+            return rpc.RpcError(rpc.REFUSED, "refused: the drive is being commissioned (stop ends it)")
         if now and (self.current is not None or self.queue):
             busy = self.current.id if self.current is not None else self.queue[0].id
             return rpc.RpcError(rpc.REFUSED, f"refused: job {busy} is running or waiting; use queue to wait")
@@ -415,6 +483,9 @@ class MotionService:
         """The controlled stop of the running job, or a queued job taken off the queue."""
         args = rpc.take(params, {"job": ((int,), None)})
         wanted = args["job"]
+        if wanted is None and self._commissioning_now():  # the commissioning's run makes its controlled stop
+            self.commissioning.stop()
+            return {"job": None, "state": "stopping", "commission": "stopping"}
         if wanted is not None and wanted not in self.jobs:
             raise rpc.RpcError(rpc.NOT_FOUND, f"no job {wanted}")
         if wanted is not None and self.jobs[wanted].state == "queued":
@@ -438,6 +509,8 @@ class MotionService:
         job = self.current.id if self.current is not None else None
         if self.execution is not None:
             self.execution.abort(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"))
+        if self._commissioning_now():  # the child holds the drive: killed, the drive's watchdog stops it
+            self.commissioning.kill()
         self._latch("estop request")
         return {"sent": bool(sent), "job": job}
 
@@ -522,7 +595,8 @@ class MotionService:
             "version": __version__,
             "pid": os.getpid(),
             "uptime_s": round(time.monotonic() - self.started, 3),
-            "state": ("running" if current is not None else "fault" if self.latch.reason
+            "state": ("running" if current is not None else "commissioning" if self._commissioning_now()
+                      else "fault" if self.latch.reason
                       else "disconnected" if not self.drive.connected else "idle"),
             "latched_fault": self.latch.reason,
             "job": current.describe() if current is not None else None,
@@ -534,6 +608,7 @@ class MotionService:
             "timing": execution.last_stats if execution is not None else None,
             "subscribers": self.hub.describe(),
             "learned": self.learned.describe(),
+            "commission": self.commissioning.describe() if self.commissioning is not None else None,
         }
 
     def history(self, params: dict) -> dict:
