@@ -57,8 +57,8 @@ control:                # the control laws (rasidctl/method/laws.py); --controll
   shaper_damping: null  # -       mode damping ratio (0 .. 0.4); null: that mode's (0.078 with the defaults)
   shaper_tolerance: 0.05  # -     shaper-ei: residual vibration allowed at the mode (> 0 .. 0.2; Klipper's 1/20)
   learning:             # vsc, lqr, ff: a feed-forward correction learned across the cycles of a repeated move
-                        # from each cycle's tip error (camera and accelerometer); rasidctl/method/learning.py,
-                        # docs/learning.md. Off until it has earned it; rasidctl commission writes it on.
+                        # from each cycle's tip error as the camera measures it; rasidctl/method/learning.py,
+                        # docs/learning.md. Off until it has earned it (rasidctl commission leaves it off).
     enabled: false
     gain: 0.03          # -       the estimate's gain once the cycles agree (> 0 .. 1; 1: each cycle's fit as it is)
     q_filter_hz: 8.0    # Hz      the correction's and the error's zero-phase low-pass (0.5 .. 100; below the beam mode)

@@ -164,11 +164,12 @@ LEARNING_LAWS = ("vsc", "lqr", "ff")
 class LearningParams:
     """Learning across the cycles of a repeated move (:mod:`rasidctl.method.learning`)."""
 
-    enabled: bool = _spec(boolean, "learn a feed-forward force correction from each cycle's tip error "
-                                   "(vsc, lqr, ff; a repeated move)")
-    gain: float = _spec(number(gt=0.0, le=1.0), "learning gain: the share of the cycle's fitted correction taken")
+    enabled: bool = _spec(boolean, "learn a feed-forward force correction from each cycle's tip error as the "
+                                   "camera measures it (vsc, lqr, ff; a repeated move)")
+    gain: float = _spec(number(gt=0.0, le=1.0),
+                        "learning gain: the estimate's gain once the cycles agree (1: each cycle's fit as it is)")
     q_filter_hz: float = _spec(number(ge=0.5, le=100.0, unit="Hz"),
-                               "the correction's bandwidth: a zero-phase low-pass of its bases and of the error")
+                               "the correction's bandwidth: a zero-phase low-pass of its basis")
     max_correction_N: float = _spec(number(gt=0.0, le=1e4, unit="N"), "largest learned correction force")
 
 

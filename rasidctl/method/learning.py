@@ -44,10 +44,14 @@ With the true closed-loop response ``R*`` a cycle measures
 ``θ_c + (R*/R)(θ* − θ_c)``: the learning converges for ``0 < R*/R < 2``
 (the responses' ratio over the plants the model is not:
 :func:`convergence_radius`; docs/learning.md measures it over Table 3's
-ranges). A cycle with fewer than :data:`MIN_FRAMES` camera frames leaves
-the estimate as it was; a cycle whose camera error grew to more than
-:data:`DIVERGED_RATIO` × the best cycle's (twice in a row) returns to the
-best cycle's correction and freezes the learning (a warning).
+ranges). The fit takes only the frames the estimator took, the first of a
+capture tick, and leaves out those beyond :data:`OUTLIER_SPREADS` robust
+spreads of the cycle's residuals; a cycle with fewer than
+:data:`MIN_FRAMES` frames leaves the estimate as it was. A cycle whose
+camera error grew to more than :data:`DIVERGED_RATIO` × the best cycle's
+(twice in a row) returns to the best cycle's correction and freezes the
+learning (a warning): a guard against a failing camera, since the bounded
+correction itself moves the tip by at most about 26 µm.
 
 The correction is added to the reference rows' feed-forward of the ticks
 still to come (never to a tick already planned: it is written from
@@ -77,6 +81,11 @@ BASES = ("acceleration",)
 DIVERGED_RATIO = 4.0
 #: Fewest camera frames a cycle's fit needs.
 MIN_FRAMES = 8
+#: Most camera frames a cycle keeps (a camera that floods the link cannot grow the learner).
+MAX_FRAMES = 4096
+#: A frame whose residual is beyond this many robust spreads (1.4826 × the median absolute
+#: deviation) of its cycle's is an outlier: left out of the fit.
+OUTLIER_SPREADS = 5.0
 #: The low-pass: a Butterworth of this order, run forward and back (zero phase).
 FILTER_ORDER = 2
 
@@ -238,7 +247,7 @@ class CycleLearner:
             self.estimate, self.variance, self.measured_cycles = learned.estimate, learned.variance, learned.cycles
         self.theta = min(max(self.estimate, -plan.max_correction), plan.max_correction)  # what the loop runs [N]
         self.finished = False
-        self.cameras: list = []  # (row, tip [m]) of the current cycle's frames
+        self.cameras: dict = {}  # row → tip [m] of the current cycle's frames
         self.cycle = 0
         self.x0 = 0.0
         self.history: list = []  # one dict per update
@@ -260,10 +269,12 @@ class CycleLearner:
         self.x0 = float(x0)
 
     def camera(self, capture_tick: int, tip: float) -> None:
-        """A camera frame's tip [m, machine coordinates] captured at loop tick ``capture_tick``."""
+        """A camera frame's tip [m, machine coordinates] captured at loop tick ``capture_tick`` (the
+        first of a capture tick counts; at most :data:`MAX_FRAMES` a cycle)."""
         row = capture_tick - self.run_start
-        if 0 <= row < self.plan.tip.size:
-            self.cameras.append((row, tip))
+        cameras = self.cameras
+        if 0 <= row < self.plan.tip.size and row not in cameras and len(cameras) < MAX_FRAMES:
+            cameras[row] = tip
 
     # ---------------------------------------------------------------- update
 
@@ -284,19 +295,25 @@ class CycleLearner:
         and residual RMS [m] and its frames (``None`` with fewer than :data:`MIN_FRAMES`)."""
         plan = self.plan
         lo, hi = self._window(cycle)
-        frames = [(row, tip) for row, tip in self.cameras if lo <= row < hi]
+        frames = sorted((row, tip) for row, tip in self.cameras.items() if lo <= row < hi)
         if len(frames) < MIN_FRAMES:
             return None
         rows = np.array([row for row, _ in frames], dtype=int)
         error = np.array([plan.tip[row] + self.x0 - tip for row, tip in frames])
         response = plan.response_tip[self._template(cycle, rows), 0]
-        energy = float(np.dot(response, response))
-        if not energy > 0.0:
-            return None
-        delta = float(np.dot(response, error)) / energy
-        residual = float(np.sqrt(np.mean((error - response * delta) ** 2)))
-        return {"measured": self.theta + delta, "variance": residual ** 2 / energy, "frames": len(frames),
-                "error_rms": float(np.sqrt(np.mean(error ** 2))), "residual_rms": residual}
+        kept = np.ones(rows.size, dtype=bool)
+        for _ in range(2):  # the fit, then again without the frames beyond the gate (a camera's outliers)
+            energy = float(np.dot(response[kept], response[kept]))
+            if kept.sum() < MIN_FRAMES or not energy > 0.0:
+                return None
+            delta = float(np.dot(response[kept], error[kept])) / energy
+            residual = error - response * delta
+            spread = 1.4826 * float(np.median(np.abs(residual[kept] - np.median(residual[kept]))))
+            kept = np.abs(residual) <= OUTLIER_SPREADS * max(spread, 1e-9)
+        residual_rms = float(np.sqrt(np.mean(residual[kept] ** 2)))
+        return {"measured": self.theta + delta, "variance": residual_rms ** 2 / energy, "frames": int(kept.sum()),
+                "outliers": int(rows.size - kept.sum()), "error_rms": float(np.sqrt(np.mean(error[kept] ** 2))),
+                "residual_rms": residual_rms}
 
     def initial(self) -> tuple[int, np.ndarray]:
         """The correction of the rows up to the first update's reach (from an earlier run's
@@ -317,7 +334,8 @@ class CycleLearner:
         self.estimate += k * (fit["measured"] - self.estimate)
         self.variance = fit["variance"] if math.isinf(prior) else (1.0 - k) * prior
         self.measured_cycles += 1
-        entry.update(camera_frames=fit["frames"], camera_error_rms_um=1e6 * fit["error_rms"],
+        entry.update(camera_frames=fit["frames"], camera_outliers=fit["outliers"],
+                     camera_error_rms_um=1e6 * fit["error_rms"],
                      camera_residual_rms_um=1e6 * fit["residual_rms"], measured_N=fit["measured"],
                      measured_sd_N=math.sqrt(fit["variance"]), filter_gain=k)
 
@@ -362,7 +380,7 @@ class CycleLearner:
         entry.update(theta_N=self.theta, estimate_sd_N=math.sqrt(self.variance),
                      correction_peak_N=self.applied_peak, state=self.frozen or "learning")
         self.history.append(entry)
-        self.cameras = []  # (a frame of this cycle still to come falls before the next one's window)
+        self.cameras = {}  # (a frame of this cycle still to come falls before the next one's window)
         return lo, forces
 
     def _watch(self, camera_rms: float) -> None:

@@ -20,6 +20,7 @@ from firmware_protocol import (Camera, DriveState, Fault, FaultCode, FaultFlag, 
                                describe_code, tick_delta)
 
 from rasidctl.errors import ExitCode
+from rasidctl.estimator.multirate import CameraOutcome
 from rasidctl.runtime.errors import RuntimeStop, Trip
 from rasidctl.runtime.sensor_guard import SensorGuard
 from rasidctl.runtime.units import DeviceUnits
@@ -309,10 +310,15 @@ class Intake:
         self._trip(RuntimeStop("drive fault", ExitCode.DRIVE_FAULT, f"{name} — {detail}"))
 
 
+#: The camera frames the learning is given: those the estimator took (not one it found invalid,
+#: from the future, too late, a duplicate, or beyond its innovation gate).
+_LEARNABLE = frozenset((CameraOutcome.FUSED, CameraOutcome.REPLAYED, CameraOutcome.DEFERRED))
+
+
 def _also_camera(learn, fuse_camera):
     """``fuse_camera`` of each frame, and the frame to the learner
-    (:class:`rasidctl.method.learning.CycleLearner`)."""
+    (:class:`rasidctl.method.learning.CycleLearner`) if the estimator took it."""
     def fuse_and_learn(capture, tip):
-        fuse_camera(capture, tip)
-        learn(capture, tip)
+        if fuse_camera(capture, tip) in _LEARNABLE:
+            learn(capture, tip)
     return fuse_and_learn

@@ -421,7 +421,7 @@ class ControlLoop:
         latency = (_monotonic() - t_rx) * 1e6
         self.counters.latencies_us.append(latency)
         prepare_next()  # the next prior covariance, now that the setpoint is out
-        if k == self._learn_due and not stopping:
+        if 0 <= self._learn_due <= k and not stopping:  # (<=: the update's own tick may be a frame that never came)
             self._learn(k)
         if self.record is not None:
             self._record_row(k, msg, phase, ref, u, r, latency)

@@ -23,13 +23,17 @@ MAX_MOVES = 16
 
 
 def move_key(planned) -> str:
-    """What a learned correction belongs to: the law, the move and the whole configuration
-    (the plant, the drive, the gains, the learning's own settings), without the cycles."""
+    """What a learned correction belongs to: the law, the move (as sampled: a CSV file rewritten
+    under the same name is another move) and the whole configuration (the plant, the drive, the
+    gains, the learning's own settings), without the cycles."""
     config = config_to_dict(planned.config)
     config.get("trajectory", {}).pop("cycles", None)
     text = json.dumps({"law": planned.law.name, "trajectory": planned.trajectory_text, "config": config},
                       sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
+    digest = hashlib.sha256(text.encode())
+    first = planned.learning.cycle_starts[1] if planned.learning.cycles > 1 else planned.learning.tip.size
+    digest.update(planned.learning.tip[:first + planned.learning.update_before].tobytes())  # the first cycle's move
+    return digest.hexdigest()
 
 
 class LearnedStore:

@@ -25,6 +25,7 @@ import numpy as np
 
 from rasidctl.config import Config
 from rasidctl.estimator import build_estimator
+from rasidctl.logs import get_logger
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.method.laws import Law
 from rasidctl.method.learning import LearningPlan, basis_forces, check_learnable
@@ -110,6 +111,8 @@ def learning_plan(config: Config, law: Law, trajectory: Trajectory) -> LearningP
         check_learnable(law.name, starts, rest_before(tip_velocity, starts[1]), update_before + camera_lag)
     else:
         check_learnable(law.name, starts, 0, 0)
+        get_logger().warning("learning", detail="a move of one cycle: no cycle of this run follows to be corrected; "
+                             "the run only measures it (the service carries it to the next job of the move)")
     bases = basis_forces(tip_velocity, rate, settings.q_filter_hz)
     ticks = starts[2] if len(starts) > 2 else n
     base = standin_run(config, law, ticks)

@@ -103,3 +103,28 @@ def test_a_law_without_a_force_feed_forward_is_refused_before_anything_moves(tmp
                                     law, "--config", _config(tmp_path))
     assert code == 2, err[-2000:]
     assert "learning works with vsc, lqr, ff" in err and "drive connected" not in err
+
+
+def test_a_sensor_frame_lost_at_an_updates_tick_delays_the_update_by_a_tick_and_loses_none(tmp_path):
+    # the frame of the second update's tick never comes (the drive's 2.355 s; found by a review: the
+    # update used to wait for exactly that tick, and every later cycle ran without a correction)
+    code, summary, err = run_daemon("--trajectory", "55mm", "--cycles", "5", "--clock", "lockstep", "--controller",
+                                    "lqr", *HEAVY_TIP, "--config", _config(tmp_path, gain=1.0), "--sim-fault",
+                                    "drop:rate=1,type=SENSOR,from=2.355,until=2.356")
+    assert code == 0, err[-2000:]
+    assert summary["missed_ticks"] >= 1
+    updates = summary["learning"]["updates"]
+    assert [u["cycle"] for u in updates] == [1, 2, 3, 4, 5] and updates[-1]["after_the_run"]
+    assert all("skipped" not in u for u in updates)
+
+
+def test_duplicated_camera_frames_do_not_count_twice(tmp_path):
+    common = ("--trajectory", "55mm", "--cycles", "3", "--clock", "lockstep", "--controller", "lqr", *HEAVY_TIP,
+              "--config", _config(tmp_path))
+    code, clean, err = run_daemon(*common)
+    assert code == 0, err[-2000:]
+    code, doubled, err = run_daemon(*common, "--sim-fault", "duplicate:rate=0.3,type=CAMERA")
+    assert code == 0, err[-2000:]
+    assert doubled["estimator"].get("camera_duplicate", 0) > 10
+    assert [u["camera_frames"] for u in doubled["learning"]["updates"]] == \
+        [u["camera_frames"] for u in clean["learning"]["updates"]]

@@ -117,9 +117,38 @@ def test_the_last_cycle_has_no_update_and_a_frame_outside_the_run_is_ignored():
     learner = CycleLearner(_plan(2), run_start=0, lead=6)
     learner.camera(-5, 0.0)
     learner.camera(10 ** 7, 0.0)
-    assert learner.cameras == []
+    assert learner.cameras == {}
     learner.update(learner.due)
     assert learner.due == -1
+
+
+def test_a_repeated_capture_tick_counts_once_and_an_outlier_is_left_out_of_the_fit():
+    plan = _plan(3, gain=1.0)
+    clean = CycleLearner(plan, run_start=0, lead=6)
+    _feed_cycle(clean, theta_true=4.0, noise=45e-6, rng=np.random.default_rng(5))
+    clean.update(clean.due)
+    hostile = CycleLearner(plan, run_start=0, lead=6)
+    _feed_cycle(hostile, theta_true=4.0, noise=45e-6, rng=np.random.default_rng(5))
+    row = next(iter(hostile.cameras))
+    first = hostile.cameras[row]
+    hostile.camera(row, first + 0.3)  # the same capture tick again, 0.3 m off: ignored
+    assert hostile.cameras[row] == first
+    other = sorted(hostile.cameras)[10]
+    hostile.cameras[other] += 0.3  # one frame 0.3 m off (as a frame the estimator did not gate could be)
+    hostile.update(hostile.due)
+    assert hostile.history[-1]["camera_outliers"] == 1
+    assert hostile.theta == pytest.approx(clean.theta, abs=1.0)
+    assert hostile.history[-1]["estimate_sd_N"] < 2.0 * clean.history[-1]["estimate_sd_N"]
+
+
+def test_a_camera_that_floods_frames_cannot_grow_the_learner():
+    from rasidctl.method.learning import MAX_FRAMES
+
+    plan = _plan(2)
+    learner = CycleLearner(plan, run_start=0, lead=6)
+    for row in range(plan.tip.size):
+        learner.camera(row, 0.0)
+    assert len(learner.cameras) == min(MAX_FRAMES, plan.tip.size)
 
 
 @pytest.mark.parametrize("gain", [0.3, 1.0])
