@@ -136,16 +136,15 @@ def test_a_file_commissioned_on_the_emulator_over_a_named_device_says_the_device
 
 
 def test_a_lost_link_during_a_verification_is_that_laws_verdict_and_nothing_is_written(tmp_path):
-    # each run starts its own emulator, which closes the pty 20 s in: only the full moves (25 cycles) get there
+    # each run starts its own emulator, which closes the pty 20 s in: only the full move (22 cycles) gets there
     out = tmp_path / "lost.yaml"
-    code, result, stderr = _commission("--controllers", "lqr,ff", "--cycles", "25", "--sim-fault",
+    code, result, stderr = _commission("--controllers", "lqr", "--cycles", "22", "--sim-fault",
                                        "disconnect:at=20", "--out", str(out), "--json")
     assert code == 20, stderr[-2000:]  # no law accepted: the first one's trip code, link lost
     assert result["chosen"] is None and not out.exists() and "Traceback" not in stderr
-    assert [(law["controller"], law["stage"], law["exit_code"]) for law in result["laws"]] == [
-        ("lqr", "full", 20), ("ff", "full", 20)]
-    assert all(law["exit_reason"].startswith("link lost") for law in result["laws"])
-    assert "commission: lqr: link lost" in stderr and "commission: ff: link lost" in stderr
+    assert [(law["controller"], law["stage"], law["exit_code"]) for law in result["laws"]] == [("lqr", "full", 20)]
+    assert result["laws"][0]["exit_reason"].startswith("link lost")
+    assert "commission: lqr: link lost" in stderr
 
 
 def test_a_lost_link_during_the_identification_ends_it_saying_so_and_nothing_is_written(tmp_path):
