@@ -141,7 +141,7 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
     from rasidctl.commands.identify import identify
     from rasidctl.commission.candidates import commissioned_document
     from rasidctl.commission.report import Commissioning
-    from rasidctl.commission.verify import STOPPED, DriveAccess, verify_law
+    from rasidctl.commission.verify import DriveAccess, stopping_signal, verify_law
     from rasidctl.identify.errors import IdentifyError
 
     progress("identifying the beam and the drive (two experiments of about 17 s)")
@@ -149,8 +149,8 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
         ident, *_ = identify(args)
     except IdentifyError as exc:
         reason = getattr(exc, "exit_reason", "")
-        if reason.startswith(STOPPED) or signals.received:  # a signal: the experiment stopped under control
-            name = reason[len(STOPPED):] if reason.startswith(STOPPED) else signals.received[0]
+        name = stopping_signal(reason) or (signals.received[0] if signals.received else None)
+        if name is not None:  # a signal: the experiment stopped under control (or before it enabled the drive)
             raise Interrupted(f"{name}: stopped during the identification; nothing written") from None
         raise
     signals.check(["identification"])
@@ -170,7 +170,7 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
         verification = verify_law(document, args.config or "commission", law, args.trajectory, args.cycles, access,
                                   record_dir, args.record_format, progress, between)
         if verification.interrupted:
-            signals.received.append(verification.exit_reason[len(STOPPED):])
+            signals.received.append(stopping_signal(verification.exit_reason))
         signals.check(done)
         laws.append(verification)
         done.append(law)

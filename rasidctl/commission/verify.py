@@ -22,6 +22,19 @@ from rasidctl.studies.bakeoff import completed
 SHORT_MOVE = "10mm"
 #: What a stopped run's exit reason begins with (a signal or a stop request: not a verdict on the law).
 STOPPED = "stopped by "
+#: ... and that of a run a signal ended before it enabled the drive (``signal: SIGINT before …``).
+SIGNALLED = "signal: "
+
+
+def stopping_signal(reason: str) -> str | None:
+    """The signal (or stop request) that ended a run, from its exit reason: its controlled stop
+    (``stopped by SIGINT``) or before it enabled the drive (``signal: SIGINT before the drive was
+    enabled; nothing moved``); ``None`` for any other end."""
+    if reason.startswith(STOPPED):
+        return reason[len(STOPPED):]
+    if reason.startswith(SIGNALLED):
+        return reason[len(SIGNALLED):].split(" ", 1)[0]
+    return None
 
 
 class DriveAccess(NamedTuple):
@@ -63,7 +76,7 @@ class Verification(NamedTuple):
     @property
     def interrupted(self) -> bool:
         """Its run was stopped by a signal (the commissioning stops too)."""
-        return self.exit_reason.startswith(STOPPED)
+        return stopping_signal(self.exit_reason) is not None
 
     def as_dict(self) -> dict:
         return dict(self._asdict())

@@ -203,6 +203,18 @@ def check_learnable(law: str, cycle_starts, rest_ticks: int, needed_ticks: int) 
                          "the loop's lead); give the move a longer dwell")
 
 
+def correct_rows(rows: list, reference: list, run_start: int, first: int, forces: np.ndarray) -> None:
+    """``rows`` (the loop's reference rows by tick, ``run_start`` the tick of the reference's row 0)
+    from the reference's row ``first`` on, with its feed-forward corrected by ``forces`` [N]; the
+    reference's own rows stay as they are, and a row beyond either list is left alone."""
+    last = min(len(reference), len(rows) - run_start)
+    for i, force in enumerate(forces.tolist(), first):
+        if i >= last:
+            break
+        state, f_ff = reference[i]
+        rows[run_start + i] = (state, f_ff + force)
+
+
 def convergence_radius(response: np.ndarray, true_response: np.ndarray, gain: float) -> float:
     """``|1 − γ R⁺ R*|`` of the fit-and-take step: below 1, the learning with the gain ``γ``
     converges on the plant whose response to ``ψ`` is ``true_response`` though it fits with

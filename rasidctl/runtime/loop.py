@@ -65,7 +65,7 @@ from firmware_protocol import Camera, Fault, Sensor, SensorFlag, Setpoint, Statu
 from rasidctl.config import Config
 from rasidctl.errors import ExitCode
 from rasidctl.estimator.pd_predictor import PDPredictor
-from rasidctl.method.learning import CycleLearner
+from rasidctl.method.learning import CycleLearner, correct_rows
 from rasidctl.runtime.controlled_stop import StopSteering
 from rasidctl.runtime.errors import RuntimeStop, Trip
 from rasidctl.runtime.intake import NO_LIMITS, Intake
@@ -168,7 +168,7 @@ class ControlLoop:
         #: them; :meth:`_reference_at` beyond)
         self._rows = pipeline.rows_by_tick(self.end + delay + 1)
         if self.learner is not None and self.learner.theta:  # an earlier run's correction, from the start
-            self._correct(*self.learner.initial())
+            correct_rows(self._rows, pipeline.reference, self.run_start, *self.learner.initial())
         self.x0 = 0.0  # the start position [m]
         self.tick0 = 0  # the drive's tick of the first frame
         self.travel = (0.0, 0.0)  # the travel in machine coordinates [m], from the start
@@ -443,19 +443,8 @@ class ControlLoop:
         the learner's correction goes into the feed-forward of the rows from ``k + D + 1`` on
         (the first not planned yet) up to the next update's reach."""
         learner = self.learner
-        self._correct(*learner.update(k))
+        correct_rows(self._rows, self.pipeline.reference, self.run_start, *learner.update(k))
         self._learn_due = learner.due
-
-    def _correct(self, first: int, forces) -> None:
-        """The reference rows from ``first`` on (by the reference's index) with the feed-forward
-        corrected by ``forces`` [N]."""
-        rows, reference, start = self._rows, self.pipeline.reference, self.run_start
-        last = min(len(reference), len(rows) - start)
-        for i, force in enumerate(forces.tolist(), first):
-            if i >= last:
-                break
-            state, f_ff = reference[i]
-            rows[start + i] = (state, f_ff + force)
 
     def _write(self, k: int, raw: int, counts: int, force_mn: int, u: float, stopping: bool) -> None:
         """The tick's SETPOINT and the 1.0 bridge's in one write (or the tick whose number is 0);

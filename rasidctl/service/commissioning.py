@@ -18,6 +18,7 @@ import asyncio
 import json
 import os
 import re
+import shutil
 import signal
 import sys
 import tempfile
@@ -95,6 +96,7 @@ class Commissioning:
     config: str | None = None
     _process: asyncio.subprocess.Process | None = None
     stop_requested: bool = False
+    _interrupted: bool = False
 
     def describe(self) -> dict:
         """For ``status`` and the last event: everything but the child."""
@@ -109,8 +111,6 @@ class Commissioning:
             *argv, stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE,
             stderr=asyncio.subprocess.PIPE, limit=MAX_LINE, start_new_session=True)
         self.state = "running"
-        if self.stop_requested:  # asked for while it was starting
-            self.stop()
         stdout, _ = await asyncio.gather(self._process.stdout.read(MAX_RESULT), self._progress(on_line))
         self.exit_code = await self._process.wait()
         self.ended = time.time()
@@ -142,12 +142,21 @@ class Commissioning:
                 self.lines.append(text)
                 del self.lines[:-KEEP_LINES]
                 on_line(text)
+                if self.stop_requested:  # a stop asked for before the child could take it
+                    self._interrupt()
 
     def stop(self) -> None:
         """SIGINT to the child (only: its emulators are its own to stop): the run under way makes
-        its controlled stop, nothing is written."""
+        its controlled stop, nothing is written. Before its first progress line the child may not
+        have taken its signals yet (a SIGINT then ends it with a traceback): the signal waits for
+        that line (the command prints it once its handlers are in place, before anything moves)."""
         self.stop_requested = True
-        if self._process is not None and self._process.returncode is None:
+        if self.lines:
+            self._interrupt()
+
+    def _interrupt(self) -> None:
+        if self._process is not None and self._process.returncode is None and not self._interrupted:
+            self._interrupted = True
             os.kill(self._process.pid, signal.SIGINT)
 
     def kill(self) -> None:
@@ -157,6 +166,21 @@ class Commissioning:
             os.killpg(self._process.pid, signal.SIGKILL)
 
 
-def workdir() -> Path:
-    """A private folder for the child's ``--out`` (removed after)."""
-    return Path(tempfile.mkdtemp(prefix="rasidctl-commission-"))
+async def run_on_drive(commissioning: Commissioning, config_path: str | None, device: str | None, emulator,
+                       record_dir: Path | None, on_line) -> None:
+    """``commissioning``'s child on the drive (the caller has released a device), its ``--out`` in a
+    private folder removed after, the recordings in ``record_dir/commission-<time>/`` if given; a
+    child that cannot start ends it as failed, said in its lines."""
+    folder = Path(tempfile.mkdtemp(prefix="rasidctl-commission-"))
+    out = folder / "machine.yaml"
+    if record_dir is not None:
+        record_dir = record_dir / ("commission-" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
+        record_dir.mkdir(exist_ok=True)
+    try:
+        await commissioning.run(child_argv(commissioning.params, config_path, device, emulator, out, record_dir), out,
+                                on_line)
+    except Exception as exc:  # noqa: BLE001 - a child that cannot start: the commissioning failed, said so
+        commissioning.state, commissioning.ended = "failed", time.time()
+        commissioning.lines.append(f"the commissioning could not start: {type(exc).__name__}: {exc}")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)

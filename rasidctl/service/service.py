@@ -35,7 +35,6 @@ import collections
 import concurrent.futures
 import multiprocessing
 import os
-import shutil
 import signal
 import time
 from pathlib import Path
@@ -43,7 +42,6 @@ from pathlib import Path
 import structlog
 from firmware_protocol import ClearFault, Disable, DriveState, Estop, Sensor
 
-from rasidctl import __version__
 from rasidctl.config import load_config
 from rasidctl.config.files import read_yaml_file
 from rasidctl.errors import ExitCode, RasidctlError
@@ -57,8 +55,9 @@ from rasidctl.service import rpc
 from rasidctl.service.drive import DriveConnection
 from rasidctl.service.jobs import ConfigBase, Job, Refused, build_job, check_job, start_worker, worker_ready
 from rasidctl.service.latch import LATCH_FILE, FaultLatch
-from rasidctl.service.commissioning import Commissioning, checked_params, child_argv, workdir
+from rasidctl.service.commissioning import Commissioning, checked_params, run_on_drive
 from rasidctl.service.learned import LearnedStore
+from rasidctl.service.status import status_line, status_of
 from rasidctl.service.notify import JobNotifier
 from rasidctl.service.telemetry import TelemetryHub
 
@@ -242,7 +241,7 @@ class MotionService:
 
     # ---------------------------------------------------------- commission
 
-    def _commissioning_now(self) -> bool:
+    def commissioning_now(self) -> bool:
         return self.commissioning is not None and self.commissioning.state in ("starting", "running")
 
     def commission(self, params: dict) -> dict:
@@ -253,7 +252,7 @@ class MotionService:
         if refusal is None and self.checking:
             refusal = rpc.RpcError(rpc.REFUSED, "refused: a job is being checked; commission when it is queued "
                                                 "and done")
-        if refusal is None and self._commissioning_now():
+        if refusal is None and self.commissioning_now():
             refusal = rpc.RpcError(rpc.REFUSED, "refused: the drive is being commissioned already")
         if refusal is not None:
             raise refusal
@@ -266,29 +265,16 @@ class MotionService:
     async def _commission(self) -> None:
         """The child on the drive, from start to end: the drive released (a device) and taken back."""
         commissioning = self.commissioning
-        folder = workdir()
-        out = folder / "machine.yaml"
-        record_dir = None
-        if self.record_dir is not None:
-            record_dir = self.record_dir / ("commission-" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
-            record_dir.mkdir(exist_ok=True)
         device = self.drive.configured_device
         if device is not None:
             self.drive.close_link()  # (the child opens the tty; the service waits, not reconnecting)
-        argv = child_argv(commissioning.params, self.base.source, device, self.drive.emulated, out, record_dir)
         self.notifier.status("commissioning the drive")
 
         def line(text: str) -> None:
             self.log.info("commission", line=text)
             self.hub.event("commission", {"state": "running", "line": text})
 
-        try:
-            await commissioning.run(argv, out, line)
-        except Exception as exc:  # noqa: BLE001 - a child that cannot start: the commissioning failed, said so
-            commissioning.state, commissioning.ended = "failed", time.time()
-            commissioning.lines.append(f"the commissioning could not start: {type(exc).__name__}: {exc}")
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
+        await run_on_drive(commissioning, self.base.source, device, self.drive.emulated, self.record_dir, line)
         described = commissioning.describe()
         self.log.info("commission end", state=commissioning.state, exit_code=commissioning.exit_code,
                       chosen=described["chosen"])
@@ -414,15 +400,7 @@ class MotionService:
         self.hub.event("job", {"job": job.id, "state": "cancelled", "exit_reason": reason})
 
     def _status_line(self) -> str:
-        if self._commissioning_now():
-            return "commissioning the drive"
-        if self.current is not None:
-            return f"job {self.current.id} running"
-        if self.latch.reason:
-            return f"fault latched: {self.latch.reason} (clear_fault to go on)"
-        if not self.drive.connected:
-            return f"waiting for the drive: {self.drive.lost}"
-        return f"idle, drive {self.drive.describe()['name']} connected, disabled"
+        return status_line(self)
 
     # ------------------------------------------------------------- methods
 
@@ -431,7 +409,7 @@ class MotionService:
             return rpc.RpcError(rpc.REFUSED, "refused: the service is stopping")
         if self.latch.reason is not None:
             return rpc.RpcError(rpc.FAULT_LATCHED, f"refused: fault latched ({self.latch.reason}); clear_fault first")
-        if self._commissioning_now():
+        if self.commissioning_now():
             return rpc.RpcError(rpc.REFUSED, "refused: the drive is being commissioned (stop ends it)")
         if now and (self.current is not None or self.queue):
             busy = self.current.id if self.current is not None else self.queue[0].id
@@ -483,7 +461,7 @@ class MotionService:
         """The controlled stop of the running job, or a queued job taken off the queue."""
         args = rpc.take(params, {"job": ((int,), None)})
         wanted = args["job"]
-        if wanted is None and self._commissioning_now():  # the commissioning's run makes its controlled stop
+        if wanted is None and self.commissioning_now():  # the commissioning's run makes its controlled stop
             self.commissioning.stop()
             return {"job": None, "state": "stopping", "commission": "stopping"}
         if wanted is not None and wanted not in self.jobs:
@@ -509,7 +487,7 @@ class MotionService:
         job = self.current.id if self.current is not None else None
         if self.execution is not None:
             self.execution.abort(RuntimeStop("estop", ExitCode.DRIVE_FAULT, "estop request"))
-        if self._commissioning_now():  # the child holds the drive: killed, the drive's watchdog stops it
+        if self.commissioning_now():  # the child holds the drive: killed, the drive's watchdog stops it
             self.commissioning.kill()
         self._latch("estop request")
         return {"sent": bool(sent), "job": job}
@@ -584,32 +562,7 @@ class MotionService:
         return {"reloaded": path}
 
     def status(self) -> dict:
-        current = self.current
-        execution = self.execution
-        drive = self.drive.describe()
-        if execution is not None and execution.moving:
-            drive["state"] = "ENABLED"  # the loop trips on any other state: the job's frames say so
-            drive["in_job"] = True
-        return {
-            "api": rpc.API_VERSION,
-            "version": __version__,
-            "pid": os.getpid(),
-            "uptime_s": round(time.monotonic() - self.started, 3),
-            "state": ("running" if current is not None else "commissioning" if self._commissioning_now()
-                      else "fault" if self.latch.reason
-                      else "disconnected" if not self.drive.connected else "idle"),
-            "latched_fault": self.latch.reason,
-            "job": current.describe() if current is not None else None,
-            "phase": execution.phase if execution is not None else None,
-            "queue": [job.id for job in self.queue],
-            "checking": self.checking,
-            "drive": drive,
-            "tick": self.hub.latest(),
-            "timing": execution.last_stats if execution is not None else None,
-            "subscribers": self.hub.describe(),
-            "learned": self.learned.describe(),
-            "commission": self.commissioning.describe() if self.commissioning is not None else None,
-        }
+        return status_of(self)
 
     def history(self, params: dict) -> dict:
         args = rpc.take(params, {"job": ((int,), None), "limit": ((int,), 50)})

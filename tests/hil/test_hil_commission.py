@@ -154,3 +154,22 @@ def test_a_lost_link_during_the_identification_ends_it_saying_so_and_nothing_is_
     last = stderr.strip().splitlines()[-1]
     assert last.startswith("rasidctl commission: error: the experiment did not complete: link lost"), last
     assert "its recording was not kept (--record-dir keeps it)" in last  # (not a path that is gone)
+
+
+def test_a_signal_as_the_identification_starts_before_its_drive_is_enabled_is_a_stop_not_a_failed_fit(tmp_path):
+    # (a review found it: the experiment's run ended "signal: SIGINT before the drive was enabled", which
+    # commission took for an identification that failed, exit 4)
+    out = tmp_path / "early.yaml"
+    proc = subprocess.Popen(RASIDCTL + ["commission", *DRIVE, "--controllers", "lqr", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.startswith("commission: identifying"):
+            os.kill(proc.pid, signal.SIGINT)  # before (or as) the first experiment enables the drive
+            break
+    _, rest = proc.communicate(timeout=120)
+    stderr = "".join(lines) + rest
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "SIGINT: stopped during the identification; nothing written" in stderr
+    assert not out.exists() and "Traceback" not in stderr
