@@ -85,7 +85,7 @@ class Intake:
         ``plan_flags(tick, raw, msg)`` for every fused frame while the drive
         holds a plan (:meth:`rasidctl.runtime.plan_keeper.PlanKeeper.sensor_flags`).
     learner : rasidctl.method.learning.CycleLearner, optional
-        Given every camera frame, after the estimator.
+        Given every camera frame the estimator took, after it.
     """
 
     __slots__ = ("guard", "counts", "trip", "tick", "raw_tick", "encoder", "force", "force_mean", "last_camera_tick",
@@ -104,7 +104,7 @@ class Intake:
                         limits.accel_implausible, limits.force_max_mn, units.metres_per_count, units.accel_per_lsb,
                         config.drive.accel_bias, rt.max_sensor_gap, rt.max_sensor_gap + 1)
         self._fuse, self._fuse_camera, self._plan_flags = pipeline.fuser, pipeline.fuse_camera, plan_flags
-        if learner is not None:  # learning across cycles (control.learning) sees every camera frame fused, too
+        if learner is not None:  # learning across cycles (control.learning) sees the camera frames fused, too
             self._fuse_camera = _also_camera(learner.camera, pipeline.fuse_camera)
         self._units, self._beam_length = units, config.plant.L
         self.tick = -1  # unwrapped ticks since the start; the first frame is tick 0

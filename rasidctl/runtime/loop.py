@@ -117,7 +117,7 @@ class ControlLoop:
         :func:`firmware_protocol.plan_depth`; 0: a 1.0 drive, the bridge instead).
     learning : rasidctl.method.learning.LearningPlan, optional
         Learning across the cycles (``control.learning``): a
-        :class:`rasidctl.method.learning.CycleLearner` is given every camera frame fused, and
+        :class:`rasidctl.method.learning.CycleLearner` is given the camera frames fused, and
         at the end of each cycle rewrites the feed-forward of the reference rows still to
         come (:meth:`_learn`).
     learned : rasidctl.method.learning.Learned, optional
