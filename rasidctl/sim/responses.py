@@ -12,8 +12,8 @@ the drive's PD sub-steps, so that the differences are the loop's linear
 response and nothing else (the law itself is linear for ``lqr`` and ``ff``;
 for ``vsc`` this is its response along the move).
 
-Cost: two simulated runs of two cycles, about 0.2 s for the 55 mm move
-(a run with learning on makes them once, before it connects).
+Cost: two simulated runs of two cycles, made once by a run with learning on, before it connects
+(0.38 s for 8 cycles of the 55 mm move, median of three, ``benchmarks/bench_learning.py``).
 """
 
 from __future__ import annotations

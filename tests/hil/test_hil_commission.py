@@ -8,24 +8,13 @@ and lost links: ``test_hil_commission_ends.py``).
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
 from rasidctl.config import load_config
 
+from commission_process import DRIVE, commission as _commission
 from daemon_process import run_daemon
 
-DRIVE = ["--emulator", "--clock", "lockstep", "--sim-profile", "realistic", "--true", "m2=2.953"]
-RASIDCTL = [sys.executable, "-m", "rasidctl"]
-
-
-def _commission(*args, timeout=600):
-    done = subprocess.run(RASIDCTL + ["commission", *DRIVE, *args], capture_output=True, text=True,
-                          timeout=timeout, stdin=subprocess.DEVNULL)
-    return done.returncode, (json.loads(done.stdout) if done.stdout.startswith("{") else None), done.stderr
 
 
 @pytest.fixture(scope="module")
