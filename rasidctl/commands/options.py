@@ -117,16 +117,16 @@ def true_assignment(text: str) -> tuple[str, float]:
 
 
 def true_plant(args: argparse.Namespace, config: Config):
-    """The true plant parameters: the nominal ones with ``--true`` applied.
+    """The true plant parameters: the configured ones (``--config``'s ``plant:`` over the defaults;
+    never a law's ``tuned:`` model, which is what the law believes, not the machine) with ``--true``
+    applied.
 
     Validated by the same rules as the configuration's ``plant`` section, so
     ``--true m2=-1`` or ``--true mass=3`` are refused with the flag named.
     """
     assignments = getattr(args, "true", None) or []
-    if not assignments:
-        return config.plant
-    plant = {name: value for name, value in assignments}
-    return load_config(args.config, [("command line (--true)", {"plant": plant})]).plant
+    layers = [("command line (--true)", {"plant": dict(assignments)})] if assignments else []
+    return load_config(args.config, layers).plant
 
 
 def add_true_option(parser: argparse.ArgumentParser) -> None:

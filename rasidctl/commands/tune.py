@@ -19,7 +19,8 @@ def add_parser(commands) -> None:
     parser = commands.add_parser(
         "tune", help="tune a law's own parameters (differential evolution on the level-3 simulation)",
         description="Minimise the mean log10 tip MSE over the nominal plant, the +15.8 %% tip and the beam's "
-        "stiffness +-20 %% (level 3, the drive's PD), with no tick at the force limit and no chattering; "
+        "stiffness +-20 %% (level 3, the drive's PD, the loop's delay predicted over), with no tick at the force "
+        "limit and no chattering; "
         "print the tuned: section for rasidctl/config/defaults.yaml or a --config file (docs/tuning.md).",
     )
     parser.add_argument("--controller", required=True, choices=sorted(TABLE), help="the law to tune")
@@ -34,9 +35,14 @@ def add_parser(commands) -> None:
     parser.add_argument("--verify", action="store_true",
                         help="then run the tuned law in the loop (rasidctl run --clock lockstep) on the ideal and "
                         "the realistic drive, nominal and +15.8 %% tip; accepted only if every run completes "
-                        "within the force limit (with --write: written only then)")
+                        "within the force limit, else the final population's next best is tried (up to 4; "
+                        "with --write: written only when one is accepted)")
     parser.add_argument("--write", metavar="FILE",
                         help="set tuned.<controller> in this YAML file (created if missing; other keys kept)")
+    parser.add_argument("--tune-model", action="store_true",
+                        help="tune the law's model of the beam too (the shapers' mode, pd's feed-forward mass, a "
+                        "tip-mass and a frequency scale of the model-based laws' plant): the rule the shipped "
+                        "tuned: does not follow (docs/tuning.md)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.set_defaults(run=run)
 
@@ -112,7 +118,7 @@ def verify(law: str, layer: dict) -> list[dict]:
     from rasidctl.studies.daemon_runs import lockstep_run
     from rasidctl.studies.tuning import VERIFY_RUNS
 
-    config = load_config(law=law)
+    config = load_config()  # the truth: the configured plant, not the law's tuned model
     runs = []
     with tempfile.TemporaryDirectory(prefix="rasidctl-tune-") as tmp:
         path = Path(tmp) / "tuned.yaml"
@@ -125,6 +131,29 @@ def verify(law: str, layer: dict) -> list[dict]:
                                       ("exit_code", "exit_reason", "tip_mse_mm2", "peak_force_N"))
             runs.append({"profile": profile, "plant": plant, **summary})
     return runs
+
+
+def gate(law: str, result: dict) -> None:
+    """The acceptance gate over ``result``'s candidates (the final population's best, lowest cost
+    first): each runs in the loop (:func:`verify`) until one is accepted, which becomes the result's
+    ``best`` and ``layer``; ``result["gate"]`` lists every try, ``result["verified"]`` the runs of the
+    accepted one (or of the last tried), ``result["accepted"]`` whether one was."""
+    from rasidctl.config import load_config
+    from rasidctl.studies.tuning import accepted
+
+    limit = load_config(law=law).actuator.force_limit
+    result["gate"] = []
+    for candidate in result["candidates"]:
+        runs = verify(law, candidate["layer"])
+        ok = accepted(runs, limit)
+        result["gate"].append({"values": candidate["values"], "cost": candidate["cost"], "accepted": ok,
+                               "runs": runs})
+        result["verified"], result["accepted"] = runs, ok
+        if ok:
+            result["best"] = {key: candidate[key] for key in ("values", "cost", "scores")}
+            result["layer"] = candidate["layer"]
+            return
+    result.setdefault("accepted", False)
 
 
 def _text(result: dict) -> str:
@@ -141,6 +170,10 @@ def _text(result: dict) -> str:
         part = result[label]
         scores = ", ".join(f"{s['plant']} {g(s.get('tip_mse_mm2'))}" for s in part["scores"])
         lines.append(f"  {label:8s} cost {g(part['cost'], 4)}: tip MSE {scores}")
+    for number, attempt in enumerate(result.get("gate", [])[:-1], 1):
+        lines.append(f"  candidate {number} (cost {g(attempt['cost'], 4)}) not accepted in the loop: "
+                     + ", ".join(f"{run['profile']}/{run['plant']} exit {run['exit_code']} "
+                                 f"peak {g(run.get('peak_force_N'))} N" for run in attempt["runs"]))
     for run in result.get("verified", []):
         lines.append(f"  in the loop, {run['profile']} drive, {run['plant']}: exit {run['exit_code']}, "
                      f"tip MSE {g(run.get('tip_mse_mm2'))}, peak {g(run.get('peak_force_N'))} N")
@@ -157,14 +190,9 @@ def run(args: argparse.Namespace) -> int:
     if args.write:
         check_writable(args.write)
     result = tune(args.controller, generations=args.generations, popsize=args.popsize, seed=args.seed,
-                  executor=args.executor, jobs=args.jobs)
-    from rasidctl.studies.tuning import accepted
-
+                  executor=args.executor, jobs=args.jobs, model=args.tune_model)
     if args.verify:
-        from rasidctl.config import load_config
-
-        result["verified"] = verify(args.controller, result["layer"])
-        result["accepted"] = accepted(result["verified"], load_config(law=args.controller).actuator.force_limit)
+        gate(args.controller, result)
     if args.json:  # the result first: a failing --write must not lose minutes of tuning
         from rasidctl.reproduce.context import clean
 

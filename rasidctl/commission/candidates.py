@@ -52,7 +52,8 @@ def commissioned_document(base: dict, plant: dict, drive: dict, law: str | None 
         The identified ``plant:`` and ``drive:`` sections (over the file's).
     law : str, optional
         For the written file: its ``control.law``, with that law's tuned values written out (the
-        packaged ones under the file's own) and the other laws' dropped.
+        packaged ones under the file's own) but its tuned model (``plant:``, which the identified
+        plant replaces), and the other laws' dropped.
 
     Returns
     -------
@@ -67,6 +68,7 @@ def commissioned_document(base: dict, plant: dict, drive: dict, law: str | None 
         control["law"] = law
         tuned = document.setdefault(TUNED_KEY, {})
         tuned[law] = _merged(tuned_section(law), tuned.get(law, {}))
+        tuned[law].pop("plant", None)  # a law's tuned model of the packaged beam: the identified plant replaces it
         for other in [name for name in tuned if name != law]:
             del tuned[other]  # (only the law that runs: the file says what it runs, nothing else)
         if not tuned[law]:

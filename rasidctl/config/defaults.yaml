@@ -134,48 +134,38 @@ runtime:                # the daemon, rasidctl run (docs/operations.md)
 
 tuned:                  # per law, applied over the defaults when that law runs (rasidctl/config/schema.py load_config:
                         # defaults <- tuned[law] <- --config file <- flags); the file may override them.
-                        # Written by `rasidctl tune --controller LAW` (seed 0, 8 generations, popsize 5;
-                        # docs/tuning.md has the procedure and the results)
+                        # Written by `rasidctl tune --controller LAW --verify`, then `... --tune-model --verify`
+                        # from that (seed 0, 8 generations, popsize 5; docs/tuning.md has the procedure and
+                        # the results). A law's plant: here is its tuned model of the packaged beam; a file's
+                        # plant: replaces it key by key (identify and commission write every key).
   pd:
-    pd:
-      kp: 1.918e5
-      kd: 367.6
-    control:
-      pd_accel_ff: 13.51
+    pd: {kp: 198800.0, kd: 394.0}
+    control: {pd_accel_ff: 13.95}
   ff:
-    pd:
-      kp: 6.979e5
-      kd: 1869.0
+    pd: {kp: 566900.0, kd: 1226.0}
+    plant: {m2: 3.162, k: 35703.8}
   shaper-zv:
-    pd:
-      kp: 2.354e5
-      kd: 592.1
-    control:
-      shaper_hz: 38.86
-      shaper_damping: 0.201
+    pd: {kp: 266200.0, kd: 367.9}
+    control: {shaper_hz: 38.82, shaper_damping: 0.1969}
   shaper-zvd:
-    pd:
-      kp: 2.243e5
-      kd: 953.1
-    control:
-      shaper_hz: 54.8
-      shaper_damping: 0.1548
+    pd: {kp: 235500.0, kd: 376.5}
+    control: {shaper_hz: 55.52, shaper_damping: 0.08555}
   shaper-ei:
-    pd:
-      kp: 3.008e5
-      kd: 1094.0
-    control:
-      shaper_hz: 57.46
-      shaper_damping: 0.2295
+    pd: {kp: 346500.0, kd: 1372.0}
+    control: {shaper_hz: 56.99, shaper_damping: 0.2412}
   shaper-mzv:
-    pd:
-      kp: 2.395e5
-      kd: 285.4
+    pd: {kp: 261100.0, kd: 287.0}
+    control: {shaper_hz: 45.56, shaper_damping: 0.07128}
+  lqr:
     control:
-      shaper_hz: 45.85
-      shaper_damping: 0.01901
-  # vsc, lqr: tuned too, not accepted (their tuned values trip or reach the force limit in the loop
-  # on the realistic drive); they keep the values above (docs/tuning.md)
+      lqr_q: [0.0, 25100000.0, 685.9, 0.04661]
+      lqr_r: 4.538e-06
+  vsc:
+    design:
+      q: [0.0, 214.6, 0.0008319]
+      r: 0.0508
+      eps: 1.476
+    control: {reaching_rate: 0.5459}
   vsc-paper:  # the paper's law and design on its 4-state filter, Table 2's variances (not tuned: docs/tuning.md)
     estimator:
       disturbance_noise: 0.0

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from rasidctl.config import load_config
 from rasidctl.reproduce.context import Context, clean
-from rasidctl.studies.bakeoff import PROFILES, bakeoff, cells, completed
+from rasidctl.studies.bakeoff import HELD_OUT, PROFILES, bakeoff, cells, completed
 from rasidctl.studies.commissioned import commissioned_rows
 from rasidctl.reproduce.fmt import MISSING, figure, g, table
 
@@ -139,6 +139,11 @@ def best_of_column(b: dict, profile: str, plant: str) -> dict:
     return out
 
 
+def column_label(plant: str) -> str:
+    """A plant error's column heading: its name, and "held out" for the test set no law was tuned on."""
+    return f"{plant} (held out)" if plant in HELD_OUT else plant
+
+
 def commissioned_summary(b: dict) -> str:
     """Per column with a commissioning: the best law as shipped / commissioned / oracle (the headline)."""
     parts = []
@@ -147,7 +152,7 @@ def commissioned_summary(b: dict) -> str:
         cells = []
         for plant in c.get("plant_errors", []):
             best = best_of_column(b, profile, plant)
-            cells.append(f"{plant}: " + " / ".join(
+            cells.append(f"{column_label(plant)}: " + " / ".join(
                 MISSING if best[k] is None else f"{g(best[k].mse)} ({best[k].law})"
                 for k in ("shipped", "commissioned", "oracle")))
         parts.append(f"{profile}: " + "; ".join(cells))
@@ -174,8 +179,10 @@ def render_bakeoff(data: dict) -> str:
         "[--true m2=M | --true k=K] --json`: the daemon against the emulator over a real pty, scored on the "
         "emulator's ground truth, each law on its own configuration (the defaults with its `tuned:` section). "
         f"Tip MSE [mm²]; a trip shows its exit code; a peak beyond {g(limit)} N or ticks at the force limit "
-        "are shown with the value. Plant errors: the paper's two heavier tips and the beam's stiffness ±20 %, "
-        "none told to the host's model. Every law went through `rasidctl tune` (`docs/tuning.md`); "
+        "are shown with the value. Plant errors: the paper's two heavier tips, the beam's stiffness ±20 % and two corners of the paper's "
+        "Table 3, none told to the host's model. Every law went through `rasidctl tune` (`docs/tuning.md`) on the "
+        "nominal plant, the +15.8 % tip and the stiffness ±20 %; the columns marked *held out* are the test set "
+        "no law was tuned on; "
         + (f"tuned values the loop accepted: {', '.join(f'`{c}`' for c in b['tuned'])}; " if b["tuned"] else "")
         + "the others run with their defaults (a tuning that trips or reaches the force limit on the realistic "
         "drive is not accepted; `vsc-paper` keeps the paper's design). "
@@ -201,7 +208,7 @@ def render_bakeoff(data: dict) -> str:
                 rows.append([f"**{label}**"] + [
                     MISSING if best[key] is None else f"{g(best[key].mse)} (`{best[key].law}`)" for best in bests])
         parts.append(f"**{PROFILE_TEXT[profile].capitalize()}** (`--sim-profile {profile}`):")
-        parts.append(table(["controller"] + plants, rows))
+        parts.append(table(["controller"] + [column_label(p) for p in plants], rows))
     met, total = b["goal_met_columns"], len(b["columns"])
     parts.append(
         f"**Goal met in {met} of {total} columns.** " + (

@@ -116,7 +116,7 @@ def plot_bakeoff(bakeoff: dict, path: Path) -> Path:
     """Tip MSE of every law in every column of the bake-off (log scale; a trip: no bar, an ×)."""
     plt = pyplot()
     profiles, plants, laws = bakeoff["profiles"], bakeoff["plants"], bakeoff["controllers"]
-    fig, axes = plt.subplots(1, len(profiles), figsize=(6 * len(profiles), 5.2), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(profiles), figsize=(7.5 * len(profiles), 5.2), sharey=True, squeeze=False)
     width = 0.8 / len(laws)
     x = np.arange(len(plants))
     runs = {(r["cell"]["controller"], r["cell"]["profile"], r["cell"]["plant"]): r for r in bakeoff["runs"]
@@ -133,7 +133,7 @@ def plot_bakeoff(bakeoff: dict, path: Path) -> Path:
             ax.bar(offset, here, width, label=law, color=colour, edgecolor="k" if law == "vsc" else None)
             failed = [o for o, v in zip(offset, here) if not np.isfinite(v)]
             ax.plot(failed, [floor] * len(failed), "x", color=colour, ms=6)
-        ax.set_xticks(x, plants, fontsize=8)
+        ax.set_xticks(x, [plant.replace(", ", ",\n") for plant in plants], fontsize=7)
         ax.set_yscale("log")
         ax.set_title(f"{profile} drive")
         ax.grid(alpha=0.3, axis="y", which="both")

@@ -35,13 +35,16 @@ def true_plant(config, m2: float):
     return dataclasses.replace(config.plant, m2=float(m2))
 
 
-def _law_run(config, trajectory, controller: str, m2: float, reaching_rate: float | None = None) -> dict:
+def _law_run(config, trajectory, controller: str, m2: float, reaching_rate: float | None = None,
+             machine=None) -> dict:
+    """One law offline on the ``machine`` plant (default: ``config``'s) with tip mass ``m2``."""
     if reaching_rate is not None:
         config = dataclasses.replace(config, control=dataclasses.replace(config.control, reaching_rate=reaching_rate))
-    true = true_plant(config, m2)
+    machine = machine or config.plant
+    true = dataclasses.replace(machine, m2=float(m2))
     result = simulate_config(config, 3, trajectory, true_params=true, pd_model="rasid", controller=controller)
     out = summary(result.metrics)
-    if m2 == config.plant.m2 and reaching_rate is None:
+    if m2 == machine.m2 and reaching_rate is None:
         out["trace"] = {"t": result.t, "error": result.state[:, 1] - result.x_d}
     return out
 
@@ -56,8 +59,10 @@ def run_laws(ctx: Context) -> dict:
     """
     masses = tip_masses(ctx.config)
     # each law on its own configuration, as `rasidctl simulate --controller LAW` loads it
-    tasks = [(configured(law=law), ctx.trajectory, law, m2) for law in LAW_ORDER for m2 in masses]
-    tasks += [(configured(law="vsc"), ctx.trajectory, "vsc", m2, 1.0) for m2 in masses]
+    # (the machine is the configured plant whatever model a law's configuration tunes)
+    machine = ctx.config.plant
+    tasks = [(configured(law=law), ctx.trajectory, law, m2, None, machine) for law in LAW_ORDER for m2 in masses]
+    tasks += [(configured(law="vsc"), ctx.trajectory, "vsc", m2, 1.0, machine) for m2 in masses]
     spec = "serial" if ctx.settings.jobs == 1 else "process"
     with open_executor(spec, ctx.settings.jobs) as pool:
         runs = run_all(pool, _law_run, tasks, progress=False)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from rasidctl.method import paper
 from rasidctl.reproduce.fmt import MISSING, g, table
-from rasidctl.reproduce.bakeoff_section import commissioned_summary, ratio_summary, render_bakeoff
+from rasidctl.reproduce.bakeoff_section import column_label, commissioned_summary, ratio_summary, render_bakeoff
 from rasidctl.reproduce.delay_section import render_delay
 from rasidctl.reproduce.fmt import ok, ratios
 from rasidctl.reproduce.hil_section import render_hil, render_margin, render_realtime
@@ -109,7 +109,8 @@ def headline(data: dict) -> str:
         ["in the loop, tip MSE ÷ PD's, the paper's law (nominal / +10.5 % / +15.8 % tip)",
          "> 1: PD tracked best (Fig. 8)", _mse_ratios(paper_vs_pd)],
         ["same, our VSC", MISSING, _mse_ratios(vsc_vs_pd)],
-        [f"in the loop, our VSC's tip MSE ÷ the best competitor's ({' / '.join(data['bakeoff']['plants'])}; "
+        [f"in the loop, our VSC's tip MSE ÷ the best competitor's "
+         f"({' / '.join(column_label(p) for p in data['bakeoff']['plants'])}; "
          f"goal ≤ {g(data['bakeoff']['goal_ratio'])})", MISSING,
          f"**{ratio_summary(data['bakeoff'])}** — goal met in {data['bakeoff']['goal_met_columns']} of "
          f"{len(data['bakeoff']['columns'])} columns (the bake-off)"],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -204,6 +205,21 @@ def build_plant(config: Config, level: int, true_params: PlantParams | None = No
             )
         return build_plant(config, 2, true_params, pd_model)
     raise InputError(f"unknown simulation level {level!r}; expected 1, 2 or 3")
+
+
+def with_loop_delay(config: Config) -> Config:
+    """``config`` with the daemon's loop delay in level 3: the encoder and accelerometer samples
+    ``D = runtime.setpoint_lead`` ticks late (:mod:`rasidctl.sim.sensors`) and the estimator
+    predicting over them through the drive's PD (``estimator.sensor_delay = D / f``, and
+    :class:`~rasidctl.estimator.pd_predictor.PDPredictor` with ``pd_model="rasid"``), as the
+    loop schedules a setpoint computed from sample ``k`` to act at tick ``k + D``.
+
+    The packaged defaults simulate the paper's level 3 instead (``estimator.sensor_delay`` 0:
+    no prediction); with the delay the level-3 tip MSE of ``vsc`` is the loop's within 10 %
+    (docs/tuning.md, "The stand-in")."""
+    delay = config.runtime.setpoint_lead / config.rates.control_hz
+    return dataclasses.replace(config, sensors=dataclasses.replace(config.sensors, sensor_delay=delay),
+                               estimator=dataclasses.replace(config.estimator, sensor_delay=delay))
 
 
 def simulate_config(

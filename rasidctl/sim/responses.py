@@ -32,7 +32,7 @@ from rasidctl.method.learning import LearningPlan, basis_forces, check_learnable
 from rasidctl.method.model import pendulum_state_space
 from rasidctl.method.trajectory import Trajectory
 from rasidctl.sim.delay import DelayedSetpointPD
-from rasidctl.sim.loop import simulate_estimated
+from rasidctl.sim.loop import simulate_estimated, with_loop_delay
 from rasidctl.sim.sensors import SensorModel
 
 #: The bases' amplitude in the stand-in [N] (the loop is linear in it: no quantisation there).
@@ -46,13 +46,11 @@ UPDATE_MARGIN = 5
 def standin_config(config: Config) -> Config:
     """``config`` as the stand-in runs it: the loop's delay predicted over, no sensor noise, an
     encoder and setpoints without quantisation."""
-    delay = config.runtime.setpoint_lead / config.rates.control_hz
+    delayed = with_loop_delay(config)
     return dataclasses.replace(
-        config,
-        sensors=dataclasses.replace(config.sensors, sensor_delay=delay, accel_noise=0.0, camera_noise=0.0,
-                                    encoder_resolution=1e-12),
-        estimator=dataclasses.replace(config.estimator, sensor_delay=delay),
-        control=dataclasses.replace(config.control, setpoint_resolution=0.0),
+        delayed,
+        sensors=dataclasses.replace(delayed.sensors, accel_noise=0.0, camera_noise=0.0, encoder_resolution=1e-12),
+        control=dataclasses.replace(delayed.control, setpoint_resolution=0.0),
     )
 
 

@@ -12,7 +12,8 @@ Columns: the drive profile (``ideal``: the host's model but for the plant
 error; ``realistic``: friction, cogging, a force-constant error, a second
 beam mode, accelerometer bias and bandwidth, camera jitter — none of which
 the host's model knows, docs/emulator.md) × the plant error (nominal, the
-paper's two heavier tips, the beam stiffness ±20 %). The shapers also run
+paper's two heavier tips, the beam stiffness ±20 %, two corners of the paper's Table 3;
+the held-out ones, :data:`HELD_OUT`, are apart from the tuning's plants). The shapers also run
 with their frequency mis-set by ±10 %. Per column the report names the best
 competitor (lowest tip MSE among the runs that completed within the force
 limit) and our law's ratio to it.
@@ -37,10 +38,21 @@ COMPETITORS = ("pd", "shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv", "ff",
 OURS = "vsc"
 SHAPERS = ("shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")
 PROFILES = ("ideal", "realistic")
+#: The corner of the paper's Table 3 where its three tight ranges end together (tip mass ≤ 105 %,
+#: beam length ≤ 102 %, inertia ≥ 96 %: the directions its law stands least).
+TIGHT_CORNER = "m2 +5 %, L +2 %, I −4 %"
+#: The corner of Table 3's base-mass and stiffness ranges at their upper ends (m1 ≤ 140 %, k ≤ 135 %):
+#: a heavier carriage and a stiffer beam than the model's.
+HEAVY_CORNER = "m1 +40 %, k +35 %"
 #: (column name, true-plant factors) of the plant errors: the paper's two heavier tips
-#: (to the gram, as rasidctl.reproduce.laws_section) and the beam's stiffness ±20 %.
+#: (to the gram, as rasidctl.reproduce.laws_section), the beam's stiffness ±20 % and two
+#: corners of the paper's Table 3.
 PLANT_ERRORS = (("nominal", {}), ("m2 +10.5 %", {"m2": 1.105}), ("m2 +15.8 %", {"m2": 1.158}),
-                ("k −20 %", {"k": 0.8}), ("k +20 %", {"k": 1.2}))
+                ("k −20 %", {"k": 0.8}), ("k +20 %", {"k": 1.2}),
+                (TIGHT_CORNER, {"m2": 1.05, "L": 1.02, "I": 0.96}), (HEAVY_CORNER, {"m1": 1.4, "k": 1.35}))
+#: The columns no law was tuned on (:data:`rasidctl.studies.tuning.TUNING_PLANTS` are the others):
+#: the test set, apart from the tuning's training set.
+HELD_OUT = ("m2 +10.5 %", TIGHT_CORNER, HEAVY_CORNER)
 #: Mis-set factors of a shaper's frequency.
 SHAPER_MISSET = (0.9, 1.1)
 #: Summary keys kept per run.
@@ -75,7 +87,7 @@ class Cell:
 
 def plant_slug(plant: str) -> str:
     """A plant error's column name, file-name-safe (``"m2 +15.8 %"`` → ``"m2p15.8pct"``)."""
-    return plant.replace(" ", "").replace("%", "pct").replace("−", "-").replace("+", "p")
+    return plant.replace(" ", "").replace("%", "pct").replace("−", "-").replace("+", "p").replace(",", "_")
 
 
 def cells(controllers=COMPETITORS + (OURS,), profiles=PROFILES, plants=tuple(name for name, _ in PLANT_ERRORS),
@@ -89,7 +101,9 @@ def cells(controllers=COMPETITORS + (OURS,), profiles=PROFILES, plants=tuple(nam
 
 
 def true_values(config: Config, plant: str) -> dict:
-    """The true plant parameters of a column, ``{name: value}`` (``--true NAME=VALUE``)."""
+    """The true plant parameters of a column, ``{name: value}`` (``--true NAME=VALUE``, to 3 decimals): the
+    column's factors on ``config``'s plant — the configured one, not a law's ``tuned:`` model
+    (``load_config()``, not ``load_config(law=…)``: a law may tune its model, never the truth)."""
     factors = dict(PLANT_ERRORS)[plant]
     return {name: round(getattr(config.plant, name) * factor, 3) for name, factor in sorted(factors.items())}
 
@@ -115,12 +129,12 @@ def misset_layer(config: Config, factor: float) -> dict:
 def run_cell(cell: Cell, log_dir: str, tmp: str) -> dict:
     """One cell: ``rasidctl run`` in lockstep on the law's own configuration (the defaults
     with its ``tuned:`` section), repeated after a lost link; its summary."""
-    config = load_config(law=cell.controller)
+    config = load_config(law=cell.controller)  # the law's, for its shaper; the truth is the untuned plant's
     config_file = None
     if cell.misset is not None:
         config_file = str(Path(tmp) / f"misset-{cell.controller}-{cell.misset:g}.yaml")
         Path(config_file).write_text(yaml.safe_dump(misset_layer(config, cell.misset)), encoding="utf-8")
-    args = command(config, cell, config_file)
+    args = command(load_config(), cell, config_file)
     summary, attempts = lockstep_run(args, Path(log_dir), cell.slug, KEYS)
     shown = args if config_file is None else args[:-3] + ["--config", "F", "--json"]
     return {"cell": asdict(cell), "command": " ".join(shown), "attempts": attempts, **summary}
@@ -157,7 +171,7 @@ def summarise(runs: list[dict], force_limit: float, ours: str = OURS) -> dict:
                             "best": None if best is None else best["cell"]["controller"],
                             "best_mse": None if best is None else best["tip_mse_mm2"],
                             "ours_mse": mine.get("tip_mse_mm2") if mine_ok else None,
-                            "ours_completed": mine_ok, "ratio": ratio})
+                            "ours_completed": mine_ok, "ratio": ratio, "held_out": plant in HELD_OUT})
     met = [c for c in columns if c["ratio"] is not None and c["ratio"] <= GOAL_RATIO]
     return {"columns": columns, "goal_ratio": GOAL_RATIO, "goal_met_columns": len(met),
             "goal_met": bool(columns) and len(met) == len(columns)}

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from rasidctl.config import Config
+from rasidctl.config import Config, PlantParams
 from rasidctl.estimator import build_estimator
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.method.laws import build_law
@@ -58,8 +58,10 @@ def delay_config(config: Config, whole_ticks: int, compensate: bool) -> Config:
     )
 
 
-def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: float, compensate: bool) -> dict:
-    """One level-3 run (drive PD) with loop delay ``delay`` [s]; its metrics.
+def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: float, compensate: bool,
+              true_plant: PlantParams | None = None) -> dict:
+    """One level-3 run (drive PD) with loop delay ``delay`` [s]; its metrics. The plant is
+    ``true_plant`` (default: ``config``'s own, the law's model) and the law's model ``config.plant``.
 
     Returns
     -------
@@ -72,11 +74,12 @@ def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: fl
     whole, fraction = split_delay(delay, rate, config.rates.pd_substeps)
     cfg = delay_config(config, whole, compensate)
     law = build_law(cfg, controller, trajectory)
+    true = cfg.plant if true_plant is None else true_plant
     plant = DelayedSetpointPD(
-        pendulum_state_space(cfg.plant), cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps,
+        pendulum_state_space(true), cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps,
         cfg.actuator.force_limit, cfg.sensors.encoder_resolution, delay_substeps=fraction,
     )
-    sensors = SensorModel(cfg.sensors, cfg.plant, rate)
+    sensors = SensorModel(cfg.sensors, true, rate)
     predict_ticks = whole if compensate else 0  # as rasidctl.sim.loop.simulate_config
     predictor = PDPredictor(cfg.plant, cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps)
     estimator = build_estimator(cfg)
@@ -109,6 +112,8 @@ def delay_sweep(
 
     ``law_configs``: a configuration per controller (each law's own, as
     ``load_config(law=…)`` gives it); a controller not in it runs on ``config``.
+    The plant is ``config``'s whatever model a law's configuration holds (a law may tune
+    its model, ``docs/tuning.md``; the machine stays the configured one).
 
     Returns
     -------
@@ -118,7 +123,8 @@ def delay_sweep(
     """
     delays = [float(d) for d in delays_ms]
     configs = law_configs or {}
-    tasks = [(configs.get(c, config), trajectory, c, 1e-3 * d, bool(comp)) for c, comp in curves for d in delays]
+    tasks = [(configs.get(c, config), trajectory, c, 1e-3 * d, bool(comp), config.plant)
+             for c, comp in curves for d in delays]
     with open_executor(executor, jobs) as pool:
         runs = run_all(pool, delay_run, tasks, label="delay sweep", progress=progress)
     out = []

@@ -7,11 +7,20 @@ competitors, so that the bake-off compares laws tuned with equal care:
 * **the plants** — the nominal plant and the bake-off's plant errors that a
   user cannot know in advance: the +15.8 % tip and the beam's stiffness
   ±20 % (:data:`TUNING_PLANTS`);
+* **the parameters** — each law's gains and weights (:data:`TABLE`), never
+  its model of the beam: no law tunes its model (the shapers' mode, ``pd``'s
+  feed-forward mass, the model-based laws' plant come from the configuration,
+  or from ``rasidctl commission``'s measurement). :data:`MODEL_TABLE` is the
+  other rule, every law tuning its model too (``--tune-model``), measured in
+  docs/tuning.md and not shipped;
 * **the simulation** — level 3 with the drive's PD model
   (``simulate_config(…, 3, …, pd_model="rasid")``: sensors, the delayed
-  camera, the estimator, the 10 kHz PD with its 1 µm encoder), whose tip MSE
-  agrees with the daemon against the emulator in lockstep (e.g. ``ff``
-  7.36e-7 mm² both);
+  camera, the estimator, the 10 kHz PD with its 1 µm encoder) and the loop's
+  delay ``runtime.setpoint_lead`` predicted over as the daemon does
+  (:func:`rasidctl.sim.loop.with_loop_delay`), against the configured plant
+  (never a law's own model); its tip MSE agrees with the daemon against the
+  emulator in lockstep (``ff`` 4.05e-7 mm² both; ``lqr`` 1.57e-7 against
+  1.64e-7);
 * **the cost** — the mean over the plants of ``log10(tip MSE [mm²])``; a
   candidate that diverges, reaches the force limit in any tick, chatters
   (rms of the commanded force's second difference beyond
@@ -28,8 +37,9 @@ competitors, so that the bake-off compares laws tuned with equal care:
 * **the gate** — the tuned law then runs in the loop, the daemon against
   the emulator in lockstep, on the ideal *and the realistic* drive
   (:data:`VERIFY_RUNS`); it is accepted only if every run completes within
-  the force limit (:func:`accepted`). The simulation has no friction and no
-  second mode: a tuning that breaks on the realistic drive is kept out.
+  the force limit (:func:`accepted`), else the final population's next best
+  (up to :data:`GATE_CANDIDATES`) is tried. The simulation has no friction
+  and no second mode: a tuning that breaks on the realistic drive is kept out.
 
 The result is a ``tuned:`` layer (:func:`layer_for`) that ``load_config(law=…)``
 applies over the defaults.
@@ -59,6 +69,8 @@ CHATTER_LIMIT_N = 10.0
 DRIVE_DAMPING_MIN = 0.05
 #: (drive profile, plant error) of the acceptance runs in the loop (``rasidctl tune --verify``).
 VERIFY_RUNS = (("ideal", "nominal"), ("ideal", "m2 +15.8 %"), ("realistic", "nominal"), ("realistic", "m2 +15.8 %"))
+#: Members of the final population the gate tries, best cost first, until one is accepted in the loop.
+GATE_CANDIDATES = 4
 #: (name, true-plant factors) the cost averages over.
 TUNING_PLANTS = (("nominal", {}), ("m2 +15.8 %", {"m2": 1.158}), ("k −20 %", {"k": 0.8}), ("k +20 %", {"k": 1.2}))
 
@@ -87,22 +99,40 @@ class Parameter:
 
 
 _PD = (Parameter("pd.kp", 3e4, 1.5e6), Parameter("pd.kd", 100.0, 6000.0))
-_SHAPER = _PD + (Parameter("control.shaper_hz", 15.0, 60.0), Parameter("control.shaper_damping", 0.0, 0.3, log=False))
 _SURFACE = (Parameter("design.q[1]", 1.0, 1e6), Parameter("design.q[2]", 1e-4, 10.0), Parameter("design.r", 1e-5, 1.0),
             Parameter("design.eps", 0.1, 20.0))
 
-#: Each law's own parameters. The drive's gains belong to the laws of the drive's PD
-#: alone (the drive is set up for them, as for any servo); the state-feedback laws keep
-#: the drive's gains and tune their own weights.
+#: Each law's own parameters: its gains and weights, never its model of the beam. The drive's
+#: gains belong to the laws of the drive's PD alone (the drive is set up for them, as for any
+#: servo); the state-feedback laws keep the drive's gains and tune their own weights.
 TABLE: dict[str, tuple[Parameter, ...]] = {
-    "pd": _PD + (Parameter("control.pd_accel_ff", 8.0, 14.0, log=False),),
+    "pd": _PD,
     "ff": _PD,
-    "shaper-zv": _SHAPER, "shaper-zvd": _SHAPER, "shaper-ei": _SHAPER, "shaper-mzv": _SHAPER,
+    "shaper-zv": _PD, "shaper-zvd": _PD, "shaper-ei": _PD, "shaper-mzv": _PD,
     "lqr": (Parameter("control.lqr_q[1]", 1e4, 1e10), Parameter("control.lqr_q[2]", 1e-3, 1e3),
             Parameter("control.lqr_q[3]", 1e-4, 1e3), Parameter("control.lqr_r", 1e-6, 1e-1)),
     "vsc": _SURFACE + (Parameter("control.reaching_rate", 0.05, 1.0, log=False),),
     "vsc-paper": _SURFACE,
 }
+
+#: The model scales of a model-based law (``model.*``, written as its ``plant:``): one multiplier on
+#: the tip mass and one on the beam's clamped frequency (:func:`scaled_model`). The range covers
+#: what the shapers' and ``pd``'s model parameters reach (0.45–1.8 and 0.76–1.33 of the model's).
+_SCALES = (Parameter("model.tip_mass", 0.7, 1.4, log=False), Parameter("model.frequency", 0.7, 1.4, log=False))
+#: Each law's model of the beam, tuned too only with ``rasidctl tune --tune-model`` (the rule the
+#: shipped ``tuned:`` does not follow: no law tunes its model, docs/tuning.md): the shapers' mode,
+#: ``pd``'s feed-forward mass, the model-based laws' scales.
+MODEL_TABLE: dict[str, tuple[Parameter, ...]] = {
+    "pd": (Parameter("control.pd_accel_ff", 8.0, 14.0, log=False),),
+    **{shaper: (Parameter("control.shaper_hz", 15.0, 60.0), Parameter("control.shaper_damping", 0.0, 0.3, log=False))
+       for shaper in ("shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")},
+    **{law: _SCALES for law in ("ff", "lqr", "vsc", "vsc-paper")},
+}
+
+
+def parameters_of(law: str, model: bool = False) -> tuple[Parameter, ...]:
+    """The parameters ``law`` tunes: :data:`TABLE`'s, and with ``model`` its :data:`MODEL_TABLE` entry."""
+    return TABLE[law] + (MODEL_TABLE[law] if model else ())
 
 
 class TuningError(InputError):
@@ -117,11 +147,40 @@ def _split(key: str) -> tuple[str, str, int | None]:
     return section, name, None
 
 
+def configured_plant():
+    """The plant as configured (the defaults, no law's ``tuned:`` model): the truth the tuning's
+    plants scale, and the model the scales of ``model.*`` multiply."""
+    return load_config().plant
+
+
+def scaled_model(plant, tip_mass: float = 1.0, frequency: float = 1.0):
+    """``plant`` with its tip mass ``tip_mass`` × and its beam's clamped frequency
+    ``ω_c = √(k / (I + m2 r²))`` (:func:`rasidctl.method.model.analyse`) ``frequency`` ×:
+    ``m2' = s_m m2``, ``k' = s_f² k (I + m2' r²) / (I + m2 r²)`` — so the two scales are
+    independent (a heavier tip alone does not move the frequency)."""
+    import dataclasses
+
+    m2 = plant.m2 * tip_mass
+    k = plant.k * frequency ** 2 * (plant.I + m2 * plant.r ** 2) / (plant.I + plant.m2 * plant.r ** 2)
+    return dataclasses.replace(plant, m2=m2, k=k)
+
+
+def _model_scale(config: Config, name: str) -> float:
+    base, model = configured_plant(), config.plant
+    if name == "tip_mass":
+        return model.m2 / base.m2
+    clamped = (model.k / (model.I + model.m2 * model.r ** 2)) / (base.k / (base.I + base.m2 * base.r ** 2))
+    return math.sqrt(clamped)
+
+
 def current_value(config: Config, parameter: Parameter) -> float:
     """The value ``config`` holds for ``parameter`` (a diagonal element of a weight matrix for ``design.q``);
     a ``null`` (computed) value is the one the law computes (the shapers' beam mode, the
-    feed-forward mass m1 + m2)."""
+    feed-forward mass m1 + m2); a model scale (``model.*``) is the law's model against the
+    configured plant."""
     section, name, index = _split(parameter.key)
+    if section == "model":
+        return _model_scale(config, name)
     value = getattr(getattr(config, section), name)
     if value is None and section == "control" and name.startswith("shaper_"):
         from rasidctl.method.laws import shaper_mode
@@ -144,8 +203,12 @@ def layer_for(config: Config, parameters, values) -> dict:
     """The override layer setting ``parameters`` to ``values`` (vectors and matrices completed from ``config``)."""
     layer: dict = {}
     plain = config_to_dict(config)
+    scales = {}
     for parameter, value in zip(parameters, values):
         section, name, index = _split(parameter.key)
+        if section == "model":
+            scales[name] = float(value)
+            continue
         target = layer.setdefault(section, {})
         if index is None:
             target[name] = float(value)
@@ -156,6 +219,9 @@ def layer_for(config: Config, parameters, values) -> dict:
                 base = [row[i] for i, row in enumerate(base)]
             target[name] = [float(v) for v in base]
         target[name][index] = float(value)
+    if any(value != 1.0 for value in scales.values()):  # the law's model: the configured plant scaled
+        model = scaled_model(configured_plant(), **scales)   # (scales of 1: the configured plant, no key)
+        layer["plant"] = {"m2": float(f"{model.m2:.6g}"), "k": float(f"{model.k:.6g}")}
     return layer
 
 
@@ -176,7 +242,7 @@ def drive_damping(config: Config) -> float:
 def cost(law: str, layer: dict, trajectory_name: str = "55mm") -> tuple[float, list[dict]]:
     """The tuning cost of ``law`` with override ``layer`` (module docstring), and each plant's scores."""
     from rasidctl.errors import RasidctlError
-    from rasidctl.sim.loop import simulate_config
+    from rasidctl.sim.loop import simulate_config, with_loop_delay
 
     try:
         config = load_config(overrides=[("rasidctl tune", layer)], law=law)
@@ -188,10 +254,12 @@ def cost(law: str, layer: dict, trajectory_name: str = "55mm") -> tuple[float, l
         return REJECTED, [{"rejected": f"the drive's PD loop has a mode with damping {damping:.3g} "
                                        f"< {DRIVE_DAMPING_MIN:g}"}]
     scores, total = [], 0.0
+    standin = with_loop_delay(config)  # the loop's delay, predicted over, as the daemon runs
+    truth = configured_plant()  # the law's model may be tuned (model.*); the truth never is
     for name, factors in TUNING_PLANTS:
-        true = config.plant.scaled(**factors) if factors else None
+        true = truth.scaled(**factors)
         try:
-            result = simulate_config(config, 3, trajectory, true, pd_model="rasid", controller=law)
+            result = simulate_config(standin, 3, trajectory, true, pd_model="rasid", controller=law)
         except (RasidctlError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return REJECTED, scores + [{"plant": name, "rejected": f"{type(exc).__name__}: {exc}"}]
         m = result.metrics
@@ -232,8 +300,9 @@ class _Objective:
 
 
 def tune(law: str, generations: int = 8, popsize: int = 5, seed: int = 0, executor: str = "process",
-         jobs: int | None = None) -> dict:
-    """Tune ``law`` (:data:`TABLE`); the default's and the best candidate's values, costs and scores.
+         jobs: int | None = None, model: bool = False) -> dict:
+    """Tune ``law`` (:func:`parameters_of`: :data:`TABLE`, and :data:`MODEL_TABLE` with ``model``);
+    the default's and the best candidate's values, costs and scores.
 
     ``popsize`` is per parameter (scipy's convention): each generation
     evaluates ``popsize × len(parameters)`` candidates, each on
@@ -243,7 +312,7 @@ def tune(law: str, generations: int = 8, popsize: int = 5, seed: int = 0, execut
         raise TuningError(f"{law!r} has no tuned parameters; one of {', '.join(TABLE)}")
     if not 1 <= generations <= 1000 or not 2 <= popsize <= 100:
         raise TuningError(f"generations must be 1..1000 and popsize 2..100, got {generations} and {popsize}")
-    parameters = TABLE[law]
+    parameters = parameters_of(law, model)
     config = load_config(law=law)
     default = [current_value(config, p) for p in parameters]
     default_cost, default_scores = cost(law, layer_for(config, parameters, default))
@@ -261,15 +330,36 @@ def tune(law: str, generations: int = 8, popsize: int = 5, seed: int = 0, execut
             _Objective(law, parameters, config), bounds, maxiter=generations, popsize=popsize, init=population,
             seed=seed, polish=False, tol=0.0, atol=0.0, updating="deferred", workers=pool.map,
         )
-    best = [float(f"{_clip(p, p.from_search(c)):.4g}") for p, c in zip(parameters, found.x)]  # as stored
-    best_cost, best_scores = cost(law, layer_for(config, parameters, best))
-    if best_cost > default_cost:  # the rounding lost it, or nothing beat the default: keep the default
-        best, best_cost, best_scores = default, default_cost, default_scores
+    default_entry = {"values": default, "cost": default_cost, "scores": default_scores,
+                     "layer": layer_for(config, parameters, default)}
+    ranked = _ranked(law, parameters, config, found.population, found.population_energies)
+    if not ranked or ranked[0]["cost"] >= default_cost:  # the rounding lost it, or nothing beat the default
+        ranked = [default_entry] + ranked
+    best = ranked[0]
     return {
         "controller": law, "parameters": [p.key for p in parameters],
-        "default": {"values": default, "cost": default_cost, "scores": default_scores},
-        "best": {"values": best, "cost": best_cost, "scores": best_scores},
-        "layer": layer_for(config, parameters, best), "evaluations": int(found.nfev),
-        "generations": generations, "popsize": popsize, "seed": seed,
+        "default": {key: default_entry[key] for key in ("values", "cost", "scores")},
+        "best": {key: best[key] for key in ("values", "cost", "scores")},
+        "layer": best["layer"], "candidates": ranked, "evaluations": int(found.nfev),
+        "generations": generations, "popsize": popsize, "seed": seed, "model": bool(model),
         "plants": [name for name, _ in TUNING_PLANTS],
     }
+
+
+def _ranked(law: str, parameters: tuple, config: Config, population, energies) -> list[dict]:
+    """The final population's best :data:`GATE_CANDIDATES` distinct admissible members, as stored
+    (4 significant digits) with their cost recomputed from the rounded values, lowest cost first:
+    the candidates the gate tries in turn (``rasidctl tune --verify``)."""
+    out, seen = [], set()
+    for index in np.argsort(energies, kind="stable"):
+        if len(out) == GATE_CANDIDATES or energies[index] >= REJECTED:
+            break
+        values = [float(f"{_clip(p, p.from_search(c)):.4g}") for p, c in zip(parameters, population[index])]
+        if tuple(values) in seen:
+            continue
+        seen.add(tuple(values))
+        layer = layer_for(config, parameters, values)
+        value, scores = cost(law, layer)
+        if value < REJECTED:
+            out.append({"values": values, "cost": value, "scores": scores, "layer": layer})
+    return sorted(out, key=lambda entry: entry["cost"])

@@ -44,7 +44,12 @@ def test_the_written_document_names_its_law_and_that_laws_tuned_values_only():
     assert document["tuned"]["shaper-zv"]["pd"] == packaged["pd"]  # the packaged tuning, written out
     assert document["tuned"]["shaper-zv"]["control"]["shaper_damping"] == 0.25  # the user's over it
     assert document["tuned"]["shaper-zv"]["control"]["shaper_hz"] == packaged["control"]["shaper_hz"]
-    assert "tuned" not in commissioned_document({}, PLANT, DRIVE, "lqr")  # lqr has no tuned values
+    assert tuned_section("pd-paper") == {}
+    assert "tuned" not in commissioned_document({}, PLANT, DRIVE, "pd-paper")  # a law without tuned values
+    assert "plant" in tuned_section("ff")  # ff tunes its model (docs/tuning.md): the identified plant replaces it
+    ff = commissioned_document({}, PLANT, DRIVE, "ff")
+    assert "plant" not in ff["tuned"]["ff"] and ff["tuned"]["ff"]["pd"] == tuned_section("ff")["pd"]
+    assert load_config(None, law="ff", document=ff).plant.m2 == PLANT["m2"]
 
 
 def _verification(law, mse, code=0, at_limit=0, peak=80.0, stage="full", reason="trajectory complete"):

@@ -73,3 +73,27 @@ def test_our_trip_leaves_the_columns_ratio_empty_and_the_goal_unmet():
     (column,) = result["columns"]
     assert column["ratio"] is None and not column["ours_completed"] and column["best"] == "ff"
     assert not result["goal_met"]
+
+
+def test_the_held_out_columns_are_apart_from_the_tunings_plants_and_include_two_table3_corners():
+    from rasidctl.method.paper import TABLE3_RANGES_PCT
+    from rasidctl.studies.bakeoff import HEAVY_CORNER, HELD_OUT, TIGHT_CORNER
+    from rasidctl.studies.tuning import TUNING_PLANTS
+
+    trained = {name for name, _ in TUNING_PLANTS}
+    assert not trained & set(HELD_OUT)
+    assert trained | set(HELD_OUT) == {name for name, _ in PLANT_ERRORS}
+    assert dict(TUNING_PLANTS).items() <= dict(PLANT_ERRORS).items()  # the same factors where they share a name
+    assert {"m2 +10.5 %", TIGHT_CORNER, HEAVY_CORNER} <= set(HELD_OUT)
+    for corner in (TIGHT_CORNER, HEAVY_CORNER):  # every factor at one end of Table 3's range
+        factors = dict(PLANT_ERRORS)[corner]
+        assert len(factors) >= 2
+        for name, factor in factors.items():
+            assert round(100 * factor) in TABLE3_RANGES_PCT[name], (corner, name)
+
+
+def test_a_corners_command_tells_the_emulator_every_true_parameter(default_config):
+    from rasidctl.studies.bakeoff import TIGHT_CORNER
+
+    args = command(default_config, Cell("ff", "ideal", TIGHT_CORNER))
+    assert args[-7:] == ["--true", "I=0.419", "--true", "L=0.537", "--true", "m2=2.677", "--json"]

@@ -11,14 +11,16 @@ import yaml
 from rasidctl.cli import main
 from rasidctl.config import load_config
 from rasidctl.method.laws import feedforward_mass, shaper_mode
-from rasidctl.studies.tuning import REJECTED, TABLE, TUNING_PLANTS, cost, current_value, layer_for, tune
+from rasidctl.studies.tuning import (
+    MODEL_TABLE, REJECTED, TABLE, TUNING_PLANTS, cost, current_value, layer_for, parameters_of, tune,
+)
 
 
 def test_every_tunable_law_starts_from_its_defaults_inside_its_bounds():
     """(A zero weight searched in log10 starts from the lower bound: only ``lqr_q[3]``.)"""
-    for law, parameters in TABLE.items():
+    for law in TABLE:
         config = load_config(law=law)
-        for parameter in parameters:
+        for parameter in parameters_of(law, model=True):
             value = current_value(config, parameter)
             if value == 0.0 and parameter.log:
                 assert (law, parameter.key) == ("lqr", "control.lqr_q[3]")
@@ -28,11 +30,11 @@ def test_every_tunable_law_starts_from_its_defaults_inside_its_bounds():
 
 def test_a_computed_default_is_the_value_the_law_computes():
     config = load_config(law="shaper-zv")
-    by_key = {p.key: p for p in TABLE["shaper-zv"]}
+    by_key = {p.key: p for p in MODEL_TABLE["shaper-zv"]}
     assert (current_value(config, by_key["control.shaper_hz"]),
             current_value(config, by_key["control.shaper_damping"])) == shaper_mode(config)
     pd = load_config(law="pd")
-    assert current_value(pd, TABLE["pd"][2]) == feedforward_mass(pd)
+    assert current_value(pd, MODEL_TABLE["pd"][0]) == feedforward_mass(pd)
 
 
 def test_a_layer_sets_one_element_of_a_vector_and_keeps_the_others():
@@ -135,3 +137,77 @@ def test_write_keeps_the_files_permissions_and_refuses_a_file_whose_tuned_is_not
     bad.write_text("tuned: [1]\n")
     with pytest.raises(InputError, match="its tuned: is not a mapping"):
         check_writable(str(bad))
+
+
+def test_a_model_scale_moves_the_tip_mass_and_the_clamped_frequency_independently():
+    from rasidctl.method.model import analyse
+    from rasidctl.studies.tuning import scaled_model
+
+    plant = load_config().plant
+    nominal = analyse(plant).clamped_frequency_hz
+    heavier = scaled_model(plant, tip_mass=1.2)
+    assert heavier.m2 == pytest.approx(1.2 * plant.m2)
+    assert analyse(heavier).clamped_frequency_hz == pytest.approx(nominal, rel=1e-12)  # the tip alone
+    softer = scaled_model(plant, tip_mass=1.2, frequency=0.9)
+    assert softer.m2 == pytest.approx(1.2 * plant.m2)
+    assert analyse(softer).clamped_frequency_hz == pytest.approx(0.9 * nominal, rel=1e-12)
+    assert (softer.m1, softer.L, softer.r, softer.I, softer.b) == (plant.m1, plant.L, plant.r, plant.I, plant.b)
+
+
+def test_no_law_tunes_its_model_unless_asked_and_then_every_law_does():
+    model_keys = {"model.tip_mass", "model.frequency", "control.shaper_hz", "control.shaper_damping",
+                  "control.pd_accel_ff"}
+    for law, parameters in TABLE.items():
+        assert not {p.key for p in parameters} & model_keys, law  # the shipped rule: gains only
+        assert {p.key for p in parameters_of(law, model=True)} & model_keys, law  # --tune-model: every law
+
+
+def test_a_model_based_law_tunes_its_model_as_its_plant_and_reads_the_scales_back():
+    by_key = {p.key: p for p in parameters_of("lqr", model=True)}
+    assert {"model.tip_mass", "model.frequency"} <= set(by_key)
+    config = load_config(law="lqr")
+    layer = layer_for(config, (by_key["model.tip_mass"], by_key["model.frequency"]), [1.1, 0.95])
+    assert set(layer) == {"plant"} and set(layer["plant"]) == {"m2", "k"}
+    model = load_config(overrides=[("test", layer)], law="lqr")
+    assert current_value(model, by_key["model.tip_mass"]) == pytest.approx(1.1, rel=1e-5)
+    assert current_value(model, by_key["model.frequency"]) == pytest.approx(0.95, rel=1e-5)
+
+
+def test_the_costs_truth_is_the_configured_plant_whatever_model_the_law_tunes():
+    """A model 10 % heavier in the tip than the configured plant: the nominal column's truth stays
+    the configured plant, so the model's error shows in the score (were the truth the law's model,
+    the nominal column would be the model's own, error-free)."""
+    from rasidctl.studies.tuning import scaled_model
+
+    config = load_config(law="ff")
+    parameters = parameters_of("ff", model=True)
+    as_is = cost("ff", layer_for(config, parameters, [current_value(config, p) for p in parameters]))[1]
+    heavy = scaled_model(load_config().plant, tip_mass=1.158)
+    wrong = cost("ff", {"plant": {"m2": heavy.m2}})[1]
+    # the model now says +15.8 %: its nominal column is the old +15.8 % column's error, mirrored
+    assert wrong[0]["tip_mse_mm2"] > 10 * as_is[0]["tip_mse_mm2"]
+    assert wrong[1]["tip_mse_mm2"] < as_is[1]["tip_mse_mm2"] / 10  # the +15.8 % tip, now the model's own
+
+
+def test_the_tunings_stand_in_has_the_loops_delay_predicted_over():
+    from rasidctl.sim.loop import with_loop_delay
+
+    config = load_config()
+    delayed = with_loop_delay(config)
+    delay = config.runtime.setpoint_lead / config.rates.control_hz
+    assert delayed.sensors.sensor_delay == delayed.estimator.sensor_delay == delay == 0.006
+    assert (delayed.plant, delayed.pd, delayed.control) == (config.plant, config.pd, config.control)
+
+
+def test_the_gate_is_offered_the_final_populations_best_distinct_admissible_candidates_in_cost_order():
+    from rasidctl.studies.tuning import GATE_CANDIDATES
+
+    result = tune("ff", generations=1, popsize=2, seed=3, executor="serial")
+    candidates = result["candidates"]
+    assert 1 <= len(candidates) <= GATE_CANDIDATES
+    costs = [c["cost"] for c in candidates]
+    assert costs == sorted(costs) and all(c < REJECTED for c in costs)
+    assert len({tuple(c["values"]) for c in candidates}) == len(candidates)
+    assert candidates[0]["layer"] == result["layer"] and candidates[0]["cost"] == result["best"]["cost"]
+    for candidate in candidates:  # each as stored: its cost is its rounded values'
+        assert cost("ff", candidate["layer"])[0] == candidate["cost"]
