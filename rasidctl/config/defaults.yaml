@@ -142,8 +142,8 @@ tuned:                  # per law, applied over the defaults when that law runs 
     pd: {kp: 198800.0, kd: 394.0}
     control: {pd_accel_ff: 13.95}
   ff:
-    pd: {kp: 566900.0, kd: 1226.0}
-    plant: {m2: 3.162, k: 35703.8}
+    pd: {kp: 660300.0, kd: 1009.0}
+    plant: {m2: 2.8101, k: 30282.4}
   shaper-zv:
     pd: {kp: 266200.0, kd: 367.9}
     control: {shaper_hz: 38.82, shaper_damping: 0.1969}

@@ -47,6 +47,7 @@ applies over the defaults.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -158,8 +159,6 @@ def scaled_model(plant, tip_mass: float = 1.0, frequency: float = 1.0):
     ``ω_c = √(k / (I + m2 r²))`` (:func:`rasidctl.method.model.analyse`) ``frequency`` ×:
     ``m2' = s_m m2``, ``k' = s_f² k (I + m2' r²) / (I + m2 r²)`` — so the two scales are
     independent (a heavier tip alone does not move the frequency)."""
-    import dataclasses
-
     m2 = plant.m2 * tip_mass
     k = plant.k * frequency ** 2 * (plant.I + m2 * plant.r ** 2) / (plant.I + plant.m2 * plant.r ** 2)
     return dataclasses.replace(plant, m2=m2, k=k)
@@ -230,7 +229,8 @@ def _clip(parameter: Parameter, value: float) -> float:
 
 
 def drive_damping(config: Config) -> float:
-    """The smallest damping ratio of the oscillatory modes of the drive's PD loop on the model:
+    """The smallest damping ratio of the oscillatory modes of the drive's PD loop on ``config.plant``
+    (the tuning's cost gives it the configured plant, the machine, not a law's tuned model):
     eigenvalues of ``A − B [kp 0 kd 0]`` (Eq. 4, continuous)."""
     from rasidctl.method.shaping import pd_closed_loop
 
@@ -249,13 +249,13 @@ def cost(law: str, layer: dict, trajectory_name: str = "55mm") -> tuple[float, l
         trajectory = resolve(trajectory_name, config)
     except RasidctlError as exc:
         return REJECTED, [{"rejected": f"configuration: {exc}"}]
-    damping = drive_damping(config)
+    truth = configured_plant()  # the law's model may be tuned (model.*); the truth never is
+    damping = drive_damping(dataclasses.replace(config, plant=truth))  # how the drive rings on the machine
     if damping < DRIVE_DAMPING_MIN:
         return REJECTED, [{"rejected": f"the drive's PD loop has a mode with damping {damping:.3g} "
                                        f"< {DRIVE_DAMPING_MIN:g}"}]
     scores, total = [], 0.0
     standin = with_loop_delay(config)  # the loop's delay, predicted over, as the daemon runs
-    truth = configured_plant()  # the law's model may be tuned (model.*); the truth never is
     for name, factors in TUNING_PLANTS:
         true = truth.scaled(**factors)
         try:

@@ -26,7 +26,8 @@ def test_a_pd_law_in_the_loop_scores_what_the_offline_drive_model_predicts(daemo
     assert code == 0, err[-2000:]
     assert summary["exit_reason"] == "trajectory complete" and summary["missed_ticks"] == 0
     config = load_config(law=law)  # the law's tuned: section, as the daemon loads it
-    offline = simulate_config(config, 3, resolve("55mm", config), None, "rasid", controller=law).metrics
+    machine = load_config().plant  # the emulator's (its Table 1), not the law's tuned model (ff's)
+    offline = simulate_config(config, 3, resolve("55mm", config), machine, "rasid", controller=law).metrics
     assert summary["scored_ticks"] == offline["ticks"]
     assert summary["tip_mse_mm2"] == pytest.approx(offline["tip_mse_mm2"], rel=1e-3)
     assert summary["max_tip_error_mm"] == pytest.approx(offline["max_tip_error_mm"], rel=1e-3)

@@ -35,11 +35,11 @@ def test_55mm_trajectory_completes_and_the_tip_follows_within_band(daemon, tmp_p
     assert code == 0, err[-2000:]
     assert summary["exit_reason"] == "trajectory complete"
     assert summary["scored_on"] == "emulator ground truth"
-    # lockstep (2.59e-7 mm^2, 0.00177 mm; a loaded machine can move the start by a tick: 2 %):
-    # the band is +-20 %, so a regression to the paper's law (0.014 mm^2), to the law before
-    # its setpoint went on time (0.00175 mm^2) or any real loss fails
-    assert 0.00141 < summary["max_tip_error_mm"] < 0.00212
-    assert 2.07e-7 < summary["tip_mse_mm2"] < 3.10e-7
+    # lockstep, vsc with its tuned values (1.22e-7 mm^2, 0.00122 mm; a loaded machine can move the
+    # start by a tick: 2 %): the band is +-20 %, so a regression to the paper's law (0.014 mm^2), to
+    # the untuned law (2.59e-7 mm^2, 0.00177 mm) or any real loss fails
+    assert 0.00097 < summary["max_tip_error_mm"] < 0.00146
+    assert 0.98e-7 < summary["tip_mse_mm2"] < 1.46e-7
     assert summary["peak_force_N"] <= 100.0
     assert summary["missed_ticks"] == 0
     assert summary["ticks"] > 2500
