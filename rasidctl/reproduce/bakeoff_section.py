@@ -176,7 +176,7 @@ def render_bakeoff(data: dict) -> str:
     parts = ["## The bake-off: every law in the loop, on an ideal and a realistic drive"]
     parts.append(
         "Each cell is `rasidctl run --clock lockstep --controller C [--sim-profile realistic] "
-        "[--true m2=M | --true k=K] --json`: the daemon against the emulator over a real pty, scored on the "
+        "[--true NAME=VALUE …] --json`: the daemon against the emulator over a real pty, scored on the "
         "emulator's ground truth, each law on its own configuration (the defaults with its `tuned:` section). "
         f"Tip MSE [mm²]; a trip shows its exit code; a peak beyond {g(limit)} N or ticks at the force limit "
         "are shown with the value. Plant errors: the paper's two heavier tips, the beam's stiffness ±20 % and two corners of the paper's "

@@ -128,3 +128,22 @@ def test_sweep_shows_a_progress_line_on_a_terminal():
     assert proc.wait(timeout=120) == 0
     text = b"".join(chunks).decode()
     assert "robustness sweep: " in text and "/7 (" in text
+
+
+def test_simulate_runs_a_law_with_its_tuned_model_against_the_configured_plant(capsys):
+    """``ff``'s tuned model is a heavier, softer beam (docs/tuning.md): the simulated machine stays
+    the configured plant, so its nominal tip MSE is the bake-off's (the model's error shows), not the
+    near-zero error of a machine that were the model."""
+    from rasidctl.config import load_config
+    from rasidctl.method.trajectory import resolve
+    from rasidctl.sim import simulate_config
+
+    assert load_config(law="ff").plant != load_config().plant
+    assert main(["simulate", "--level", "3", "--pd-model", "rasid", "--controller", "ff", "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    config = load_config(law="ff")
+    trajectory = resolve("55mm", config)
+    on_machine = simulate_config(config, 3, trajectory, load_config().plant, "rasid", controller="ff").metrics
+    on_model = simulate_config(config, 3, trajectory, config.plant, "rasid", controller="ff").metrics
+    assert shown["tip_mse_mm2"] == pytest.approx(on_machine["tip_mse_mm2"], rel=1e-9)
+    assert on_model["tip_mse_mm2"] < on_machine["tip_mse_mm2"] / 10

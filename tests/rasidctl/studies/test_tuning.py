@@ -210,3 +210,16 @@ def test_the_gate_is_offered_the_final_populations_best_distinct_admissible_cand
     assert candidates[0]["layer"] == result["layer"] and candidates[0]["cost"] == result["best"]["cost"]
     for candidate in candidates:  # each as stored: its cost is its rounded values'
         assert cost("ff", candidate["layer"])[0] == candidate["cost"]
+
+
+def test_tune_model_on_the_command_line_tunes_the_laws_model_from_its_current_gains(capsys):
+    import json
+
+    assert main(["tune", "--controller", "ff", "--tune-model", "--generations", "1", "--popsize", "2",
+                 "--executor", "serial", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["model"] is True
+    assert result["parameters"] == ["pd.kp", "pd.kd", "model.tip_mass", "model.frequency"]
+    config = load_config(law="ff")
+    assert result["default"]["values"][:2] == [config.pd.kp, config.pd.kd]  # the shipped gains: round two's start
+    assert result["best"]["cost"] <= result["default"]["cost"]
