@@ -41,8 +41,8 @@ def add_parser(commands) -> None:
                         help="set tuned.<controller> in this YAML file (created if missing; other keys kept)")
     parser.add_argument("--tune-model", action="store_true",
                         help="tune the law's model of the beam too (the shapers' mode, pd's feed-forward mass, a "
-                        "tip-mass and a frequency scale of the model-based laws' plant): the rule the shipped "
-                        "tuned: does not follow (docs/tuning.md)")
+                        "tip-mass and a frequency scale of the model-based laws' plant), from its current gains: "
+                        "the second round of the shipped tuned: (docs/tuning.md)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.set_defaults(run=run)
 

@@ -216,7 +216,7 @@ def with_loop_delay(config: Config) -> Config:
 
     The packaged defaults simulate the paper's level 3 instead (``estimator.sensor_delay`` 0:
     no prediction); with the delay the level-3 tip MSE of ``vsc`` is the loop's within 10 %
-    (docs/tuning.md, "The stand-in")."""
+    (docs/tuning.md, "The procedure")."""
     delay = config.runtime.setpoint_lead / config.rates.control_hz
     return dataclasses.replace(config, sensors=dataclasses.replace(config.sensors, sensor_delay=delay),
                                estimator=dataclasses.replace(config.estimator, sensor_delay=delay))

@@ -7,12 +7,11 @@ competitors, so that the bake-off compares laws tuned with equal care:
 * **the plants** — the nominal plant and the bake-off's plant errors that a
   user cannot know in advance: the +15.8 % tip and the beam's stiffness
   ±20 % (:data:`TUNING_PLANTS`);
-* **the parameters** — each law's gains and weights (:data:`TABLE`), never
-  its model of the beam: no law tunes its model (the shapers' mode, ``pd``'s
-  feed-forward mass, the model-based laws' plant come from the configuration,
-  or from ``rasidctl commission``'s measurement). :data:`MODEL_TABLE` is the
-  other rule, every law tuning its model too (``--tune-model``), measured in
-  docs/tuning.md and not shipped;
+* **the parameters** — each law's gains and weights (:data:`TABLE`), then,
+  in a second round from those (``--tune-model``), its model of the beam
+  (:data:`MODEL_TABLE`: the shapers' mode, ``pd``'s feed-forward mass, a
+  tip-mass and a frequency scale of the model-based laws' plant): every law
+  may tune its model, so every law does;
 * **the simulation** — level 3 with the drive's PD model
   (``simulate_config(…, 3, …, pd_model="rasid")``: sensors, the delayed
   camera, the estimator, the 10 kHz PD with its 1 µm encoder) and the loop's
@@ -103,9 +102,10 @@ _PD = (Parameter("pd.kp", 3e4, 1.5e6), Parameter("pd.kd", 100.0, 6000.0))
 _SURFACE = (Parameter("design.q[1]", 1.0, 1e6), Parameter("design.q[2]", 1e-4, 10.0), Parameter("design.r", 1e-5, 1.0),
             Parameter("design.eps", 0.1, 20.0))
 
-#: Each law's own parameters: its gains and weights, never its model of the beam. The drive's
-#: gains belong to the laws of the drive's PD alone (the drive is set up for them, as for any
-#: servo); the state-feedback laws keep the drive's gains and tune their own weights.
+#: Each law's own gains and weights (the first round; its model of the beam is the second's,
+#: :data:`MODEL_TABLE`). The drive's gains belong to the laws of the drive's PD alone (the drive
+#: is set up for them, as for any servo); the state-feedback laws keep the drive's gains and tune
+#: their own weights.
 TABLE: dict[str, tuple[Parameter, ...]] = {
     "pd": _PD,
     "ff": _PD,
@@ -120,9 +120,10 @@ TABLE: dict[str, tuple[Parameter, ...]] = {
 #: the tip mass and one on the beam's clamped frequency (:func:`scaled_model`). The range covers
 #: what the shapers' and ``pd``'s model parameters reach (0.45–1.8 and 0.76–1.33 of the model's).
 _SCALES = (Parameter("model.tip_mass", 0.7, 1.4, log=False), Parameter("model.frequency", 0.7, 1.4, log=False))
-#: Each law's model of the beam, tuned too only with ``rasidctl tune --tune-model`` (the rule the
-#: shipped ``tuned:`` does not follow: no law tunes its model, docs/tuning.md): the shapers' mode,
-#: ``pd``'s feed-forward mass, the model-based laws' scales.
+#: Each law's model of the beam, tuned in the second round (``rasidctl tune --tune-model``, from
+#: the first round's gains): the shapers' mode, ``pd``'s feed-forward mass, the model-based laws'
+#: scales. Every law tunes its model, or none would (docs/tuning.md); the shipped ``tuned:`` is
+#: both rounds.
 MODEL_TABLE: dict[str, tuple[Parameter, ...]] = {
     "pd": (Parameter("control.pd_accel_ff", 8.0, 14.0, log=False),),
     **{shaper: (Parameter("control.shaper_hz", 15.0, 60.0), Parameter("control.shaper_damping", 0.0, 0.3, log=False))
