@@ -182,8 +182,8 @@ def run_offline(name: str, case: tuple) -> tuple:
     from rasidctl.method.trajectory import resolve
 
     level, pd_model, law = case
-    config = load_config(law=law)
-    result = simulate_config(config, level, resolve("55mm", config), None, pd_model, controller=law)
+    config = load_config(law=law)  # the law's tuned values; the machine is the configured plant (not ff's tuned model)
+    result = simulate_config(config, level, resolve("55mm", config), load_config().plant, pd_model, controller=law)
     digest = hashlib.sha256()
     for array in (result.state, result.force, result.setpoint, getattr(result, "estimate", np.zeros(0))):
         digest.update(np.ascontiguousarray(array).tobytes())
@@ -202,7 +202,7 @@ def run_delay(case: tuple) -> dict:
 
     law, ms, compensate = case
     config = load_config(law=law)
-    return delay_run(config, resolve("55mm", config), law, ms * 1e-3, compensate)
+    return delay_run(config, resolve("55mm", config), law, ms * 1e-3, compensate, load_config().plant)
 
 
 def pin(jobs: int) -> dict:

@@ -139,23 +139,23 @@ tuned:                  # per law, applied over the defaults when that law runs 
                         # the results). A law's plant: here is its tuned model of the packaged beam; a file's
                         # plant: replaces it key by key (identify and commission write every key).
   pd:
-    pd: {kp: 198800.0, kd: 394.0}
-    control: {pd_accel_ff: 13.95}
+    pd: {kp: 289400.0, kd: 439.0}
+    control: {pd_accel_ff: 14.86}
   ff:
     pd: {kp: 660300.0, kd: 1009.0}
     plant: {m2: 2.8101, k: 30282.4}
   shaper-zv:
-    pd: {kp: 266200.0, kd: 367.9}
-    control: {shaper_hz: 38.82, shaper_damping: 0.1969}
+    pd: {kp: 196500.0, kd: 378.1}
+    control: {shaper_hz: 40.23, shaper_damping: 0.1273, pd_accel_ff: 10.73}
   shaper-zvd:
-    pd: {kp: 235500.0, kd: 376.5}
-    control: {shaper_hz: 55.52, shaper_damping: 0.08555}
+    pd: {kp: 306100.0, kd: 1365.0}
+    control: {shaper_hz: 52.02, shaper_damping: 0.1214, pd_accel_ff: 9.277}
   shaper-ei:
-    pd: {kp: 346500.0, kd: 1372.0}
-    control: {shaper_hz: 56.99, shaper_damping: 0.2412}
+    pd: {kp: 322400.0, kd: 259.9}
+    control: {shaper_hz: 59.01, shaper_damping: 0.05633, pd_accel_ff: 10.72}
   shaper-mzv:
-    pd: {kp: 261100.0, kd: 287.0}
-    control: {shaper_hz: 45.56, shaper_damping: 0.07128}
+    pd: {kp: 289600.0, kd: 567.1}
+    control: {shaper_hz: 43.16, shaper_damping: 0.2759, pd_accel_ff: 10.31}
   lqr:
     control:
       lqr_q: [0.0, 25100000.0, 685.9, 0.04661]

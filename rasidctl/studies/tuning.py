@@ -18,8 +18,8 @@ competitors, so that the bake-off compares laws tuned with equal care:
   delay ``runtime.setpoint_lead`` predicted over as the daemon does
   (:func:`rasidctl.sim.loop.with_loop_delay`), against the configured plant
   (never a law's own model); its tip MSE agrees with the daemon against the
-  emulator in lockstep (``ff`` 4.05e-7 mm² both; ``lqr`` 1.57e-7 against
-  1.64e-7);
+  emulator in lockstep (tuned values, nominal tip: ``ff`` 6.87e-5 mm² both;
+  ``lqr`` 1.19e-7 against 1.13e-7; ``vsc`` 1.33e-7 against 1.22e-7);
 * **the cost** — the mean over the plants of ``log10(tip MSE [mm²])``; a
   candidate that diverges, reaches the force limit in any tick, chatters
   (rms of the commanded force's second difference beyond
@@ -118,15 +118,18 @@ TABLE: dict[str, tuple[Parameter, ...]] = {
 
 #: The model scales of a model-based law (``model.*``, written as its ``plant:``): one multiplier on
 #: the tip mass and one on the beam's clamped frequency (:func:`scaled_model`). The range covers
-#: what the shapers' and ``pd``'s model parameters reach (0.45–1.8 and 0.76–1.33 of the model's).
+#: what the shapers' and ``pd``'s model parameters reach (0.45–1.8 and 0.57–1.52 of the model's).
 _SCALES = (Parameter("model.tip_mass", 0.7, 1.4, log=False), Parameter("model.frequency", 0.7, 1.4, log=False))
 #: Each law's model of the beam, tuned in the second round (``rasidctl tune --tune-model``, from
-#: the first round's gains): the shapers' mode, ``pd``'s feed-forward mass, the model-based laws'
-#: scales. Every law tunes its model, or none would (docs/tuning.md); the shipped ``tuned:`` is
+#: the first round's gains): the shapers' mode, the rigid feed-forward mass of ``pd`` and the
+#: shapers (0.57–1.52 × the model's m1 + m2), the model-based laws' scales. Every law tunes its model, or none would (docs/tuning.md); the shipped ``tuned:`` is
 #: both rounds.
+_MASS = Parameter("control.pd_accel_ff", 6.0, 16.0, log=False)
 MODEL_TABLE: dict[str, tuple[Parameter, ...]] = {
-    "pd": (Parameter("control.pd_accel_ff", 8.0, 14.0, log=False),),
-    **{shaper: (Parameter("control.shaper_hz", 15.0, 60.0), Parameter("control.shaper_damping", 0.0, 0.3, log=False))
+    "pd": (_MASS,),
+    # the shapers feed forward the same rigid mass as pd (rasidctl.method.laws.feedforward_mass)
+    **{shaper: (Parameter("control.shaper_hz", 15.0, 60.0), Parameter("control.shaper_damping", 0.0, 0.3, log=False),
+                _MASS)
        for shaper in ("shaper-zv", "shaper-zvd", "shaper-ei", "shaper-mzv")},
     **{law: _SCALES for law in ("ff", "lqr", "vsc", "vsc-paper")},
 }
@@ -219,8 +222,8 @@ def layer_for(config: Config, parameters, values) -> dict:
                 base = [row[i] for i, row in enumerate(base)]
             target[name] = [float(v) for v in base]
         target[name][index] = float(value)
-    if any(value != 1.0 for value in scales.values()):  # the law's model: the configured plant scaled
-        model = scaled_model(configured_plant(), **scales)   # (scales of 1: the configured plant, no key)
+    if scales:  # the law's model: the configured plant scaled (scales of 1: the configured plant itself,
+        model = scaled_model(configured_plant(), **scales)  # written out, so it replaces any tuned model)
         layer["plant"] = {"m2": float(f"{model.m2:.6g}"), "k": float(f"{model.k:.6g}")}
     return layer
 
