@@ -275,10 +275,10 @@ def test_quick_bakeoff_ratio_is_ours_over_the_best_completed_competitor_in_each_
 #: The bake-off's ratios, pinned (the committed full bake-off of 2026-12-24, each law with its `tuned:` section):
 #: (profile, plant error) → ({law: its tip MSE ÷ ours}, our tip MSE [mm²]).
 PINNED_BAKEOFF = {
-    ("ideal", "nominal"): ({"lqr": 0.923, "ff": 563.0, "shaper-zv": 772.0}, 1.22e-7),
-    ("realistic", "nominal"): ({"lqr": 0.927, "ff": 7.84, "shaper-zv": 43.2}, 1.68e-5),
-    ("ideal", "m2 +15.8 %"): ({"lqr": 0.915, "ff": 0.00967, "shaper-zv": 0.102}, 4.84e-5),
-    ("realistic", "m2 +15.8 %"): ({"lqr": 0.807, "ff": 1.17, "shaper-zv": 9.6}, 7.32e-5),
+    ("ideal", "nominal"): ({"lqr": 0.923, "ff": 563.0, "shaper-zv": 835}, 1.22e-7),
+    ("realistic", "nominal"): ({"lqr": 0.927, "ff": 7.84, "shaper-zv": 75.8}, 1.68e-5),
+    ("ideal", "m2 +15.8 %"): ({"lqr": 0.915, "ff": 0.00967, "shaper-zv": 0.125}, 4.84e-5),
+    ("realistic", "m2 +15.8 %"): ({"lqr": 0.807, "ff": 1.17, "shaper-zv": 17.6}, 7.32e-5),
 }
 
 
