@@ -48,7 +48,7 @@ def emulator_settings(args: argparse.Namespace, config: Config, device: str | No
                          "not with a device")
     true_params = []
     if args.true:
-        plant = true_plant(args, config)  # validates names and values
+        plant = true_plant(args)  # validates names and values
         true_params = [(name, getattr(plant, name)) for name, _ in args.true]
     _check_faults(args.sim_fault)
     return Emulated(clock=args.clock, true_params=tuple(true_params), faults=tuple(args.sim_fault),

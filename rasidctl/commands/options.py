@@ -116,7 +116,7 @@ def true_assignment(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, e.g. m2=2.95, got {text!r}") from None
 
 
-def true_plant(args: argparse.Namespace, config: Config):
+def true_plant(args: argparse.Namespace):
     """The true plant parameters: the configured ones (``--config``'s ``plant:`` over the defaults;
     never a law's ``tuned:`` model, which is what the law believes, not the machine) with ``--true``
     applied.

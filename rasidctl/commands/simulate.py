@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         if figure:
             check_figure_path(figure)  # before the simulation, not after it
     config = load_with_flags(args, DESIGN_FLAGS)
-    plant = true_plant(args, config)
+    plant = true_plant(args)
     trajectory = resolve(args.trajectory, config, cycles=args.cycles)
     result = simulate_config(
         config, args.level, trajectory, true_params=plant, pd_model=args.pd_model, controller=args.controller

@@ -153,6 +153,12 @@ class ModelAnalysis:
     clamped_frequency_hz: float
 
 
+def clamped_inertia(p: PlantParams) -> float:
+    """The beam's inertia about the joint with the base held [kg m²]: ``I + m2 r²``; the clamped
+    frequency is ``√(k / (I + m2 r²))`` [rad/s] (:func:`analyse`)."""
+    return p.I + p.m2 * p.r**2
+
+
 def analyse(p: PlantParams) -> ModelAnalysis:
     """Poles, tip zeros, minimum-phase verdict and mode frequencies.
 
@@ -175,7 +181,7 @@ def analyse(p: PlantParams) -> ModelAnalysis:
         zeta = float(-oscillatory[np.argmax(np.abs(oscillatory))].real / wn)
     else:  # pragma: no cover - a positive stiffness always gives a mode
         wn, zeta = 0.0, 0.0
-    clamped = float(np.sqrt(p.k / (p.I + p.m2 * p.r**2)))
+    clamped = float(np.sqrt(p.k / clamped_inertia(p)))
     return ModelAnalysis(
         poles=poles,
         tip_zeros=tip_zeros,

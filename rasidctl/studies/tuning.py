@@ -163,17 +163,19 @@ def scaled_model(plant, tip_mass: float = 1.0, frequency: float = 1.0):
     ``ω_c = √(k / (I + m2 r²))`` (:func:`rasidctl.method.model.analyse`) ``frequency`` ×:
     ``m2' = s_m m2``, ``k' = s_f² k (I + m2' r²) / (I + m2 r²)`` — so the two scales are
     independent (a heavier tip alone does not move the frequency)."""
-    m2 = plant.m2 * tip_mass
-    k = plant.k * frequency ** 2 * (plant.I + m2 * plant.r ** 2) / (plant.I + plant.m2 * plant.r ** 2)
-    return dataclasses.replace(plant, m2=m2, k=k)
+    from rasidctl.method.model import clamped_inertia
+
+    heavier = dataclasses.replace(plant, m2=plant.m2 * tip_mass)
+    return dataclasses.replace(heavier, k=plant.k * frequency ** 2 * clamped_inertia(heavier) / clamped_inertia(plant))
 
 
 def _model_scale(config: Config, name: str) -> float:
     base, model = configured_plant(), config.plant
     if name == "tip_mass":
         return model.m2 / base.m2
-    clamped = (model.k / (model.I + model.m2 * model.r ** 2)) / (base.k / (base.I + base.m2 * base.r ** 2))
-    return math.sqrt(clamped)
+    from rasidctl.method.model import clamped_inertia
+
+    return math.sqrt((model.k / clamped_inertia(model)) / (base.k / clamped_inertia(base)))
 
 
 def current_value(config: Config, parameter: Parameter) -> float:

@@ -177,12 +177,9 @@ def test_the_costs_truth_is_the_configured_plant_whatever_model_the_law_tunes():
     """A model 10 % heavier in the tip than the configured plant: the nominal column's truth stays
     the configured plant, so the model's error shows in the score (were the truth the law's model,
     the nominal column would be the model's own, error-free)."""
-    from rasidctl.studies.tuning import scaled_model
-
     configured = load_config().plant
     as_is = cost("ff", {"plant": {"m2": configured.m2, "k": configured.k}})[1]  # the model: the configured plant
-    heavy = scaled_model(configured, tip_mass=1.158)
-    wrong = cost("ff", {"plant": {"m2": heavy.m2, "k": configured.k}})[1]
+    wrong = cost("ff", {"plant": {"m2": 1.158 * configured.m2, "k": configured.k}})[1]
     # the model now says +15.8 %: its nominal column is the old +15.8 % column's error, mirrored
     assert wrong[0]["tip_mse_mm2"] > 10 * as_is[0]["tip_mse_mm2"]
     assert wrong[1]["tip_mse_mm2"] < as_is[1]["tip_mse_mm2"] / 10  # the +15.8 % tip, now the model's own
