@@ -59,12 +59,19 @@ def add_parser(commands) -> None:
                         help="its cycles (default: the configuration's trajectory.cycles)")
     parser.add_argument("--record-dir", metavar="DIR",
                         help="keep the identification's and every verification's recordings in DIR")
+    parser.add_argument("--from", dest="source", metavar="RECORDING",
+                        help="identify from this recording of an earlier identification (its estimation "
+                             "experiment, as --record-dir keeps it) instead of running the experiments; the "
+                             "laws are still verified on the drive")
+    parser.add_argument("--validate", metavar="RECORDING",
+                        help="with --from: the held-out recording (its validation experiment; default: the "
+                             "last 30 %% of --from)")
     add_record_format_option(parser)
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     add_log_level_option(parser)
     add_emulator_options(parser, "embedded emulator (no --device)")
     # identify's own experiment options, at their defaults (commission runs its experiments as they are)
-    parser.set_defaults(run=run, source=None, validate=None, amplitude=None, periods=None, seed=None)
+    parser.set_defaults(run=run, amplitude=None, periods=None, seed=None)
 
 
 class _Signals:
@@ -120,6 +127,8 @@ def commission(args: argparse.Namespace, progress) -> tuple:
     from rasidctl.config.files import read_yaml_file
 
     controllers = parse_controllers(args.controllers)
+    if args.validate is not None and args.source is None:
+        raise InputError("--validate needs --from")
     check_device_choice(args)
     config = load_with_flags(args, FLAGS)
     base = read_yaml_file(args.config) if args.config is not None else {}
@@ -144,9 +153,12 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
     from rasidctl.commission.verify import DriveAccess, stopping_signal, verify_law
     from rasidctl.identify.errors import IdentifyError
 
-    progress("identifying the beam and the drive (two experiments of about 17 s)")
+    if args.source is None:
+        progress("identifying the beam and the drive (two experiments of about 17 s)")
+    else:
+        progress(f"identifying the beam and the drive from {args.source} (no experiment runs)")
     try:
-        ident, *_ = identify(args)
+        ident, *_ = identify(args if args.source is None else _recorded(args))
     except IdentifyError as exc:
         reason = getattr(exc, "exit_reason", "")
         name = stopping_signal(reason) or (signals.received[0] if signals.received else None)
@@ -196,6 +208,13 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
     if args.cycles is not None:
         written["trajectory"] = {**(base.get("trajectory") or {}), "cycles": args.cycles}
     return result, written, [_comment(line) for line in header]
+
+
+def _recorded(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` for ``identify --from``: the drive's and the emulator's flags, and ``--record-dir``,
+    belong to the verifications then (identify refuses them with a recording)."""
+    return argparse.Namespace(**{**vars(args), "emulator": False, "device": None, "true": [], "sim_fault": [],
+                                 "sim_profile": None, "clock": "realtime", "sim_seed": None, "record_dir": None})
 
 
 def _comment(text: str) -> str:

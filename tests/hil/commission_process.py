@@ -19,6 +19,24 @@ def commission(*args, timeout=600):
     return done.returncode, (json.loads(done.stdout) if done.stdout.startswith("{") else None), done.stderr
 
 
+def identify_into(record_dir, timeout=300) -> list:
+    """``rasidctl identify`` on the drive above, its two experiments kept in ``record_dir``; the
+    ``--from``/``--validate`` flags that make a commissioning identify from them (no experiment)."""
+    done = subprocess.run(RASIDCTL + ["identify", *DRIVE, "--record-dir", str(record_dir)], capture_output=True,
+                          text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return kept(record_dir)
+
+
+def kept(record_dir) -> list:
+    """``--from``/``--validate`` of the identification experiments kept in ``record_dir``."""
+    from pathlib import Path
+
+    (estimation,) = sorted(Path(record_dir).glob("identify-*-estimation.csv"))
+    (validation,) = sorted(Path(record_dir).glob("identify-*-validation.csv"))
+    return ["--from", str(estimation), "--validate", str(validation)]
+
+
 def signalled_at(args, at, sig, timeout=120) -> tuple[int, str]:
     """``rasidctl commission`` with ``args``, sent ``sig`` at the first stderr line for which ``at(line)``
     holds; ``(code, stderr)``."""

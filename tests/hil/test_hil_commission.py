@@ -12,7 +12,7 @@ import pytest
 
 from rasidctl.config import load_config
 
-from commission_process import DRIVE, commission as _commission
+from commission_process import DRIVE, commission as _commission, kept
 from daemon_process import run_daemon
 
 
@@ -20,10 +20,18 @@ from daemon_process import run_daemon
 @pytest.fixture(scope="module")
 def commissioned(tmp_path_factory):
     work = tmp_path_factory.mktemp("commission")
+    (work / "kept").mkdir()
     code, result, stderr = _commission("--controllers", "vsc,lqr,pd,shaper-ei", "--out", str(work / "machine.yaml"),
-                                       "--json")
+                                       "--record-dir", str(work / "kept"), "--json")
     assert code == 0, stderr[-3000:]
     return work, result, stderr
+
+
+@pytest.fixture(scope="module")
+def identified(commissioned):
+    """``--from``/``--validate`` of the commissioning's own identification experiments (kept)."""
+    work, _, _ = commissioned
+    return kept(work / "kept")
 
 
 def test_commission_identifies_verifies_each_law_and_chooses_the_accepted_one_of_least_tip_error(commissioned):
@@ -61,19 +69,40 @@ def test_commission_never_writes_over_a_file_and_says_so_before_anything_moves(t
     assert "taken.yaml" in stderr and "commission: identifying" not in stderr
 
 
-def test_when_no_law_is_accepted_nothing_is_written_and_the_exit_code_says_why(tmp_path):
+def test_commission_from_its_kept_recordings_identifies_and_verifies_as_the_live_one_bit_for_bit(
+        commissioned, identified, tmp_path):
+    _, live, _ = commissioned
+    code, again, stderr = _commission("--controllers", "lqr", *identified, "--json")
+    assert code == 0, stderr[-2000:]
+    assert "(no experiment runs)" in stderr and "two experiments" not in stderr
+    assert again["plant"] == live["plant"] and again["drive"] == live["drive"]
+    (lqr,) = again["laws"]
+    assert lqr == next(law for law in live["laws"] if law["controller"] == "lqr")
+
+
+def test_commission_from_refuses_a_validate_alone_and_a_recording_that_is_not_one_before_anything_moves(tmp_path):
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_text("not,a,recording\n1,2,3\n")
+    for args, named in ((["--validate", str(garbage)], "--validate needs --from"), (["--from", str(garbage)], "garbage.csv")):
+        code, result, stderr = _commission("--controllers", "lqr", *args, "--out", str(tmp_path / "x.yaml"))
+        assert code == 2 and named in stderr and "Traceback" not in stderr, stderr[-2000:]
+        assert "short move" not in stderr and not (tmp_path / "x.yaml").exists()
+
+
+def test_when_no_law_is_accepted_nothing_is_written_and_the_exit_code_says_why(identified, tmp_path):
     out = tmp_path / "none.yaml"
-    code, result, stderr = _commission("--controllers", "vsc", "--out", str(out), "--json")
+    code, result, stderr = _commission("--controllers", "vsc", *identified, "--out", str(out), "--json")
     assert result["chosen"] is None and not out.exists()
     (vsc,) = result["laws"]
     assert not vsc["accepted"] and code == (vsc["exit_code"] or 25)  # a trip's code, else 25: at the limit
 
 
-def test_a_file_commissioned_on_the_emulator_over_a_named_device_says_the_device_was_not_verified(tmp_path):
+def test_a_file_commissioned_on_the_emulator_over_a_named_device_says_the_device_was_not_verified(identified, tmp_path):
     base = tmp_path / "production.yaml"
     base.write_text("runtime:\n  device: /dev/rasid\n")
     out = tmp_path / "machine.yaml"
-    code, result, stderr = _commission("--config", str(base), "--controllers", "lqr", "--out", str(out), "--json")
+    code, result, stderr = _commission("--config", str(base), "--controllers", "lqr", *identified, "--out", str(out),
+                                       "--json")
     assert code == 0 and result["chosen"] == "lqr", stderr[-2000:]
     text = out.read_text()
     assert "# note: verified on the emulator only; runtime.device /dev/rasid below was not" in text

@@ -9,13 +9,20 @@ import signal
 
 import pytest
 
-from commission_process import commission, run_ends, signalled_at
+from commission_process import commission, identify_into, run_ends, signalled_at
 
 
-def test_a_signal_during_a_verification_stops_it_under_control_and_writes_nothing(tmp_path):
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    """An identification of the drive, kept: the verifications' tests commission from it (their
+    subject is the verification; the identification's own ends are tested live below)."""
+    return identify_into(tmp_path_factory.mktemp("identified"))
+
+
+def test_a_signal_during_a_verification_stops_it_under_control_and_writes_nothing(identified, tmp_path):
     out = tmp_path / "interrupted.yaml"
     code, stderr = signalled_at(  # lqr's full move is under way (enabled, in its loop)
-        ["--controllers", "lqr,pd", "--cycles", "20", "--out", str(out)],
+        ["--controllers", "lqr,pd", "--cycles", "20", *identified, "--out", str(out)],
         lambda line: '"event": "enabled"' in line and '"controller": "lqr"' in line and '"trajectory": "55mm"' in line,
         signal.SIGINT)
     assert code == 130, stderr[-2000:]
@@ -50,11 +57,12 @@ def test_a_signal_as_the_identification_starts_before_its_drive_is_enabled_is_a_
     assert not out.exists() and "Traceback" not in stderr
 
 
-def test_a_lost_link_during_a_verification_is_that_laws_verdict_and_nothing_is_written(tmp_path):
-    # each run starts its own emulator, which closes the pty 20 s in: only the full move (22 cycles) gets there
+def test_a_lost_link_during_a_verification_is_that_laws_verdict_and_nothing_is_written(identified, tmp_path):
+    # each run starts its own emulator, which closes the pty 3 s in: the short move (1.4 s) ends before,
+    # the full move (4 cycles) gets there
     out = tmp_path / "lost.yaml"
-    code, result, stderr = commission("--controllers", "lqr", "--cycles", "22", "--sim-fault", "disconnect:at=20",
-                                      "--out", str(out), "--json")
+    code, result, stderr = commission("--controllers", "lqr", "--cycles", "4", "--sim-fault", "disconnect:at=3",
+                                      *identified, "--out", str(out), "--json")
     assert code == 20, stderr[-2000:]  # no law accepted: the first one's trip code, link lost
     assert result["chosen"] is None and not out.exists() and "Traceback" not in stderr
     assert [(law["controller"], law["stage"], law["exit_code"]) for law in result["laws"]] == [("lqr", "full", 20)]
