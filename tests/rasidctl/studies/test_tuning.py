@@ -59,8 +59,14 @@ def test_the_cost_is_the_mean_log_mse_over_the_plants_and_rejects_a_law_at_the_f
     assert value == REJECTED and scores[-1]["peak_force_N"] >= 99.9
 
 
-def test_a_short_tuning_never_ends_worse_than_the_default_and_its_cost_is_reproducible():
-    result = tune("ff", generations=1, popsize=2, seed=3, executor="serial")
+@pytest.fixture(scope="module")
+def short_tuning():
+    """One short seeded tuning of ``ff`` (two generations of 4), shared by the tests that read it."""
+    return tune("ff", generations=1, popsize=2, seed=3, executor="serial")
+
+
+def test_a_short_tuning_never_ends_worse_than_the_default_and_its_cost_is_reproducible(short_tuning):
+    result = short_tuning
     assert result["best"]["cost"] <= result["default"]["cost"]
     for parameter, value in zip(TABLE["ff"], result["best"]["values"]):
         assert parameter.low <= value <= parameter.high
@@ -195,10 +201,10 @@ def test_the_tunings_stand_in_has_the_loops_delay_predicted_over():
     assert (delayed.plant, delayed.pd, delayed.control) == (config.plant, config.pd, config.control)
 
 
-def test_the_gate_is_offered_the_final_populations_best_distinct_admissible_candidates_in_cost_order():
+def test_the_gate_is_offered_the_final_populations_best_distinct_admissible_candidates_in_cost_order(short_tuning):
     from rasidctl.studies.tuning import GATE_CANDIDATES
 
-    result = tune("ff", generations=1, popsize=2, seed=3, executor="serial")
+    result = short_tuning
     candidates = result["candidates"]
     assert 1 <= len(candidates) <= GATE_CANDIDATES
     costs = [c["cost"] for c in candidates]
