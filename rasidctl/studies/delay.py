@@ -59,9 +59,10 @@ def delay_config(config: Config, whole_ticks: int, compensate: bool) -> Config:
 
 
 def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: float, compensate: bool,
-              true_plant: PlantParams | None = None) -> dict:
+              true_plant: PlantParams) -> dict:
     """One level-3 run (drive PD) with loop delay ``delay`` [s]; its metrics. The plant is
-    ``true_plant`` (default: ``config``'s own, the law's model) and the law's model ``config.plant``.
+    ``true_plant`` (no default: a law's configuration may hold its tuned model, never the machine)
+    and the law's model ``config.plant``.
 
     Returns
     -------
@@ -74,7 +75,7 @@ def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: fl
     whole, fraction = split_delay(delay, rate, config.rates.pd_substeps)
     cfg = delay_config(config, whole, compensate)
     law = build_law(cfg, controller, trajectory)
-    true = cfg.plant if true_plant is None else true_plant
+    true = true_plant
     plant = DelayedSetpointPD(
         pendulum_state_space(true), cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps,
         cfg.actuator.force_limit, cfg.sensors.encoder_resolution, delay_substeps=fraction,

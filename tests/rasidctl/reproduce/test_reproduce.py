@@ -421,7 +421,7 @@ def test_delay_is_split_into_whole_ticks_and_pd_substeps():
 def test_delay_run_with_whole_ticks_is_the_level3_simulation_of_those_config_keys(default_config):
     trajectory = resolve("55mm", default_config, cycles=1)
     for controller, delay, compensate in (("vsc", 0.002, True), ("vsc-paper", 0.001, False)):
-        ours = delay_run(default_config, trajectory, controller, delay, compensate)
+        ours = delay_run(default_config, trajectory, controller, delay, compensate, default_config.plant)
         config = delay_config(default_config, round(delay * 1000), compensate)
         reference = simulate_config(config, 3, trajectory, pd_model="rasid", controller=controller).metrics
         assert ours["tip_mse_mm2"] == reference["tip_mse_mm2"]

@@ -14,6 +14,22 @@ import pytest
 from rasidctl.runtime.notify import Notifier, SystemdNotifier, notifier_from_environment
 
 
+@pytest.fixture(autouse=True)
+def notifiers_closed(monkeypatch):
+    """Every SystemdNotifier a test makes is closed after it (its socket is the daemon's to close)."""
+    made = []
+    opened = SystemdNotifier.__init__
+
+    def tracked(self, *args, **kwargs):
+        opened(self, *args, **kwargs)
+        made.append(self)
+
+    monkeypatch.setattr(SystemdNotifier, "__init__", tracked)
+    yield
+    for notifier in made:
+        notifier.close()
+
+
 @pytest.fixture
 def path_socket(tmp_path):
     """A bound datagram socket at a filesystem path, as systemd's /run/systemd/notify."""
