@@ -30,6 +30,8 @@ drive:                  # what the drive does besides the beam; rasidctl identif
   friction_coulomb: 0.0 # N       base Coulomb friction: the pre-motion check adds it to the force the move needs (0 .. 1e4);
                         #         the loop itself cancels friction through the estimator's disturbance state
   friction_viscous: 0.0 # N s/m   base viscous friction, the same (0 .. 1e5)
+  accel_lag: 0.0        # s       the accelerometer's low-pass time constant: the estimator models its reading as
+                        #         the tip acceleration through that pole (0 .. 0.001; 0: read as it is, Eq. 5)
 
 design:                 # sliding surface (LQR in regular form) and Eq. 12 gains
   q: [0.0, 100.0, 0.01] # diagonal of Q (order n-1) or a full 3x3 matrix (elements within +-1e12)

@@ -114,6 +114,8 @@ class PDGains:
 #: The largest accelerometer offset ``drive.accel_bias`` takes [m/s²]: beyond it a sensor is
 #: broken or mis-scaled, and subtracting a number would hide that (``identify`` refuses it).
 MAX_ACCEL_BIAS = 2.0
+#: Longest accelerometer lag a ``drive:`` section may give [s] (one tick; ``rasidctl identify``'s bound).
+MAX_ACCEL_LAG = 1e-3
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,8 @@ class DriveEffects:
                                     "base Coulomb friction (the pre-motion check's force budget)")
     friction_viscous: float = _spec(number(ge=0.0, le=1e5, unit="N s/m"),
                                     "base viscous friction (the pre-motion check's force budget)")
+    accel_lag: float = _spec(number(ge=0.0, le=MAX_ACCEL_LAG, unit="s"),
+                             "accelerometer low-pass time constant, a state of the estimator (0: none)")
 
 
 @dataclass(frozen=True)

@@ -15,10 +15,11 @@ __all__ = ["CameraOutcome", "FilterModel", "MultirateEstimator", "filter_model"]
 
 
 def build_estimator(config, plant=None) -> MultirateEstimator:
-    """The estimator for a configuration (its nominal plant unless ``plant``)."""
+    """The estimator for a configuration (its nominal plant unless ``plant``; the accelerometer's
+    low-pass ``drive.accel_lag`` as a state when it is set)."""
     est = config.estimator
     dt = config.rates.control_period
-    model = filter_model(config.plant if plant is None else plant, dt, est)
+    model = filter_model(config.plant if plant is None else plant, dt, est, config.drive.accel_lag)
     return MultirateEstimator(
         model,
         camera_period=config.rates.control_hz / est.camera_hz,

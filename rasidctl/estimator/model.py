@@ -34,6 +34,22 @@ variance ``σ_d² T``)::
 
 (``d`` held over the tick, as the input-noise force is). With σ_d = 0 the
 filter is the 4-state one above, unchanged.
+
+The accelerometer's low-pass (``drive.accel_lag`` τ > 0)
+--------------------------------------------------------
+A real accelerometer reads the tip's acceleration through its own pole (an
+ADXL50's near 1 kHz: τ = 1/(2π f_c) = 0.16 ms). Eq. 5 read as it is takes
+the reading for the acceleration of the sample instant; through the pole the
+filter then sees a phase lag at every frequency the loop acts at, and on the
+realistic emulated drive that alone cost the default ``vsc`` its margin to a
+base mass 6 % off (docs/commissioning.md). With τ > 0 the reading ``y_a`` is
+a last state, the acceleration of Eq. 5 through the pole::
+
+    ẏ_a = (A[3] X + e (F + d) − y_a) / τ,     y_a measured (variance R_a)
+
+discretised with the rest (the force linear over the tick, ``d`` held), so
+the force's feedthrough is low-passed as the sensor low-passes it. States:
+``X``, then ``d`` (σ_d > 0), then ``y_a``.
 """
 
 from __future__ import annotations
@@ -66,6 +82,8 @@ class FilterModel:
         Measurement variances.
     disturbance_variance : float
         Initial variance of the disturbance state [N²] (0: no such state).
+    accel_state : bool
+        The accelerometer's reading is the last state (``drive.accel_lag`` > 0).
     """
 
     phi: np.ndarray
@@ -79,25 +97,34 @@ class FilterModel:
     r_camera: float
     dt: float
     disturbance_variance: float = 0.0
+    accel_state: bool = False
 
     @property
     def n(self) -> int:
-        """Number of states: 4, or 5 with the disturbance force."""
+        """Number of states: 4, one more with the disturbance force, one more with the accelerometer's."""
         return self.phi.shape[0]
 
+    @property
+    def has_disturbance(self) -> bool:
+        """The disturbance force ``d`` is state 4."""
+        return self.disturbance_variance > 0.0
 
-def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams) -> FilterModel:
-    """Build the filter model for plant parameters ``plant`` at period ``dt`` [s]."""
+
+def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams, accel_lag: float = 0.0) -> FilterModel:
+    """Build the filter model for plant parameters ``plant`` at period ``dt`` [s]; ``accel_lag``
+    τ [s] > 0 adds the accelerometer's low-pass as a last state (module docstring)."""
     ss = pendulum_state_space(plant)
     n = 4
-    phi, gamma1, gamma2 = foh_blocks(ss.A, ss.B[:, :1], dt)  # the force input alone
-    gamma1, gamma2 = gamma1[:, 0], gamma2[:, 0]
     sigma = estimator.input_noise
     r_e, r_a, r_c = estimator.measurement_variances
     e = coefficients(plant).e
+    sigma_d = estimator.disturbance_noise
+    if accel_lag > 0.0:
+        return _with_accel_state(ss, e, dt, estimator, accel_lag)
+    phi, gamma1, gamma2 = foh_blocks(ss.A, ss.B[:, :1], dt)  # the force input alone
+    gamma1, gamma2 = gamma1[:, 0], gamma2[:, 0]
     g0, g1, h_accel = gamma1 - gamma2, gamma2, ss.A[3].copy()
     q = np.outer(gamma1, gamma1) * sigma**2
-    sigma_d = estimator.disturbance_noise
     if sigma_d > 0.0:  # the disturbance force d, a fifth state (module docstring)
         phi = np.block([[phi, gamma1[:, None]], [np.zeros((1, n)), np.ones((1, 1))]])
         g0, g1, h_accel = np.append(g0, 0.0), np.append(g1, 0.0), np.append(h_accel, e)
@@ -115,3 +142,29 @@ def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams) -> F
         dt=dt,
         disturbance_variance=estimator.disturbance_initial**2 if sigma_d > 0.0 else 0.0,
     )
+
+
+def _with_accel_state(ss, e: float, dt: float, estimator: EstimatorParams, tau: float) -> FilterModel:
+    """The model with the accelerometer's reading as a last state ``y_a`` (module docstring):
+    ``[X, (d,) y_a]``, one continuous system discretised by :func:`foh_blocks`."""
+    has_d = estimator.disturbance_noise > 0.0
+    n = 4 + has_d + 1
+    a, b = ss.A, ss.B[:, 0]
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[:4, :4], B[:4, 0] = a, b
+    A[-1, :4], A[-1, -1], B[-1, 0] = a[3] / tau, -1.0 / tau, e / tau  # ẏ_a = (A[3] X + e F − y_a) / τ
+    if has_d:  # d acts where F acts, and is held
+        A[:4, 4], A[-1, 4] = b, e / tau
+    phi, gamma1, gamma2 = foh_blocks(A, B, dt)
+    gamma1, gamma2 = gamma1[:, 0], gamma2[:, 0]
+    q = np.outer(gamma1, gamma1) * estimator.input_noise**2
+    if has_d:
+        q[4, 4] += estimator.disturbance_noise**2 * dt
+    h_accel = np.zeros(n)
+    h_accel[-1] = 1.0
+    r_e, r_a, r_c = estimator.measurement_variances
+    return FilterModel(phi=phi, g0=gamma1 - gamma2, g1=gamma2, h_accel=h_accel, d_accel=0.0, q=q,
+                       r_encoder=r_e, r_accel=r_a, r_camera=r_c, dt=dt,
+                       disturbance_variance=estimator.disturbance_initial**2 if has_d else 0.0,
+                       accel_state=True)

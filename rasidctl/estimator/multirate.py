@@ -58,6 +58,9 @@ from rasidctl.estimator.model import FilterModel
 
 #: State indices.
 _X1, _X2 = 0, 1
+#: Initial variance of the accelerometer's state ``y_a`` [(m/s²)²] (``drive.accel_lag`` > 0): a
+#: reading at rest is within about 1 m/s² of 0 once its bias is taken off; the first sample settles it.
+ACCEL_STATE_VARIANCE = 1.0
 
 
 class CameraOutcome(str, Enum):
@@ -213,15 +216,25 @@ class MultirateEstimator:
 
     def reset(self, x0, P0=None, tick: int = 0, force: float = 0.0) -> None:
         """Start at tick ``tick`` with estimate ``x0`` [m, m, m/s, m/s] (and, with the
-        disturbance state, ``d`` [N]: 0 unless given) and covariance ``P0``."""
+        disturbance state, ``d`` [N]; with the accelerometer's, ``y_a`` [m/s²] last: 0 unless
+        given) and covariance ``P0`` (a smaller one is extended with the states' own variances)."""
         x = tuple(float(v) for v in x0)
         diagonal = [1e-12, 1e-8, 1e-8, 1e-6]
-        if self.n == 5:
+        if self.n == 5 and not self.model.accel_state:
             x = x[:5] if len(x) >= 5 else x + (0.0,)
             diagonal.append(self.model.disturbance_variance)
             if P0 is not None and np.shape(P0) == (4, 4):
                 P0 = np.block([[np.asarray(P0, dtype=float), np.zeros((4, 1))],
                                [np.zeros((1, 4)), np.full((1, 1), self.model.disturbance_variance)]])
+        elif self.n > 4:  # the accelerometer's state (and d): its own variances, d 0 and y_a at rest unless given
+            extra = self._extra_variances()
+            d = (x[4] if len(x) > 4 else 0.0,) if self.model.has_disturbance else ()
+            x = x[:4] + d + ((x[self.n - 1] if len(x) >= self.n else 0.0),)
+            diagonal += extra
+            if P0 is not None and np.shape(P0) != (self.n, self.n):
+                given = np.asarray(P0, dtype=float)
+                P0 = np.diag(diagonal)
+                P0[:given.shape[0], :given.shape[1]] = given
         self.x = x
         self.P = pack(np.diag(diagonal) if P0 is None else P0)
         self._prior: tuple | None = None  # (P it was computed from, Φ P Φᵀ + Q)
@@ -244,6 +257,16 @@ class MultirateEstimator:
         )
         self.last_nis = {"encoder": 0.0, "accel": 0.0, "camera": 0.0}
 
+    def _extra_variances(self) -> list:
+        """Initial variances of the states after the beam's: ``d`` [N²], then ``y_a`` [(m/s²)²]."""
+        return (([self.model.disturbance_variance] if self.model.has_disturbance else [])
+                + ([ACCEL_STATE_VARIANCE] if self.model.accel_state else []))
+
+    @property
+    def has_disturbance(self) -> bool:
+        """The estimate carries the disturbance force (state 4)."""
+        return self.model.has_disturbance
+
     @property
     def state(self) -> tuple:
         """``x̂(k|k)`` at the latest sensor tick [m, m, m/s, m/s]."""
@@ -253,7 +276,7 @@ class MultirateEstimator:
     @property
     def disturbance(self) -> float:
         """``d̂(k|k)`` [N]: the force on the base the drive does not report (0 without that state)."""
-        return self.x[4] if self.n == 5 else 0.0
+        return self.x[4] if self.model.has_disturbance else 0.0
 
     @property
     def covariance(self) -> np.ndarray:
@@ -383,7 +406,7 @@ class MultirateEstimator:
         with a covariance wide enough for the filter to reconverge."""
         x1 = float(encoder) if math.isfinite(encoder) else self.x[_X1]
         stats = self.stats
-        diagonal = [1e-10, 1e-6, 1e-2, 1e-2] + ([self.model.disturbance_variance] if self.n == 5 else [])
+        diagonal = [1e-10, 1e-6, 1e-2, 1e-2] + self._extra_variances()
         self.reset((x1, x1, 0.0, 0.0), np.diag(diagonal), tick=tick, force=force)
         for key, value in stats.items():  # keep the counters of the run
             self.stats[key] += value

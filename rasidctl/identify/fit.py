@@ -53,6 +53,7 @@ import numpy as np
 import scipy.optimize
 
 from rasidctl.config import PlantParams
+from rasidctl.config.schema import MAX_ACCEL_LAG as DRIVE_MAX_ACCEL_LAG
 from rasidctl.identify.data import Experiment
 from rasidctl.identify.errors import IdentifyError
 from rasidctl.identify.identifiability import IDENTIFIED, combinations_of
@@ -62,8 +63,8 @@ from rasidctl.identify.tick_model import TickModel
 CHANNELS = ("encoder", "force", "accel", "camera")
 #: Nuisance parameters, after the five of :data:`IDENTIFIED`.
 NUISANCE = ("accel_bias", "coulomb", "viscous", "accel_lag")
-#: Largest accelerometer lag the fit considers [s] (one tick).
-MAX_ACCEL_LAG = 1e-3
+#: Largest accelerometer lag the fit considers [s] (one tick; what ``drive.accel_lag`` accepts).
+MAX_ACCEL_LAG = DRIVE_MAX_ACCEL_LAG
 #: The Coulomb friction's smoothing speed ``v_0`` [m/s].
 COULOMB_SPEED = 2e-3
 #: Residuals beyond this many σ are left out of the refit.

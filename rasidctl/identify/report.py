@@ -12,6 +12,9 @@ from rasidctl.method.shaping import pd_beam_mode
 
 UNITS = {"m1": "kg", "m2": "kg", "L": "m", "r": "m", "I": "kg m^2", "k": "N m/rad", "b": "N m s/rad",
          "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m", "accel_lag": "s"}
+#: Shortest accelerometer lag ``drive_effects`` writes [s]; a shorter one is written as 0 (no pole): below
+#: 10 us its phase is under 0.4 degrees at 100 Hz, and the ideal drive's fit gives 1e-11 s there.
+MIN_ACCEL_LAG = 1e-5
 COMBINATION_UNITS = {"M": "kg", "mu": "kg", "g": "-", "w2": "1/s^2", "c": "1/s"}
 #: What the fit cannot tell apart, whatever the experiment (docs/identification.md §2).
 CANNOT_SEPARATE = (
@@ -144,9 +147,11 @@ class Identification:
         besides the beam: the accelerometer's bias and the base friction (a friction the fit finds
         negative, which no drive has, as 0)."""
         nuisance = self.fit.nuisance
+        lag = float(nuisance["accel_lag"])
         return {"accel_bias": float(nuisance["accel_bias"]),
                 "friction_coulomb": max(0.0, float(nuisance["coulomb"])),
-                "friction_viscous": max(0.0, float(nuisance["viscous"]))}
+                "friction_viscous": max(0.0, float(nuisance["viscous"])),
+                "accel_lag": lag if lag >= MIN_ACCEL_LAG else 0.0}
 
     def yaml_fragment(self) -> str:
         """A ``plant:`` and a ``drive:`` section ``--config`` accepts as they are, the
@@ -176,8 +181,8 @@ class Identification:
         lines.append("drive:                        # what the drive does besides the beam (commanded-force units)")
         stderr = d["nuisance_stderr"]
         for key, name in (("accel_bias", "accel_bias"), ("friction_coulomb", "coulomb"),
-                          ("friction_viscous", "viscous")):
+                          ("friction_viscous", "viscous"), ("accel_lag", "accel_lag")):
             lines.append(f"  {key}: {d['drive'][key]!r:<24} # {UNITS[name]}  +- {stderr[name]:.3g}")
-        lines.append(f"  # accelerometer lag {1e3 * d['nuisance']['accel_lag']:.3f} ms: identified, not used by the "
-                     "loop (docs/identification.md section 3)")
+        lines.append(f"  # accel_lag: the estimator reads the accelerometer through a pole of this time constant "
+                     f"(0 below {1e6 * MIN_ACCEL_LAG:g} us; docs/estimator.md)")
         return "\n".join(lines) + "\n"

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import math
 import tempfile
 from pathlib import Path
 
@@ -30,13 +31,20 @@ def _true_flags(true: dict) -> list:
     return [flag for name, value in true.items() for flag in ("--true", f"{name}={value:g}")]
 
 
+def accel_time_constant(effects) -> float:
+    """The emulated accelerometer's low-pass as the time constant ``drive.accel_lag`` takes [s]:
+    ``1 / (2π f_c)`` of its pole (order 1); of a two-pole filter its low-frequency delay ``2ζ / ω_n``."""
+    omega = 2.0 * math.pi * effects.accel_bandwidth
+    return 1.0 / omega if effects.accel_filter_order == 1 else 2.0 * effects.accel_damping / omega
+
+
 def oracle_text(profile: str, true: dict) -> str:
     """The oracle configuration of a column: the true ``plant:`` (and ``drive:``), as YAML.
 
     On the realistic profile the emulator's own numbers (``sim_device/defaults.yaml``,
     ``realistic:``) as the host would have to know them: the masses, stiffness, damping and
     friction divided by the force constant ``k_f`` (the commanded-force units the loop works in),
-    the accelerometer's bias as it is."""
+    the accelerometer's bias and its low-pass (:func:`accel_time_constant`) as they are."""
     from sim_device.config import load_config as load_emulator_config
 
     effects = load_emulator_config().realistic
@@ -47,7 +55,7 @@ def oracle_text(profile: str, true: dict) -> str:
     text = "plant:\n" + "".join(f"  {n}: {v / k_f if n not in ('L', 'r') else v!r}\n" for n, v in values.items())
     if profile == "realistic":
         drive = {"accel_bias": effects.accel_bias, "friction_coulomb": effects.friction_coulomb / k_f,
-                 "friction_viscous": effects.friction_viscous / k_f}
+                 "friction_viscous": effects.friction_viscous / k_f, "accel_lag": accel_time_constant(effects)}
         text += "drive:\n" + "".join(f"  {n}: {v!r}\n" for n, v in drive.items())
     return text
 

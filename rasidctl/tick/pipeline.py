@@ -75,7 +75,7 @@ class TickPipeline:
 
     __slots__ = ("law", "controller", "estimator", "delay", "predictor", "rejects_disturbance", "schedule",
                  "held_target", "encoder", "run_start", "reference", "bridge_ticks", "plan_ticks", "_forces", "_plan",
-                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored", "_predict_d", "_step", "_upcoming", "fuser")
+                 "_x1_drive", "_next_command", "_last_command", "_anchor", "reanchored", "_predict_d", "_predicts_estimate", "_step", "_upcoming", "fuser")
 
     def __init__(self, law, estimator, delay: int, predictor=None, bridge_ticks: int = 0, run_start: int = 0,
                  plan_ticks: int = 0) -> None:
@@ -86,14 +86,17 @@ class TickPipeline:
         self.predictor = predictor
         #: the prediction over D ticks, bound once (the tick asks for it every time): of the estimate
         #: itself when it has the disturbance state (``x̂ = (x1, x2, ẋ1, ẋ2, d̂)``)
-        self._predict_d = (predictor.horizon(self.delay, estimate=estimator.n == 5)
+        self._predict_d = (predictor.horizon(self.delay, estimate=estimator.n == 5 and estimator.has_disturbance)
                            if predictor is not None and self.delay else None)
+        #: ``x̂`` is exactly ``(x1, x2, ẋ1, ẋ2, d̂)``: the prediction reads it as it is (else its four
+        #: states and ``d̂`` apart, as with the accelerometer's state after them)
+        self._predicts_estimate = estimator.n == 5 and estimator.has_disturbance
         self._step = estimator.step
         #: what a caller fusing every tick's sample calls, bound once: :meth:`fuse` itself, or with a
         #: loop delay (whose prediction never reads the raw encoder) the estimator's step directly
         self.fuser = estimator.step if self.delay else self.fuse
         # the closed-loop laws cancel the estimated disturbance force (estimator.disturbance_noise > 0)
-        self.rejects_disturbance = law.rejects_disturbance and estimator.n == 5
+        self.rejects_disturbance = law.rejects_disturbance and estimator.has_disturbance
         self.bridge_ticks = bridge_ticks
         self.plan_ticks = plan_ticks
         # a plan is topped up a frame at a time: up to two frames beyond its depth
@@ -160,7 +163,7 @@ class TickPipeline:
         if self.predictor is not None:
             r_prev, targets = self._upcoming(tick, self.held_target)
             self.held_target = r_prev
-            state = (self._predict_d(est.x, targets, r_prev) if est.n == 5 else
+            state = (self._predict_d(est.x, targets, r_prev) if self._predicts_estimate else
                      self._predict_d(est.state, targets, r_prev, est.disturbance))
             last = self._last_command
             if last is not None and last != tick + D - 1:

@@ -99,6 +99,8 @@ def test_on_the_realistic_drive_identify_measures_its_effects_apart_and_lqr_trac
     assert drive.accel_bias == pytest.approx(0.1, rel=0.15)
     assert drive.friction_coulomb == pytest.approx(4.0 / 0.95, rel=0.1)
     assert drive.friction_viscous == pytest.approx(15.0 / 0.95, rel=0.3)
+    # the accelerometer's 1 kHz pole (0.159 ms) read as a lag, which the estimator then models as a pole
+    assert 1.0e-4 < drive.accel_lag < 4.0e-4, drive.accel_lag
     mse = {}
     for label, config in (("nominal", []), ("identified", ["--config", str(tmp_path / "plant.yaml")])):
         code, summary, stderr = run_daemon("--trajectory", "55mm", "--controller", "lqr", *flags, *config)

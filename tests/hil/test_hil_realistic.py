@@ -49,6 +49,23 @@ def test_a_lockstep_run_on_the_realistic_drive_completes_or_trips_with_a_documen
     assert (code, summary.get("tip_mse_mm2")) != (ideal_code, ideal["tip_mse_mm2"])
 
 
+def test_the_estimator_that_models_the_accelerometers_pole_tracks_better_on_a_drive_that_has_one(daemon, tmp_path):
+    """``--sim-profile accel-filter`` (a 1 kHz one-pole accelerometer): ``drive.accel_lag`` at its
+    time constant, 1/(2 pi 1 kHz), against the reading taken as Eq. 5's acceleration (measured:
+    3.0e-7 against 5.1e-6 mm², docs/estimator.md)."""
+    from math import pi
+
+    config = tmp_path / "lag.yaml"
+    config.write_text(f"drive:\n  accel_lag: {1.0 / (2.0 * pi * 1000.0)!r}\n")
+    mse = {}
+    for label, extra in (("eq. 5", []), ("pole", ["--config", str(config)])):
+        code, summary, err = daemon("--trajectory", "55mm", *LOCKSTEP, "--controller", "vsc",
+                                    "--sim-profile", "accel-filter", *extra)
+        assert code == ExitCode.OK and summary["force_limit_ticks"] == 0, err[-2000:]
+        mse[label] = summary["tip_mse_mm2"]
+    assert mse["pole"] < 0.2 * mse["eq. 5"], mse
+
+
 def test_sim_profile_is_refused_with_a_device(daemon):
     code, summary, err = daemon("--device", "/dev/null", "--sim-profile", "realistic")
     assert code == ExitCode.USAGE
