@@ -225,7 +225,7 @@ def render_bakeoff(data: dict) -> str:
             "trips or touches the force limit is not accepted. Every law gets the same identification and "
             "keeps its own tuned values. **Oracle** rows: the model-based laws with the emulator's true "
             "parameters in their configuration (on the realistic drive the pendulum's values ÷ its force "
-            "constant 0.95, and its true bias and friction): the limit no identification can beat with that "
+            "constant 0.95, and its true bias, friction and accelerometer pole): the limit no identification can beat with that "
             "law. The model-free laws keep no model, so their oracle is their shipped run; the best oracle "
             "is taken over both.")
     if b["misset"]:
