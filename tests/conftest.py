@@ -86,8 +86,20 @@ SLOW_MODULES = {
 }
 
 
+#: The long tier: the studies end to end (the report, identification experiments, commissionings,
+#: tuning searches, fuzzing, learning over many cycles), marked ``long`` (and ``slow``). The README's
+#: test command leaves them out (``-m "not long"``, the default run, about 6 min on 2 cores); the
+#: long tier is ``-m long``; ``.ci/run`` runs both, so CI runs every test.
+LONG_MODULES = {
+    "test_reproduce.py", "test_hil_identify.py", "test_hil_commission.py", "test_hil_commission_ends.py",
+    "test_service_commission.py", "test_tuning.py", "test_cli_tune.py", "test_fuzz_files.py", "test_hil_learning.py",
+}
+
+
 def pytest_collection_modifyitems(config, items) -> None:
     for item in items:
         path = item.path
-        if path.parent.name in SLOW_FOLDERS or path.name in SLOW_MODULES:
+        if path.parent.name in SLOW_FOLDERS or path.name in SLOW_MODULES or path.name in LONG_MODULES:
             item.add_marker(pytest.mark.slow)
+        if path.name in LONG_MODULES:
+            item.add_marker(pytest.mark.long)
