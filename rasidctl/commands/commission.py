@@ -156,7 +156,7 @@ def _identify_and_verify(args, config, base, device, emulated, record_dir, contr
     if args.source is None:
         progress("identifying the beam and the drive (two experiments of about 17 s)")
     else:
-        progress(f"identifying the beam and the drive from {args.source} (no experiment runs)")
+        progress(f"identifying the beam and the drive from {_comment(args.source)} (no experiment runs)")
     try:
         ident, *_ = identify(args if args.source is None else _recorded(args))
     except IdentifyError as exc:

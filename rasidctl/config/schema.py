@@ -114,8 +114,11 @@ class PDGains:
 #: The largest accelerometer offset ``drive.accel_bias`` takes [m/s²]: beyond it a sensor is
 #: broken or mis-scaled, and subtracting a number would hide that (``identify`` refuses it).
 MAX_ACCEL_BIAS = 2.0
-#: Longest accelerometer lag a ``drive:`` section may give [s] (one tick; ``rasidctl identify``'s bound).
+#: Longest accelerometer lag a ``drive:`` section may give [s] (one tick; ``rasidctl identify``'s bound) ...
 MAX_ACCEL_LAG = 1e-3
+#: ... and the shortest but 0 (a pole at 160 kHz: 0.04 degrees at 100 Hz; shorter ones make the
+#: estimator's matrix exponential inaccurate, and below 1e-50 s not finite).
+MIN_ACCEL_LAG = 1e-6
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,10 @@ class DriveEffects:
                                     "base viscous friction (the pre-motion check's force budget)")
     accel_lag: float = _spec(number(ge=0.0, le=MAX_ACCEL_LAG, unit="s"),
                              "accelerometer low-pass time constant, a state of the estimator (0: none)")
+
+    def _check(self, fail: Callable[[str, str], None]) -> None:
+        if 0.0 < self.accel_lag < MIN_ACCEL_LAG:
+            fail("accel_lag", f"must be 0 (no pole) or at least {MIN_ACCEL_LAG:g} s, got {self.accel_lag:g}")
 
 
 @dataclass(frozen=True)

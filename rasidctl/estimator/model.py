@@ -84,6 +84,8 @@ class FilterModel:
         Initial variance of the disturbance state [N²] (0: no such state).
     accel_state : bool
         The accelerometer's reading is the last state (``drive.accel_lag`` > 0).
+    disturbance_state : bool
+        The disturbance force ``d`` is state 4 (``estimator.disturbance_noise`` > 0).
     """
 
     phi: np.ndarray
@@ -98,6 +100,7 @@ class FilterModel:
     dt: float
     disturbance_variance: float = 0.0
     accel_state: bool = False
+    disturbance_state: bool = False
 
     @property
     def n(self) -> int:
@@ -107,7 +110,7 @@ class FilterModel:
     @property
     def has_disturbance(self) -> bool:
         """The disturbance force ``d`` is state 4."""
-        return self.disturbance_variance > 0.0
+        return self.disturbance_state
 
 
 def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams, accel_lag: float = 0.0) -> FilterModel:
@@ -141,6 +144,7 @@ def filter_model(plant: PlantParams, dt: float, estimator: EstimatorParams, acce
         r_camera=r_c,
         dt=dt,
         disturbance_variance=estimator.disturbance_initial**2 if sigma_d > 0.0 else 0.0,
+        disturbance_state=sigma_d > 0.0,
     )
 
 
@@ -167,4 +171,4 @@ def _with_accel_state(ss, e: float, dt: float, estimator: EstimatorParams, tau: 
     return FilterModel(phi=phi, g0=gamma1 - gamma2, g1=gamma2, h_accel=h_accel, d_accel=0.0, q=q,
                        r_encoder=r_e, r_accel=r_a, r_camera=r_c, dt=dt,
                        disturbance_variance=estimator.disturbance_initial**2 if has_d else 0.0,
-                       accel_state=True)
+                       accel_state=True, disturbance_state=has_d)

@@ -296,8 +296,10 @@ class MultirateEstimator:
         """Fuse one SENSOR sample taken at ``tick`` (see the module docstring).
 
         ``force`` is the force at the sample instant [N] (accelerometer
-        feedthrough; with no ``force_mean`` also the end point of the linear
-        force model); ``force_mean`` the mean force over the tick that ended
+        feedthrough, except with the accelerometer's state, whose pole
+        low-passes the force the model is driven with instead; with no
+        ``force_mean`` also the end point of the linear force model);
+        ``force_mean`` the mean force over the tick that ended
         at ``tick``, when the drive reports it — the better process input
         when the force varies inside a tick (a 10 kHz PD on a quantised
         encoder).

@@ -241,7 +241,7 @@ def simulate_config(
     label = f"level {level}" + (f" ({pd_model} PD)" if level >= 2 else "") + f", {controller}"
     rate = config.rates.control_hz
     if level == 3:
-        from rasidctl.estimator import build_estimator
+        from rasidctl.estimator import SIMULATED_ACCEL_LAG, build_estimator
         from rasidctl.sim.sensors import SensorModel
 
         sensors = SensorModel(config.sensors, config.plant if true_params is None else true_params, rate)
@@ -251,6 +251,6 @@ def simulate_config(
             from rasidctl.estimator.pd_predictor import PDPredictor
 
             predictor = PDPredictor(config.plant, config.pd, config.rates.control_period, config.rates.pd_substeps)
-        estimator = build_estimator(config)
+        estimator = build_estimator(config, accel_lag=SIMULATED_ACCEL_LAG)
         return simulate_estimated(law, plant, estimator, sensors, rate, predict_ticks, label, predictor)
     return simulate(law.controller, plant, law.reference, rate, level, label)

@@ -24,7 +24,7 @@ import dataclasses
 import numpy as np
 
 from rasidctl.config import Config
-from rasidctl.estimator import build_estimator
+from rasidctl.estimator import SIMULATED_ACCEL_LAG, build_estimator
 from rasidctl.logs import get_logger
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.method.laws import Law
@@ -73,7 +73,8 @@ def standin_run(config: Config, law: Law, ticks: int, feedforward=None, true_pla
     converter = getattr(own.controller, "converter", None)
     if converter is not None:  # Eq. 13 without the wire's 1 µm: a probe's 1 N is about that much of setpoint
         converter.resolution = 0.0
-    result = simulate_estimated(own, plant, build_estimator(cfg), sensors, rate, cfg.runtime.setpoint_lead,
+    estimator = build_estimator(cfg, accel_lag=SIMULATED_ACCEL_LAG)  # the simulated sensor has no pole
+    result = simulate_estimated(own, plant, estimator, sensors, rate, cfg.runtime.setpoint_lead,
                                 "learning stand-in", predictor, feedforward=feedforward, ticks=ticks)
     return result.state
 

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from rasidctl.config import Config, PlantParams
-from rasidctl.estimator import build_estimator
+from rasidctl.estimator import SIMULATED_ACCEL_LAG, build_estimator
 from rasidctl.estimator.pd_predictor import PDPredictor
 from rasidctl.method.laws import build_law
 from rasidctl.method.model import pendulum_state_space
@@ -83,7 +83,7 @@ def delay_run(config: Config, trajectory: Trajectory, controller: str, delay: fl
     sensors = SensorModel(cfg.sensors, true, rate)
     predict_ticks = whole if compensate else 0  # as rasidctl.sim.loop.simulate_config
     predictor = PDPredictor(cfg.plant, cfg.pd, cfg.rates.control_period, cfg.rates.pd_substeps)
-    estimator = build_estimator(cfg)
+    estimator = build_estimator(cfg, accel_lag=SIMULATED_ACCEL_LAG)
     result = simulate_estimated(
         law, plant, estimator, sensors, rate, predict_ticks,
         f"level 3 (drive PD), {controller}, delay {1e3 * delay:g} ms", predictor,

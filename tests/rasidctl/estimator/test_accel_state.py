@@ -82,3 +82,34 @@ def test_the_tick_pipeline_still_cancels_the_disturbance_with_the_accelerometer_
 def test_an_accel_lag_beyond_one_tick_or_negative_is_refused_naming_the_key(lag):
     with pytest.raises(ConfigError, match="accel_lag"):
         _with_lag(lag)
+
+
+def test_the_offline_simulations_read_their_pole_free_accelerometer_without_the_configurations_pole():
+    """Level 3's simulated accelerometer has no pole, so it builds its estimator without one: a
+    commissioned file's ``drive.accel_lag`` describes the real sensor, not the simulated one."""
+    from rasidctl.method.trajectory import resolve
+    from rasidctl.sim.loop import simulate_config
+
+    plain, lagged = _with_lag(0.0), _with_lag(TAU)
+    trajectory = resolve("55mm", plain, cycles=1)
+    a = simulate_config(plain, 3, trajectory, pd_model="rasid", controller="vsc").metrics
+    b = simulate_config(lagged, 3, trajectory, pd_model="rasid", controller="vsc").metrics
+    assert a["tip_mse_mm2"] == b["tip_mse_mm2"] and a["max_tip_error_mm"] == b["max_tip_error_mm"]
+
+
+def test_the_layout_follows_the_disturbance_noise_not_its_initial_variance():
+    """A disturbance state whose initial sd squares to 0 is still state 4 (the layout is declared,
+    not inferred), with and without the accelerometer's state."""
+    for lag in (0.0, TAU):
+        config = load_config(overrides=[("test", {"estimator": {"disturbance_initial": 1e-170},
+                                                  "drive": {"accel_lag": lag}})])
+        estimator = build_estimator(config)
+        assert estimator.has_disturbance and estimator.n == (6 if lag else 5)
+        estimator.step(1, 0.0, 0.0, 0.0)
+        assert len(estimator.x) == estimator.n and estimator.disturbance == estimator.x[4]
+
+
+def test_a_lag_too_short_to_model_is_refused_and_zero_is_no_pole():
+    with pytest.raises(ConfigError, match="must be 0 .no pole. or at least"):
+        _with_lag(1e-9)
+    assert build_estimator(_with_lag(0.0)).n == 5
