@@ -47,8 +47,9 @@ a last state, the acceleration of Eq. 5 through the pole::
 
     ẏ_a = (A[3] X + e (F + d) − y_a) / τ,     y_a measured (variance R_a)
 
-discretised with the rest (the force linear over the tick, ``d`` held), so
-the force's feedthrough is low-passed as the sensor low-passes it. States:
+discretised with the rest (the force linear over the tick, ``d`` held): the
+force's feedthrough goes through the pole too, the force the model is driven
+with (the tick's mean on the drive's path), not the sample instant's. States:
 ``X``, then ``d`` (σ_d > 0), then ``y_a``.
 """
 

@@ -220,7 +220,7 @@ class MultirateEstimator:
         given) and covariance ``P0`` (a smaller one is extended with the states' own variances)."""
         x = tuple(float(v) for v in x0)
         diagonal = [1e-12, 1e-8, 1e-8, 1e-6]
-        if self.n == 5 and not self.model.accel_state:
+        if self.model.has_disturbance and not self.model.accel_state:
             x = x[:5] if len(x) >= 5 else x + (0.0,)
             diagonal.append(self.model.disturbance_variance)
             if P0 is not None and np.shape(P0) == (4, 4):

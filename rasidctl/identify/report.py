@@ -14,7 +14,7 @@ UNITS = {"m1": "kg", "m2": "kg", "L": "m", "r": "m", "I": "kg m^2", "k": "N m/ra
          "accel_bias": "m/s^2", "coulomb": "N", "viscous": "N s/m", "accel_lag": "s"}
 #: Shortest accelerometer lag ``drive_effects`` writes [s]; a shorter one is written as 0 (no pole): below
 #: 10 us its phase is under 0.4 degrees at 100 Hz, and the ideal drive's fit gives 1e-11 s there.
-MIN_ACCEL_LAG = 1e-5
+NEGLIGIBLE_ACCEL_LAG = 1e-5
 COMBINATION_UNITS = {"M": "kg", "mu": "kg", "g": "-", "w2": "1/s^2", "c": "1/s"}
 #: What the fit cannot tell apart, whatever the experiment (docs/identification.md §2).
 CANNOT_SEPARATE = (
@@ -151,7 +151,7 @@ class Identification:
         return {"accel_bias": float(nuisance["accel_bias"]),
                 "friction_coulomb": max(0.0, float(nuisance["coulomb"])),
                 "friction_viscous": max(0.0, float(nuisance["viscous"])),
-                "accel_lag": lag if lag >= MIN_ACCEL_LAG else 0.0}
+                "accel_lag": lag if lag >= NEGLIGIBLE_ACCEL_LAG else 0.0}
 
     def yaml_fragment(self) -> str:
         """A ``plant:`` and a ``drive:`` section ``--config`` accepts as they are, the
@@ -184,5 +184,5 @@ class Identification:
                           ("friction_viscous", "viscous"), ("accel_lag", "accel_lag")):
             lines.append(f"  {key}: {d['drive'][key]!r:<24} # {UNITS[name]}  +- {stderr[name]:.3g}")
         lines.append(f"  # accel_lag: the estimator reads the accelerometer through a pole of this time constant "
-                     f"(0 below {1e6 * MIN_ACCEL_LAG:g} us; docs/estimator.md)")
+                     f"(0 below {1e6 * NEGLIGIBLE_ACCEL_LAG:g} us; docs/estimator.md)")
         return "\n".join(lines) + "\n"

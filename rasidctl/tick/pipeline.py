@@ -84,13 +84,12 @@ class TickPipeline:
         self.estimator = estimator
         self.delay = int(delay)
         self.predictor = predictor
-        #: the prediction over D ticks, bound once (the tick asks for it every time): of the estimate
-        #: itself when it has the disturbance state (``x̂ = (x1, x2, ẋ1, ẋ2, d̂)``)
-        self._predict_d = (predictor.horizon(self.delay, estimate=estimator.n == 5 and estimator.has_disturbance)
-                           if predictor is not None and self.delay else None)
         #: ``x̂`` is exactly ``(x1, x2, ẋ1, ẋ2, d̂)``: the prediction reads it as it is (else its four
         #: states and ``d̂`` apart, as with the accelerometer's state after them)
         self._predicts_estimate = estimator.n == 5 and estimator.has_disturbance
+        #: the prediction over D ticks, bound once (the tick asks for it every time)
+        self._predict_d = (predictor.horizon(self.delay, estimate=self._predicts_estimate)
+                           if predictor is not None and self.delay else None)
         self._step = estimator.step
         #: what a caller fusing every tick's sample calls, bound once: :meth:`fuse` itself, or with a
         #: loop delay (whose prediction never reads the raw encoder) the estimator's step directly
